@@ -1,0 +1,59 @@
+cmake_minimum_required(VERSION 3.22)
+# C as well as C++: Cyclone's idlc generates C sources for the DDS wire types.
+project(armada VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+endif()
+
+option(ARMADA_WERROR "Treat warnings as errors (on in CI)" OFF)
+set(ARMADA_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion)
+if(ARMADA_WERROR)
+  list(APPEND ARMADA_WARNINGS -Werror)
+endif()
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(Protobuf REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(CycloneDDS REQUIRED)
+find_package(GTest REQUIRED)
+find_package(Threads REQUIRED)
+
+# Math core: Eigen only. No DDS, protobuf or logging may reach it.
+add_library(armada_core STATIC
+  core/src/arm.cpp
+  core/src/formation.cpp
+  core/src/control.cpp
+  core/src/integrator.cpp
+  core/src/system.cpp
+  core/src/monitor.cpp
+  core/src/closed_loop.cpp
+  core/src/analysis.cpp)
+target_include_directories(armada_core PUBLIC core/include)
+target_link_libraries(armada_core PUBLIC Eigen3::Eigen)
+target_compile_options(armada_core PRIVATE ${ARMADA_WARNINGS})
+
+# Scenario schema and run records (protobuf), scenario loading and validation, writers.
+add_library(armada_proto STATIC idl/scenario.proto idl/record.proto)
+protobuf_generate(TARGET armada_proto IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}/idl
+                  PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR}/proto)
+target_include_directories(armada_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR}/proto ${CMAKE_CURRENT_BINARY_DIR}/proto/idl)
+target_link_libraries(armada_proto PUBLIC protobuf::libprotobuf)
+
+add_library(armada_io STATIC io/src/scenario.cpp io/src/record.cpp)
+target_include_directories(armada_io PUBLIC io/include)
+target_link_libraries(armada_io PUBLIC armada_core armada_proto)
+target_compile_options(armada_io PRIVATE ${ARMADA_WARNINGS})
+
+add_executable(armada tools/armada.cpp)
+target_include_directories(armada PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(armada PRIVATE armada_io CLI11::CLI11)
+target_compile_options(armada PRIVATE ${ARMADA_WARNINGS})
+
+enable_testing()
+add_subdirectory(tests)

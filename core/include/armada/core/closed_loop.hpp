@@ -1,0 +1,50 @@
+// The whole closed loop in one process: the reference the distributed system must equal.
+// One step k, in the order the distributed lockstep run follows:
+//   1. each agent i publishes x_i(k) = its controller's end-effector from q_i(k);
+//   2. each agent computes τ_i(k) from q_i(k), q̇_i(k) and its neighbours' x_j(k);
+//   3. the plant applies τ_i(k) (passive joints get 0) and integrates [t_k, t_k+1] with it held.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <vector>
+
+#include "armada/core/monitor.hpp"
+#include "armada/core/system.hpp"
+
+namespace armada::core {
+
+class ClosedLoop {
+ public:
+  explicit ClosedLoop(const SystemSpec& spec);
+
+  // Computes positions and torques for the current step (idempotent until advance()).
+  void compute_commands();
+  // Integrates one control period with the computed torques.
+  void advance();
+
+  [[nodiscard]] std::int64_t step() const { return step_; }
+  [[nodiscard]] double time_s() const { return spec_.time_of_step(step_); }
+  [[nodiscard]] const std::vector<ArmState>& states() const { return states_; }
+  [[nodiscard]] const std::vector<Vec2>& tau_applied() const { return tau_applied_; }
+  // End-effector positions the agents published this step (stacked).
+  [[nodiscard]] const Eigen::VectorXd& p_world_published() const { return p_published_; }
+  // True end-effector positions from the plant's state (stacked).
+  [[nodiscard]] Eigen::VectorXd p_world_true() const;
+  [[nodiscard]] const FormationRevision& formation() const { return spec_.revision_at(time_s()); }
+
+ private:
+  const SystemSpec& spec_;
+  std::vector<ArmController> controllers_;
+  std::vector<ArmState> states_;
+  std::vector<Vec2> tau_applied_;
+  Eigen::VectorXd p_published_;
+  std::int64_t step_ = 0;
+};
+
+// Runs spec.step_count() periods and returns the monitor's statistics. `on_sample` sees the loop
+// after the commands of each step are computed (steps 0..K, the last one is not integrated).
+[[nodiscard]] RunStats simulate(const SystemSpec& spec,
+                                const std::function<void(const ClosedLoop&)>& on_sample = {});
+
+}  // namespace armada::core

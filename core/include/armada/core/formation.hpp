@@ -1,0 +1,66 @@
+// Distance-based formation on an undirected graph (Section II-C, III of the paper).
+// Arms are indexed 0..N−1 here; scenario ids are mapped to indices at the edge of the system.
+//   z_k = x_tail − x_head,  e_k = ‖z_k‖² − d_k²,  V = ½ Σ e_k²,  ê_i = ∂V/∂x_i = Σ_k b_ik 2 z_k e_k.
+#pragma once
+
+#include <span>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "armada/core/arm.hpp"
+
+namespace armada::core {
+
+struct Edge {
+  int tail = 0;
+  int head = 0;
+  double distance_m = 0.0;  // d_k
+};
+
+// One edge as seen from one agent: the neighbour's end-effector and the desired distance.
+// This is all an agent needs for its share of the gradient (b_ik z_k = x_i − x_j either way).
+struct NeighbourTerm {
+  Vec2 p_world_neighbour = Vec2::Zero();
+  double distance_m = 0.0;
+};
+
+// ê_i from local data only: Σ_j 2 (x_i − x_j)(‖x_i − x_j‖² − d_ij²).
+[[nodiscard]] Vec2 local_gradient(const Vec2& p_world_self, std::span<const NeighbourTerm> terms);
+
+class Formation {
+ public:
+  Formation(int arm_count, std::vector<Edge> edges);
+
+  [[nodiscard]] int arm_count() const { return arm_count_; }
+  [[nodiscard]] const std::vector<Edge>& edges() const { return edges_; }
+
+  // B ∈ R^{N×|E|}: +1 at the tail, −1 at the head.
+  [[nodiscard]] Eigen::MatrixXd incidence() const;
+  // e_k for stacked positions x = col(x_1, …, x_N).
+  [[nodiscard]] Eigen::VectorXd edge_errors(const Eigen::VectorXd& x) const;
+  // ‖z_k‖ − d_k: what a user reads as the distance error in metres.
+  [[nodiscard]] Eigen::VectorXd distance_errors(const Eigen::VectorXd& x) const;
+  [[nodiscard]] double potential(const Eigen::VectorXd& x) const;
+  // ê = B̄ D(z) e, stacked.
+  [[nodiscard]] Eigen::VectorXd gradient(const Eigen::VectorXd& x) const;
+  // The terms arm i sees: one per incident edge.
+  [[nodiscard]] std::vector<NeighbourTerm> neighbour_terms(int arm, const Eigen::VectorXd& x) const;
+  [[nodiscard]] std::vector<int> neighbours(int arm) const;
+
+  // R(x) = d f_G / dx with f_G = col(‖z_k‖²); |E| × 2N.
+  [[nodiscard]] Eigen::MatrixXd rigidity_matrix(const Eigen::VectorXd& x) const;
+  [[nodiscard]] int rigidity_rank(const Eigen::VectorXd& x) const;
+  // rank R(x) = 2N − 3 (planar).
+  [[nodiscard]] bool infinitesimally_rigid(const Eigen::VectorXd& x) const;
+  // Rigid at a generic (seeded random) placement: a property of the graph alone.
+  [[nodiscard]] bool generically_rigid(unsigned seed = 1) const;
+  // Generically rigid and |E| = 2N − 3.
+  [[nodiscard]] bool minimally_rigid(unsigned seed = 1) const;
+
+ private:
+  int arm_count_;
+  std::vector<Edge> edges_;
+};
+
+}  // namespace armada::core

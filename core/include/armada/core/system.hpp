@@ -1,0 +1,53 @@
+// A whole scenario in core types (no protobuf): the arms, the formation and its schedule, timing.
+// Arms are addressed by index 0..N−1; `id` is the user's name for the arm.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "armada/core/control.hpp"
+#include "armada/core/formation.hpp"
+#include "armada/core/integrator.hpp"
+
+namespace armada::core {
+
+struct ArmSpec {
+  std::uint32_t id = 0;
+  ArmModel model;
+  Actuation actuation = Actuation::kFullyActuated;
+  Gains gains;
+  bool joint1_encoder = true;
+  ArmState initial;
+};
+
+// A formation revision: from t_effective_s on, these edges and distances apply.
+struct FormationRevision {
+  std::uint32_t revision = 1;
+  double t_effective_s = 0.0;
+  std::vector<Edge> edges;
+};
+
+struct SystemSpec {
+  std::vector<ArmSpec> arms;
+  std::vector<FormationRevision> formations;  // revision 1 at t = 0 first, then by time
+  double control_period_s = 1e-3;
+  int substeps = 4;
+  Integrator integrator = Integrator::kRk4;
+  double duration_s = 10.0;
+  double tolerance_m = 1e-3;  // converged when every |‖z_k‖ − d_k| stays below this
+
+  [[nodiscard]] int arm_count() const { return static_cast<int>(arms.size()); }
+  [[nodiscard]] std::int64_t step_count() const;
+  // t_k = k T, computed the same way everywhere so the distributed run matches bit for bit.
+  [[nodiscard]] double time_of_step(std::int64_t step) const {
+    return static_cast<double>(step) * control_period_s;
+  }
+  // The revision in force at time t (formations sorted by t_effective_s).
+  [[nodiscard]] const FormationRevision& revision_at(double t_s) const;
+  [[nodiscard]] int index_of_id(std::uint32_t id) const;  // −1 when unknown
+};
+
+// The torque the physical joint receives: a PA arm's passive joint has no actuator.
+[[nodiscard]] Vec2 applied_torque(Actuation actuation, const Vec2& tau_commanded);
+
+}  // namespace armada::core

@@ -1,0 +1,125 @@
+#include "armada/core/monitor.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace armada::core {
+
+namespace {
+// Increases below this fraction of the run's first value are round-off, not growth.
+constexpr double kMonotoneRelativeSlack = 1e-9;
+}  // namespace
+
+RunMonitor::RunMonitor(const SystemSpec& spec) : spec_(spec) {
+  for (const ArmSpec& arm : spec.arms) {
+    if (arm.actuation == Actuation::kPassiveActive) {
+      lemma_curves_.emplace_back(PaLemmaCurve(arm.model, arm.initial.q));
+    } else {
+      lemma_curves_.emplace_back(std::nullopt);
+    }
+    ArmStats a;
+    a.id = arm.id;
+    stats_.arms.push_back(a);
+  }
+  if (!spec.arms.empty()) {
+    const double kp = spec.arms.front().gains.kp;
+    const bool equal = std::all_of(spec.arms.begin(), spec.arms.end(),
+                                   [kp](const ArmSpec& a) { return a.gains.kp == kp; });
+    if (equal) common_kp_ = kp;
+  }
+  stats_.lyapunov_applicable = common_kp_.has_value();
+}
+
+void RunMonitor::close_revision() {
+  if (!have_revision_) return;
+  current_.converged = all_below_;
+  if (!all_below_) current_.settle_time_s.reset();
+  current_.max_error_final_m = last_errors_.size() ? last_errors_.cwiseAbs().maxCoeff() : 0.0;
+  stats_.revisions.push_back(current_);
+}
+
+void RunMonitor::observe(std::int64_t step, double t_s, std::span<const ArmState> states,
+                         std::span<const Vec2> tau_applied, const Eigen::VectorXd& p_world_ee,
+                         const FormationRevision& formation) {
+  const Formation graph(spec_.arm_count(), formation.edges);
+  const bool new_revision = !have_revision_ || formation.revision != current_.revision;
+  if (new_revision) {
+    close_revision();
+    current_ = RevisionStats{};
+    current_.revision = formation.revision;
+    current_.t_start_s = t_s;
+    have_revision_ = true;
+    all_below_ = false;
+    current_edges_ = formation.edges;
+  }
+
+  const Eigen::VectorXd errors = graph.distance_errors(p_world_ee);
+  const bool below = errors.size() == 0 || errors.cwiseAbs().maxCoeff() < spec_.tolerance_m;
+  if (below && !all_below_) current_.settle_time_s = t_s;
+  all_below_ = below;
+  last_errors_ = errors;
+  last_distances_ = errors;
+  for (std::size_t k = 0; k < formation.edges.size(); ++k) {
+    last_distances_[static_cast<Eigen::Index>(k)] += formation.edges[k].distance_m;
+  }
+
+  const double potential = graph.potential(p_world_ee);
+  double kinetic = 0.0;
+  for (std::size_t i = 0; i < states.size(); ++i) {
+    const ArmSpec& arm = spec_.arms[i];
+    const ArmState& s = states[i];
+    kinetic += 0.5 * s.q_dot.dot(mass_matrix(arm.model, s.q) * s.q_dot);
+    ArmStats& a = stats_.arms[i];
+    a.final_state = s;
+    a.p_world_ee_final = p_world_ee.segment<2>(2 * static_cast<Eigen::Index>(i));
+    a.tau_final = tau_applied[i];
+    a.q2_min_rad = std::min(a.q2_min_rad, s.q[1]);
+    a.q2_max_rad = std::max(a.q2_max_rad, s.q[1]);
+    if (lemma_curves_[i]) {
+      const double deviation = std::abs(s.q[0] - lemma_curves_[i]->q1_of(s.q[1]));
+      a.lemma_deviation_max_rad = std::max(a.lemma_deviation_max_rad.value_or(0.0), deviation);
+    }
+  }
+  const double lyapunov = common_kp_ ? *common_kp_ * potential + kinetic : 0.0;
+
+  if (!have_previous_) {
+    stats_.potential_initial = potential;
+    first_lyapunov_ = lyapunov;
+  } else if (!new_revision) {
+    // A new revision changes V by definition; monotonicity is judged within a revision.
+    const double dv = potential - last_potential_;
+    stats_.potential_max_increase = std::max(stats_.potential_max_increase, dv);
+    if (dv > kMonotoneRelativeSlack * stats_.potential_initial) stats_.potential_monotone = false;
+    if (common_kp_) {
+      const double du = lyapunov - last_lyapunov_;
+      stats_.lyapunov_max_increase = std::max(stats_.lyapunov_max_increase, du);
+      if (du > kMonotoneRelativeSlack * first_lyapunov_) stats_.lyapunov_monotone = false;
+    }
+  }
+  have_previous_ = true;
+  last_potential_ = potential;
+  last_lyapunov_ = lyapunov;
+  stats_.potential_final = potential;
+  stats_.steps = step + 1;
+  stats_.duration_s = t_s;
+}
+
+RunStats RunMonitor::finish() const {
+  RunMonitor copy = *this;
+  copy.close_revision();
+  RunStats out = copy.stats_;
+  if (!out.revisions.empty()) {
+    const RevisionStats& last = out.revisions.back();
+    out.converged = last.converged;
+    out.settle_time_s = last.settle_time_s;
+    out.max_distance_error_m = last.max_error_final_m;
+  }
+  for (std::size_t k = 0; k < current_edges_.size(); ++k) {
+    out.edges.push_back(EdgeStats{.edge = current_edges_[k],
+                                  .distance_final_m = last_distances_[static_cast<Eigen::Index>(k)],
+                                  .error_final_m = last_errors_[static_cast<Eigen::Index>(k)]});
+  }
+  return out;
+}
+
+}  // namespace armada::core

@@ -1,0 +1,22 @@
+# DDS wire types (idl/armada.idl, generated C) and the RAII C++ layer over the Cyclone C API.
+# Needs find_package(CycloneDDS) and a project with C enabled: idlc emits a .c file, which is
+# silently skipped without C and linking then fails on the *_desc symbols.
+
+idlc_generate(
+  TARGET armada_wire_idl
+  FILES ${CMAKE_CURRENT_SOURCE_DIR}/../idl/armada.idl
+  WARNINGS no-implicit-extensibility)
+
+find_package(Threads REQUIRED)  # ShutdownSignal's sigwait thread
+
+add_library(armada_dds STATIC src/dds.cpp)
+target_include_directories(armada_dds PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_compile_features(armada_dds PUBLIC cxx_std_20)
+# The generated armada.c is compiled here, once: linking armada_wire_idl PUBLIC would pass its
+# INTERFACE_SOURCES on and compile armada.c again into every consumer. Consumers get the
+# generated "armada.h" through the include directory and the descriptors through this library.
+target_link_libraries(armada_dds
+  PUBLIC CycloneDDS::ddsc Threads::Threads
+  PRIVATE armada_wire_idl)
+target_include_directories(armada_dds
+  PUBLIC $<TARGET_PROPERTY:armada_wire_idl,INTERFACE_INCLUDE_DIRECTORIES>)

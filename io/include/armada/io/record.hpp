@@ -1,0 +1,48 @@
+// What runs write: summary.json (record.proto RunSummary through protobuf's JSON printer) and
+// trajectory.csv; and the analysis report of `armada analyze`.
+#pragma once
+
+#include <cstdio>
+#include <string>
+
+#include "armada/core/monitor.hpp"
+#include "armada/io/scenario.hpp"
+#include "record.pb.h"
+
+namespace armada::io {
+
+[[nodiscard]] armada::record::RunSummary make_summary(const LoadedScenario& scenario,
+                                                      const core::RunStats& stats,
+                                                      const std::string& source);
+// Pretty JSON with every field present, so scripts need not guess defaults.
+[[nodiscard]] std::string to_json(const google::protobuf::Message& message);
+void write_text_file(const std::string& path, const std::string& text);
+// Creates DIR (and parents) if needed.
+void ensure_directory(const std::string& dir);
+
+// trajectory.csv: t; per arm q1, q2, q̇1, q̇2, τ1, τ2, x, y; per edge the distance error.
+class TrajectoryWriter {
+ public:
+  TrajectoryWriter(const std::string& path, const core::SystemSpec& spec, int every_n_steps);
+  ~TrajectoryWriter();
+  TrajectoryWriter(const TrajectoryWriter&) = delete;
+  TrajectoryWriter& operator=(const TrajectoryWriter&) = delete;
+
+  void write(std::int64_t step, double t_s, std::span<const core::ArmState> states,
+             std::span<const core::Vec2> tau_applied, const Eigen::VectorXd& p_world_ee,
+             const core::FormationRevision& formation);
+
+ private:
+  std::FILE* file_ = nullptr;
+  int every_n_steps_;
+  int arm_count_;
+  std::size_t max_edges_ = 0;
+};
+
+[[nodiscard]] armada::record::Analysis analyze(const LoadedScenario& scenario);
+
+// A short human summary of a run for the terminal.
+[[nodiscard]] std::string describe(const armada::record::RunSummary& summary);
+[[nodiscard]] std::string describe(const armada::record::Analysis& analysis);
+
+}  // namespace armada::io

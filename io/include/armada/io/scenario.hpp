@@ -1,0 +1,43 @@
+// Scenario files (protobuf text format, idl/scenario.proto) → a validated core::SystemSpec.
+// Every problem is reported as one ScenarioError line naming the file and what is wrong.
+#pragma once
+
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "armada/core/system.hpp"
+#include "scenario.pb.h"
+
+namespace armada::io {
+
+class ScenarioError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct LoadOptions {
+  // The numerical reachability search; agents, which need only their own arm, may skip it.
+  bool check_reachability = true;
+};
+
+struct LoadedScenario {
+  std::string path;
+  armada::scenario::Scenario proto;
+  core::SystemSpec spec;
+  std::uint64_t seed = 1;
+  std::vector<std::string> warnings;  // not errors, but worth telling the user
+};
+
+[[nodiscard]] LoadedScenario load_scenario(const std::string& path, const LoadOptions& options = {});
+// Same, from text already in memory (`origin` names it in messages).
+[[nodiscard]] LoadedScenario parse_scenario(const std::string& text, const std::string& origin,
+                                            const LoadOptions& options = {});
+
+// The paper's link parameters (Section V), used where a scenario leaves a field unset.
+[[nodiscard]] core::LinkParams paper_link1();
+[[nodiscard]] core::LinkParams paper_link2();
+
+[[nodiscard]] const char* actuation_label(core::Actuation actuation);  // "FA" / "PA"
+
+}  // namespace armada::io

@@ -1,0 +1,303 @@
+#include "armada/io/record.hpp"
+
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include <google/protobuf/util/json_util.h>
+
+#include "armada/core/analysis.hpp"
+
+namespace armada::io {
+
+namespace {
+
+template <typename Repeated>
+void put2(Repeated* field, const core::Vec2& v) {
+  field->Add(v[0]);
+  field->Add(v[1]);
+}
+
+std::string format_double(double v, int precision) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*g", precision, v);
+  return buf;
+}
+
+}  // namespace
+
+armada::record::RunSummary make_summary(const LoadedScenario& scenario, const core::RunStats& stats,
+                                        const std::string& source) {
+  const core::SystemSpec& spec = scenario.spec;
+  armada::record::RunSummary s;
+  s.set_scenario(scenario.proto.name().empty() ? scenario.path : scenario.proto.name());
+  s.set_source(source);
+  s.set_steps(static_cast<std::uint64_t>(stats.steps));
+  s.set_duration_s(stats.duration_s);
+  s.set_control_period_s(spec.control_period_s);
+  s.set_integrator(std::string(core::integrator_name(spec.integrator)));
+  s.set_tolerance_m(spec.tolerance_m);
+  s.set_converged(stats.converged);
+  if (stats.settle_time_s) s.set_settle_time_s(*stats.settle_time_s);
+  s.set_max_distance_error_m(stats.max_distance_error_m);
+  s.set_potential_initial(stats.potential_initial);
+  s.set_potential_final(stats.potential_final);
+  s.set_potential_monotone(stats.potential_monotone);
+  s.set_potential_max_increase(stats.potential_max_increase);
+  s.set_lyapunov_applicable(stats.lyapunov_applicable);
+  s.set_lyapunov_monotone(stats.lyapunov_monotone);
+  s.set_lyapunov_max_increase(stats.lyapunov_max_increase);
+  for (std::size_t i = 0; i < stats.arms.size(); ++i) {
+    const core::ArmStats& a = stats.arms[i];
+    auto* out = s.add_arms();
+    out->set_id(a.id);
+    out->set_actuation(actuation_label(spec.arms[i].actuation));
+    put2(out->mutable_q_final_rad(), a.final_state.q);
+    put2(out->mutable_q_dot_final_rad_s(), a.final_state.q_dot);
+    put2(out->mutable_p_ee_final_m(), a.p_world_ee_final);
+    put2(out->mutable_tau_final_nm(), a.tau_final);
+    out->set_q2_min_rad(a.q2_min_rad);
+    out->set_q2_max_rad(a.q2_max_rad);
+    if (a.lemma_deviation_max_rad) out->set_lemma_deviation_max_rad(*a.lemma_deviation_max_rad);
+  }
+  for (const core::EdgeStats& e : stats.edges) {
+    auto* out = s.add_edges();
+    out->set_tail(spec.arms[static_cast<std::size_t>(e.edge.tail)].id);
+    out->set_head(spec.arms[static_cast<std::size_t>(e.edge.head)].id);
+    out->set_distance_desired_m(e.edge.distance_m);
+    out->set_distance_final_m(e.distance_final_m);
+    out->set_error_final_m(e.error_final_m);
+  }
+  for (const core::RevisionStats& r : stats.revisions) {
+    auto* out = s.add_revisions();
+    out->set_revision(r.revision);
+    out->set_t_start_s(r.t_start_s);
+    out->set_converged(r.converged);
+    if (r.settle_time_s) out->set_settle_time_s(*r.settle_time_s);
+    out->set_max_error_final_m(r.max_error_final_m);
+  }
+  return s;
+}
+
+std::string to_json(const google::protobuf::Message& message) {
+  std::string out;
+  google::protobuf::util::JsonPrintOptions options;
+  options.add_whitespace = true;
+  options.always_print_primitive_fields = true;
+  options.preserve_proto_field_names = true;
+  const auto status = google::protobuf::util::MessageToJsonString(message, &out, options);
+  if (!status.ok()) throw std::runtime_error("cannot print JSON: " + status.ToString());
+  return out;
+}
+
+void ensure_directory(const std::string& dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) throw std::runtime_error(dir + ": cannot create directory: " + ec.message());
+}
+
+void write_text_file(const std::string& path, const std::string& text) {
+  std::ofstream out(path, std::ios::trunc);
+  if (!out) throw std::runtime_error(path + ": cannot write: " + std::strerror(errno));
+  out << text;
+  if (!out) throw std::runtime_error(path + ": write failed");
+}
+
+TrajectoryWriter::TrajectoryWriter(const std::string& path, const core::SystemSpec& spec,
+                                   int every_n_steps)
+    : every_n_steps_(every_n_steps < 1 ? 1 : every_n_steps), arm_count_(spec.arm_count()) {
+  file_ = std::fopen(path.c_str(), "w");
+  if (file_ == nullptr) throw std::runtime_error(path + ": cannot write: " + std::strerror(errno));
+  std::string header = "t_s,revision";
+  for (const core::ArmSpec& arm : spec.arms) {
+    const std::string p = "arm" + std::to_string(arm.id) + "_";
+    for (const char* col : {"q1_rad", "q2_rad", "q1_dot_rad_s", "q2_dot_rad_s", "tau1_nm",
+                            "tau2_nm", "x_m", "y_m"}) {
+      header += "," + p + col;
+    }
+  }
+  for (const core::FormationRevision& f : spec.formations) max_edges_ = std::max(max_edges_, f.edges.size());
+  // Edge k of the revision in force (the edge set can change with the schedule; summary.json
+  // names them): ‖z_k‖ − d_k.
+  for (std::size_t k = 0; k < max_edges_; ++k) header += ",edge" + std::to_string(k + 1) + "_err_m";
+  std::fprintf(file_, "%s\n", header.c_str());
+}
+
+TrajectoryWriter::~TrajectoryWriter() {
+  if (file_ != nullptr) std::fclose(file_);
+}
+
+void TrajectoryWriter::write(std::int64_t step, double t_s, std::span<const core::ArmState> states,
+                             std::span<const core::Vec2> tau_applied,
+                             const Eigen::VectorXd& p_world_ee,
+                             const core::FormationRevision& formation) {
+  if (step % every_n_steps_ != 0) return;
+  std::fprintf(file_, "%.6f,%u", t_s, formation.revision);
+  for (int i = 0; i < arm_count_; ++i) {
+    const auto& s = states[static_cast<std::size_t>(i)];
+    const auto& tau = tau_applied[static_cast<std::size_t>(i)];
+    std::fprintf(file_, ",%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g", s.q[0], s.q[1], s.q_dot[0],
+                 s.q_dot[1], tau[0], tau[1], p_world_ee[2 * i], p_world_ee[2 * i + 1]);
+  }
+  const core::Formation graph(arm_count_, formation.edges);
+  const Eigen::VectorXd err = graph.distance_errors(p_world_ee);
+  for (std::size_t k = 0; k < max_edges_; ++k) {
+    if (k < formation.edges.size()) {
+      std::fprintf(file_, ",%.9g", err[static_cast<Eigen::Index>(k)]);
+    } else {
+      std::fprintf(file_, ",");
+    }
+  }
+  std::fputc('\n', file_);
+}
+
+armada::record::Analysis analyze(const LoadedScenario& scenario) {
+  const core::SystemSpec& spec = scenario.spec;
+  armada::record::Analysis a;
+  a.set_scenario(scenario.proto.name().empty() ? scenario.path : scenario.proto.name());
+  a.set_arm_count(static_cast<std::uint32_t>(spec.arm_count()));
+  const std::vector<core::Edge>& edges = spec.formations.front().edges;
+  a.set_edge_count(static_cast<std::uint32_t>(edges.size()));
+  const core::Formation graph(spec.arm_count(), edges);
+  const auto seed = static_cast<unsigned>(scenario.seed);
+  a.set_generically_rigid(graph.generically_rigid(seed));
+  a.set_minimally_rigid(graph.minimally_rigid(seed));
+  Eigen::VectorXd p0(2 * spec.arm_count());
+  for (int i = 0; i < spec.arm_count(); ++i) {
+    const core::ArmSpec& arm = spec.arms[static_cast<std::size_t>(i)];
+    p0.segment<2>(2 * i) = core::ee_position(arm.model, arm.initial.q);
+  }
+  a.set_rigidity_rank_initial(static_cast<std::uint32_t>(graph.rigidity_rank(p0)));
+  const core::ReachResult reach =
+      core::find_reachable_configuration(spec, edges, spec.tolerance_m, seed);
+  a.set_reachable(reach.reachable);
+  a.set_reach_reason(reach.reason);
+  a.set_reach_residual_m(reach.residual_max_m);
+  a.set_infinitesimally_rigid_target(reach.rigid_at_solution);
+  bool ok = a.generically_rigid() && reach.reachable && reach.rigid_at_solution;
+  if (!a.minimally_rigid()) a.add_problems("graph is not minimally rigid");
+  if (!reach.reachable) a.add_problems("unreachable: " + reach.reason);
+  for (int i = 0; i < spec.arm_count(); ++i) {
+    const core::ArmSpec& arm = spec.arms[static_cast<std::size_t>(i)];
+    auto* out = a.add_arms();
+    out->set_id(arm.id);
+    out->set_actuation(actuation_label(arm.actuation));
+    out->set_at_rest(arm.initial.q_dot.norm() == 0.0);
+    const bool pa = arm.actuation == core::Actuation::kPassiveActive;
+    out->set_singularity_margin_initial(pa ? core::pa_singularity_margin(arm.model, arm.initial.q)
+                                           : core::fa_singularity_margin(arm.initial.q));
+    if (!reach.q_solution.empty()) {
+      const core::Vec2& q = reach.q_solution[static_cast<std::size_t>(i)];
+      put2(out->mutable_q_target_rad(), q);
+      out->set_singularity_margin_target(pa ? core::pa_singularity_margin(arm.model, q)
+                                            : core::fa_singularity_margin(q));
+    }
+    if (pa) {
+      const core::PaLemmaCurve curve(arm.model, arm.initial.q);
+      out->set_lemma_gamma(curve.gamma());
+      out->set_lemma_rho(curve.rho());
+      out->set_lemma_eta(curve.eta());
+      double nearest = std::numeric_limits<double>::infinity();
+      for (double root : core::pa_singular_points(curve)) {
+        out->add_singular_points_q2_rad(root);
+        nearest = std::min(nearest, std::abs(root - arm.initial.q[1]));
+      }
+      out->set_nearest_singular_point_rad(nearest);
+      if (!out->at_rest()) {
+        ok = false;
+        a.add_problems("arm " + std::to_string(arm.id) + " is PA and not at rest (Assumption 1)");
+      }
+    }
+  }
+  a.set_ok(ok);
+  return a;
+}
+
+std::string describe(const armada::record::RunSummary& s) {
+  std::ostringstream out;
+  out << s.scenario() << " (" << s.source() << "): ";
+  if (s.converged()) {
+    out << "converged, settle time " << format_double(s.settle_time_s(), 4) << " s";
+  } else {
+    out << "NOT converged";
+  }
+  out << "; max |distance error| " << format_double(s.max_distance_error_m(), 3) << " m (tolerance "
+      << format_double(s.tolerance_m(), 3) << " m) after " << format_double(s.duration_s(), 4)
+      << " s, " << s.steps() << " steps of " << format_double(s.control_period_s() * 1e3, 3)
+      << " ms\n";
+  for (const auto& e : s.edges()) {
+    out << "  edge (" << e.tail() << ", " << e.head() << "): distance "
+        << format_double(e.distance_final_m(), 6) << " m, desired "
+        << format_double(e.distance_desired_m(), 6) << " m, error "
+        << format_double(e.error_final_m(), 3) << " m\n";
+  }
+  for (const auto& arm : s.arms()) {
+    out << "  arm " << arm.id() << " (" << arm.actuation() << "): q2 in ["
+        << format_double(arm.q2_min_rad(), 5) << ", " << format_double(arm.q2_max_rad(), 5)
+        << "] rad";
+    if (arm.has_lemma_deviation_max_rad()) {
+      out << ", max |q1 - f(q2)| " << format_double(arm.lemma_deviation_max_rad(), 3) << " rad";
+    }
+    out << "\n";
+  }
+  out << "  V: " << format_double(s.potential_initial(), 4) << " -> "
+      << format_double(s.potential_final(), 4) << (s.potential_monotone() ? ", monotone" : ", NOT monotone");
+  if (s.lyapunov_applicable()) {
+    out << "; U = K_P V + kinetic " << (s.lyapunov_monotone() ? "non-increasing" : "INCREASED");
+  }
+  out << "\n";
+  if (s.revisions_size() > 1) {
+    for (const auto& r : s.revisions()) {
+      out << "  revision " << r.revision() << " from t = " << format_double(r.t_start_s(), 4)
+          << " s: " << (r.converged() ? "converged at t = " + format_double(r.settle_time_s(), 4) + " s"
+                                      : std::string("not converged"))
+          << "\n";
+    }
+  }
+  if (s.has_timing()) {
+    const auto& t = s.timing();
+    out << "  timing (" << t.mode() << "): " << t.ticks() << " ticks, " << t.tick_overruns()
+        << " overruns, " << t.late_commands() << " late commands, " << t.rejected_samples()
+        << " rejected samples; command round trip p50 " << format_double(t.command_round_trip().p50_us(), 3)
+        << " us, p99 " << format_double(t.command_round_trip().p99_us(), 3) << " us, max "
+        << format_double(t.command_round_trip().max_us(), 3) << " us; wall time "
+        << format_double(t.wall_time_s(), 4) << " s\n";
+  }
+  return out.str();
+}
+
+std::string describe(const armada::record::Analysis& a) {
+  std::ostringstream out;
+  out << a.scenario() << ": " << a.arm_count() << " arms, " << a.edge_count() << " edges\n";
+  out << "  rigidity: " << (a.generically_rigid() ? "rigid" : "NOT rigid")
+      << (a.minimally_rigid() ? ", minimally rigid" : ", not minimally rigid")
+      << "; rank at the initial configuration " << a.rigidity_rank_initial() << " (need "
+      << (2 * a.arm_count() - 3) << ")\n";
+  out << "  reachable: " << (a.reachable() ? "yes" : "NO") << " (residual "
+      << format_double(a.reach_residual_m(), 3) << " m"
+      << (a.infinitesimally_rigid_target() ? ", infinitesimally rigid there" : ", NOT rigid there")
+      << ")" << (a.reach_reason().empty() ? "" : ": " + a.reach_reason()) << "\n";
+  for (const auto& arm : a.arms()) {
+    out << "  arm " << arm.id() << " (" << arm.actuation() << "): "
+        << (arm.actuation() == "PA" ? "A2" : "A1") << " margin at start "
+        << format_double(arm.singularity_margin_initial(), 4) << ", at target "
+        << format_double(arm.singularity_margin_target(), 4)
+        << (arm.at_rest() ? ", at rest" : ", moving at start");
+    if (arm.actuation() == "PA") {
+      out << "\n    lemma: gamma " << format_double(arm.lemma_gamma(), 6) << ", rho "
+          << format_double(arm.lemma_rho(), 6) << ", eta " << format_double(arm.lemma_eta(), 6)
+          << "\n    singular points q2 (J1bar*J2bar = 0):";
+      for (double r : arm.singular_points_q2_rad()) out << " " << format_double(r, 5);
+      out << "; nearest to q2(0): " << format_double(arm.nearest_singular_point_rad(), 4) << " rad";
+    }
+    out << "\n";
+  }
+  for (const auto& p : a.problems()) out << "  problem: " << p << "\n";
+  out << (a.ok() ? "OK" : "PROBLEMS FOUND") << "\n";
+  return out.str();
+}
+
+}  // namespace armada::io

@@ -1,0 +1,343 @@
+#include "armada/io/scenario.hpp"
+
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+
+#include <google/protobuf/descriptor.h>
+#include <google/protobuf/io/tokenizer.h>
+#include <google/protobuf/text_format.h>
+
+#include "armada/core/analysis.hpp"
+
+namespace armada::io {
+
+namespace pb = google::protobuf;
+using armada::scenario::Scenario;
+
+namespace {
+
+// Thresholds for a "singular start": closer than this and the law divides by almost nothing.
+constexpr double kSingularStartMargin = 1e-3;
+
+class FirstErrorCollector : public pb::io::ErrorCollector {
+ public:
+  void AddError(int line, pb::io::ColumnNumber column, const std::string& message) override {
+    if (first_.empty()) {
+      first_ = "line " + std::to_string(line + 1) + ":" + std::to_string(column + 1) + ": " + message;
+    }
+  }
+  void AddWarning(int, pb::io::ColumnNumber, const std::string&) override {}
+  [[nodiscard]] const std::string& first() const { return first_; }
+
+ private:
+  std::string first_;
+};
+
+// Walks every double in the message (reflection), so no field can carry a NaN or ∞ unnoticed.
+void require_finite(const pb::Message& message, const std::string& where, const std::string& origin) {
+  const pb::Reflection* reflection = message.GetReflection();
+  std::vector<const pb::FieldDescriptor*> fields;
+  reflection->ListFields(message, &fields);
+  for (const pb::FieldDescriptor* field : fields) {
+    const std::string path = where.empty() ? field->name() : where + "." + field->name();
+    if (field->cpp_type() == pb::FieldDescriptor::CPPTYPE_DOUBLE) {
+      const int count = field->is_repeated() ? reflection->FieldSize(message, field) : 1;
+      for (int i = 0; i < count; ++i) {
+        const double v = field->is_repeated() ? reflection->GetRepeatedDouble(message, field, i)
+                                              : reflection->GetDouble(message, field);
+        if (!std::isfinite(v)) {
+          throw ScenarioError(origin + ": " + path + " is not a finite number");
+        }
+      }
+    } else if (field->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE) {
+      if (field->is_repeated()) {
+        for (int i = 0; i < reflection->FieldSize(message, field); ++i) {
+          require_finite(reflection->GetRepeatedMessage(message, field, i),
+                         path + "[" + std::to_string(i) + "]", origin);
+        }
+      } else {
+        require_finite(reflection->GetMessage(message, field), path, origin);
+      }
+    }
+  }
+}
+
+core::LinkParams merge_link(const armada::scenario::Link& own, const armada::scenario::Link& shared,
+                            const core::LinkParams& fallback) {
+  auto pick = [](bool own_has, double own_v, bool shared_has, double shared_v, double fb) {
+    return own_has ? own_v : (shared_has ? shared_v : fb);
+  };
+  return core::LinkParams{
+      .mass_kg = pick(own.has_mass_kg(), own.mass_kg(), shared.has_mass_kg(), shared.mass_kg(),
+                      fallback.mass_kg),
+      .inertia_kg_m2 = pick(own.has_inertia_kg_m2(), own.inertia_kg_m2(),
+                            shared.has_inertia_kg_m2(), shared.inertia_kg_m2(),
+                            fallback.inertia_kg_m2),
+      .length_m = pick(own.has_length_m(), own.length_m(), shared.has_length_m(),
+                       shared.length_m(), fallback.length_m),
+      .com_distance_m = pick(own.has_com_distance_m(), own.com_distance_m(),
+                             shared.has_com_distance_m(), shared.com_distance_m(),
+                             fallback.com_distance_m),
+  };
+}
+
+void check_link(const core::LinkParams& link, const std::string& what, const std::string& origin) {
+  if (link.mass_kg <= 0.0) throw ScenarioError(origin + ": " + what + " mass_kg must be > 0");
+  if (link.length_m <= 0.0) throw ScenarioError(origin + ": " + what + " length_m must be > 0");
+  if (link.com_distance_m <= 0.0) {
+    throw ScenarioError(origin + ": " + what + " com_distance_m must be > 0");
+  }
+  if (link.inertia_kg_m2 < 0.0) {
+    throw ScenarioError(origin + ": " + what + " inertia_kg_m2 must be >= 0");
+  }
+}
+
+class Builder {
+ public:
+  Builder(const Scenario& proto, std::string origin) : proto_(proto), origin_(std::move(origin)) {}
+
+  [[noreturn]] void fail(const std::string& message) const {
+    throw ScenarioError(origin_ + ": " + message);
+  }
+
+  core::SystemSpec build(const LoadOptions& options, std::vector<std::string>& warnings) {
+    core::SystemSpec spec;
+    build_timing(spec);
+    build_arms(spec);
+    build_formations(spec);
+    check_rigidity_and_reach(spec, options, warnings);
+    return spec;
+  }
+
+ private:
+  void build_timing(core::SystemSpec& spec) const {
+    const auto& t = proto_.timing();
+    spec.control_period_s = t.has_control_period_s() ? t.control_period_s() : 1e-3;
+    if (spec.control_period_s <= 0.0) fail("timing.control_period_s must be > 0");
+    spec.substeps = t.has_substeps() ? static_cast<int>(t.substeps()) : 4;
+    if (spec.substeps < 1) fail("timing.substeps must be >= 1");
+    spec.duration_s = t.has_duration_s() ? t.duration_s() : 20.0;
+    if (spec.duration_s <= 0.0) fail("timing.duration_s must be > 0");
+    spec.integrator = t.integrator() == armada::scenario::SEMI_IMPLICIT_EULER
+                          ? core::Integrator::kSemiImplicitEuler
+                          : core::Integrator::kRk4;
+    spec.tolerance_m =
+        proto_.has_convergence_tolerance_m() ? proto_.convergence_tolerance_m() : 1e-3;
+    if (spec.tolerance_m <= 0.0) fail("convergence_tolerance_m must be > 0");
+  }
+
+  void build_arms(core::SystemSpec& spec) {
+    if (proto_.arms_size() < 2) fail("a formation needs at least 2 arms, found " +
+                                     std::to_string(proto_.arms_size()));
+    const core::Gains default_gains{
+        .kp = proto_.gains().has_kp() ? proto_.gains().kp() : 800.0,
+        .kd = proto_.gains().has_kd() ? proto_.gains().kd() : 600.0,
+    };
+    for (const auto& a : proto_.arms()) {
+      const std::string name = "arm " + std::to_string(a.id());
+      if (!ids_.insert(a.id()).second) fail("duplicate arm id " + std::to_string(a.id()));
+      core::ArmSpec arm;
+      arm.id = a.id();
+      switch (a.actuation()) {
+        case armada::scenario::FULLY_ACTUATED: arm.actuation = core::Actuation::kFullyActuated; break;
+        case armada::scenario::PASSIVE_ACTIVE: arm.actuation = core::Actuation::kPassiveActive; break;
+        default: fail(name + ": actuation must be FULLY_ACTUATED or PASSIVE_ACTIVE");
+      }
+      arm.model.link1 = merge_link(a.link1(), proto_.default_link1(), paper_link1());
+      arm.model.link2 = merge_link(a.link2(), proto_.default_link2(), paper_link2());
+      check_link(arm.model.link1, name + " link1", origin_);
+      check_link(arm.model.link2, name + " link2", origin_);
+      arm.model.p_world_base = core::Vec2(a.base().x(), a.base().y());
+      if (a.q0_rad_size() != 2) fail(name + ": q0_rad needs exactly 2 angles, found " +
+                                     std::to_string(a.q0_rad_size()));
+      arm.initial.q = core::Vec2(a.q0_rad(0), a.q0_rad(1));
+      if (a.q_dot0_rad_s_size() == 2) {
+        arm.initial.q_dot = core::Vec2(a.q_dot0_rad_s(0), a.q_dot0_rad_s(1));
+      } else if (a.q_dot0_rad_s_size() != 0) {
+        fail(name + ": q_dot0_rad_s needs 0 or 2 rates, found " +
+             std::to_string(a.q_dot0_rad_s_size()));
+      }
+      arm.gains = default_gains;
+      if (a.gains().has_kp()) arm.gains.kp = a.gains().kp();
+      if (a.gains().has_kd()) arm.gains.kd = a.gains().kd();
+      if (arm.gains.kp <= 0.0) fail(name + ": gain kp must be > 0");
+      if (arm.gains.kd <= 0.0) fail(name + ": gain kd must be > 0");
+      arm.joint1_encoder = a.has_joint1_encoder() ? a.joint1_encoder() : true;
+      if (!arm.joint1_encoder && arm.actuation != core::Actuation::kPassiveActive) {
+        fail(name + ": joint1_encoder: false only makes sense for a PASSIVE_ACTIVE arm");
+      }
+      const bool pa = arm.actuation == core::Actuation::kPassiveActive;
+      if (pa && arm.initial.q_dot.norm() != 0.0 && !proto_.allow_pa_not_at_rest()) {
+        fail(name + ": PA arm does not start at rest (Assumption 1); set allow_pa_not_at_rest: "
+                    "true to run it anyway");
+      }
+      if (pa && !arm.joint1_encoder && arm.initial.q_dot.norm() != 0.0) {
+        fail(name + ": joint1_encoder: false needs the arm to start at rest (Lemma 2.1)");
+      }
+      const double margin = pa ? core::pa_singularity_margin(arm.model, arm.initial.q)
+                               : core::fa_singularity_margin(arm.initial.q);
+      if (margin < kSingularStartMargin) {
+        fail(name + (pa ? ": starts at a singular point of J̄ (J̄1·J̄2 = 0, Assumption A2)"
+                        : ": starts singular (q2 = kπ, Assumption A1)"));
+      }
+      spec.arms.push_back(arm);
+    }
+  }
+
+  std::vector<core::Edge> build_edges(const armada::scenario::Formation& f, const std::string& what,
+                                      const core::SystemSpec& spec) const {
+    if (f.edges_size() == 0) fail(what + " has no edges");
+    std::map<std::uint32_t, core::Vec2> shape;
+    for (const auto& p : f.shape()) {
+      if (!ids_.count(p.arm())) fail(what + " shape names unknown arm " + std::to_string(p.arm()));
+      if (!shape.emplace(p.arm(), core::Vec2(p.p().x(), p.p().y())).second) {
+        fail(what + " shape gives arm " + std::to_string(p.arm()) + " twice");
+      }
+    }
+    const double scale = f.has_scale() ? f.scale() : 1.0;
+    if (scale <= 0.0) fail(what + " scale must be > 0");
+    std::set<std::pair<std::uint32_t, std::uint32_t>> seen;
+    std::vector<core::Edge> edges;
+    for (const auto& e : f.edges()) {
+      const std::string edge_name =
+          what + " edge (" + std::to_string(e.tail()) + ", " + std::to_string(e.head()) + ")";
+      if (!ids_.count(e.tail())) fail(edge_name + " names unknown arm " + std::to_string(e.tail()));
+      if (!ids_.count(e.head())) fail(edge_name + " names unknown arm " + std::to_string(e.head()));
+      if (e.tail() == e.head()) fail(edge_name + " joins an arm to itself");
+      if (!seen.insert({std::min(e.tail(), e.head()), std::max(e.tail(), e.head())}).second) {
+        fail(edge_name + " appears twice");
+      }
+      double d = 0.0;
+      if (e.has_distance_m()) {
+        if (!shape.empty()) fail(edge_name + " has distance_m although the shape gives distances");
+        d = e.distance_m();
+      } else if (!shape.empty()) {
+        if (!shape.count(e.tail()) || !shape.count(e.head())) {
+          fail(edge_name + " joins an arm the shape has no point for");
+        }
+        d = (shape.at(e.tail()) - shape.at(e.head())).norm();
+      } else {
+        fail(edge_name + " has no distance_m and the formation has no shape");
+      }
+      d *= scale;
+      if (d <= 0.0) fail(edge_name + " desired distance must be > 0");
+      edges.push_back(core::Edge{.tail = spec.index_of_id(e.tail()),
+                                 .head = spec.index_of_id(e.head()),
+                                 .distance_m = d});
+    }
+    return edges;
+  }
+
+  void build_formations(core::SystemSpec& spec) const {
+    if (!proto_.has_formation()) fail("no formation given");
+    spec.formations.push_back(core::FormationRevision{
+        .revision = 1, .t_effective_s = 0.0,
+        .edges = build_edges(proto_.formation(), "formation", spec)});
+    double last_t = 0.0;
+    for (int i = 0; i < proto_.schedule_size(); ++i) {
+      const auto& change = proto_.schedule(i);
+      const std::string what = "schedule[" + std::to_string(i) + "]";
+      if (change.t_s() <= last_t) fail(what + " t_s must be after the previous change and > 0");
+      if (change.t_s() >= spec.duration_s) {
+        fail(what + " t_s = " + std::to_string(change.t_s()) +
+             " s is not inside the run (duration " + std::to_string(spec.duration_s) + " s)");
+      }
+      last_t = change.t_s();
+      const std::vector<core::Edge>& previous = spec.formations.back().edges;
+      std::vector<core::Edge> edges;
+      if (change.has_formation()) {
+        if (change.has_scale()) fail(what + " gives both a formation and a scale");
+        edges = build_edges(change.formation(), what + " formation", spec);
+      } else if (change.has_scale()) {
+        if (change.scale() <= 0.0) fail(what + " scale must be > 0");
+        edges = previous;
+        for (core::Edge& e : edges) e.distance_m *= change.scale();
+      } else {
+        fail(what + " changes nothing: give a formation or a scale");
+      }
+      spec.formations.push_back(core::FormationRevision{
+          .revision = static_cast<std::uint32_t>(i + 2), .t_effective_s = change.t_s(),
+          .edges = std::move(edges)});
+    }
+  }
+
+  void check_rigidity_and_reach(const core::SystemSpec& spec, const LoadOptions& options,
+                                std::vector<std::string>& warnings) const {
+    const std::uint64_t seed = proto_.has_seed() ? proto_.seed() : 1;
+    for (const core::FormationRevision& revision : spec.formations) {
+      const std::string what = revision.revision == 1
+                                   ? std::string("formation")
+                                   : "formation revision " + std::to_string(revision.revision);
+      const core::Formation graph(spec.arm_count(), revision.edges);
+      if (!graph.generically_rigid(static_cast<unsigned>(seed))) {
+        fail(what + " graph is not rigid: " + std::to_string(revision.edges.size()) +
+             " edges on " + std::to_string(spec.arm_count()) + " arms leave it free to flex (need rank " +
+             std::to_string(2 * spec.arm_count() - 3) + ")");
+      }
+      if (!graph.minimally_rigid(static_cast<unsigned>(seed))) {
+        warnings.push_back(what + " is rigid but not minimally rigid (" +
+                           std::to_string(revision.edges.size()) + " edges, minimal is " +
+                           std::to_string(2 * spec.arm_count() - 3) +
+                           "): the paper's convergence proof assumes minimal rigidity");
+      }
+      if (!options.check_reachability) continue;
+      const core::ReachResult reach = core::find_reachable_configuration(
+          spec, revision.edges, spec.tolerance_m, static_cast<unsigned>(seed));
+      if (!reach.reachable) fail(what + " is unreachable: " + reach.reason);
+      if (!reach.rigid_at_solution) {
+        fail(what + " is not infinitesimally rigid at the reachable configuration found "
+                    "(a degenerate shape, e.g. collinear points)");
+      }
+    }
+  }
+
+  const Scenario& proto_;
+  std::string origin_;
+  std::set<std::uint32_t> ids_;
+};
+
+}  // namespace
+
+core::LinkParams paper_link1() {
+  return core::LinkParams{.mass_kg = 1.2, .inertia_kg_m2 = 0.2250, .length_m = 1.5,
+                          .com_distance_m = 0.75};
+}
+
+core::LinkParams paper_link2() {
+  return core::LinkParams{.mass_kg = 1.0, .inertia_kg_m2 = 0.1875, .length_m = 1.5,
+                          .com_distance_m = 0.75};
+}
+
+const char* actuation_label(core::Actuation actuation) {
+  return actuation == core::Actuation::kPassiveActive ? "PA" : "FA";
+}
+
+LoadedScenario parse_scenario(const std::string& text, const std::string& origin,
+                              const LoadOptions& options) {
+  LoadedScenario out;
+  out.path = origin;
+  pb::TextFormat::Parser parser;
+  FirstErrorCollector errors;
+  parser.RecordErrorsTo(&errors);
+  if (!parser.ParseFromString(text, &out.proto)) {
+    throw ScenarioError(origin + ": " + (errors.first().empty() ? "cannot parse" : errors.first()));
+  }
+  require_finite(out.proto, "", origin);
+  Builder builder(out.proto, origin);
+  out.spec = builder.build(options, out.warnings);
+  out.seed = out.proto.has_seed() ? out.proto.seed() : 1;
+  return out;
+}
+
+LoadedScenario load_scenario(const std::string& path, const LoadOptions& options) {
+  std::ifstream in(path);
+  if (!in) throw ScenarioError(path + ": cannot open scenario file");
+  std::ostringstream text;
+  text << in.rdbuf();
+  return parse_scenario(text.str(), path, options);
+}
+
+}  // namespace armada::io

@@ -1,0 +1,20 @@
+include(GoogleTest)
+
+add_executable(armada_core_tests
+  test_arm.cpp
+  test_formation.cpp
+  test_integrator.cpp
+  test_closed_loop.cpp
+  test_analysis.cpp)
+target_link_libraries(armada_core_tests PRIVATE armada_core GTest::gtest_main)
+target_compile_options(armada_core_tests PRIVATE ${ARMADA_WARNINGS})
+gtest_discover_tests(armada_core_tests DISCOVERY_TIMEOUT 30)
+
+add_executable(armada_io_tests test_scenario.cpp test_cli.cpp)
+target_link_libraries(armada_io_tests PRIVATE armada_io GTest::gtest_main)
+target_compile_options(armada_io_tests PRIVATE ${ARMADA_WARNINGS})
+target_compile_definitions(armada_io_tests PRIVATE
+  ARMADA_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  ARMADA_BINARY="$<TARGET_FILE:armada>")
+add_dependencies(armada_io_tests armada)
+gtest_discover_tests(armada_io_tests DISCOVERY_TIMEOUT 30)

@@ -1,0 +1,106 @@
+// armada: the user's command. `sim` runs the closed loop in one process, `analyze` checks a
+// scenario against the paper's assumptions; `run` (the distributed system) lives in run.cpp.
+// Exit codes: 0 success (sim: converged), 1 ran but did not converge / analysis found problems,
+// 2 bad input (scenario, arguments), 3 runtime failure.
+#include <cstdio>
+#include <optional>
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+#include "armada/core/closed_loop.hpp"
+#include "armada/io/record.hpp"
+#include "armada/io/scenario.hpp"
+#include "tools/commands.hpp"
+
+namespace {
+
+using armada::tools::kExitBadInput;
+using armada::tools::kExitNotConverged;
+using armada::tools::kExitOk;
+
+int run_sim(const std::string& scenario_path, std::optional<double> duration,
+            const std::string& out_dir, int csv_every, bool quiet) {
+  armada::io::LoadedScenario scenario = armada::io::load_scenario(scenario_path);
+  for (const std::string& w : scenario.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
+  if (duration) {
+    if (*duration <= 0.0) throw armada::io::ScenarioError("--duration must be > 0");
+    scenario.spec.duration_s = *duration;
+  }
+  armada::io::ensure_directory(out_dir);
+  armada::io::TrajectoryWriter trajectory(out_dir + "/trajectory.csv", scenario.spec, csv_every);
+  const armada::core::RunStats stats =
+      armada::core::simulate(scenario.spec, [&](const armada::core::ClosedLoop& loop) {
+        trajectory.write(loop.step(), loop.time_s(), loop.states(), loop.tau_applied(),
+                         loop.p_world_true(), loop.formation());
+      });
+  const armada::record::RunSummary summary = armada::io::make_summary(scenario, stats, "sim");
+  armada::io::write_text_file(out_dir + "/summary.json", armada::io::to_json(summary));
+  if (!quiet) {
+    std::printf("%s", armada::io::describe(summary).c_str());
+    std::printf("  wrote %s/summary.json and %s/trajectory.csv\n", out_dir.c_str(), out_dir.c_str());
+  }
+  return summary.converged() ? kExitOk : kExitNotConverged;
+}
+
+int run_analyze(const std::string& scenario_path, bool json) {
+  armada::io::LoadOptions options;
+  // Analysis reports reachability itself rather than refusing the file for it.
+  options.check_reachability = false;
+  const armada::io::LoadedScenario scenario = armada::io::load_scenario(scenario_path, options);
+  const armada::record::Analysis analysis = armada::io::analyze(scenario);
+  if (json) {
+    std::printf("%s\n", armada::io::to_json(analysis).c_str());
+  } else {
+    for (const std::string& w : scenario.warnings) std::printf("warning: %s\n", w.c_str());
+    std::printf("%s", armada::io::describe(analysis).c_str());
+  }
+  return analysis.ok() ? kExitOk : kExitNotConverged;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "armada: distributed end-effector formation control of mixed fully-actuated and "
+      "passive-active two-link manipulators.\nExit codes: 0 ok, 1 not converged / problems "
+      "found, 2 bad input, 3 runtime failure."};
+  app.require_subcommand(1);
+
+  std::string scenario_path;
+  std::optional<double> duration;
+  std::string out_dir = "out";
+  int csv_every = 1;
+  bool quiet = false;
+  CLI::App* sim = app.add_subcommand("sim", "Run the whole closed loop in one process (the reference).");
+  sim->add_option("scenario", scenario_path, "Scenario file (protobuf text format)")->required();
+  sim->add_option("--duration", duration, "Simulated time in s (default: the scenario's)");
+  sim->add_option("--out", out_dir, "Directory for summary.json and trajectory.csv")->capture_default_str();
+  sim->add_option("--csv-every", csv_every, "Write every Nth control step to trajectory.csv")
+      ->capture_default_str()->check(CLI::PositiveNumber);
+  sim->add_flag("--quiet", quiet, "Print nothing; rely on the exit code and the files");
+
+  bool json = false;
+  CLI::App* analyze = app.add_subcommand("analyze", "Check rigidity, assumptions A1/A2/1, singular points, reachability.");
+  analyze->add_option("scenario", scenario_path, "Scenario file")->required();
+  analyze->add_flag("--json", json, "Print the report as JSON");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? kExitOk : kExitBadInput;
+  }
+
+  try {
+    if (sim->parsed()) return run_sim(scenario_path, duration, out_dir, csv_every, quiet);
+    if (analyze->parsed()) return run_analyze(scenario_path, json);
+  } catch (const armada::io::ScenarioError& e) {
+    std::fprintf(stderr, "armada: error: %s\n", e.what());
+    return kExitBadInput;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "armada: error: %s\n", e.what());
+    return armada::tools::kExitRuntime;
+  }
+  return kExitBadInput;
+}

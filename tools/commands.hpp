@@ -1,0 +1,32 @@
+// Shared by the armada subcommands.
+#pragma once
+
+#include <optional>
+#include <string>
+
+namespace CLI {
+class App;
+}
+
+namespace armada::tools {
+
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitNotConverged = 1;
+inline constexpr int kExitBadInput = 2;
+inline constexpr int kExitRuntime = 3;
+
+struct RunOptions {
+  std::string scenario_path;
+  std::string mode = "lockstep";
+  std::optional<double> duration_s;
+  std::string out_dir = "out";
+  int csv_every = 1;
+  int domain_id = -1;  // −1: pick one from the process id so parallel runs do not mix
+  double start_timeout_s = 20.0;
+  bool quiet = false;
+};
+
+CLI::App* add_run_command(CLI::App& app, RunOptions& options);
+int run_distributed(const RunOptions& options);
+
+}  // namespace armada::tools
