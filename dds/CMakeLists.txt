@@ -12,6 +12,8 @@ find_package(Threads REQUIRED)  # ShutdownSignal's sigwait thread
 add_library(armada_dds STATIC src/dds.cpp)
 target_include_directories(armada_dds PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_compile_features(armada_dds PUBLIC cxx_std_20)
+# The top level's warning set (empty when built standalone); the generated C is clean under it.
+target_compile_options(armada_dds PRIVATE ${ARMADA_WARNINGS})
 # The generated armada.c is compiled here, once: linking armada_wire_idl PUBLIC would pass its
 # INTERFACE_SOURCES on and compile armada.c again into every consumer. Consumers get the
 # generated "armada.h" through the include directory and the descriptors through this library.
