@@ -1,1 +1,184 @@
+#include <fstream>
+#include <sstream>
+#include <string>
+
 #include <gtest/gtest.h>
+
+#include "armada/core/closed_loop.hpp"
+#include "armada/io/scenario.hpp"
+
+namespace armada::io {
+namespace {
+
+std::string source_path(const std::string& relative) {
+  return std::string(ARMADA_SOURCE_DIR) + "/" + relative;
+}
+
+std::string read_file(const std::string& path) {
+  std::ifstream in(path);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+const std::string& case1_text() {
+  static const std::string text = read_file(source_path("scenarios/paper-case1.txtpb"));
+  return text;
+}
+
+// Case 1 with one textual substitution; the substitution must apply.
+std::string case1_with(const std::string& from, const std::string& to) {
+  std::string text = case1_text();
+  const auto pos = text.find(from);
+  EXPECT_NE(pos, std::string::npos) << from;
+  if (pos != std::string::npos) text.replace(pos, from.size(), to);
+  return text;
+}
+
+// Asserts parsing fails with a single-line message containing `needle`.
+void expect_rejected(const std::string& text, const std::string& needle) {
+  try {
+    (void)parse_scenario(text, "test.txtpb");
+    ADD_FAILURE() << "accepted; expected an error containing: " << needle;
+  } catch (const ScenarioError& e) {
+    const std::string message = e.what();
+    EXPECT_NE(message.find(needle), std::string::npos) << message;
+    EXPECT_EQ(message.find('\n'), std::string::npos) << "not one line: " << message;
+    EXPECT_EQ(message.rfind("test.txtpb: ", 0), 0u) << "does not name the file: " << message;
+  }
+}
+
+TEST(Scenario, PaperCase1LoadsAsSectionVGivesIt) {
+  const LoadedScenario s = load_scenario(source_path("scenarios/paper-case1.txtpb"));
+  ASSERT_EQ(s.spec.arm_count(), 4);
+  EXPECT_EQ(s.spec.arms[3].actuation, core::Actuation::kPassiveActive);
+  EXPECT_EQ(s.spec.arms[2].actuation, core::Actuation::kFullyActuated);
+  EXPECT_DOUBLE_EQ(s.spec.arms[0].model.inertia().alpha1, 3.15);
+  EXPECT_EQ(s.spec.arms[2].model.p_world_base, core::Vec2(5.0, 3.0));
+  EXPECT_DOUBLE_EQ(s.spec.arms[0].gains.kp, 800.0);
+  EXPECT_DOUBLE_EQ(s.spec.arms[0].gains.kd, 600.0);
+  ASSERT_EQ(s.spec.formations.size(), 1u);
+  EXPECT_EQ(s.spec.formations[0].edges.size(), 5u);
+  EXPECT_TRUE(s.warnings.empty());
+}
+
+TEST(Scenario, EveryShippedScenarioLoads) {
+  for (const char* name : {"paper-case1", "paper-case2", "paper-case3", "paper-case1-resize",
+                           "triangle3", "hexa6-mixed"}) {
+    EXPECT_NO_THROW((void)load_scenario(source_path(std::string("scenarios/") + name + ".txtpb")))
+        << name;
+  }
+}
+
+TEST(Scenario, ShapePointsGiveTheDistances) {
+  const LoadedScenario s = load_scenario(source_path("scenarios/triangle3.txtpb"));
+  for (const core::Edge& e : s.spec.formations[0].edges) {
+    EXPECT_NEAR(e.distance_m, 0.5, 1e-12);  // unit equilateral triangle × scale 0.5
+  }
+}
+
+TEST(Scenario, DefaultsAreThePapers) {
+  // No link parameters, gains or timing at all: the paper's arm, K_P = 800, K_D = 600, 1 ms.
+  const std::string text = R"(
+    arms { id: 1 actuation: FULLY_ACTUATED base { x: 0 y: 0 } q0_rad: [-1.5707963267948966, 1.0471975511965976] }
+    arms { id: 2 actuation: FULLY_ACTUATED base { x: 5 y: 0 } q0_rad: [0.5235987755982988, 1.0471975511965976] }
+    formation { edges { tail: 1 head: 2 distance_m: 0.4 } })";
+  const LoadedScenario s = parse_scenario(text, "defaults");
+  EXPECT_DOUBLE_EQ(s.spec.arms[1].model.link2.inertia_kg_m2, 0.1875);
+  EXPECT_DOUBLE_EQ(s.spec.arms[1].gains.kd, 600.0);
+  EXPECT_DOUBLE_EQ(s.spec.control_period_s, 1e-3);
+}
+
+TEST(ScenarioValidation, UnknownArmInEdge) {
+  expect_rejected(case1_with("tail: 3 head: 4", "tail: 3 head: 9"), "names unknown arm 9");
+}
+
+TEST(ScenarioValidation, DuplicateArmId) {
+  expect_rejected(case1_with("arms { id: 2", "arms { id: 1"), "duplicate arm id 1");
+}
+
+TEST(ScenarioValidation, NonPositiveMassAndLength) {
+  expect_rejected(case1_with("default_link1 { mass_kg: 1.2", "default_link1 { mass_kg: 0"),
+                  "link1 mass_kg must be > 0");
+  expect_rejected(case1_with("length_m: 1.5 com_distance_m: 0.75 }\ngains",
+                             "length_m: -1.5 com_distance_m: 0.75 }\ngains"),
+                  "link2 length_m must be > 0");
+}
+
+TEST(ScenarioValidation, NonRigidGraph) {
+  expect_rejected(case1_with("edges { tail: 1 head: 3 distance_m: 0.565685424949238 }", ""),
+                  "graph is not rigid");
+}
+
+TEST(ScenarioValidation, UnreachableDistances) {
+  expect_rejected(case1_with("tail: 1 head: 2 distance_m: 0.4", "tail: 1 head: 2 distance_m: 12"),
+                  "unreachable");
+  // Each edge alone is within the workspaces, but 0.4 + 0.4 < 2.0 breaks the triangle
+  // inequality on (1, 2, 3): only the joint-space search can tell.
+  expect_rejected(case1_with("tail: 1 head: 3 distance_m: 0.565685424949238", "tail: 1 head: 3 distance_m: 2.0"),
+                  "no configuration within the arms' workspaces realises the distances");
+}
+
+TEST(ScenarioValidation, PaNotAtRestRefusedUnlessAllowed) {
+  const std::string moving = case1_with("q0_rad: [-1.5707963267948966, -1.0471975511965976] }",
+                                        "q0_rad: [-1.5707963267948966, -1.0471975511965976] "
+                                        "q_dot0_rad_s: [0.1, 0] }");
+  expect_rejected(moving, "does not start at rest (Assumption 1)");
+  EXPECT_NO_THROW((void)parse_scenario(moving + "\nallow_pa_not_at_rest: true\n", "allowed"));
+}
+
+TEST(ScenarioValidation, SingularStart) {
+  expect_rejected(case1_with("q0_rad: [0.5235987755982988, 1.0471975511965976]",
+                             "q0_rad: [0.5235987755982988, 0]"),
+                  "starts singular (q2 = kπ, Assumption A1)");
+  // With q1 = −π/2, J̄ is axis-aligned (J̄1·J̄2 = 0) at q2 = −1.2501481759 (found by bisection).
+  expect_rejected(case1_with("q0_rad: [-1.5707963267948966, -1.0471975511965976]",
+                             "q0_rad: [-1.5707963267948966, -1.2501481759]"),
+                  "starts at a singular point of J̄");
+}
+
+TEST(ScenarioValidation, NonFiniteNumber) {
+  expect_rejected(case1_with("base { x: 5 y: 3 }", "base { x: nan y: 3 }"), "arms[2].base.x is not a finite number");
+  expect_rejected(case1_with("gains { kp: 800", "gains { kp: inf"), "gains.kp is not a finite number");
+}
+
+TEST(ScenarioValidation, UnknownFieldAndSyntax) {
+  expect_rejected(case1_with("gains { kp: 800", "gains { k_p: 800"), "k_p");
+  expect_rejected(case1_with("gains { kp: 800", "gains { kp: 800 }}"), "line ");
+}
+
+TEST(ScenarioValidation, BadTimingAndSchedule) {
+  expect_rejected(case1_with("control_period_s: 0.001", "control_period_s: 0"), "control_period_s must be > 0");
+  expect_rejected(case1_text() + "\nschedule { t_s: 50 scale: 2 }\n", "is not inside the run");
+  expect_rejected(case1_text() + "\nschedule { t_s: 5 }\n", "changes nothing");
+}
+
+TEST(ScenarioValidation, MissingFile) {
+  EXPECT_THROW((void)load_scenario("/nonexistent/x.txtpb"), ScenarioError);
+}
+
+// Convergence of the paper's cases as shipped. Horizons are the files' durations: Case 1 settles
+// at ≈ 13.8 s and Case 2 at ≈ 15.5 s (20 s given), Case 3 at ≈ 135 s (200 s given): three PA
+// arms leave one slow, overdamped mode (K_D = 600). Tolerance is the file's 1 mm.
+class PaperCase : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(PaperCase, ConvergesWithinItsHorizon) {
+  const LoadedScenario s = load_scenario(source_path(std::string("scenarios/") + GetParam() + ".txtpb"));
+  const core::RunStats stats = core::simulate(s.spec);
+  EXPECT_TRUE(stats.converged) << "max error " << stats.max_distance_error_m;
+  ASSERT_TRUE(stats.settle_time_s.has_value());
+  EXPECT_LT(*stats.settle_time_s, 0.9 * s.spec.duration_s);
+  EXPECT_TRUE(stats.potential_monotone);
+  for (const core::ArmStats& arm : stats.arms) {
+    EXPECT_LT(arm.final_state.q_dot.norm(), 1e-2);  // q̇ → 0 as well (Problem 2.1)
+    if (arm.lemma_deviation_max_rad) {
+      EXPECT_LT(*arm.lemma_deviation_max_rad, 1e-9);
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Paper, PaperCase,
+                         ::testing::Values("paper-case1", "paper-case2", "paper-case3"));
+
+}  // namespace
+}  // namespace armada::io
