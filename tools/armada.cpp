@@ -1,5 +1,5 @@
 // armada: the user's command. `sim` runs the closed loop in one process, `analyze` checks a
-// scenario against the paper's assumptions; `run` (the distributed system) lives in run.cpp.
+// scenario against the paper's assumptions; `run` (the distributed system) is in run.cpp.
 // Exit codes: 0 success (sim: converged), 1 ran but did not converge / analysis found problems,
 // 2 bad input (scenario, arguments), 3 runtime failure.
 #include <cstdio>
@@ -85,6 +85,9 @@ int main(int argc, char** argv) {
   analyze->add_option("scenario", scenario_path, "Scenario file")->required();
   analyze->add_flag("--json", json, "Print the report as JSON");
 
+  armada::tools::RunOptions run_options;
+  CLI::App* run = armada::tools::add_run_command(app, run_options);
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -95,6 +98,7 @@ int main(int argc, char** argv) {
   try {
     if (sim->parsed()) return run_sim(scenario_path, duration, out_dir, csv_every, quiet);
     if (analyze->parsed()) return run_analyze(scenario_path, json);
+    if (run->parsed()) return armada::tools::run_distributed(run_options);
   } catch (const armada::io::ScenarioError& e) {
     std::fprintf(stderr, "armada: error: %s\n", e.what());
     return kExitBadInput;

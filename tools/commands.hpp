@@ -4,16 +4,18 @@
 #include <optional>
 #include <string>
 
+#include "armada/io/exit_codes.hpp"
+
 namespace CLI {
 class App;
 }
 
 namespace armada::tools {
 
-inline constexpr int kExitOk = 0;
-inline constexpr int kExitNotConverged = 1;
-inline constexpr int kExitBadInput = 2;
-inline constexpr int kExitRuntime = 3;
+using armada::kExitBadInput;
+using armada::kExitNotConverged;
+using armada::kExitOk;
+using armada::kExitRuntime;
 
 struct RunOptions {
   std::string scenario_path;

@@ -1,0 +1,346 @@
+// armada-agent --id I SCENARIO: the controller of one manipulator, the only place the control
+// law runs. It keeps only its own arm's section of the scenario file (model, type, gains, base,
+// initial state); the formation comes from the coordinator and its neighbours' end-effector
+// positions from their agents, over DDS. Nothing of other arms' joints, gains or types reaches it.
+//
+// Each step: JointState k arrives → publish own end-effector x_i(k) → wait for the neighbours'
+// x_j(k) (lockstep: until they are in; realtime: until --neighbour-wait has passed, then use the
+// latest, counted as stale) → τ_i(k) = core law → TorqueCommand k.
+#include <map>
+#include <memory>
+#include <optional>
+
+#include <spdlog/spdlog.h>
+
+#include "armada/core/control.hpp"
+#include "armada/io/scenario.hpp"
+#include "armada/runtime/process.hpp"
+#include "armada/runtime/status.hpp"
+
+namespace armada {
+namespace {
+
+using runtime::SteadyClock;
+
+struct AgentOptions {
+  std::uint32_t arm_id = 0;
+  double neighbour_wait_s = -1.0;  // realtime; −1: 30 % of the control period
+  double idle_timeout_s = 30.0;
+};
+
+struct NeighbourLink {
+  std::unique_ptr<dds::Topic<armada_wire_EePosition>> topic;
+  std::unique_ptr<dds::Reader<armada_wire_EePosition>> reader;
+  std::optional<armada_wire_EePosition> latest;
+};
+
+class Agent {
+ public:
+  Agent(const runtime::CommonOptions& common, const AgentOptions& options,
+        const core::ArmSpec& arm, double control_period_s, dds::ShutdownSignal& shutdown)
+      : common_(common),
+        options_(options),
+        controller_(arm.model, arm.actuation, arm.gains, arm.joint1_encoder, arm.initial.q),
+        neighbour_wait_(std::chrono::duration_cast<SteadyClock::duration>(std::chrono::duration<double>(
+            options.neighbour_wait_s >= 0.0 ? options.neighbour_wait_s : 0.3 * control_period_s))),
+        shutdown_(shutdown),
+        participant_(common.domain_id),
+        state_topic_(participant_, armada_wire_JointState_desc, runtime::state_topic(options.arm_id), runtime::per_step_qos()),
+        command_topic_(participant_, armada_wire_TorqueCommand_desc, runtime::command_topic(options.arm_id), runtime::per_step_qos()),
+        ee_topic_(participant_, armada_wire_EePosition_desc, runtime::ee_topic(options.arm_id), runtime::per_step_qos()),
+        formation_topic_(participant_, armada_wire_Formation_desc, runtime::kFormationTopic, runtime::formation_qos()),
+        status_topic_(participant_, armada_wire_Status_desc, runtime::kStatusTopic, runtime::status_writer_qos()),
+        state_reader_(participant_, state_topic_),
+        command_writer_(participant_, command_topic_),
+        ee_writer_(participant_, ee_topic_),
+        formation_reader_(participant_, formation_topic_),
+        status_(participant_, status_topic_, runtime::make_identity(armada_wire_ROLE_AGENT, options.arm_id)),
+        board_(participant_, status_topic_),
+        waitset_(participant_) {
+    state_reader_.set_status_mask(DDS_DATA_AVAILABLE_STATUS);
+    waitset_.attach(state_reader_.handle(), 0);
+    formation_reader_.set_status_mask(DDS_DATA_AVAILABLE_STATUS);
+    waitset_.attach(formation_reader_.handle(), 0);
+    board_.attach_to(waitset_, 0);
+    shutdown_.add(waitset_);
+  }
+
+  int run() {
+    status_.publish(armada_wire_STATE_STARTING, 0, 0);
+    refuse_if_duplicate();
+    wait_for_formation();
+    status_.publish(armada_wire_STATE_READY, 0, 0);
+    spdlog::info("ready: {} arm, neighbours over {} formation revision(s)",
+                 controller_.actuation() == core::Actuation::kPassiveActive ? "PA" : "FA",
+                 book_.revisions().size());
+    const int code = control_loop();
+    spdlog::info("done: {} steps, {} rejected samples, {} stale neighbour positions used, {} edge terms dropped",
+                 steps_, rejected_, stale_used_, terms_dropped_);
+    status_.publish(code == kExitOk ? armada_wire_STATE_DONE : armada_wire_STATE_FAILED, last_step_, revision_);
+    return code;
+  }
+
+ private:
+  void pump_status() {
+    board_.poll();
+    status_.heartbeat();
+  }
+
+  void refuse_if_duplicate() {
+    // Long enough for discovery on loopback and for an existing agent's latest heartbeat (kept
+    // TRANSIENT_LOCAL) to arrive.
+    const auto until = SteadyClock::now() + std::chrono::milliseconds(1000);
+    while (SteadyClock::now() < until && !shutdown_.requested()) {
+      (void)waitset_.wait(DDS_MSECS(50));
+      pump_status();
+      if (const runtime::PeerStatus* other = board_.older_agent_with_same_id(status_.identity())) {
+        throw runtime::StartRefused("arm " + std::to_string(options_.arm_id) +
+                                    " already has an agent (pid " + std::to_string(other->status.pid) +
+                                    " on " + other->status.host + "); refusing to start a second one");
+      }
+    }
+  }
+
+  void take_formation() {
+    (void)formation_reader_.take_with([&](const armada_wire_Formation& f) {
+      std::string why;
+      if (!book_.offer(runtime::from_wire(f), &why)) {
+        ++rejected_;
+        spdlog::warn("rejected {}", why);
+        return;
+      }
+      for (const runtime::WireEdge& e : book_.revisions().back().edges) {
+        if (e.tail == options_.arm_id) ensure_link(e.head);
+        if (e.head == options_.arm_id) ensure_link(e.tail);
+      }
+    });
+  }
+
+  void ensure_link(std::uint32_t neighbour) {
+    if (links_.count(neighbour)) return;
+    NeighbourLink link;
+    link.topic = std::make_unique<dds::Topic<armada_wire_EePosition>>(
+        participant_, armada_wire_EePosition_desc, runtime::ee_topic(neighbour), runtime::per_step_qos());
+    link.reader = std::make_unique<dds::Reader<armada_wire_EePosition>>(participant_, *link.topic);
+    link.reader->set_status_mask(DDS_DATA_AVAILABLE_STATUS);
+    waitset_.attach(link.reader->handle(), static_cast<dds_attach_t>(neighbour));
+    links_.emplace(neighbour, std::move(link));
+  }
+
+  void wait_for_formation() {
+    const auto until = SteadyClock::now() + std::chrono::duration_cast<SteadyClock::duration>(
+                                                std::chrono::duration<double>(common_.start_timeout_s));
+    while (!book_.complete()) {
+      if (shutdown_.requested()) throw std::runtime_error("stopped by signal before the run started");
+      if (SteadyClock::now() > until) {
+        throw std::runtime_error("no complete formation from the coordinator within " +
+                                 std::to_string(common_.start_timeout_s) + " s");
+      }
+      (void)waitset_.wait(DDS_MSECS(50));
+      pump_status();
+      take_formation();
+    }
+    const runtime::WireRevision& first = book_.revisions().front();
+    const bool incident = std::any_of(first.edges.begin(), first.edges.end(), [&](const runtime::WireEdge& e) {
+      return e.tail == options_.arm_id || e.head == options_.arm_id;
+    });
+    if (!incident) {
+      throw runtime::StartRefused("arm " + std::to_string(options_.arm_id) +
+                                  " is in no edge of formation revision 1");
+    }
+  }
+
+  void take_state() {
+    (void)state_reader_.take_with([&](const armada_wire_JointState& s) {
+      const bool valid = s.arm_id == options_.arm_id && runtime::all_finite(s.q_rad, 2) &&
+                         runtime::all_finite(s.q_dot_rad_s, 2) && std::isfinite(s.t_s) &&
+                         (!state_ || s.step > state_->step);
+      if (!valid) {
+        ++rejected_;
+        return;
+      }
+      state_ = s;
+      state_received_ = SteadyClock::now();
+      pending_ = true;
+      ee_published_ = false;
+    });
+  }
+
+  void take_neighbours() {
+    for (auto& [id, link] : links_) {
+      (void)link.reader->take_with([&, id = id](const armada_wire_EePosition& p) {
+        const bool valid = p.arm_id == id && runtime::all_finite(p.p_world_m, 2) &&
+                           (!link.latest || p.step >= link.latest->step);
+        if (!valid) {
+          ++rejected_;
+          return;
+        }
+        link.latest = p;
+      });
+    }
+  }
+
+  // Builds the edge terms; false while lockstep still waits for a neighbour of this step.
+  bool gather_terms(const runtime::WireRevision& revision, std::vector<core::NeighbourTerm>& terms) {
+    terms.clear();
+    const bool deadline_passed = SteadyClock::now() - state_received_ >= neighbour_wait_;
+    std::size_t stale = 0, dropped = 0;
+    for (const runtime::WireEdge& e : revision.edges) {
+      if (e.tail != options_.arm_id && e.head != options_.arm_id) continue;
+      const std::uint32_t neighbour = e.tail == options_.arm_id ? e.head : e.tail;
+      const NeighbourLink& link = links_.at(neighbour);
+      const bool fresh = link.latest && link.latest->step >= state_->step;
+      if (!fresh) {
+        if (common_.mode() == runtime::Mode::kLockstep || !deadline_passed) return false;
+        // Realtime policy: hold the neighbour's latest position; without any, drop the edge.
+        if (!link.latest) {
+          ++dropped;
+          continue;
+        }
+        ++stale;
+      }
+      terms.push_back({core::Vec2(link.latest->p_world_m[0], link.latest->p_world_m[1]), e.distance_m});
+    }
+    stale_used_ += stale;
+    terms_dropped_ += dropped;
+    return true;
+  }
+
+  void publish_ee() {
+    const core::Vec2 p = controller_.ee_position(core::Vec2(state_->q_rad[0], state_->q_rad[1]));
+    armada_wire_EePosition out{};
+    out.arm_id = options_.arm_id;
+    out.step = state_->step;
+    out.p_world_m[0] = p[0];
+    out.p_world_m[1] = p[1];
+    out.stamp_ns = dds::now_realtime_ns();
+    if (ee_writer_.try_write(out) < 0) spdlog::warn("end-effector write failed at step {}", state_->step);
+    ee_published_ = true;
+  }
+
+  void publish_command(const runtime::WireRevision& revision) {
+    const core::Vec2 tau = controller_.torque(core::Vec2(state_->q_rad[0], state_->q_rad[1]),
+                                              core::Vec2(state_->q_dot_rad_s[0], state_->q_dot_rad_s[1]),
+                                              terms_);
+    armada_wire_TorqueCommand cmd{};
+    cmd.arm_id = options_.arm_id;
+    cmd.step = state_->step;
+    cmd.tau_nm[0] = tau[0];
+    cmd.tau_nm[1] = tau[1];
+    cmd.formation_revision = revision.revision;
+    cmd.state_stamp_ns = state_->stamp_ns;
+    cmd.stamp_ns = dds::now_realtime_ns();
+    if (command_writer_.try_write(cmd) < 0) spdlog::warn("command write failed at step {}", state_->step);
+    pending_ = false;
+    last_step_ = state_->step;
+    revision_ = revision.revision;
+    ++steps_;
+  }
+
+  int control_loop() {
+    bool running = false;
+    auto last_progress = SteadyClock::now();
+    const auto idle_limit = std::chrono::duration<double>(options_.idle_timeout_s);
+    while (!shutdown_.requested()) {
+      // Realtime: wake at the neighbour deadline at the latest; otherwise poll status regularly.
+      dds_duration_t timeout = DDS_MSECS(100);
+      if (pending_ && common_.mode() == runtime::Mode::kRealtime) {
+        const auto left = neighbour_wait_ - (SteadyClock::now() - state_received_);
+        timeout = std::max<dds_duration_t>(0, std::chrono::duration_cast<std::chrono::nanoseconds>(left).count());
+      }
+      (void)waitset_.wait(timeout);
+      take_formation();
+      take_state();
+      take_neighbours();
+      if (pending_) {
+        if (!running) {
+          status_.publish(armada_wire_STATE_RUNNING, state_->step, revision_);
+          running = true;
+        }
+        last_progress = SteadyClock::now();
+        if (!ee_published_) publish_ee();
+        const runtime::WireRevision* revision = book_.at(state_->t_s);
+        if (revision != nullptr && gather_terms(*revision, terms_)) publish_command(*revision);
+      }
+      pump_status();
+      if (const runtime::PeerStatus* plant = board_.plant()) {
+        if (plant->status.state == armada_wire_STATE_DONE) return kExitOk;
+        if (plant->status.state == armada_wire_STATE_FAILED) {
+          spdlog::error("the plant failed: {}", plant->status.text);
+          return kExitRuntime;
+        }
+      }
+      if (board_.older_agent_with_same_id(status_.identity()) != nullptr) {
+        spdlog::error("another agent for arm {} is running; stopping", options_.arm_id);
+        return kExitRuntime;
+      }
+      if (SteadyClock::now() - last_progress > idle_limit) {
+        spdlog::error("no joint state from the plant for {} s; stopping", options_.idle_timeout_s);
+        return kExitRuntime;
+      }
+    }
+    spdlog::info("stopped by signal {}", shutdown_.signal_number());
+    return kExitOk;
+  }
+
+  const runtime::CommonOptions& common_;
+  AgentOptions options_;
+  core::ArmController controller_;
+  SteadyClock::duration neighbour_wait_;
+  dds::ShutdownSignal& shutdown_;
+  dds::Participant participant_;
+  dds::Topic<armada_wire_JointState> state_topic_;
+  dds::Topic<armada_wire_TorqueCommand> command_topic_;
+  dds::Topic<armada_wire_EePosition> ee_topic_;
+  dds::Topic<armada_wire_Formation> formation_topic_;
+  dds::Topic<armada_wire_Status> status_topic_;
+  dds::Reader<armada_wire_JointState> state_reader_;
+  dds::Writer<armada_wire_TorqueCommand> command_writer_;
+  dds::Writer<armada_wire_EePosition> ee_writer_;
+  dds::Reader<armada_wire_Formation> formation_reader_;
+  runtime::StatusPublisher status_;
+  runtime::StatusBoard board_;
+  dds::WaitSet waitset_;
+  std::map<std::uint32_t, NeighbourLink> links_;
+  runtime::FormationBook book_;
+  std::optional<armada_wire_JointState> state_;
+  SteadyClock::time_point state_received_{};
+  bool pending_ = false;
+  bool ee_published_ = false;
+  std::vector<core::NeighbourTerm> terms_;
+  std::uint64_t last_step_ = 0;
+  std::uint32_t revision_ = 0;
+  std::uint64_t steps_ = 0, rejected_ = 0, stale_used_ = 0, terms_dropped_ = 0;
+};
+
+}  // namespace
+}  // namespace armada
+
+int main(int argc, char** argv) {
+  armada::dds::ShutdownSignal shutdown;  // first: its signal mask must reach Cyclone's threads
+  CLI::App app{"armada-agent: the controller of one manipulator, over DDS."};
+  armada::runtime::CommonOptions common;
+  armada::AgentOptions options;
+  armada::runtime::add_common_options(app, common);
+  app.add_option("--id", options.arm_id, "Arm id this agent controls (as in the scenario)")->required();
+  app.add_option("--neighbour-wait", options.neighbour_wait_s,
+                 "realtime: seconds after a joint state to wait for neighbours before using their "
+                 "latest positions (default 30 % of the control period)");
+  app.add_option("--idle-timeout", options.idle_timeout_s, "Stop when no joint state arrives for this long (s)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  return armada::runtime::run_process(app, argc, argv, "armada-agent", [&] {
+    armada::runtime::setup_logging("agent " + std::to_string(options.arm_id), common.log_level);
+    armada::io::LoadOptions load;
+    load.check_reachability = false;  // the coordinator and plant check the whole formation
+    const armada::io::LoadedScenario scenario = armada::io::load_scenario(common.scenario_path, load);
+    const int index = scenario.spec.index_of_id(options.arm_id);
+    if (index < 0) {
+      throw armada::runtime::StartRefused("arm " + std::to_string(options.arm_id) + " is not in " +
+                                          common.scenario_path);
+    }
+    armada::Agent agent(common, options, scenario.spec.arms[static_cast<std::size_t>(index)],
+                        scenario.spec.control_period_s, shutdown);
+    return agent.run();
+  });
+}

@@ -1,0 +1,197 @@
+// armada-coordinator SCENARIO: publishes the desired formation and watches it form.
+// Every revision of the scenario's schedule is published at start, each as its own durable
+// instance with the simulated time it takes effect (agents switch by time, so lockstep runs stay
+// deterministic and late or restarted agents get all of them). It then follows the agents'
+// end-effector positions and reports, per revision, when every distance came within tolerance.
+#include <map>
+#include <memory>
+#include <optional>
+
+#include <spdlog/spdlog.h>
+
+#include "armada/io/scenario.hpp"
+#include "armada/runtime/process.hpp"
+#include "armada/runtime/status.hpp"
+
+namespace armada {
+namespace {
+
+using runtime::SteadyClock;
+
+struct Watch {
+  std::unique_ptr<dds::Topic<armada_wire_EePosition>> topic;
+  std::unique_ptr<dds::Reader<armada_wire_EePosition>> reader;
+  std::optional<armada_wire_EePosition> latest;
+};
+
+struct RevisionProgress {
+  std::optional<double> within_since_s;  // start of the current stretch within tolerance
+  double max_error_m = 0.0;              // at the last evaluated step
+  bool seen = false;
+};
+
+class Coordinator {
+ public:
+  Coordinator(const runtime::CommonOptions& common, const io::LoadedScenario& scenario, dds::ShutdownSignal& shutdown)
+      : common_(common),
+        spec_(scenario.spec),
+        shutdown_(shutdown),
+        participant_(common.domain_id),
+        formation_topic_(participant_, armada_wire_Formation_desc, runtime::kFormationTopic, runtime::formation_qos()),
+        status_topic_(participant_, armada_wire_Status_desc, runtime::kStatusTopic, runtime::status_writer_qos()),
+        formation_writer_(participant_, formation_topic_),
+        status_(participant_, status_topic_, runtime::make_identity(armada_wire_ROLE_COORDINATOR, 0)),
+        board_(participant_, status_topic_),
+        waitset_(participant_) {
+    for (const core::ArmSpec& arm : spec_.arms) {
+      Watch w;
+      w.topic = std::make_unique<dds::Topic<armada_wire_EePosition>>(
+          participant_, armada_wire_EePosition_desc, runtime::ee_topic(arm.id), runtime::per_step_qos());
+      w.reader = std::make_unique<dds::Reader<armada_wire_EePosition>>(participant_, *w.topic);
+      w.reader->set_status_mask(DDS_DATA_AVAILABLE_STATUS);
+      waitset_.attach(w.reader->handle(), static_cast<dds_attach_t>(arm.id));
+      watches_.push_back(std::move(w));
+    }
+    board_.attach_to(waitset_, 0);
+    shutdown_.add(waitset_);
+    progress_.resize(spec_.formations.size());
+  }
+
+  int run() {
+    status_.publish(armada_wire_STATE_STARTING, 0, 0);
+    publish_schedule();
+    status_.publish(armada_wire_STATE_READY, 0, 1);
+    spdlog::info("published {} formation revision(s) for {} arms", spec_.formations.size(), spec_.arm_count());
+    const int code = watch();
+    report();
+    status_.publish(armada_wire_STATE_DONE, last_step_, 0);
+    return code;
+  }
+
+ private:
+  void publish_schedule() {
+    for (const core::FormationRevision& r : spec_.formations) {
+      std::vector<armada_wire_FormationEdge> edges;
+      for (const core::Edge& e : r.edges) {
+        edges.push_back({spec_.arms[static_cast<std::size_t>(e.tail)].id,
+                         spec_.arms[static_cast<std::size_t>(e.head)].id, e.distance_m});
+      }
+      armada_wire_Formation f{};
+      f.revision = r.revision;
+      f.t_effective_s = r.t_effective_s;
+      f.revisions_scheduled = static_cast<std::uint32_t>(spec_.formations.size());
+      f.edges._buffer = edges.data();
+      f.edges._length = f.edges._maximum = static_cast<std::uint32_t>(edges.size());
+      f.edges._release = false;
+      f.stamp_ns = dds::now_realtime_ns();
+      formation_writer_.write(f);
+    }
+  }
+
+  void evaluate(std::uint64_t step) {
+    const double t = spec_.time_of_step(static_cast<std::int64_t>(step));
+    const core::FormationRevision& revision = spec_.revision_at(t);
+    Eigen::VectorXd p(2 * spec_.arm_count());
+    for (std::size_t i = 0; i < watches_.size(); ++i) {
+      p.segment<2>(2 * static_cast<Eigen::Index>(i)) =
+          core::Vec2(watches_[i].latest->p_world_m[0], watches_[i].latest->p_world_m[1]);
+    }
+    const double err = core::Formation(spec_.arm_count(), revision.edges).distance_errors(p).cwiseAbs().maxCoeff();
+    RevisionProgress& pr = progress_[revision.revision - 1];
+    pr.seen = true;
+    pr.max_error_m = err;
+    if (err < spec_.tolerance_m) {
+      if (!pr.within_since_s) {
+        pr.within_since_s = t;
+        spdlog::info("revision {}: every distance within {} m since t = {:.3f} s", revision.revision,
+                     spec_.tolerance_m, t);
+      }
+    } else if (pr.within_since_s) {
+      spdlog::info("revision {}: left the tolerance again at t = {:.3f} s (error {:.3g} m)", revision.revision, t, err);
+      pr.within_since_s.reset();
+    }
+  }
+
+  int watch() {
+    const auto no_plant_limit = std::chrono::duration<double>(common_.start_timeout_s);
+    const auto started = SteadyClock::now();
+    bool plant_seen = false;
+    while (!shutdown_.requested()) {
+      (void)waitset_.wait(DDS_MSECS(100));
+      for (Watch& w : watches_) {
+        (void)w.reader->take_with([&](const armada_wire_EePosition& e) {
+          if (runtime::all_finite(e.p_world_m, 2) && (!w.latest || e.step >= w.latest->step)) w.latest = e;
+        });
+      }
+      const bool all = std::all_of(watches_.begin(), watches_.end(), [](const Watch& w) { return w.latest.has_value(); });
+      if (all) {
+        const std::uint64_t step = watches_.front().latest->step;
+        const bool same = std::all_of(watches_.begin(), watches_.end(),
+                                      [step](const Watch& w) { return w.latest->step == step; });
+        if (same && (step > last_step_ || !evaluated_any_)) {
+          evaluate(step);
+          last_step_ = step;
+          evaluated_any_ = true;
+        }
+      }
+      board_.poll();
+      status_.heartbeat();
+      if (const runtime::PeerStatus* plant = board_.plant()) {
+        plant_seen = true;
+        if (plant->status.state == armada_wire_STATE_DONE) return kExitOk;
+        if (plant->status.state == armada_wire_STATE_FAILED) {
+          spdlog::error("the plant failed: {}", plant->status.text);
+          return kExitRuntime;
+        }
+      } else if (!plant_seen && SteadyClock::now() - started > no_plant_limit) {
+        spdlog::error("no plant appeared within {} s", common_.start_timeout_s);
+        return kExitRuntime;
+      }
+    }
+    return kExitOk;
+  }
+
+  void report() const {
+    for (std::size_t r = 0; r < progress_.size(); ++r) {
+      const RevisionProgress& pr = progress_[r];
+      if (!pr.seen) {
+        spdlog::info("revision {}: not reached", r + 1);
+      } else if (pr.within_since_s) {
+        spdlog::info("revision {}: converged, within tolerance since t = {:.3f} s", r + 1, *pr.within_since_s);
+      } else {
+        spdlog::info("revision {}: not converged, last max error {:.3g} m", r + 1, pr.max_error_m);
+      }
+    }
+  }
+
+  const runtime::CommonOptions& common_;
+  const core::SystemSpec& spec_;
+  dds::ShutdownSignal& shutdown_;
+  dds::Participant participant_;
+  dds::Topic<armada_wire_Formation> formation_topic_;
+  dds::Topic<armada_wire_Status> status_topic_;
+  dds::Writer<armada_wire_Formation> formation_writer_;
+  runtime::StatusPublisher status_;
+  runtime::StatusBoard board_;
+  dds::WaitSet waitset_;
+  std::vector<Watch> watches_;
+  std::vector<RevisionProgress> progress_;
+  std::uint64_t last_step_ = 0;
+  bool evaluated_any_ = false;
+};
+
+}  // namespace
+}  // namespace armada
+
+int main(int argc, char** argv) {
+  armada::dds::ShutdownSignal shutdown;  // first: its signal mask must reach Cyclone's threads
+  CLI::App app{"armada-coordinator: publishes the desired formation (and its schedule) and watches convergence."};
+  armada::runtime::CommonOptions common;
+  armada::runtime::add_common_options(app, common);
+  return armada::runtime::run_process(app, argc, argv, "armada-coordinator", [&] {
+    armada::runtime::setup_logging("coordinator", common.log_level);
+    const armada::io::LoadedScenario scenario = armada::io::load_scenario(common.scenario_path);
+    armada::Coordinator coordinator(common, scenario, shutdown);
+    return coordinator.run();
+  });
+}

@@ -1,0 +1,391 @@
+// armada-plant SCENARIO: the physics of all arms. Each step k it publishes every arm's joint
+// state (to that arm's agent only), collects the torque commands for step k, holds them over the
+// control period (zero-order hold; a passive joint gets none) and integrates.
+//   lockstep: step k+1 starts only when every command of step k is in — deterministic.
+//   realtime: ticks on an absolute-deadline clock; commands later than --command-deadline in the
+//             tick are not waited for: the last command is held and the miss counted.
+// At the end it writes summary.json and trajectory.csv, the same files as `armada sim`, plus
+// the timing statistics.
+#include <algorithm>
+#include <memory>
+#include <optional>
+#include <thread>
+
+#include <spdlog/spdlog.h>
+#include <time.h>
+
+#include "armada/core/monitor.hpp"
+#include "armada/io/record.hpp"
+#include "armada/runtime/process.hpp"
+#include "armada/runtime/status.hpp"
+
+namespace armada {
+namespace {
+
+using runtime::SteadyClock;
+
+struct PlantOptions {
+  std::string out_dir = "out";
+  int csv_every = 1;
+  std::optional<double> duration_s;
+  double command_deadline_fraction = 0.6;  // realtime: wait for commands up to this part of a tick
+  double step_timeout_s = 10.0;            // lockstep: a step with a command missing this long fails
+};
+
+// Torques beyond this are not a controller's output but corrupt data.
+constexpr double kTorqueLimitNm = 1e6;
+
+struct ArmLink {
+  std::unique_ptr<dds::Topic<armada_wire_JointState>> state_topic;
+  std::unique_ptr<dds::Topic<armada_wire_TorqueCommand>> command_topic;
+  std::unique_ptr<dds::Writer<armada_wire_JointState>> state_writer;
+  std::unique_ptr<dds::Reader<armada_wire_TorqueCommand>> command_reader;
+};
+
+struct Stats {
+  std::uint64_t ticks = 0, overruns = 0, late = 0, held = 0, rejected = 0;
+  std::vector<double> round_trip_us;
+};
+
+double percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0.0;
+  const auto k = static_cast<std::size_t>(p * static_cast<double>(v.size() - 1));
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+  return v[k];
+}
+
+class Plant {
+ public:
+  Plant(const runtime::CommonOptions& common, const PlantOptions& options,
+        const io::LoadedScenario& scenario, dds::ShutdownSignal& shutdown)
+      : common_(common),
+        options_(options),
+        scenario_(scenario),
+        spec_(scenario.spec),
+        shutdown_(shutdown),
+        participant_(common.domain_id),
+        formation_topic_(participant_, armada_wire_Formation_desc, runtime::kFormationTopic, runtime::formation_qos()),
+        status_topic_(participant_, armada_wire_Status_desc, runtime::kStatusTopic, runtime::status_writer_qos()),
+        formation_reader_(participant_, formation_topic_),
+        status_(participant_, status_topic_, runtime::make_identity(armada_wire_ROLE_PLANT, 0)),
+        board_(participant_, status_topic_),
+        waitset_(participant_) {
+    for (std::size_t i = 0; i < spec_.arms.size(); ++i) {
+      const std::uint32_t id = spec_.arms[i].id;
+      ArmLink link;
+      link.state_topic = std::make_unique<dds::Topic<armada_wire_JointState>>(
+          participant_, armada_wire_JointState_desc, runtime::state_topic(id), runtime::per_step_qos());
+      link.command_topic = std::make_unique<dds::Topic<armada_wire_TorqueCommand>>(
+          participant_, armada_wire_TorqueCommand_desc, runtime::command_topic(id), runtime::per_step_qos());
+      link.state_writer = std::make_unique<dds::Writer<armada_wire_JointState>>(participant_, *link.state_topic);
+      link.command_reader = std::make_unique<dds::Reader<armada_wire_TorqueCommand>>(participant_, *link.command_topic);
+      link.command_reader->set_status_mask(DDS_DATA_AVAILABLE_STATUS);
+      waitset_.attach(link.command_reader->handle(), static_cast<dds_attach_t>(i + 1));
+      links_.push_back(std::move(link));
+      ids_.push_back(id);
+      states_.push_back(spec_.arms[i].initial);
+    }
+    formation_reader_.set_status_mask(DDS_DATA_AVAILABLE_STATUS);
+    waitset_.attach(formation_reader_.handle(), 0);
+    board_.attach_to(waitset_, 0);
+    shutdown_.add(waitset_);
+    commands_.assign(spec_.arms.size(), core::Vec2::Zero());
+    fresh_.assign(spec_.arms.size(), false);
+  }
+
+  int run() {
+    status_.publish(armada_wire_STATE_STARTING, 0, 0);
+    wait_for_peers();
+    status_.publish(armada_wire_STATE_RUNNING, 0, 1);
+    const auto wall_start = SteadyClock::now();
+    const std::optional<std::string> failure = common_.mode() == runtime::Mode::kLockstep ? run_lockstep() : run_realtime();
+    wall_time_s_ = std::chrono::duration<double>(SteadyClock::now() - wall_start).count();
+    if (failure) {
+      status_.publish(armada_wire_STATE_FAILED, step_, 0, *failure);
+      throw std::runtime_error(*failure);
+    }
+    status_.publish(armada_wire_STATE_DONE, step_, 0);
+    return write_outputs();
+  }
+
+ private:
+  void take_formation() {
+    (void)formation_reader_.take_with([&](const armada_wire_Formation& f) {
+      const runtime::WireRevision wire = runtime::from_wire(f);
+      std::string why;
+      if (!book_.offer(wire, &why)) {
+        ++stats_.rejected;
+        spdlog::warn("rejected {}", why);
+        return;
+      }
+      core::FormationRevision revision{.revision = wire.revision, .t_effective_s = wire.t_effective_s, .edges = {}};
+      for (const runtime::WireEdge& e : wire.edges) {
+        const int tail = spec_.index_of_id(e.tail), head = spec_.index_of_id(e.head);
+        if (tail < 0 || head < 0) {
+          ++stats_.rejected;
+          spdlog::warn("rejected formation revision {}: names arm {}, which this plant does not simulate",
+                       wire.revision, tail < 0 ? e.tail : e.head);
+          return;
+        }
+        revision.edges.push_back({tail, head, e.distance_m});
+      }
+      std::erase_if(revisions_, [&](const core::FormationRevision& r) { return r.revision == revision.revision; });
+      revisions_.push_back(std::move(revision));
+      std::sort(revisions_.begin(), revisions_.end(),
+                [](const auto& a, const auto& b) { return a.revision < b.revision; });
+    });
+  }
+
+  const core::FormationRevision& formation_at(double t_s) const {
+    const core::FormationRevision* current = &revisions_.front();
+    for (const core::FormationRevision& r : revisions_) {
+      if (r.t_effective_s <= t_s) current = &r;
+    }
+    return *current;
+  }
+
+  void wait_for_peers() {
+    const auto until = SteadyClock::now() + std::chrono::duration_cast<SteadyClock::duration>(
+                                                std::chrono::duration<double>(common_.start_timeout_s));
+    while (true) {
+      if (shutdown_.requested()) throw std::runtime_error("stopped by signal before the run started");
+      (void)waitset_.wait(DDS_MSECS(50));
+      board_.poll();
+      status_.heartbeat();
+      take_formation();
+      const std::vector<std::uint32_t> missing = board_.agents_not_ready(ids_);
+      bool matched = true;
+      for (const ArmLink& link : links_) {
+        matched = matched && link.state_writer->matched_readers() > 0 && link.command_reader->matched_writers() > 0;
+      }
+      const bool formation = book_.complete() && !revisions_.empty() && revisions_.size() == book_.revisions().size();
+      if (missing.empty() && matched && formation && board_.coordinator_ready()) return;
+      if (SteadyClock::now() > until) {
+        std::string what;
+        if (!missing.empty()) {
+          what = "agent";
+          if (missing.size() > 1) what += "s";
+          for (std::size_t i = 0; i < missing.size(); ++i) what += (i ? ", " : " ") + std::to_string(missing[i]);
+          what += " did not report ready";
+        } else if (!board_.coordinator_ready() || !formation) {
+          what = "no coordinator / complete formation";
+        } else {
+          what = "agents did not match the plant's topics";
+        }
+        throw std::runtime_error(what + " within " + std::to_string(common_.start_timeout_s) + " s");
+      }
+    }
+  }
+
+  void publish_states(std::int64_t k) {
+    const double t = spec_.time_of_step(k);
+    for (std::size_t i = 0; i < links_.size(); ++i) {
+      armada_wire_JointState s{};
+      s.arm_id = ids_[i];
+      s.step = static_cast<std::uint64_t>(k);
+      s.t_s = t;
+      s.q_rad[0] = states_[i].q[0];
+      s.q_rad[1] = states_[i].q[1];
+      s.q_dot_rad_s[0] = states_[i].q_dot[0];
+      s.q_dot_rad_s[1] = states_[i].q_dot[1];
+      s.stamp_ns = dds::now_realtime_ns();
+      if (links_[i].state_writer->try_write(s) < 0) spdlog::warn("state write failed for arm {}", ids_[i]);
+    }
+  }
+
+  // Takes every command that arrived; marks those for step k fresh.
+  void take_commands(std::int64_t k) {
+    for (std::size_t i = 0; i < links_.size(); ++i) {
+      (void)links_[i].command_reader->take_with([&](const armada_wire_TorqueCommand& c) {
+        const bool sane = c.arm_id == ids_[i] && runtime::all_finite(c.tau_nm, 2) &&
+                          std::abs(c.tau_nm[0]) < kTorqueLimitNm && std::abs(c.tau_nm[1]) < kTorqueLimitNm;
+        if (!sane || c.step > static_cast<std::uint64_t>(k)) {
+          ++stats_.rejected;
+          return;
+        }
+        if (c.step < static_cast<std::uint64_t>(k)) {
+          ++stats_.late;  // an answer to an earlier tick, after it was given up on
+          return;
+        }
+        commands_[i] = core::Vec2(c.tau_nm[0], c.tau_nm[1]);
+        fresh_[i] = true;
+        stats_.round_trip_us.push_back(static_cast<double>(dds::now_realtime_ns() - c.state_stamp_ns) * 1e-3);
+      });
+    }
+  }
+
+  [[nodiscard]] bool all_fresh() const {
+    return std::all_of(fresh_.begin(), fresh_.end(), [](bool f) { return f; });
+  }
+
+  void apply_and_record(std::int64_t k, bool integrate_after) {
+    std::vector<core::Vec2>& tau = tau_applied_;
+    tau.resize(links_.size());
+    for (std::size_t i = 0; i < links_.size(); ++i) tau[i] = core::applied_torque(spec_.arms[i].actuation, commands_[i]);
+    Eigen::VectorXd p(2 * spec_.arm_count());
+    for (std::size_t i = 0; i < links_.size(); ++i) {
+      p.segment<2>(2 * static_cast<Eigen::Index>(i)) = core::ee_position(spec_.arms[i].model, states_[i].q);
+    }
+    const double t = spec_.time_of_step(k);
+    const core::FormationRevision& formation = formation_at(t);
+    monitor_->observe(k, t, states_, tau, p, formation);
+    trajectory_->write(k, t, states_, tau, p, formation);
+    if (integrate_after) {
+      for (std::size_t i = 0; i < links_.size(); ++i) {
+        states_[i] = core::integrate(spec_.arms[i].model, states_[i], tau[i], spec_.control_period_s,
+                                     spec_.substeps, spec_.integrator);
+      }
+    }
+    ++stats_.ticks;
+  }
+
+  void prepare_outputs() {
+    io::ensure_directory(options_.out_dir);
+    monitor_ = std::make_unique<core::RunMonitor>(spec_);
+    trajectory_ = std::make_unique<io::TrajectoryWriter>(options_.out_dir + "/trajectory.csv", spec_, options_.csv_every);
+    stats_.round_trip_us.reserve(static_cast<std::size_t>(spec_.step_count() + 1) * links_.size());
+  }
+
+  std::optional<std::string> run_lockstep() {
+    prepare_outputs();
+    const std::int64_t steps = spec_.step_count();
+    const auto step_timeout = std::chrono::duration<double>(options_.step_timeout_s);
+    for (std::int64_t k = 0; k <= steps; ++k) {
+      step_ = static_cast<std::uint64_t>(k);
+      std::fill(fresh_.begin(), fresh_.end(), false);
+      publish_states(k);
+      const auto started = SteadyClock::now();
+      while (!all_fresh()) {
+        if (shutdown_.requested()) return "stopped by signal at step " + std::to_string(k);
+        (void)waitset_.wait(DDS_MSECS(100));
+        take_commands(k);
+        status_.heartbeat();
+        if (SteadyClock::now() - started > step_timeout) {
+          std::string missing;
+          for (std::size_t i = 0; i < fresh_.size(); ++i) {
+            if (!fresh_[i]) missing += (missing.empty() ? "" : ", ") + std::to_string(ids_[i]);
+          }
+          return "no command for step " + std::to_string(k) + " from agent(s) " + missing + " within " +
+                 std::to_string(options_.step_timeout_s) + " s";
+        }
+      }
+      apply_and_record(k, k < steps);
+      if ((k & 0xff) == 0) {
+        board_.poll();
+        take_formation();
+      }
+    }
+    return std::nullopt;
+  }
+
+  std::optional<std::string> run_realtime() {
+    prepare_outputs();
+    const std::int64_t steps = spec_.step_count();
+    const auto period = std::chrono::duration_cast<SteadyClock::duration>(std::chrono::duration<double>(spec_.control_period_s));
+    const auto deadline = std::chrono::duration_cast<SteadyClock::duration>(period * options_.command_deadline_fraction);
+    const auto t0 = SteadyClock::now() + std::chrono::milliseconds(50);
+    for (std::int64_t k = 0; k <= steps; ++k) {
+      if (shutdown_.requested()) return "stopped by signal at step " + std::to_string(k);
+      step_ = static_cast<std::uint64_t>(k);
+      const auto tick = t0 + k * period;
+      std::this_thread::sleep_until(tick);
+      if (SteadyClock::now() - tick > period) ++stats_.overruns;
+      std::fill(fresh_.begin(), fresh_.end(), false);
+      publish_states(k);
+      const auto command_deadline = tick + deadline;
+      while (!all_fresh()) {
+        const auto left = command_deadline - SteadyClock::now();
+        if (left <= SteadyClock::duration::zero()) break;
+        (void)waitset_.wait(std::chrono::duration_cast<std::chrono::nanoseconds>(left).count());
+        take_commands(k);
+      }
+      for (bool f : fresh_) {
+        if (!f) ++stats_.held;  // zero-order hold of the previous command
+      }
+      apply_and_record(k, k < steps);
+      if ((k & 0x3f) == 0) {
+        board_.poll();
+        status_.heartbeat();
+        take_formation();
+      }
+    }
+    return std::nullopt;
+  }
+
+  int write_outputs() {
+    const core::RunStats stats = monitor_->finish();
+    trajectory_.reset();
+    record::RunSummary summary = io::make_summary(scenario_, stats, "run");
+    record::TimingSummary* timing = summary.mutable_timing();
+    timing->set_mode(common_.mode_name);
+    timing->set_ticks(stats_.ticks);
+    timing->set_tick_overruns(stats_.overruns);
+    timing->set_late_commands(stats_.late);
+    timing->set_missing_commands_held(stats_.held);
+    timing->set_rejected_samples(stats_.rejected);
+    timing->set_wall_time_s(wall_time_s_);
+    record::LatencySummary* rtt = timing->mutable_command_round_trip();
+    rtt->set_count(stats_.round_trip_us.size());
+    rtt->set_p50_us(percentile(stats_.round_trip_us, 0.5));
+    rtt->set_p99_us(percentile(stats_.round_trip_us, 0.99));
+    rtt->set_max_us(stats_.round_trip_us.empty() ? 0.0 : *std::max_element(stats_.round_trip_us.begin(), stats_.round_trip_us.end()));
+    io::write_text_file(options_.out_dir + "/summary.json", io::to_json(summary));
+    spdlog::info("done: {} steps in {:.2f} s wall; {}", stats_.ticks, wall_time_s_,
+                 summary.converged() ? "converged" : "NOT converged");
+    return summary.converged() ? kExitOk : kExitNotConverged;
+  }
+
+  const runtime::CommonOptions& common_;
+  PlantOptions options_;
+  const io::LoadedScenario& scenario_;
+  const core::SystemSpec& spec_;
+  dds::ShutdownSignal& shutdown_;
+  dds::Participant participant_;
+  dds::Topic<armada_wire_Formation> formation_topic_;
+  dds::Topic<armada_wire_Status> status_topic_;
+  dds::Reader<armada_wire_Formation> formation_reader_;
+  runtime::StatusPublisher status_;
+  runtime::StatusBoard board_;
+  dds::WaitSet waitset_;
+  std::vector<ArmLink> links_;
+  std::vector<std::uint32_t> ids_;
+  std::vector<core::ArmState> states_;
+  std::vector<core::Vec2> commands_;
+  std::vector<core::Vec2> tau_applied_;
+  std::vector<bool> fresh_;
+  runtime::FormationBook book_;
+  std::vector<core::FormationRevision> revisions_;
+  std::unique_ptr<core::RunMonitor> monitor_;
+  std::unique_ptr<io::TrajectoryWriter> trajectory_;
+  Stats stats_;
+  std::uint64_t step_ = 0;
+  double wall_time_s_ = 0.0;
+};
+
+}  // namespace
+}  // namespace armada
+
+int main(int argc, char** argv) {
+  armada::dds::ShutdownSignal shutdown;  // first: its signal mask must reach Cyclone's threads
+  CLI::App app{"armada-plant: simulates every manipulator's dynamics and serves the agents over DDS."};
+  armada::runtime::CommonOptions common;
+  armada::PlantOptions options;
+  armada::runtime::add_common_options(app, common);
+  app.add_option("--out", options.out_dir, "Directory for summary.json and trajectory.csv")->capture_default_str();
+  app.add_option("--csv-every", options.csv_every, "Write every Nth step to trajectory.csv")
+      ->capture_default_str()->check(CLI::PositiveNumber);
+  app.add_option("--duration", options.duration_s, "Simulated time in s (default: the scenario's)")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--command-deadline", options.command_deadline_fraction,
+                 "realtime: fraction of a tick to wait for commands before holding the last ones")
+      ->capture_default_str()->check(CLI::Range(0.05, 0.95));
+  app.add_option("--step-timeout", options.step_timeout_s, "lockstep: fail when a step's commands take longer (s)")
+      ->capture_default_str()->check(CLI::PositiveNumber);
+  return armada::runtime::run_process(app, argc, argv, "armada-plant", [&] {
+    armada::runtime::setup_logging("plant", common.log_level);
+    armada::io::LoadedScenario scenario = armada::io::load_scenario(common.scenario_path);
+    if (options.duration_s) scenario.spec.duration_s = *options.duration_s;
+    armada::Plant plant(common, options, scenario, shutdown);
+    return plant.run();
+  });
+}

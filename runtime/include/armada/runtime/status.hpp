@@ -1,0 +1,80 @@
+// Life cycle and presence over the Status topic. Every process publishes its state on changes
+// and as a heartbeat; a StatusBoard remembers what it heard, so a process can tell which peers
+// are present, ready or done, and whether another agent already serves its arm id.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <map>
+#include <string>
+#include <tuple>
+#include <vector>
+
+#include "armada/runtime/wire.hpp"
+
+namespace armada::runtime {
+
+using SteadyClock = std::chrono::steady_clock;
+
+// Heartbeat period and the silence after which a peer counts as gone (3 heartbeats lost).
+inline constexpr std::chrono::milliseconds kHeartbeatPeriod{200};
+inline constexpr std::chrono::milliseconds kPresenceTimeout{1500};
+
+struct Identity {
+  std::uint32_t role = 0;  // armada_wire_ROLE_*
+  std::uint32_t arm_id = 0;
+  std::uint64_t nonce = 0;
+  std::int64_t started_ns = 0;
+};
+
+[[nodiscard]] Identity make_identity(std::uint32_t role, std::uint32_t arm_id);
+[[nodiscard]] std::string role_name(std::uint32_t role, std::uint32_t arm_id);
+
+class StatusPublisher {
+ public:
+  StatusPublisher(const dds::Participant& participant, const dds::Topic<armada_wire_Status>& topic,
+                  Identity identity);
+
+  // Publishes now (a state change); returns false if DDS refused the write.
+  bool publish(std::uint32_t state, std::uint64_t step, std::uint32_t revision,
+               const std::string& text = {});
+  // Republishes the last state when a heartbeat period has passed; cheap to call every step.
+  void heartbeat();
+  [[nodiscard]] const Identity& identity() const { return identity_; }
+
+ private:
+  dds::Writer<armada_wire_Status> writer_;
+  Identity identity_;
+  armada_wire_Status last_{};
+  SteadyClock::time_point last_sent_{};
+};
+
+struct PeerStatus {
+  armada_wire_Status status{};
+  SteadyClock::time_point heard{};
+};
+
+class StatusBoard {
+ public:
+  StatusBoard(const dds::Participant& participant, const dds::Topic<armada_wire_Status>& topic);
+
+  // Takes what arrived; call regularly.
+  void poll();
+  // Peers heard within kPresenceTimeout.
+  [[nodiscard]] std::vector<PeerStatus> present() const;
+  // Agents for these arm ids that are READY or RUNNING; the ids missing.
+  [[nodiscard]] std::vector<std::uint32_t> agents_not_ready(const std::vector<std::uint32_t>& ids) const;
+  // Another live agent serving `self.arm_id` that started before `self` (the older one keeps it).
+  [[nodiscard]] const PeerStatus* older_agent_with_same_id(const Identity& self) const;
+  // The plant's latest state, if a plant is present.
+  [[nodiscard]] const PeerStatus* plant() const;
+  [[nodiscard]] bool coordinator_ready() const;
+  // Wakes `waitset` when status samples arrive.
+  void attach_to(dds::WaitSet& waitset, dds_attach_t tag);
+
+ private:
+  dds::Reader<armada_wire_Status> reader_;
+  std::map<std::tuple<std::uint32_t, std::uint32_t, std::uint64_t>, PeerStatus> peers_;
+};
+
+}  // namespace armada::runtime

@@ -1,0 +1,82 @@
+// What the three processes agree on: topic names, QoS per topic, and checks on received data.
+//
+// Topics (per-arm topics, so an agent subscribes to exactly its neighbours and nothing else
+// reaches it; the arm id is in the name and, checked, in the sample):
+//   armada_state_<id>    JointState     plant → agent id
+//   armada_command_<id>  TorqueCommand  agent id → plant
+//   armada_ee_<id>       EePosition     agent id → its neighbours (and the coordinator)
+//   armada_formation     Formation      coordinator → all, one instance per revision
+//   armada_status        Status         everyone → everyone (life cycle, heartbeats)
+//
+// QoS and why:
+//   per-step topics: RELIABLE, KEEP_LAST 1, TRANSIENT_LOCAL. Only the latest value matters
+//     (the step index says which one it is); reliability because lockstep waits for each one and
+//     a lost sample would stall it; TRANSIENT_LOCAL so a sample written before a reader matched
+//     (discovery is asynchronous) is still delivered when it does.
+//   formation: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1 per revision instance: every revision
+//     reaches late and restarted agents while the coordinator lives.
+//   status: RELIABLE, TRANSIENT_LOCAL, liveliness AUTOMATIC with a short lease, readers keep 16
+//     per instance: a dead process's instance turns not-alive within about a lease, and two
+//     agents claiming one id both get seen.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "armada.h"
+#include "armada/dds/dds.hpp"
+
+namespace armada::runtime {
+
+[[nodiscard]] std::string state_topic(std::uint32_t arm_id);
+[[nodiscard]] std::string command_topic(std::uint32_t arm_id);
+[[nodiscard]] std::string ee_topic(std::uint32_t arm_id);
+inline constexpr const char* kFormationTopic = "armada_formation";
+inline constexpr const char* kStatusTopic = "armada_status";
+
+[[nodiscard]] dds::Qos per_step_qos();
+[[nodiscard]] dds::Qos formation_qos();
+[[nodiscard]] dds::Qos status_writer_qos();
+[[nodiscard]] dds::Qos status_reader_qos();
+
+// A formation revision as it travels: edges between arm ids.
+struct WireEdge {
+  std::uint32_t tail = 0;
+  std::uint32_t head = 0;
+  double distance_m = 0.0;
+};
+
+struct WireRevision {
+  std::uint32_t revision = 0;
+  double t_effective_s = 0.0;
+  std::uint32_t revisions_scheduled = 0;
+  std::vector<WireEdge> edges;
+};
+
+// Copies a received Formation out of DDS memory.
+[[nodiscard]] WireRevision from_wire(const armada_wire_Formation& f);
+
+// Why a revision must not be used, or nothing: non-finite or non-positive distances, self or
+// duplicate edges, a graph that is not rigid.
+[[nodiscard]] std::optional<std::string> revision_problem(const WireRevision& r);
+
+// The revisions a process has accepted, by number.
+class FormationBook {
+ public:
+  // Returns false (and leaves the book as it was) when the revision is rejected.
+  bool offer(const WireRevision& r, std::string* why_rejected);
+  // The highest accepted revision with t_effective_s ≤ t; null before revision 1 arrived.
+  [[nodiscard]] const WireRevision* at(double t_s) const;
+  // Every revision the coordinator announced is here.
+  [[nodiscard]] bool complete() const;
+  [[nodiscard]] const std::vector<WireRevision>& revisions() const { return revisions_; }
+
+ private:
+  std::vector<WireRevision> revisions_;  // sorted by t_effective_s (revision order)
+};
+
+[[nodiscard]] bool all_finite(const double* values, int count);
+
+}  // namespace armada::runtime

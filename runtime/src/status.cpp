@@ -1,0 +1,139 @@
+#include "armada/runtime/status.hpp"
+
+#include <algorithm>
+#include <cstring>
+#include <random>
+
+#include <unistd.h>
+
+namespace armada::runtime {
+
+namespace {
+template <std::size_t N>
+void copy_string(char (&dst)[N], const std::string& src) {
+  const std::size_t n = std::min(src.size(), N - 1);
+  std::memcpy(dst, src.data(), n);
+  dst[n] = '\0';
+}
+}  // namespace
+
+Identity make_identity(std::uint32_t role, std::uint32_t arm_id) {
+  std::random_device rd;
+  const std::uint64_t nonce = (static_cast<std::uint64_t>(rd()) << 32) ^ rd() ^
+                              static_cast<std::uint64_t>(::getpid());
+  return Identity{role, arm_id, nonce, dds::now_realtime_ns()};
+}
+
+std::string role_name(std::uint32_t role, std::uint32_t arm_id) {
+  switch (role) {
+    case armada_wire_ROLE_PLANT: return "plant";
+    case armada_wire_ROLE_COORDINATOR: return "coordinator";
+    case armada_wire_ROLE_AGENT: return "agent " + std::to_string(arm_id);
+    default: return "unknown role " + std::to_string(role);
+  }
+}
+
+StatusPublisher::StatusPublisher(const dds::Participant& participant,
+                                 const dds::Topic<armada_wire_Status>& topic, Identity identity)
+    : writer_(participant, topic, status_writer_qos()), identity_(identity) {
+  last_.role = identity.role;
+  last_.arm_id = identity.arm_id;
+  last_.nonce = identity.nonce;
+  last_.started_ns = identity.started_ns;
+  last_.pid = static_cast<std::int32_t>(::getpid());
+  char host[65] = {};
+  ::gethostname(host, sizeof host - 1);
+  copy_string(last_.host, host);
+}
+
+bool StatusPublisher::publish(std::uint32_t state, std::uint64_t step, std::uint32_t revision,
+                              const std::string& text) {
+  last_.state = state;
+  last_.step = step;
+  last_.formation_revision = revision;
+  copy_string(last_.text, text);
+  last_.stamp_ns = dds::now_realtime_ns();
+  last_sent_ = SteadyClock::now();
+  return writer_.try_write(last_) >= 0;
+}
+
+void StatusPublisher::heartbeat() {
+  if (SteadyClock::now() - last_sent_ < kHeartbeatPeriod) return;
+  last_.stamp_ns = dds::now_realtime_ns();
+  last_sent_ = SteadyClock::now();
+  (void)writer_.try_write(last_);
+}
+
+StatusBoard::StatusBoard(const dds::Participant& participant,
+                         const dds::Topic<armada_wire_Status>& topic)
+    : reader_(participant, topic, status_reader_qos()) {}
+
+void StatusBoard::attach_to(dds::WaitSet& waitset, dds_attach_t tag) {
+  reader_.set_status_mask(DDS_DATA_AVAILABLE_STATUS);
+  waitset.attach(reader_.handle(), tag);
+}
+
+void StatusBoard::poll() {
+  const auto now = SteadyClock::now();
+  (void)reader_.take_with([&](const armada_wire_Status& s) {
+    PeerStatus& p = peers_[{s.role, s.arm_id, s.nonce}];
+    p.status = s;
+    p.heard = now;
+  });
+}
+
+std::vector<PeerStatus> StatusBoard::present() const {
+  const auto now = SteadyClock::now();
+  std::vector<PeerStatus> out;
+  for (const auto& [key, p] : peers_) {
+    if (now - p.heard < kPresenceTimeout) out.push_back(p);
+  }
+  return out;
+}
+
+std::vector<std::uint32_t> StatusBoard::agents_not_ready(const std::vector<std::uint32_t>& ids) const {
+  std::vector<std::uint32_t> missing;
+  const std::vector<PeerStatus> live = present();
+  for (std::uint32_t id : ids) {
+    const bool ready = std::any_of(live.begin(), live.end(), [id](const PeerStatus& p) {
+      return p.status.role == armada_wire_ROLE_AGENT && p.status.arm_id == id &&
+             (p.status.state == armada_wire_STATE_READY || p.status.state == armada_wire_STATE_RUNNING);
+    });
+    if (!ready) missing.push_back(id);
+  }
+  return missing;
+}
+
+const PeerStatus* StatusBoard::older_agent_with_same_id(const Identity& self) const {
+  const auto now = SteadyClock::now();
+  for (const auto& [key, p] : peers_) {
+    const armada_wire_Status& s = p.status;
+    if (s.role != armada_wire_ROLE_AGENT || s.arm_id != self.arm_id || s.nonce == self.nonce) continue;
+    if (now - p.heard >= kPresenceTimeout) continue;
+    if (s.state == armada_wire_STATE_DONE || s.state == armada_wire_STATE_FAILED) continue;
+    const bool older = s.started_ns < self.started_ns ||
+                       (s.started_ns == self.started_ns && s.nonce < self.nonce);
+    if (older) return &p;
+  }
+  return nullptr;
+}
+
+const PeerStatus* StatusBoard::plant() const {
+  const PeerStatus* latest = nullptr;
+  const auto now = SteadyClock::now();
+  for (const auto& [key, p] : peers_) {
+    if (p.status.role != armada_wire_ROLE_PLANT || now - p.heard >= kPresenceTimeout) continue;
+    if (latest == nullptr || p.status.started_ns > latest->status.started_ns) latest = &p;
+  }
+  return latest;
+}
+
+bool StatusBoard::coordinator_ready() const {
+  const std::vector<PeerStatus> live = present();
+  return std::any_of(live.begin(), live.end(), [](const PeerStatus& p) {
+    return p.status.role == armada_wire_ROLE_COORDINATOR &&
+           (p.status.state == armada_wire_STATE_READY || p.status.state == armada_wire_STATE_RUNNING);
+  });
+}
+
+}  // namespace armada::runtime

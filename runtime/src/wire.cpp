@@ -1,0 +1,124 @@
+#include "armada/runtime/wire.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <set>
+
+#include "armada/core/formation.hpp"
+
+namespace armada::runtime {
+
+std::string state_topic(std::uint32_t arm_id) { return "armada_state_" + std::to_string(arm_id); }
+std::string command_topic(std::uint32_t arm_id) { return "armada_command_" + std::to_string(arm_id); }
+std::string ee_topic(std::uint32_t arm_id) { return "armada_ee_" + std::to_string(arm_id); }
+
+dds::Qos per_step_qos() {
+  dds::Qos q;
+  q.reliable(DDS_SECS(1)).keep_last(1).transient_local();
+  return q;
+}
+
+dds::Qos formation_qos() {
+  dds::Qos q;
+  q.reliable(DDS_SECS(1)).keep_last(1).transient_local();
+  return q;
+}
+
+dds::Qos status_writer_qos() {
+  dds::Qos q;
+  q.reliable(DDS_SECS(1)).keep_last(1).transient_local().liveliness_automatic(DDS_MSECS(1000));
+  return q;
+}
+
+dds::Qos status_reader_qos() {
+  dds::Qos q;
+  q.reliable(DDS_SECS(1)).keep_last(16).transient_local().liveliness_automatic(DDS_MSECS(1000));
+  return q;
+}
+
+WireRevision from_wire(const armada_wire_Formation& f) {
+  WireRevision r;
+  r.revision = f.revision;
+  r.t_effective_s = f.t_effective_s;
+  r.revisions_scheduled = f.revisions_scheduled;
+  r.edges.reserve(f.edges._length);
+  for (std::uint32_t i = 0; i < f.edges._length; ++i) {
+    const armada_wire_FormationEdge& e = f.edges._buffer[i];
+    r.edges.push_back({e.tail, e.head, e.distance_m});
+  }
+  return r;
+}
+
+bool all_finite(const double* values, int count) {
+  for (int i = 0; i < count; ++i) {
+    if (!std::isfinite(values[i])) return false;
+  }
+  return true;
+}
+
+std::optional<std::string> revision_problem(const WireRevision& r) {
+  const std::string name = "formation revision " + std::to_string(r.revision);
+  if (r.revision == 0) return name + ": revision numbers start at 1";
+  if (!std::isfinite(r.t_effective_s) || r.t_effective_s < 0.0) {
+    return name + ": t_effective_s is not a finite time >= 0";
+  }
+  if (r.edges.empty()) return name + ": has no edges";
+  std::map<std::uint32_t, int> index;
+  std::set<std::pair<std::uint32_t, std::uint32_t>> seen;
+  for (const WireEdge& e : r.edges) {
+    if (!std::isfinite(e.distance_m) || e.distance_m <= 0.0) {
+      return name + ": edge (" + std::to_string(e.tail) + ", " + std::to_string(e.head) +
+             ") has distance " + std::to_string(e.distance_m);
+    }
+    if (e.tail == e.head) return name + ": edge joins arm " + std::to_string(e.tail) + " to itself";
+    if (!seen.insert({std::min(e.tail, e.head), std::max(e.tail, e.head)}).second) {
+      return name + ": edge (" + std::to_string(e.tail) + ", " + std::to_string(e.head) + ") twice";
+    }
+    index.emplace(e.tail, static_cast<int>(index.size()));
+    index.emplace(e.head, static_cast<int>(index.size()));
+  }
+  std::vector<core::Edge> edges;
+  for (const WireEdge& e : r.edges) edges.push_back({index.at(e.tail), index.at(e.head), e.distance_m});
+  if (!core::Formation(static_cast<int>(index.size()), edges).generically_rigid()) {
+    return name + ": graph is not rigid";
+  }
+  return std::nullopt;
+}
+
+bool FormationBook::offer(const WireRevision& r, std::string* why_rejected) {
+  if (const auto problem = revision_problem(r)) {
+    if (why_rejected) *why_rejected = *problem;
+    return false;
+  }
+  const auto same = std::find_if(revisions_.begin(), revisions_.end(),
+                                 [&](const WireRevision& x) { return x.revision == r.revision; });
+  if (same != revisions_.end()) {
+    *same = r;  // a restarted coordinator republishes the same revision
+  } else {
+    revisions_.push_back(r);
+  }
+  std::sort(revisions_.begin(), revisions_.end(),
+            [](const WireRevision& a, const WireRevision& b) { return a.revision < b.revision; });
+  return true;
+}
+
+const WireRevision* FormationBook::at(double t_s) const {
+  const WireRevision* current = nullptr;
+  for (const WireRevision& r : revisions_) {
+    if (r.t_effective_s <= t_s) current = &r;
+  }
+  return current;
+}
+
+bool FormationBook::complete() const {
+  if (revisions_.empty()) return false;
+  const std::uint32_t expected = revisions_.back().revisions_scheduled;
+  if (revisions_.size() < expected) return false;
+  for (std::uint32_t i = 0; i < expected; ++i) {
+    if (revisions_[i].revision != i + 1) return false;
+  }
+  return true;
+}
+
+}  // namespace armada::runtime

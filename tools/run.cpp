@@ -1,0 +1,291 @@
+// armada run: the distributed system on this host. Starts the coordinator, the plant and one
+// agent process per arm (all on one DDS domain, loopback only), supervises them, and prints the
+// plant's summary. A child that dies is reported by name and the rest are stopped; SIGINT or
+// SIGTERM stops every child before armada exits. Children also get SIGTERM if armada itself dies
+// (PR_SET_PDEATHSIG), so no process is left behind.
+#include <cerrno>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <fcntl.h>
+#include <google/protobuf/util/json_util.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "armada/io/record.hpp"
+#include "armada/io/scenario.hpp"
+#include "tools/commands.hpp"
+
+namespace armada::tools {
+
+namespace {
+
+struct Child {
+  std::string name;  // "plant", "coordinator", "agent 3"
+  std::string log_path;
+  pid_t pid = -1;
+  bool running = false;
+  int status = 0;
+};
+
+std::string executable_dir() {
+  char buf[4096];
+  const ssize_t n = ::readlink("/proc/self/exe", buf, sizeof buf - 1);
+  if (n <= 0) throw std::runtime_error("cannot find the armada executable's directory");
+  buf[n] = '\0';
+  std::string path(buf);
+  return path.substr(0, path.rfind('/'));
+}
+
+std::string describe_exit(int status) {
+  if (WIFEXITED(status)) return "exited with code " + std::to_string(WEXITSTATUS(status));
+  if (WIFSIGNALED(status)) {
+    return std::string("killed by signal ") + std::to_string(WTERMSIG(status)) + " (" + strsignal(WTERMSIG(status)) + ")";
+  }
+  return "ended with status " + std::to_string(status);
+}
+
+std::string last_lines(const std::string& path, int count) {
+  std::ifstream in(path);
+  std::vector<std::string> lines;
+  for (std::string line; std::getline(in, line);) lines.push_back(line);
+  std::string out;
+  for (std::size_t i = lines.size() > static_cast<std::size_t>(count) ? lines.size() - count : 0; i < lines.size(); ++i) {
+    out += "    " + lines[i] + "\n";
+  }
+  return out;
+}
+
+class Supervisor {
+ public:
+  explicit Supervisor(sigset_t blocked) : blocked_(blocked) {}
+  ~Supervisor() { stop_all(std::chrono::seconds(3)); }
+
+  void spawn(const std::string& name, const std::string& binary, std::vector<std::string> args,
+             const std::string& log_path) {
+    Child child{name, log_path};
+    std::vector<char*> argv;
+    args.insert(args.begin(), binary);
+    for (std::string& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    const pid_t parent = ::getpid();
+    const pid_t pid = ::fork();
+    if (pid < 0) throw std::runtime_error("fork failed: " + std::string(std::strerror(errno)));
+    if (pid == 0) {
+      // Die with the launcher, whatever kills it.
+      ::prctl(PR_SET_PDEATHSIG, SIGTERM);
+      if (::getppid() != parent) ::_exit(127);
+      sigset_t none;
+      sigemptyset(&none);
+      ::sigprocmask(SIG_SETMASK, &none, nullptr);
+      const int fd = ::open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      if (fd >= 0) {
+        ::dup2(fd, STDOUT_FILENO);
+        ::dup2(fd, STDERR_FILENO);
+        ::close(fd);
+      }
+      ::execv(binary.c_str(), argv.data());
+      std::fprintf(stderr, "cannot start %s: %s\n", binary.c_str(), std::strerror(errno));
+      ::_exit(127);
+    }
+    child.pid = pid;
+    child.running = true;
+    children_.push_back(child);
+  }
+
+  // Reaps ended children; returns those that ended in this call.
+  std::vector<Child*> reap() {
+    std::vector<Child*> ended;
+    for (Child& c : children_) {
+      if (!c.running) continue;
+      int status = 0;
+      const pid_t r = ::waitpid(c.pid, &status, WNOHANG);
+      if (r == c.pid) {
+        c.running = false;
+        c.status = status;
+        ended.push_back(&c);
+      }
+    }
+    return ended;
+  }
+
+  // Waits for a signal or a child's end, at most `timeout`; returns the signal number or 0.
+  int wait_event(std::chrono::milliseconds timeout) {
+    timespec ts{.tv_sec = static_cast<time_t>(timeout.count() / 1000),
+                .tv_nsec = static_cast<long>((timeout.count() % 1000) * 1000000)};
+    const int sig = ::sigtimedwait(&blocked_, nullptr, &ts);
+    return sig > 0 && sig != SIGCHLD ? sig : 0;
+  }
+
+  [[nodiscard]] bool any_running() const {
+    for (const Child& c : children_) {
+      if (c.running) return true;
+    }
+    return false;
+  }
+
+  // SIGTERM to everyone still running, SIGKILL to whoever outlives `grace`.
+  void stop_all(std::chrono::milliseconds grace) {
+    for (Child& c : children_) {
+      if (c.running) ::kill(c.pid, SIGTERM);
+    }
+    const auto until = std::chrono::steady_clock::now() + grace;
+    while (any_running() && std::chrono::steady_clock::now() < until) {
+      (void)wait_event(std::chrono::milliseconds(50));
+      (void)reap();
+    }
+    for (Child& c : children_) {
+      if (c.running) {
+        ::kill(c.pid, SIGKILL);
+        ::waitpid(c.pid, &c.status, 0);
+        c.running = false;
+      }
+    }
+  }
+
+  Child* find(const std::string& name) {
+    for (Child& c : children_) {
+      if (c.name == name) return &c;
+    }
+    return nullptr;
+  }
+
+ private:
+  sigset_t blocked_;
+  std::vector<Child> children_;
+};
+
+}  // namespace
+
+CLI::App* add_run_command(CLI::App& app, RunOptions& o) {
+  CLI::App* run = app.add_subcommand(
+      "run", "Run the distributed system on this host: coordinator, plant and one agent process per arm, over DDS.");
+  run->add_option("scenario", o.scenario_path, "Scenario file (protobuf text format)")->required();
+  run->add_option("--mode", o.mode, "lockstep (deterministic, equals armada sim) or realtime (wall-clock ticks)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"lockstep", "realtime"}));
+  run->add_option("--duration", o.duration_s, "Simulated time in s (default: the scenario's)")->check(CLI::PositiveNumber);
+  run->add_option("--out", o.out_dir, "Directory for summary.json, trajectory.csv and logs/")->capture_default_str();
+  run->add_option("--csv-every", o.csv_every, "Write every Nth control step to trajectory.csv")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  run->add_option("--domain", o.domain_id, "DDS domain id (default: derived from the process id, so parallel runs do not mix)")
+      ->check(CLI::Range(0, 230));
+  run->add_option("--start-timeout", o.start_timeout_s, "Seconds the processes wait for each other at start")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  run->add_flag("--quiet", o.quiet, "Print only errors");
+  return run;
+}
+
+int run_distributed(const RunOptions& o) {
+  // Refuse bad input before starting anything.
+  const io::LoadedScenario scenario = io::load_scenario(o.scenario_path);
+  for (const std::string& w : scenario.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
+  const int domain = o.domain_id >= 0 ? o.domain_id : 1 + static_cast<int>(::getpid() % 200);
+  const std::string bin = executable_dir();
+  const std::string logs = o.out_dir + "/logs";
+  io::ensure_directory(logs);
+  std::remove((o.out_dir + "/summary.json").c_str());
+
+  sigset_t blocked;
+  sigemptyset(&blocked);
+  sigaddset(&blocked, SIGINT);
+  sigaddset(&blocked, SIGTERM);
+  sigaddset(&blocked, SIGCHLD);
+  sigaddset(&blocked, SIGHUP);
+  ::sigprocmask(SIG_BLOCK, &blocked, nullptr);
+
+  const std::vector<std::string> common = {o.scenario_path, "--domain", std::to_string(domain), "--mode", o.mode,
+                                           "--start-timeout", std::to_string(o.start_timeout_s)};
+  Supervisor supervisor(blocked);
+  auto with = [&](std::vector<std::string> extra) {
+    std::vector<std::string> args = common;
+    args.insert(args.end(), extra.begin(), extra.end());
+    return args;
+  };
+  supervisor.spawn("coordinator", bin + "/armada-coordinator", common, logs + "/coordinator.log");
+  std::vector<std::string> plant_args = {"--out", o.out_dir, "--csv-every", std::to_string(o.csv_every)};
+  if (o.duration_s) {
+    plant_args.push_back("--duration");
+    plant_args.push_back(std::to_string(*o.duration_s));
+  }
+  supervisor.spawn("plant", bin + "/armada-plant", with(plant_args), logs + "/plant.log");
+  for (const core::ArmSpec& arm : scenario.spec.arms) {
+    supervisor.spawn("agent " + std::to_string(arm.id), bin + "/armada-agent",
+                     with({"--id", std::to_string(arm.id)}), logs + "/agent-" + std::to_string(arm.id) + ".log");
+  }
+  if (!o.quiet) {
+    std::printf("armada run: %s, %s mode, DDS domain %d (loopback), %zu agents; logs in %s\n",
+                scenario.proto.name().c_str(), o.mode.c_str(), domain, scenario.spec.arms.size(), logs.c_str());
+    std::fflush(stdout);
+  }
+
+  int plant_code = -1;
+  std::string failure;
+  while (supervisor.any_running()) {
+    if (const int sig = supervisor.wait_event(std::chrono::milliseconds(200)); sig != 0) {
+      std::fprintf(stderr, "armada run: %s: stopping every process\n", strsignal(sig));
+      supervisor.stop_all(std::chrono::seconds(5));
+      return 128 + sig;
+    }
+    for (Child* c : supervisor.reap()) {
+      if (c->name == "plant") {
+        if (WIFEXITED(c->status) && (WEXITSTATUS(c->status) == kExitOk || WEXITSTATUS(c->status) == kExitNotConverged)) {
+          plant_code = WEXITSTATUS(c->status);
+        } else {
+          failure = "plant (pid " + std::to_string(c->pid) + ") " + describe_exit(c->status) + "\n" + last_lines(c->log_path, 3);
+        }
+      } else if (plant_code < 0 && !(WIFEXITED(c->status) && WEXITSTATUS(c->status) == kExitOk)) {
+        // Before the plant finished nobody may fail; exit 0 means it saw the plant's DONE.
+        failure = c->name + " (pid " + std::to_string(c->pid) + ") " + describe_exit(c->status) + "\n" +
+                  last_lines(c->log_path, 3);
+      }
+    }
+    if (!failure.empty()) {
+      std::fprintf(stderr, "armada run: error: %s", failure.c_str());
+      supervisor.stop_all(std::chrono::seconds(5));
+      std::fprintf(stderr, "armada run: stopped every process; logs in %s\n", logs.c_str());
+      return kExitRuntime;
+    }
+    if (plant_code >= 0) {
+      // Agents and coordinator end themselves on the plant's DONE; give them a moment.
+      const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+      while (supervisor.any_running() && std::chrono::steady_clock::now() < until) {
+        (void)supervisor.wait_event(std::chrono::milliseconds(50));
+        for (Child* c : supervisor.reap()) {
+          if (!(WIFEXITED(c->status) && WEXITSTATUS(c->status) == kExitOk)) {
+            std::fprintf(stderr, "armada run: warning: %s %s after the run\n", c->name.c_str(),
+                         describe_exit(c->status).c_str());
+          }
+        }
+      }
+      supervisor.stop_all(std::chrono::seconds(3));
+      break;
+    }
+  }
+
+  std::ifstream in(o.out_dir + "/summary.json");
+  std::stringstream text;
+  text << in.rdbuf();
+  record::RunSummary summary;
+  if (!google::protobuf::util::JsonStringToMessage(text.str(), &summary).ok()) {
+    std::fprintf(stderr, "armada run: error: the plant wrote no readable %s/summary.json\n", o.out_dir.c_str());
+    return kExitRuntime;
+  }
+  if (!o.quiet) {
+    std::printf("%s", io::describe(summary).c_str());
+    std::printf("  wrote %s/summary.json and %s/trajectory.csv\n", o.out_dir.c_str(), o.out_dir.c_str());
+  }
+  return plant_code;
+}
+
+}  // namespace armada::tools
