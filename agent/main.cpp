@@ -4,8 +4,8 @@
 // positions from their agents, over DDS. Nothing of other arms' joints, gains or types reaches it.
 //
 // Each step: JointState k arrives → publish own end-effector x_i(k) → wait for the neighbours'
-// x_j(k) (lockstep: until they are in; realtime: until --neighbour-wait has passed, then use the
-// latest, counted as stale) → τ_i(k) = core law → TorqueCommand k.
+// x_j(k) (lockstep: until they are in; realtime: at most --neighbour-wait, by default not at all,
+// then use the latest, counted as stale) → τ_i(k) = core law → TorqueCommand k.
 #include <map>
 #include <memory>
 #include <optional>
@@ -24,7 +24,7 @@ using runtime::SteadyClock;
 
 struct AgentOptions {
   std::uint32_t arm_id = 0;
-  double neighbour_wait_s = -1.0;  // realtime; −1: 30 % of the control period
+  double neighbour_wait_s = 0.0;  // realtime: 0 = use the neighbours' latest positions at once
   double idle_timeout_s = 30.0;
 };
 
@@ -37,17 +37,17 @@ struct NeighbourLink {
 class Agent {
  public:
   Agent(const runtime::CommonOptions& common, const AgentOptions& options,
-        const core::ArmSpec& arm, double control_period_s, dds::ShutdownSignal& shutdown)
+        const core::ArmSpec& arm, dds::ShutdownSignal& shutdown)
       : common_(common),
         options_(options),
         controller_(arm.model, arm.actuation, arm.gains, arm.joint1_encoder, arm.initial.q),
         neighbour_wait_(std::chrono::duration_cast<SteadyClock::duration>(std::chrono::duration<double>(
-            options.neighbour_wait_s >= 0.0 ? options.neighbour_wait_s : 0.3 * control_period_s))),
+            options.neighbour_wait_s))),
         shutdown_(shutdown),
         participant_(common.domain_id),
-        state_topic_(participant_, armada_wire_JointState_desc, runtime::state_topic(options.arm_id), runtime::per_step_qos()),
-        command_topic_(participant_, armada_wire_TorqueCommand_desc, runtime::command_topic(options.arm_id), runtime::per_step_qos()),
-        ee_topic_(participant_, armada_wire_EePosition_desc, runtime::ee_topic(options.arm_id), runtime::per_step_qos()),
+        state_topic_(participant_, armada_wire_JointState_desc, runtime::state_topic(options.arm_id), runtime::per_step_qos(common.mode())),
+        command_topic_(participant_, armada_wire_TorqueCommand_desc, runtime::command_topic(options.arm_id), runtime::per_step_qos(common.mode())),
+        ee_topic_(participant_, armada_wire_EePosition_desc, runtime::ee_topic(options.arm_id), runtime::per_step_qos(common.mode())),
         formation_topic_(participant_, armada_wire_Formation_desc, runtime::kFormationTopic, runtime::formation_qos()),
         status_topic_(participant_, armada_wire_Status_desc, runtime::kStatusTopic, runtime::status_writer_qos()),
         state_reader_(participant_, state_topic_),
@@ -120,11 +120,19 @@ class Agent {
     if (links_.count(neighbour)) return;
     NeighbourLink link;
     link.topic = std::make_unique<dds::Topic<armada_wire_EePosition>>(
-        participant_, armada_wire_EePosition_desc, runtime::ee_topic(neighbour), runtime::per_step_qos());
+        participant_, armada_wire_EePosition_desc, runtime::ee_topic(neighbour), runtime::per_step_qos(common_.mode()));
     link.reader = std::make_unique<dds::Reader<armada_wire_EePosition>>(participant_, *link.topic);
-    link.reader->set_status_mask(DDS_DATA_AVAILABLE_STATUS);
-    waitset_.attach(link.reader->handle(), static_cast<dds_attach_t>(neighbour));
+    // Wake on neighbours only when this agent waits for them; otherwise their latest positions
+    // are taken when a joint state arrives, saving a wake-up per neighbour per tick.
+    if (waits_for_neighbours()) {
+      link.reader->set_status_mask(DDS_DATA_AVAILABLE_STATUS);
+      waitset_.attach(link.reader->handle(), static_cast<dds_attach_t>(neighbour));
+    }
     links_.emplace(neighbour, std::move(link));
+  }
+
+  [[nodiscard]] bool waits_for_neighbours() const {
+    return common_.mode() == runtime::Mode::kLockstep || neighbour_wait_ > SteadyClock::duration::zero();
   }
 
   void wait_for_formation() {
@@ -324,8 +332,11 @@ int main(int argc, char** argv) {
   armada::runtime::add_common_options(app, common);
   app.add_option("--id", options.arm_id, "Arm id this agent controls (as in the scenario)")->required();
   app.add_option("--neighbour-wait", options.neighbour_wait_s,
-                 "realtime: seconds after a joint state to wait for neighbours before using their "
-                 "latest positions (default 30 % of the control period)");
+                 "realtime: seconds after a joint state to wait for the neighbours' positions of the "
+                 "same tick before using their latest ones; 0 (default) never waits: the formation "
+                 "loop is slow, a tick-old neighbour costs little, a late command costs much")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   app.add_option("--idle-timeout", options.idle_timeout_s, "Stop when no joint state arrives for this long (s)")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
@@ -339,8 +350,7 @@ int main(int argc, char** argv) {
       throw armada::runtime::StartRefused("arm " + std::to_string(options.arm_id) + " is not in " +
                                           common.scenario_path);
     }
-    armada::Agent agent(common, options, scenario.spec.arms[static_cast<std::size_t>(index)],
-                        scenario.spec.control_period_s, shutdown);
+    armada::Agent agent(common, options, scenario.spec.arms[static_cast<std::size_t>(index)], shutdown);
     return agent.run();
   });
 }

@@ -46,10 +46,8 @@ class Coordinator {
     for (const core::ArmSpec& arm : spec_.arms) {
       Watch w;
       w.topic = std::make_unique<dds::Topic<armada_wire_EePosition>>(
-          participant_, armada_wire_EePosition_desc, runtime::ee_topic(arm.id), runtime::per_step_qos());
+          participant_, armada_wire_EePosition_desc, runtime::ee_topic(arm.id), runtime::per_step_qos(common_.mode()));
       w.reader = std::make_unique<dds::Reader<armada_wire_EePosition>>(participant_, *w.topic);
-      w.reader->set_status_mask(DDS_DATA_AVAILABLE_STATUS);
-      waitset_.attach(w.reader->handle(), static_cast<dds_attach_t>(arm.id));
       watches_.push_back(std::move(w));
     }
     board_.attach_to(waitset_, 0);
@@ -112,6 +110,10 @@ class Coordinator {
     }
   }
 
+  // Polls the positions every 100 ms instead of waking on each sample: the coordinator watches,
+  // it is not in the loop, and on a small host every wake-up competes with the control loop.
+  // Settle times it logs are therefore resolved to about 100 ms of wall time; the plant's
+  // summary has them to the step.
   int watch() {
     const auto no_plant_limit = std::chrono::duration<double>(common_.start_timeout_s);
     const auto started = SteadyClock::now();

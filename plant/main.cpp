@@ -3,7 +3,8 @@
 // control period (zero-order hold; a passive joint gets none) and integrates.
 //   lockstep: step k+1 starts only when every command of step k is in — deterministic.
 //   realtime: ticks on an absolute-deadline clock; commands later than --command-deadline in the
-//             tick are not waited for: the last command is held and the miss counted.
+//             tick are not waited for: the arm gets zero torque for that tick (--late-policy
+//             zero, the default) or its last command again (hold), and the miss is counted.
 // At the end it writes summary.json and trajectory.csv, the same files as `armada sim`, plus
 // the timing statistics.
 #include <algorithm>
@@ -30,6 +31,7 @@ struct PlantOptions {
   std::optional<double> duration_s;
   double command_deadline_fraction = 0.6;  // realtime: wait for commands up to this part of a tick
   double step_timeout_s = 10.0;            // lockstep: a step with a command missing this long fails
+  std::string late_policy = "zero";         // realtime: what a late command's arm gets
 };
 
 // Torques beyond this are not a controller's output but corrupt data.
@@ -74,9 +76,9 @@ class Plant {
       const std::uint32_t id = spec_.arms[i].id;
       ArmLink link;
       link.state_topic = std::make_unique<dds::Topic<armada_wire_JointState>>(
-          participant_, armada_wire_JointState_desc, runtime::state_topic(id), runtime::per_step_qos());
+          participant_, armada_wire_JointState_desc, runtime::state_topic(id), runtime::per_step_qos(common.mode()));
       link.command_topic = std::make_unique<dds::Topic<armada_wire_TorqueCommand>>(
-          participant_, armada_wire_TorqueCommand_desc, runtime::command_topic(id), runtime::per_step_qos());
+          participant_, armada_wire_TorqueCommand_desc, runtime::command_topic(id), runtime::per_step_qos(common.mode()));
       link.state_writer = std::make_unique<dds::Writer<armada_wire_JointState>>(participant_, *link.state_topic);
       link.command_reader = std::make_unique<dds::Reader<armada_wire_TorqueCommand>>(participant_, *link.command_topic);
       link.command_reader->set_status_mask(DDS_DATA_AVAILABLE_STATUS);
@@ -203,13 +205,14 @@ class Plant {
           ++stats_.rejected;
           return;
         }
+        // Late answers count in the latency too: leaving them out would flatter the tail.
+        stats_.round_trip_us.push_back(static_cast<double>(dds::now_realtime_ns() - c.state_stamp_ns) * 1e-3);
         if (c.step < static_cast<std::uint64_t>(k)) {
           ++stats_.late;  // an answer to an earlier tick, after it was given up on
           return;
         }
         commands_[i] = core::Vec2(c.tau_nm[0], c.tau_nm[1]);
         fresh_[i] = true;
-        stats_.round_trip_us.push_back(static_cast<double>(dds::now_realtime_ns() - c.state_stamp_ns) * 1e-3);
       });
     }
   }
@@ -246,29 +249,35 @@ class Plant {
     stats_.round_trip_us.reserve(static_cast<std::size_t>(spec_.step_count() + 1) * links_.size());
   }
 
+  // Waits (lockstep style) until every command of step k is in; an error names the silent agents.
+  std::optional<std::string> collect_all_commands(std::int64_t k) {
+    const auto step_timeout = std::chrono::duration<double>(options_.step_timeout_s);
+    const auto started = SteadyClock::now();
+    while (!all_fresh()) {
+      if (shutdown_.requested()) return "stopped by signal at step " + std::to_string(k);
+      (void)waitset_.wait(DDS_MSECS(100));
+      take_commands(k);
+      status_.heartbeat();
+      if (SteadyClock::now() - started > step_timeout) {
+        std::string missing;
+        for (std::size_t i = 0; i < fresh_.size(); ++i) {
+          if (!fresh_[i]) missing += (missing.empty() ? "" : ", ") + std::to_string(ids_[i]);
+        }
+        return "no command for step " + std::to_string(k) + " from agent(s) " + missing + " within " +
+               std::to_string(options_.step_timeout_s) + " s";
+      }
+    }
+    return std::nullopt;
+  }
+
   std::optional<std::string> run_lockstep() {
     prepare_outputs();
     const std::int64_t steps = spec_.step_count();
-    const auto step_timeout = std::chrono::duration<double>(options_.step_timeout_s);
     for (std::int64_t k = 0; k <= steps; ++k) {
       step_ = static_cast<std::uint64_t>(k);
       std::fill(fresh_.begin(), fresh_.end(), false);
       publish_states(k);
-      const auto started = SteadyClock::now();
-      while (!all_fresh()) {
-        if (shutdown_.requested()) return "stopped by signal at step " + std::to_string(k);
-        (void)waitset_.wait(DDS_MSECS(100));
-        take_commands(k);
-        status_.heartbeat();
-        if (SteadyClock::now() - started > step_timeout) {
-          std::string missing;
-          for (std::size_t i = 0; i < fresh_.size(); ++i) {
-            if (!fresh_[i]) missing += (missing.empty() ? "" : ", ") + std::to_string(ids_[i]);
-          }
-          return "no command for step " + std::to_string(k) + " from agent(s) " + missing + " within " +
-                 std::to_string(options_.step_timeout_s) + " s";
-        }
-      }
+      if (auto failure = collect_all_commands(k)) return failure;
       apply_and_record(k, k < steps);
       if ((k & 0xff) == 0) {
         board_.poll();
@@ -283,13 +292,26 @@ class Plant {
     const std::int64_t steps = spec_.step_count();
     const auto period = std::chrono::duration_cast<SteadyClock::duration>(std::chrono::duration<double>(spec_.control_period_s));
     const auto deadline = std::chrono::duration_cast<SteadyClock::duration>(period * options_.command_deadline_fraction);
-    const auto t0 = SteadyClock::now() + std::chrono::milliseconds(50);
-    for (std::int64_t k = 0; k <= steps; ++k) {
+    // Step 0 waits for every agent, so first-call costs (page faults, first allocations) do not
+    // count as late commands; the clock starts when the last one is in.
+    std::fill(fresh_.begin(), fresh_.end(), false);
+    publish_states(0);
+    if (auto failure = collect_all_commands(0)) return failure;
+    auto t0 = SteadyClock::now();
+    apply_and_record(0, steps > 0);
+    for (std::int64_t k = 1; k <= steps; ++k) {
       if (shutdown_.requested()) return "stopped by signal at step " + std::to_string(k);
       step_ = static_cast<std::uint64_t>(k);
-      const auto tick = t0 + k * period;
+      auto tick = t0 + k * period;
       std::this_thread::sleep_until(tick);
-      if (SteadyClock::now() - tick > period) ++stats_.overruns;
+      if (const auto behind = SteadyClock::now() - tick; behind > period) {
+        // The simulator itself fell behind (it was not scheduled). Catching up with a burst of
+        // ticks would give the agents no time to answer and show the controller a fault that
+        // is the simulator's; instead the clock is re-anchored and the overrun counted.
+        ++stats_.overruns;
+        t0 += behind;
+        tick += behind;
+      }
       std::fill(fresh_.begin(), fresh_.end(), false);
       publish_states(k);
       const auto command_deadline = tick + deadline;
@@ -299,8 +321,12 @@ class Plant {
         (void)waitset_.wait(std::chrono::duration_cast<std::chrono::nanoseconds>(left).count());
         take_commands(k);
       }
-      for (bool f : fresh_) {
-        if (!f) ++stats_.held;  // zero-order hold of the previous command
+      for (std::size_t i = 0; i < fresh_.size(); ++i) {
+        if (fresh_[i]) continue;
+        ++stats_.held;
+        // hold: zero-order hold of the previous command. zero: the arm coasts this tick; a
+        // held damping torque answers an old velocity and, at K_D T / I ≈ 1.5, can pump energy.
+        if (options_.late_policy == "zero") commands_[i] = core::Vec2::Zero();
       }
       apply_and_record(k, k < steps);
       if ((k & 0x3f) == 0) {
@@ -379,6 +405,9 @@ int main(int argc, char** argv) {
   app.add_option("--command-deadline", options.command_deadline_fraction,
                  "realtime: fraction of a tick to wait for commands before holding the last ones")
       ->capture_default_str()->check(CLI::Range(0.05, 0.95));
+  app.add_option("--late-policy", options.late_policy,
+                 "realtime: torque for an arm whose command is late: hold (the last one) or zero (coast)")
+      ->capture_default_str()->check(CLI::IsMember({"hold", "zero"}));
   app.add_option("--step-timeout", options.step_timeout_s, "lockstep: fail when a step's commands take longer (s)")
       ->capture_default_str()->check(CLI::PositiveNumber);
   return armada::runtime::run_process(app, argc, argv, "armada-plant", [&] {

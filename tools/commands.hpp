@@ -25,6 +25,9 @@ struct RunOptions {
   int csv_every = 1;
   int domain_id = -1;  // −1: pick one from the process id so parallel runs do not mix
   double start_timeout_s = 20.0;
+  std::optional<double> neighbour_wait_s;          // realtime, passed to the agents
+  std::optional<double> command_deadline_fraction;  // realtime, passed to the plant
+  std::string late_policy = "zero";                 // realtime, passed to the plant
   bool quiet = false;
 };
 

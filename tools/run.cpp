@@ -182,6 +182,17 @@ CLI::App* add_run_command(CLI::App& app, RunOptions& o) {
   run->add_option("--start-timeout", o.start_timeout_s, "Seconds the processes wait for each other at start")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  run->add_option("--neighbour-wait", o.neighbour_wait_s,
+                  "realtime: how long an agent waits for its neighbours' positions of this tick before "
+                  "using their latest (s; default 0: never wait)")
+      ->check(CLI::NonNegativeNumber);
+  run->add_option("--command-deadline", o.command_deadline_fraction,
+                  "realtime: fraction of a tick the plant waits for commands before holding the last ones")
+      ->check(CLI::Range(0.05, 0.95));
+  run->add_option("--late-policy", o.late_policy,
+                  "realtime: torque for an arm whose command is late: hold (the last one) or zero (coast)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"hold", "zero"}));
   run->add_flag("--quiet", o.quiet, "Print only errors");
   return run;
 }
@@ -213,15 +224,30 @@ int run_distributed(const RunOptions& o) {
     return args;
   };
   supervisor.spawn("coordinator", bin + "/armada-coordinator", common, logs + "/coordinator.log");
-  std::vector<std::string> plant_args = {"--out", o.out_dir, "--csv-every", std::to_string(o.csv_every)};
+  std::vector<std::string> plant_args = {"--out", o.out_dir, "--csv-every", std::to_string(o.csv_every),
+                                         "--late-policy", o.late_policy};
   if (o.duration_s) {
     plant_args.push_back("--duration");
     plant_args.push_back(std::to_string(*o.duration_s));
   }
+  if (o.command_deadline_fraction) {
+    plant_args.push_back("--command-deadline");
+    plant_args.push_back(std::to_string(*o.command_deadline_fraction));
+  }
+  std::vector<std::string> agent_extra;
+  if (o.neighbour_wait_s) {
+    agent_extra.push_back("--neighbour-wait");
+    agent_extra.push_back(std::to_string(*o.neighbour_wait_s));
+  }
   supervisor.spawn("plant", bin + "/armada-plant", with(plant_args), logs + "/plant.log");
   for (const core::ArmSpec& arm : scenario.spec.arms) {
     supervisor.spawn("agent " + std::to_string(arm.id), bin + "/armada-agent",
-                     with({"--id", std::to_string(arm.id)}), logs + "/agent-" + std::to_string(arm.id) + ".log");
+                     with([&] {
+                       std::vector<std::string> a = {"--id", std::to_string(arm.id)};
+                       a.insert(a.end(), agent_extra.begin(), agent_extra.end());
+                       return a;
+                     }()),
+                     logs + "/agent-" + std::to_string(arm.id) + ".log");
   }
   if (!o.quiet) {
     std::printf("armada run: %s, %s mode, DDS domain %d (loopback), %zu agents; logs in %s\n",

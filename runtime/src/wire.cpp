@@ -13,9 +13,13 @@ std::string state_topic(std::uint32_t arm_id) { return "armada_state_" + std::to
 std::string command_topic(std::uint32_t arm_id) { return "armada_command_" + std::to_string(arm_id); }
 std::string ee_topic(std::uint32_t arm_id) { return "armada_ee_" + std::to_string(arm_id); }
 
-dds::Qos per_step_qos() {
+dds::Qos per_step_qos(Mode mode) {
   dds::Qos q;
-  q.reliable(DDS_SECS(1)).keep_last(1).transient_local();
+  if (mode == Mode::kLockstep) {
+    q.reliable(DDS_SECS(1)).keep_last(1).transient_local();
+  } else {
+    q.best_effort().keep_last(1).volatile_();
+  }
   return q;
 }
 

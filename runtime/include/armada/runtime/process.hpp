@@ -8,10 +8,9 @@
 #include <CLI/CLI.hpp>
 
 #include "armada/io/exit_codes.hpp"
+#include "armada/runtime/wire.hpp"
 
 namespace armada::runtime {
-
-enum class Mode { kLockstep, kRealtime };
 
 struct CommonOptions {
   std::string scenario_path;

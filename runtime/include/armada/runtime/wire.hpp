@@ -9,10 +9,13 @@
 //   armada_status        Status         everyone → everyone (life cycle, heartbeats)
 //
 // QoS and why:
-//   per-step topics: RELIABLE, KEEP_LAST 1, TRANSIENT_LOCAL. Only the latest value matters
-//     (the step index says which one it is); reliability because lockstep waits for each one and
-//     a lost sample would stall it; TRANSIENT_LOCAL so a sample written before a reader matched
-//     (discovery is asynchronous) is still delivered when it does.
+//   per-step topics, KEEP_LAST 1 (only the latest value matters; the step index says which):
+//     lockstep: RELIABLE, TRANSIENT_LOCAL. Lockstep waits for each sample, so a lost one would
+//       stall it; TRANSIENT_LOCAL delivers a sample written before a reader matched (discovery
+//       is asynchronous) once it does.
+//     realtime: BEST_EFFORT, VOLATILE. A lost sample is superseded a tick later, and the
+//       acknowledgements of a reliable protocol roughly double the packets per tick, which on a
+//       small host costs more latency than an occasional loss.
 //   formation: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1 per revision instance: every revision
 //     reaches late and restarted agents while the coordinator lives.
 //   status: RELIABLE, TRANSIENT_LOCAL, liveliness AUTOMATIC with a short lease, readers keep 16
@@ -36,7 +39,9 @@ namespace armada::runtime {
 inline constexpr const char* kFormationTopic = "armada_formation";
 inline constexpr const char* kStatusTopic = "armada_status";
 
-[[nodiscard]] dds::Qos per_step_qos();
+enum class Mode { kLockstep, kRealtime };
+
+[[nodiscard]] dds::Qos per_step_qos(Mode mode);
 [[nodiscard]] dds::Qos formation_qos();
 [[nodiscard]] dds::Qos status_writer_qos();
 [[nodiscard]] dds::Qos status_reader_qos();
