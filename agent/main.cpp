@@ -142,7 +142,7 @@ class Agent {
       if (shutdown_.requested()) throw std::runtime_error("stopped by signal before the run started");
       if (SteadyClock::now() > until) {
         throw std::runtime_error("no complete formation from the coordinator within " +
-                                 std::to_string(common_.start_timeout_s) + " s");
+                                 fmt::format("{:g}", common_.start_timeout_s) + " s");
       }
       (void)waitset_.wait(DDS_MSECS(50));
       pump_status();

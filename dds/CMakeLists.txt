@@ -22,3 +22,12 @@ target_link_libraries(armada_dds
   PRIVATE armada_wire_idl)
 target_include_directories(armada_dds
   PUBLIC $<TARGET_PROPERTY:armada_wire_idl,INTERFACE_INCLUDE_DIRECTORIES>)
+
+# The default loopback profile lives in deploy/ as a file users can read and point
+# CYCLONEDDS_URI at; the same text is compiled in so the binaries need no installed file.
+set(ARMADA_LOOPBACK_PROFILE_FILE ${CMAKE_CURRENT_SOURCE_DIR}/../deploy/cyclonedds-loopback.xml)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${ARMADA_LOOPBACK_PROFILE_FILE})
+file(READ ${ARMADA_LOOPBACK_PROFILE_FILE} ARMADA_LOOPBACK_PROFILE)
+configure_file(${CMAKE_CURRENT_SOURCE_DIR}/src/loopback_profile.hpp.in
+               ${CMAKE_CURRENT_BINARY_DIR}/generated/loopback_profile.hpp @ONLY)
+target_include_directories(armada_dds PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)

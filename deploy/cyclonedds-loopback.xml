@@ -1,4 +1,3 @@
-<?xml version="1.0" encoding="UTF-8"?>
 <!-- armada's default Cyclone DDS profile: everything stays on the loopback interface.
      Compiled into the binaries (used when CYCLONEDDS_URI is unset); set CYCLONEDDS_URI to
      this file, or to another profile, to change it without rebuilding.

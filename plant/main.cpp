@@ -174,7 +174,7 @@ class Plant {
         } else {
           what = "agents did not match the plant's topics";
         }
-        throw std::runtime_error(what + " within " + std::to_string(common_.start_timeout_s) + " s");
+        throw std::runtime_error(what + " within " + fmt::format("{:g}", common_.start_timeout_s) + " s");
       }
     }
   }
@@ -264,7 +264,7 @@ class Plant {
           if (!fresh_[i]) missing += (missing.empty() ? "" : ", ") + std::to_string(ids_[i]);
         }
         return "no command for step " + std::to_string(k) + " from agent(s) " + missing + " within " +
-               std::to_string(options_.step_timeout_s) + " s";
+               fmt::format("{:g}", options_.step_timeout_s) + " s";
       }
     }
     return std::nullopt;

@@ -1,4 +1,5 @@
 #include "armada/core/analysis.hpp"
+#include "armada/core/format.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -93,9 +94,9 @@ ReachResult find_reachable_configuration(const SystemSpec& spec, const std::vect
                   wb.r_min_m - base_gap - wa.r_max_m});
     if (e.distance_m > farthest || e.distance_m < closest) {
       result.reason = "edge (" + std::to_string(a.id) + ", " + std::to_string(b.id) +
-                      ") wants " + std::to_string(e.distance_m) +
-                      " m but the two workspaces only allow " + std::to_string(closest) + " to " +
-                      std::to_string(farthest) + " m";
+                      ") wants " + format_number(e.distance_m) +
+                      " m but the two workspaces only allow " + format_number(closest) + " to " +
+                      format_number(farthest) + " m";
       return result;
     }
   }
@@ -214,7 +215,7 @@ ReachResult find_reachable_configuration(const SystemSpec& spec, const std::vect
   result.reachable = result.residual_max_m < 0.1 * tolerance_m;
   if (!result.reachable) {
     result.reason = "no configuration within the arms' workspaces realises the distances (best "
-                    "residual " + std::to_string(result.residual_max_m) + " m)";
+                    "residual " + format_number(result.residual_max_m) + " m)";
   }
   return result;
 }

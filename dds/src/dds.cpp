@@ -1,4 +1,5 @@
 #include "armada/dds/dds.hpp"
+#include "loopback_profile.hpp"
 
 #include <pthread.h>
 #include <time.h>
@@ -143,11 +144,7 @@ Qos& Qos::resource_limits(std::int32_t max_samples, std::int32_t max_instances,
 // ---------------------------------------------------------------------------------------------
 // Domain and participant
 
-std::string loopback_config() {
-  return "<CycloneDDS><Domain id=\"any\"><General><Interfaces>"
-         "<NetworkInterface name=\"lo\" multicast=\"true\"/>"
-         "</Interfaces></General></Domain></CycloneDDS>";
-}
+std::string loopback_config() { return detail::kLoopbackProfile; }
 
 std::optional<std::string> default_config() {
   const char* uri = std::getenv("CYCLONEDDS_URI");

@@ -11,6 +11,7 @@
 #include <google/protobuf/text_format.h>
 
 #include "armada/core/analysis.hpp"
+#include "armada/core/format.hpp"
 
 namespace armada::io {
 
@@ -242,8 +243,8 @@ class Builder {
       const std::string what = "schedule[" + std::to_string(i) + "]";
       if (change.t_s() <= last_t) fail(what + " t_s must be after the previous change and > 0");
       if (change.t_s() >= spec.duration_s) {
-        fail(what + " t_s = " + std::to_string(change.t_s()) +
-             " s is not inside the run (duration " + std::to_string(spec.duration_s) + " s)");
+        fail(what + " t_s = " + core::format_number(change.t_s()) +
+             " s is not inside the run (duration " + core::format_number(spec.duration_s) + " s)");
       }
       last_t = change.t_s();
       const std::vector<core::Edge>& previous = spec.formations.back().edges;

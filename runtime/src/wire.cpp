@@ -6,8 +6,10 @@
 #include <set>
 
 #include "armada/core/formation.hpp"
+#include "armada/core/format.hpp"
 
 namespace armada::runtime {
+
 
 std::string state_topic(std::uint32_t arm_id) { return "armada_state_" + std::to_string(arm_id); }
 std::string command_topic(std::uint32_t arm_id) { return "armada_command_" + std::to_string(arm_id); }
@@ -73,7 +75,7 @@ std::optional<std::string> revision_problem(const WireRevision& r) {
   for (const WireEdge& e : r.edges) {
     if (!std::isfinite(e.distance_m) || e.distance_m <= 0.0) {
       return name + ": edge (" + std::to_string(e.tail) + ", " + std::to_string(e.head) +
-             ") has distance " + std::to_string(e.distance_m);
+             ") has distance " + core::format_number(e.distance_m);
     }
     if (e.tail == e.head) return name + ": edge joins arm " + std::to_string(e.tail) + " to itself";
     if (!seen.insert({std::min(e.tail, e.head), std::max(e.tail, e.head)}).second) {

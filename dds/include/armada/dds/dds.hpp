@@ -132,8 +132,8 @@ class Qos {
 // ---------------------------------------------------------------------------------------------
 // Domain and participant
 
-// Cyclone configuration (XML) that keeps all traffic on the loopback interface; multicast is
-// forced on for lo so that SPDP discovery works without a peer list.
+// The Cyclone configuration of deploy/cyclonedds-loopback.xml (compiled in): all traffic on
+// the loopback interface, discovery by multicast on lo, data by unicast.
 std::string loopback_config();
 
 // The configuration a Participant uses by default: std::nullopt when CYCLONEDDS_URI is set and
