@@ -53,7 +53,8 @@ target_compile_options(armada_io PRIVATE ${ARMADA_WARNINGS})
 
 # DDS: wire types, the RAII layer, and what the three processes share.
 add_subdirectory(dds)
-add_library(armada_runtime STATIC runtime/src/wire.cpp runtime/src/status.cpp runtime/src/process.cpp)
+add_library(armada_runtime STATIC runtime/src/wire.cpp runtime/src/status.cpp runtime/src/process.cpp
+            runtime/src/domain_lease.cpp)
 target_include_directories(armada_runtime PUBLIC runtime/include)
 target_link_libraries(armada_runtime PUBLIC armada_io armada_dds CLI11::CLI11 spdlog::spdlog)
 target_compile_options(armada_runtime PRIVATE ${ARMADA_WARNINGS})
@@ -66,7 +67,7 @@ endforeach()
 
 add_executable(armada tools/armada.cpp tools/run.cpp)
 target_include_directories(armada PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(armada PRIVATE armada_io CLI11::CLI11)
+target_link_libraries(armada PRIVATE armada_io armada_runtime CLI11::CLI11)
 target_compile_options(armada PRIVATE ${ARMADA_WARNINGS})
 # armada run starts these from its own directory.
 add_dependencies(armada armada-plant armada-agent armada-coordinator)

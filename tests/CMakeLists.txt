@@ -18,3 +18,13 @@ target_compile_definitions(armada_io_tests PRIVATE
   ARMADA_BINARY="$<TARGET_FILE:armada>")
 add_dependencies(armada_io_tests armada)
 gtest_discover_tests(armada_io_tests DISCOVERY_TIMEOUT 30)
+
+add_executable(armada_distributed_tests test_distributed.cpp)
+target_link_libraries(armada_distributed_tests PRIVATE armada_runtime GTest::gtest_main)
+target_compile_options(armada_distributed_tests PRIVATE ${ARMADA_WARNINGS})
+target_compile_definitions(armada_distributed_tests PRIVATE
+  ARMADA_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  ARMADA_BINARY_DIR="$<TARGET_FILE_DIR:armada>")
+add_dependencies(armada_distributed_tests armada)
+# Each test runs whole processes for tens of simulated seconds; Case 3 is 200 s of lockstep.
+gtest_discover_tests(armada_distributed_tests DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 900 LABELS distributed)

@@ -23,7 +23,7 @@ struct RunOptions {
   std::optional<double> duration_s;
   std::string out_dir = "out";
   int csv_every = 1;
-  int domain_id = -1;  // −1: pick one from the process id so parallel runs do not mix
+  int domain_id = -1;  // −1: lease one no other armada run on this host holds
   double start_timeout_s = 20.0;
   std::optional<double> neighbour_wait_s;          // realtime, passed to the agents
   std::optional<double> command_deadline_fraction;  // realtime, passed to the plant

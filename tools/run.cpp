@@ -4,6 +4,7 @@
 // SIGTERM stops every child before armada exits. Children also get SIGTERM if armada itself dies
 // (PR_SET_PDEATHSIG), so no process is left behind.
 #include <cerrno>
+#include <optional>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
@@ -22,6 +23,7 @@
 
 #include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
+#include "armada/runtime/domain_lease.hpp"
 #include "tools/commands.hpp"
 
 namespace armada::tools {
@@ -177,7 +179,7 @@ CLI::App* add_run_command(CLI::App& app, RunOptions& o) {
   run->add_option("--csv-every", o.csv_every, "Write every Nth control step to trajectory.csv")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  run->add_option("--domain", o.domain_id, "DDS domain id (default: derived from the process id, so parallel runs do not mix)")
+  run->add_option("--domain", o.domain_id, "DDS domain id (default: one no other armada run on this host is using)")
       ->check(CLI::Range(0, 230));
   run->add_option("--start-timeout", o.start_timeout_s, "Seconds the processes wait for each other at start")
       ->capture_default_str()
@@ -201,7 +203,9 @@ int run_distributed(const RunOptions& o) {
   // Refuse bad input before starting anything.
   const io::LoadedScenario scenario = io::load_scenario(o.scenario_path);
   for (const std::string& w : scenario.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
-  const int domain = o.domain_id >= 0 ? o.domain_id : 1 + static_cast<int>(::getpid() % 200);
+  std::optional<runtime::DomainLease> lease;
+  if (o.domain_id < 0) lease.emplace(1 + static_cast<int>(::getpid() % 200));
+  const int domain = lease ? lease->domain_id() : o.domain_id;
   const std::string bin = executable_dir();
   const std::string logs = o.out_dir + "/logs";
   io::ensure_directory(logs);

@@ -1,0 +1,94 @@
+// Starting and watching armada's processes from tests, with time limits so a test never hangs.
+#pragma once
+
+#include <chrono>
+#include <csignal>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+namespace armada::test {
+
+struct Process {
+  pid_t pid = -1;
+  std::string log_path;
+};
+
+inline std::string binary(const std::string& name) { return std::string(ARMADA_BINARY_DIR) + "/" + name; }
+
+inline std::string scenario_file(const std::string& name) {
+  return std::string(ARMADA_SOURCE_DIR) + "/scenarios/" + name + ".txtpb";
+}
+
+inline Process spawn(const std::string& program, std::vector<std::string> args, const std::string& log_path) {
+  args.insert(args.begin(), program);
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    const int fd = ::open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    ::dup2(fd, STDOUT_FILENO);
+    ::dup2(fd, STDERR_FILENO);
+    ::execv(program.c_str(), argv.data());
+    ::_exit(127);
+  }
+  return Process{pid, log_path};
+}
+
+// The raw wait status, or -1 after killing the process when it outlived `limit`.
+inline int wait_for(const Process& p, std::chrono::seconds limit) {
+  const auto until = std::chrono::steady_clock::now() + limit;
+  while (std::chrono::steady_clock::now() < until) {
+    int status = 0;
+    if (::waitpid(p.pid, &status, WNOHANG) == p.pid) return status;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ::kill(p.pid, SIGKILL);
+  ::waitpid(p.pid, nullptr, 0);
+  ADD_FAILURE() << "process " << p.pid << " did not end within " << limit.count() << " s; log "
+                << p.log_path;
+  return -1;
+}
+
+inline int exit_code(int status) { return WIFEXITED(status) ? WEXITSTATUS(status) : -1; }
+
+inline std::string slurp(const std::string& path) {
+  std::ifstream in(path);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+inline std::string fresh_dir(const std::string& name) {
+  const auto dir = std::filesystem::temp_directory_path() /
+                   ("armada-test-" + name + "-" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir.string();
+}
+
+// pids of armada processes on `domain`, found through /proc (the processes' command lines).
+inline std::vector<pid_t> processes_on_domain(int domain) {
+  std::vector<pid_t> out;
+  const std::string needle = std::string("--domain") + '\0' + std::to_string(domain) + '\0';
+  for (const auto& entry : std::filesystem::directory_iterator("/proc")) {
+    const std::string name = entry.path().filename().string();
+    if (name.find_first_not_of("0123456789") != std::string::npos) continue;
+    const std::string cmdline = slurp(entry.path().string() + "/cmdline");
+    if (cmdline.find("armada-") != std::string::npos && cmdline.find(needle) != std::string::npos) {
+      out.push_back(static_cast<pid_t>(std::stoi(name)));
+    }
+  }
+  return out;
+}
+
+}  // namespace armada::test

@@ -1,0 +1,191 @@
+// The distributed system as processes: plant, coordinator and one agent per arm over DDS
+// (loopback, a domain no other test holds). These are the slow tests: each runs the whole loop.
+#include <chrono>
+#include <cmath>
+
+#include <google/protobuf/util/json_util.h>
+#include <google/protobuf/util/message_differencer.h>
+#include <gtest/gtest.h>
+
+#include "armada/runtime/domain_lease.hpp"
+#include "process_helpers.hpp"
+#include "record.pb.h"
+
+namespace armada::test {
+namespace {
+
+using std::chrono::seconds;
+
+record::RunSummary read_summary(const std::string& dir) {
+  record::RunSummary s;
+  const auto status = google::protobuf::util::JsonStringToMessage(slurp(dir + "/summary.json"), &s);
+  EXPECT_TRUE(status.ok()) << dir << "/summary.json: " << status.ToString();
+  return s;
+}
+
+class Distributed : public ::testing::Test {
+ protected:
+  runtime::DomainLease lease_{1 + static_cast<int>(::getpid() % 200)};
+  int domain() const { return lease_.domain_id(); }
+  std::string domain_arg() const { return std::to_string(domain()); }
+
+  // armada sim and armada run (lockstep) of one scenario must agree bit for bit.
+  void expect_run_equals_sim(const std::string& scenario, seconds limit, record::RunSummary* run_summary = nullptr) {
+    const std::string dir = fresh_dir(scenario);
+    const Process sim = spawn(binary("armada"), {"sim", scenario_file(scenario), "--out", dir + "/sim", "--quiet"},
+                              dir + "/sim.log");
+    ASSERT_EQ(exit_code(wait_for(sim, limit)), 0) << slurp(dir + "/sim.log");
+    const Process run = spawn(binary("armada"),
+                              {"run", scenario_file(scenario), "--out", dir + "/run", "--domain", domain_arg()},
+                              dir + "/run.log");
+    ASSERT_EQ(exit_code(wait_for(run, limit)), 0) << slurp(dir + "/run.log");
+
+    record::RunSummary from_sim = read_summary(dir + "/sim");
+    record::RunSummary from_run = read_summary(dir + "/run");
+    if (run_summary) *run_summary = from_run;
+    EXPECT_TRUE(from_run.converged());
+    EXPECT_EQ(from_run.timing().mode(), "lockstep");
+    EXPECT_EQ(from_run.timing().ticks(), from_run.steps());
+    EXPECT_EQ(from_run.timing().late_commands(), 0u);
+    EXPECT_EQ(from_run.timing().rejected_samples(), 0u);
+    // Bit-identical: the same law on the same doubles in the same order, only carried by DDS.
+    from_sim.clear_source();
+    from_run.clear_source();
+    from_run.clear_timing();
+    std::string diff;
+    google::protobuf::util::MessageDifferencer differencer;
+    differencer.ReportDifferencesToString(&diff);
+    EXPECT_TRUE(differencer.Compare(from_sim, from_run)) << diff;
+    EXPECT_EQ(slurp(dir + "/sim/trajectory.csv"), slurp(dir + "/run/trajectory.csv"));
+    EXPECT_TRUE(processes_on_domain(domain()).empty());
+  }
+};
+
+// Horizons: the scenario files' durations (Case 1 and 2: 20 s, Case 3: 200 s, see
+// test_scenario.cpp); a lockstep step costs ≈ 0.5 ms of wall time here, so the limits leave 3×.
+TEST_F(Distributed, LockstepCase1EqualsSimBitForBit) { expect_run_equals_sim("paper-case1", seconds(120)); }
+TEST_F(Distributed, LockstepCase2EqualsSimBitForBit) { expect_run_equals_sim("paper-case2", seconds(120)); }
+TEST_F(Distributed, LockstepCase3EqualsSimBitForBit) { expect_run_equals_sim("paper-case3", seconds(600)); }
+
+TEST_F(Distributed, FormationChangeMidRunIsFollowed) {
+  record::RunSummary s;
+  expect_run_equals_sim("paper-case1-resize", seconds(240), &s);
+  ASSERT_EQ(s.revisions_size(), 2);
+  EXPECT_TRUE(s.revisions(0).converged());
+  EXPECT_TRUE(s.revisions(1).converged());
+  EXPECT_GT(s.revisions(1).settle_time_s(), 20.0);  // revision 2 takes effect at t = 20 s
+  for (const auto& e : s.edges()) {
+    // Scale 1.25 of the 0.4 m square: sides 0.5 m, the diagonal (1, 3) 0.5·√2 m (round-off only).
+    const double expected = e.tail() == 1 && e.head() == 3 ? 0.5 * std::sqrt(2.0) : 0.5;
+    EXPECT_NEAR(e.distance_desired_m(), expected, 1e-12);
+    EXPECT_NEAR(e.distance_final_m(), expected, s.tolerance_m());
+  }
+}
+
+TEST_F(Distributed, RealtimeCase1ConvergesWithSaneTiming) {
+  const std::string dir = fresh_dir("realtime");
+  const Process run = spawn(binary("armada"),
+                            {"run", scenario_file("paper-case1"), "--mode", "realtime", "--out", dir, "--domain",
+                             domain_arg(), "--csv-every", "100"},
+                            dir + "/run.log");
+  ASSERT_EQ(exit_code(wait_for(run, seconds(90))), 0) << slurp(dir + "/run.log");
+  const record::RunSummary s = read_summary(dir);
+  EXPECT_TRUE(s.converged());
+  const record::TimingSummary& t = s.timing();
+  EXPECT_EQ(t.mode(), "realtime");
+  EXPECT_EQ(t.ticks(), 20001u);
+  // Wall clock follows simulated time: 20 s, plus re-anchoring after overruns (each < a few ms).
+  EXPECT_GE(t.wall_time_s(), 20.0);
+  EXPECT_LT(t.wall_time_s(), 30.0);
+  const auto& rtt = t.command_round_trip();
+  EXPECT_GT(rtt.count(), 0.5 * 4 * 20001);      // most commands arrive at all
+  EXPECT_GT(rtt.p50_us(), 1.0);                 // a DDS round trip takes microseconds, not zero
+  EXPECT_LT(rtt.p50_us(), 1000.0);              // the median command is in within its 1 ms tick
+  EXPECT_LE(rtt.p50_us(), rtt.p99_us());
+  EXPECT_LE(rtt.p99_us(), rtt.max_us());
+  // On a shared 2-core host a share of commands misses the 0.6 ms deadline; the run must still
+  // converge, and the misses must be a minority.
+  EXPECT_LT(t.missing_commands_held(), 4u * 20001u / 4);
+  EXPECT_EQ(t.rejected_samples(), 0u);
+}
+
+TEST_F(Distributed, MissingAgentIsNamed) {
+  const std::string dir = fresh_dir("missing");
+  const std::string s = scenario_file("paper-case1");
+  const std::vector<std::string> common = {s, "--domain", domain_arg(), "--start-timeout", "4"};
+  auto with = [&](std::vector<std::string> extra) {
+    std::vector<std::string> a = common;
+    a.insert(a.end(), extra.begin(), extra.end());
+    return a;
+  };
+  std::vector<Process> others;
+  others.push_back(spawn(binary("armada-coordinator"), common, dir + "/coordinator.log"));
+  for (const char* id : {"1", "2", "3"}) {
+    others.push_back(spawn(binary("armada-agent"), with({"--id", id}), dir + "/agent" + id + ".log"));
+  }
+  const Process plant = spawn(binary("armada-plant"), with({"--out", dir}), dir + "/plant.log");
+  EXPECT_EQ(exit_code(wait_for(plant, seconds(30))), 3);
+  const std::string log = slurp(dir + "/plant.log");
+  EXPECT_NE(log.find("agent 4 did not report ready within 4 s"), std::string::npos) << log;
+  for (const Process& p : others) {
+    ::kill(p.pid, SIGTERM);
+    (void)wait_for(p, seconds(15));
+  }
+  EXPECT_TRUE(processes_on_domain(domain()).empty());
+}
+
+TEST_F(Distributed, DuplicateAgentIdIsRefused) {
+  const std::string dir = fresh_dir("duplicate");
+  const std::vector<std::string> args = {scenario_file("paper-case1"), "--domain", domain_arg(), "--id", "2",
+                                         "--start-timeout", "15"};
+  const Process first = spawn(binary("armada-agent"), args, dir + "/first.log");
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // the first one is up and heard
+  const Process second = spawn(binary("armada-agent"), args, dir + "/second.log");
+  EXPECT_EQ(exit_code(wait_for(second, seconds(10))), 2);
+  const std::string log = slurp(dir + "/second.log");
+  EXPECT_NE(log.find("arm 2 already has an agent (pid " + std::to_string(first.pid)), std::string::npos) << log;
+  EXPECT_EQ(::waitpid(first.pid, nullptr, WNOHANG), 0);  // the first one is unaffected
+  ::kill(first.pid, SIGTERM);
+  EXPECT_EQ(exit_code(wait_for(first, seconds(10))), 3);  // stopped before any formation came
+}
+
+TEST_F(Distributed, KilledAgentIsReportedAndNothingIsLeftBehind) {
+  const std::string dir = fresh_dir("kill");
+  const Process run = spawn(binary("armada"), {"run", scenario_file("paper-case1"), "--out", dir, "--domain", domain_arg()},
+                            dir + "/run.log");
+  // Wait until the run is under way (the plant writes its trajectory once it runs).
+  const auto until = std::chrono::steady_clock::now() + seconds(30);
+  while (!std::filesystem::exists(dir + "/trajectory.csv") && std::chrono::steady_clock::now() < until) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  pid_t victim = -1;
+  for (pid_t p : processes_on_domain(domain())) {
+    const std::string cmdline = slurp("/proc/" + std::to_string(p) + "/cmdline");
+    if (cmdline.find("armada-agent") != std::string::npos && cmdline.find(std::string("--id") + '\0' + "3" + '\0') != std::string::npos) {
+      victim = p;
+    }
+  }
+  ASSERT_GT(victim, 0) << slurp(dir + "/run.log");
+  ::kill(victim, SIGKILL);
+  EXPECT_EQ(exit_code(wait_for(run, seconds(30))), 3);
+  const std::string log = slurp(dir + "/run.log");
+  EXPECT_NE(log.find("agent 3 (pid " + std::to_string(victim) + ") killed by signal 9"), std::string::npos) << log;
+  EXPECT_TRUE(processes_on_domain(domain()).empty());
+}
+
+TEST_F(Distributed, InterruptStopsEveryProcess) {
+  const std::string dir = fresh_dir("interrupt");
+  const Process run = spawn(binary("armada"), {"run", scenario_file("paper-case1"), "--out", dir, "--domain", domain_arg()},
+                            dir + "/run.log");
+  const auto until = std::chrono::steady_clock::now() + seconds(30);
+  while (!std::filesystem::exists(dir + "/trajectory.csv") && std::chrono::steady_clock::now() < until) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  ::kill(run.pid, SIGINT);
+  EXPECT_EQ(exit_code(wait_for(run, seconds(20))), 128 + SIGINT);
+  EXPECT_TRUE(processes_on_domain(domain()).empty());
+}
+
+}  // namespace
+}  // namespace armada::test
