@@ -72,5 +72,11 @@ target_compile_options(armada PRIVATE ${ARMADA_WARNINGS})
 # armada run starts these from its own directory.
 add_dependencies(armada armada-plant armada-agent armada-coordinator)
 
+# Speed is measured here (Google Benchmark), never asserted in tests.
+find_package(benchmark REQUIRED)
+add_executable(armada_bench bench/bench_core.cpp)
+target_link_libraries(armada_bench PRIVATE armada_core benchmark::benchmark)
+target_compile_options(armada_bench PRIVATE ${ARMADA_WARNINGS})
+
 enable_testing()
 add_subdirectory(tests)

@@ -28,3 +28,13 @@ target_compile_definitions(armada_distributed_tests PRIVATE
 add_dependencies(armada_distributed_tests armada)
 # Each test runs whole processes for tens of simulated seconds; Case 3 is 200 s of lockstep.
 gtest_discover_tests(armada_distributed_tests DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 900 LABELS distributed)
+
+add_executable(armada_realtime_tests test_realtime.cpp)
+target_link_libraries(armada_realtime_tests PRIVATE armada_runtime GTest::gtest_main)
+target_compile_options(armada_realtime_tests PRIVATE ${ARMADA_WARNINGS})
+target_compile_definitions(armada_realtime_tests PRIVATE
+  ARMADA_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  ARMADA_BINARY_DIR="$<TARGET_FILE_DIR:armada>")
+add_dependencies(armada_realtime_tests armada)
+gtest_discover_tests(armada_realtime_tests DISCOVERY_TIMEOUT 30
+                     PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE LABELS distributed)

@@ -11,9 +11,12 @@
 #include <vector>
 
 #include <fcntl.h>
+#include <google/protobuf/util/json_util.h>
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
+
+#include "record.pb.h"
 
 namespace armada::test {
 
@@ -89,6 +92,13 @@ inline std::vector<pid_t> processes_on_domain(int domain) {
     }
   }
   return out;
+}
+
+inline record::RunSummary read_summary(const std::string& dir) {
+  record::RunSummary s;
+  const auto status = google::protobuf::util::JsonStringToMessage(slurp(dir + "/summary.json"), &s);
+  EXPECT_TRUE(status.ok()) << dir << "/summary.json: " << status.ToString();
+  return s;
 }
 
 }  // namespace armada::test

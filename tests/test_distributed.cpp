@@ -16,13 +16,6 @@ namespace {
 
 using std::chrono::seconds;
 
-record::RunSummary read_summary(const std::string& dir) {
-  record::RunSummary s;
-  const auto status = google::protobuf::util::JsonStringToMessage(slurp(dir + "/summary.json"), &s);
-  EXPECT_TRUE(status.ok()) << dir << "/summary.json: " << status.ToString();
-  return s;
-}
-
 class Distributed : public ::testing::Test {
  protected:
   runtime::DomainLease lease_{1 + static_cast<int>(::getpid() % 200)};
@@ -80,33 +73,6 @@ TEST_F(Distributed, FormationChangeMidRunIsFollowed) {
     EXPECT_NEAR(e.distance_desired_m(), expected, 1e-12);
     EXPECT_NEAR(e.distance_final_m(), expected, s.tolerance_m());
   }
-}
-
-TEST_F(Distributed, RealtimeCase1ConvergesWithSaneTiming) {
-  const std::string dir = fresh_dir("realtime");
-  const Process run = spawn(binary("armada"),
-                            {"run", scenario_file("paper-case1"), "--mode", "realtime", "--out", dir, "--domain",
-                             domain_arg(), "--csv-every", "100"},
-                            dir + "/run.log");
-  ASSERT_EQ(exit_code(wait_for(run, seconds(90))), 0) << slurp(dir + "/run.log");
-  const record::RunSummary s = read_summary(dir);
-  EXPECT_TRUE(s.converged());
-  const record::TimingSummary& t = s.timing();
-  EXPECT_EQ(t.mode(), "realtime");
-  EXPECT_EQ(t.ticks(), 20001u);
-  // Wall clock follows simulated time: 20 s, plus re-anchoring after overruns (each < a few ms).
-  EXPECT_GE(t.wall_time_s(), 20.0);
-  EXPECT_LT(t.wall_time_s(), 30.0);
-  const auto& rtt = t.command_round_trip();
-  EXPECT_GT(rtt.count(), 0.5 * 4 * 20001);      // most commands arrive at all
-  EXPECT_GT(rtt.p50_us(), 1.0);                 // a DDS round trip takes microseconds, not zero
-  EXPECT_LT(rtt.p50_us(), 1000.0);              // the median command is in within its 1 ms tick
-  EXPECT_LE(rtt.p50_us(), rtt.p99_us());
-  EXPECT_LE(rtt.p99_us(), rtt.max_us());
-  // On a shared 2-core host a share of commands misses the 0.6 ms deadline; the run must still
-  // converge, and the misses must be a minority.
-  EXPECT_LT(t.missing_commands_held(), 4u * 20001u / 4);
-  EXPECT_EQ(t.rejected_samples(), 0u);
 }
 
 TEST_F(Distributed, MissingAgentIsNamed) {

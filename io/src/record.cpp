@@ -246,7 +246,13 @@ std::string describe(const armada::record::RunSummary& s) {
   out << "  V: " << format_double(s.potential_initial(), 4) << " -> "
       << format_double(s.potential_final(), 4) << (s.potential_monotone() ? ", monotone" : ", NOT monotone");
   if (s.lyapunov_applicable()) {
-    out << "; U = K_P V + kinetic " << (s.lyapunov_monotone() ? "non-increasing" : "INCREASED");
+    out << "; U = K_P V + kinetic: ";
+    if (s.lyapunov_monotone()) {
+      out << "non-increasing";
+    } else {
+      // The zero-order hold lets U rise a little between samples; the rise shrinks fast with T.
+      out << "max rise " << format_double(s.lyapunov_max_increase(), 3) << " (sampled-data hold)";
+    }
   }
   out << "\n";
   if (s.revisions_size() > 1) {
