@@ -15,7 +15,7 @@
 #include "armada/core/control.hpp"
 #include "armada/io/scenario.hpp"
 #include "armada/runtime/process.hpp"
-#include "armada/runtime/status.hpp"
+#include "armada/runtime/node.hpp"
 
 namespace armada {
 namespace {
@@ -44,56 +44,44 @@ class Agent {
         neighbour_wait_(std::chrono::duration_cast<SteadyClock::duration>(std::chrono::duration<double>(
             options.neighbour_wait_s))),
         shutdown_(shutdown),
-        participant_(common.domain_id),
-        state_topic_(participant_, armada_wire_JointState_desc, runtime::state_topic(options.arm_id), runtime::per_step_qos(common.mode())),
-        command_topic_(participant_, armada_wire_TorqueCommand_desc, runtime::command_topic(options.arm_id), runtime::per_step_qos(common.mode())),
-        ee_topic_(participant_, armada_wire_EePosition_desc, runtime::ee_topic(options.arm_id), runtime::per_step_qos(common.mode())),
-        formation_topic_(participant_, armada_wire_Formation_desc, runtime::kFormationTopic, runtime::formation_qos()),
-        status_topic_(participant_, armada_wire_Status_desc, runtime::kStatusTopic, runtime::status_writer_qos()),
-        state_reader_(participant_, state_topic_),
-        command_writer_(participant_, command_topic_),
-        ee_writer_(participant_, ee_topic_),
-        formation_reader_(participant_, formation_topic_),
-        status_(participant_, status_topic_, runtime::make_identity(armada_wire_ROLE_AGENT, options.arm_id)),
-        board_(participant_, status_topic_),
-        waitset_(participant_) {
+        node_(common.domain_id, armada_wire_ROLE_AGENT, options.arm_id, shutdown),
+        state_topic_(node_.participant, armada_wire_JointState_desc, runtime::state_topic(options.arm_id), runtime::per_step_qos(common.mode())),
+        command_topic_(node_.participant, armada_wire_TorqueCommand_desc, runtime::command_topic(options.arm_id), runtime::per_step_qos(common.mode())),
+        ee_topic_(node_.participant, armada_wire_EePosition_desc, runtime::ee_topic(options.arm_id), runtime::per_step_qos(common.mode())),
+        state_reader_(node_.participant, state_topic_),
+        command_writer_(node_.participant, command_topic_),
+        ee_writer_(node_.participant, ee_topic_),
+        formation_reader_(node_.participant, node_.formation_topic) {
     state_reader_.set_status_mask(DDS_DATA_AVAILABLE_STATUS);
-    waitset_.attach(state_reader_.handle(), 0);
+    node_.waitset.attach(state_reader_.handle(), 0);
     formation_reader_.set_status_mask(DDS_DATA_AVAILABLE_STATUS);
-    waitset_.attach(formation_reader_.handle(), 0);
-    board_.attach_to(waitset_, 0);
-    shutdown_.add(waitset_);
+    node_.waitset.attach(formation_reader_.handle(), 0);
   }
 
   int run() {
-    status_.publish(armada_wire_STATE_STARTING, 0, 0);
+    node_.status.publish(armada_wire_STATE_STARTING, 0, 0);
     refuse_if_duplicate();
     wait_for_formation();
-    status_.publish(armada_wire_STATE_READY, 0, 0);
+    node_.status.publish(armada_wire_STATE_READY, 0, 0);
     spdlog::info("ready: {} arm, neighbours over {} formation revision(s)",
                  controller_.actuation() == core::Actuation::kPassiveActive ? "PA" : "FA",
                  book_.revisions().size());
     const int code = control_loop();
     spdlog::info("done: {} steps, {} rejected samples, {} stale neighbour positions used, {} edge terms dropped",
                  steps_, rejected_, stale_used_, terms_dropped_);
-    status_.publish(code == kExitOk ? armada_wire_STATE_DONE : armada_wire_STATE_FAILED, last_step_, revision_);
+    node_.status.publish(code == kExitOk ? armada_wire_STATE_DONE : armada_wire_STATE_FAILED, last_step_, revision_);
     return code;
   }
 
  private:
-  void pump_status() {
-    board_.poll();
-    status_.heartbeat();
-  }
-
   void refuse_if_duplicate() {
     // Long enough for discovery on loopback and for an existing agent's latest heartbeat (kept
     // TRANSIENT_LOCAL) to arrive.
     const auto until = SteadyClock::now() + std::chrono::milliseconds(1000);
     while (SteadyClock::now() < until && !shutdown_.requested()) {
-      (void)waitset_.wait(DDS_MSECS(50));
-      pump_status();
-      if (const runtime::PeerStatus* other = board_.older_agent_with_same_id(status_.identity())) {
+      (void)node_.waitset.wait(DDS_MSECS(50));
+      node_.pump_status();
+      if (const runtime::PeerStatus* other = node_.board.older_agent_with_same_id(node_.status.identity())) {
         throw runtime::StartRefused("arm " + std::to_string(options_.arm_id) +
                                     " already has an agent (pid " + std::to_string(other->status.pid) +
                                     " on " + other->status.host + "); refusing to start a second one");
@@ -120,13 +108,13 @@ class Agent {
     if (links_.count(neighbour)) return;
     NeighbourLink link;
     link.topic = std::make_unique<dds::Topic<armada_wire_EePosition>>(
-        participant_, armada_wire_EePosition_desc, runtime::ee_topic(neighbour), runtime::per_step_qos(common_.mode()));
-    link.reader = std::make_unique<dds::Reader<armada_wire_EePosition>>(participant_, *link.topic);
+        node_.participant, armada_wire_EePosition_desc, runtime::ee_topic(neighbour), runtime::per_step_qos(common_.mode()));
+    link.reader = std::make_unique<dds::Reader<armada_wire_EePosition>>(node_.participant, *link.topic);
     // Wake on neighbours only when this agent waits for them; otherwise their latest positions
     // are taken when a joint state arrives, saving a wake-up per neighbour per tick.
     if (waits_for_neighbours()) {
       link.reader->set_status_mask(DDS_DATA_AVAILABLE_STATUS);
-      waitset_.attach(link.reader->handle(), static_cast<dds_attach_t>(neighbour));
+      node_.waitset.attach(link.reader->handle(), static_cast<dds_attach_t>(neighbour));
     }
     links_.emplace(neighbour, std::move(link));
   }
@@ -144,8 +132,8 @@ class Agent {
         throw std::runtime_error("no complete formation from the coordinator within " +
                                  fmt::format("{:g}", common_.start_timeout_s) + " s");
       }
-      (void)waitset_.wait(DDS_MSECS(50));
-      pump_status();
+      (void)node_.waitset.wait(DDS_MSECS(50));
+      node_.pump_status();
       take_formation();
     }
     const runtime::WireRevision& first = book_.revisions().front();
@@ -256,13 +244,13 @@ class Agent {
         const auto left = neighbour_wait_ - (SteadyClock::now() - state_received_);
         timeout = std::max<dds_duration_t>(0, std::chrono::duration_cast<std::chrono::nanoseconds>(left).count());
       }
-      (void)waitset_.wait(timeout);
+      (void)node_.waitset.wait(timeout);
       take_formation();
       take_state();
       take_neighbours();
       if (pending_) {
         if (!running) {
-          status_.publish(armada_wire_STATE_RUNNING, state_->step, revision_);
+          node_.status.publish(armada_wire_STATE_RUNNING, state_->step, revision_);
           running = true;
         }
         last_progress = SteadyClock::now();
@@ -270,15 +258,15 @@ class Agent {
         const runtime::WireRevision* revision = book_.at(state_->t_s);
         if (revision != nullptr && gather_terms(*revision, terms_)) publish_command(*revision);
       }
-      pump_status();
-      if (const runtime::PeerStatus* plant = board_.plant()) {
+      node_.pump_status();
+      if (const runtime::PeerStatus* plant = node_.board.plant()) {
         if (plant->status.state == armada_wire_STATE_DONE) return kExitOk;
         if (plant->status.state == armada_wire_STATE_FAILED) {
           spdlog::error("the plant failed: {}", plant->status.text);
           return kExitRuntime;
         }
       }
-      if (board_.older_agent_with_same_id(status_.identity()) != nullptr) {
+      if (node_.board.older_agent_with_same_id(node_.status.identity()) != nullptr) {
         spdlog::error("another agent for arm {} is running; stopping", options_.arm_id);
         return kExitRuntime;
       }
@@ -296,19 +284,14 @@ class Agent {
   core::ArmController controller_;
   SteadyClock::duration neighbour_wait_;
   dds::ShutdownSignal& shutdown_;
-  dds::Participant participant_;
+  runtime::Node node_;
   dds::Topic<armada_wire_JointState> state_topic_;
   dds::Topic<armada_wire_TorqueCommand> command_topic_;
   dds::Topic<armada_wire_EePosition> ee_topic_;
-  dds::Topic<armada_wire_Formation> formation_topic_;
-  dds::Topic<armada_wire_Status> status_topic_;
   dds::Reader<armada_wire_JointState> state_reader_;
   dds::Writer<armada_wire_TorqueCommand> command_writer_;
   dds::Writer<armada_wire_EePosition> ee_writer_;
   dds::Reader<armada_wire_Formation> formation_reader_;
-  runtime::StatusPublisher status_;
-  runtime::StatusBoard board_;
-  dds::WaitSet waitset_;
   std::map<std::uint32_t, NeighbourLink> links_;
   runtime::FormationBook book_;
   std::optional<armada_wire_JointState> state_;

@@ -11,7 +11,7 @@
 
 #include "armada/io/scenario.hpp"
 #include "armada/runtime/process.hpp"
-#include "armada/runtime/status.hpp"
+#include "armada/runtime/node.hpp"
 
 namespace armada {
 namespace {
@@ -36,33 +36,26 @@ class Coordinator {
       : common_(common),
         spec_(scenario.spec),
         shutdown_(shutdown),
-        participant_(common.domain_id),
-        formation_topic_(participant_, armada_wire_Formation_desc, runtime::kFormationTopic, runtime::formation_qos()),
-        status_topic_(participant_, armada_wire_Status_desc, runtime::kStatusTopic, runtime::status_writer_qos()),
-        formation_writer_(participant_, formation_topic_),
-        status_(participant_, status_topic_, runtime::make_identity(armada_wire_ROLE_COORDINATOR, 0)),
-        board_(participant_, status_topic_),
-        waitset_(participant_) {
+        node_(common.domain_id, armada_wire_ROLE_COORDINATOR, 0, shutdown),
+        formation_writer_(node_.participant, node_.formation_topic) {
     for (const core::ArmSpec& arm : spec_.arms) {
       Watch w;
       w.topic = std::make_unique<dds::Topic<armada_wire_EePosition>>(
-          participant_, armada_wire_EePosition_desc, runtime::ee_topic(arm.id), runtime::per_step_qos(common_.mode()));
-      w.reader = std::make_unique<dds::Reader<armada_wire_EePosition>>(participant_, *w.topic);
+          node_.participant, armada_wire_EePosition_desc, runtime::ee_topic(arm.id), runtime::per_step_qos(common_.mode()));
+      w.reader = std::make_unique<dds::Reader<armada_wire_EePosition>>(node_.participant, *w.topic);
       watches_.push_back(std::move(w));
     }
-    board_.attach_to(waitset_, 0);
-    shutdown_.add(waitset_);
     progress_.resize(spec_.formations.size());
   }
 
   int run() {
-    status_.publish(armada_wire_STATE_STARTING, 0, 0);
+    node_.status.publish(armada_wire_STATE_STARTING, 0, 0);
     publish_schedule();
-    status_.publish(armada_wire_STATE_READY, 0, 1);
+    node_.status.publish(armada_wire_STATE_READY, 0, 1);
     spdlog::info("published {} formation revision(s) for {} arms", spec_.formations.size(), spec_.arm_count());
     const int code = watch();
     report();
-    status_.publish(armada_wire_STATE_DONE, last_step_, 0);
+    node_.status.publish(armada_wire_STATE_DONE, last_step_, 0);
     return code;
   }
 
@@ -119,7 +112,7 @@ class Coordinator {
     const auto started = SteadyClock::now();
     bool plant_seen = false;
     while (!shutdown_.requested()) {
-      (void)waitset_.wait(DDS_MSECS(100));
+      (void)node_.waitset.wait(DDS_MSECS(100));
       for (Watch& w : watches_) {
         (void)w.reader->take_with([&](const armada_wire_EePosition& e) {
           if (runtime::all_finite(e.p_world_m, 2) && (!w.latest || e.step >= w.latest->step)) w.latest = e;
@@ -136,9 +129,9 @@ class Coordinator {
           evaluated_any_ = true;
         }
       }
-      board_.poll();
-      status_.heartbeat();
-      if (const runtime::PeerStatus* plant = board_.plant()) {
+      node_.board.poll();
+      node_.status.heartbeat();
+      if (const runtime::PeerStatus* plant = node_.board.plant()) {
         plant_seen = true;
         if (plant->status.state == armada_wire_STATE_DONE) return kExitOk;
         if (plant->status.state == armada_wire_STATE_FAILED) {
@@ -169,13 +162,8 @@ class Coordinator {
   const runtime::CommonOptions& common_;
   const core::SystemSpec& spec_;
   dds::ShutdownSignal& shutdown_;
-  dds::Participant participant_;
-  dds::Topic<armada_wire_Formation> formation_topic_;
-  dds::Topic<armada_wire_Status> status_topic_;
+  runtime::Node node_;
   dds::Writer<armada_wire_Formation> formation_writer_;
-  runtime::StatusPublisher status_;
-  runtime::StatusBoard board_;
-  dds::WaitSet waitset_;
   std::vector<Watch> watches_;
   std::vector<RevisionProgress> progress_;
   std::uint64_t last_step_ = 0;

@@ -18,7 +18,7 @@
 #include "armada/core/monitor.hpp"
 #include "armada/io/record.hpp"
 #include "armada/runtime/process.hpp"
-#include "armada/runtime/status.hpp"
+#include "armada/runtime/node.hpp"
 
 namespace armada {
 namespace {
@@ -65,48 +65,41 @@ class Plant {
         scenario_(scenario),
         spec_(scenario.spec),
         shutdown_(shutdown),
-        participant_(common.domain_id),
-        formation_topic_(participant_, armada_wire_Formation_desc, runtime::kFormationTopic, runtime::formation_qos()),
-        status_topic_(participant_, armada_wire_Status_desc, runtime::kStatusTopic, runtime::status_writer_qos()),
-        formation_reader_(participant_, formation_topic_),
-        status_(participant_, status_topic_, runtime::make_identity(armada_wire_ROLE_PLANT, 0)),
-        board_(participant_, status_topic_),
-        waitset_(participant_) {
+        node_(common.domain_id, armada_wire_ROLE_PLANT, 0, shutdown),
+        formation_reader_(node_.participant, node_.formation_topic) {
     for (std::size_t i = 0; i < spec_.arms.size(); ++i) {
       const std::uint32_t id = spec_.arms[i].id;
       ArmLink link;
       link.state_topic = std::make_unique<dds::Topic<armada_wire_JointState>>(
-          participant_, armada_wire_JointState_desc, runtime::state_topic(id), runtime::per_step_qos(common.mode()));
+          node_.participant, armada_wire_JointState_desc, runtime::state_topic(id), runtime::per_step_qos(common.mode()));
       link.command_topic = std::make_unique<dds::Topic<armada_wire_TorqueCommand>>(
-          participant_, armada_wire_TorqueCommand_desc, runtime::command_topic(id), runtime::per_step_qos(common.mode()));
-      link.state_writer = std::make_unique<dds::Writer<armada_wire_JointState>>(participant_, *link.state_topic);
-      link.command_reader = std::make_unique<dds::Reader<armada_wire_TorqueCommand>>(participant_, *link.command_topic);
+          node_.participant, armada_wire_TorqueCommand_desc, runtime::command_topic(id), runtime::per_step_qos(common.mode()));
+      link.state_writer = std::make_unique<dds::Writer<armada_wire_JointState>>(node_.participant, *link.state_topic);
+      link.command_reader = std::make_unique<dds::Reader<armada_wire_TorqueCommand>>(node_.participant, *link.command_topic);
       link.command_reader->set_status_mask(DDS_DATA_AVAILABLE_STATUS);
-      waitset_.attach(link.command_reader->handle(), static_cast<dds_attach_t>(i + 1));
+      node_.waitset.attach(link.command_reader->handle(), static_cast<dds_attach_t>(i + 1));
       links_.push_back(std::move(link));
       ids_.push_back(id);
       states_.push_back(spec_.arms[i].initial);
     }
     formation_reader_.set_status_mask(DDS_DATA_AVAILABLE_STATUS);
-    waitset_.attach(formation_reader_.handle(), 0);
-    board_.attach_to(waitset_, 0);
-    shutdown_.add(waitset_);
+    node_.waitset.attach(formation_reader_.handle(), 0);
     commands_.assign(spec_.arms.size(), core::Vec2::Zero());
     fresh_.assign(spec_.arms.size(), false);
   }
 
   int run() {
-    status_.publish(armada_wire_STATE_STARTING, 0, 0);
+    node_.status.publish(armada_wire_STATE_STARTING, 0, 0);
     wait_for_peers();
-    status_.publish(armada_wire_STATE_RUNNING, 0, 1);
+    node_.status.publish(armada_wire_STATE_RUNNING, 0, 1);
     const auto wall_start = SteadyClock::now();
     const std::optional<std::string> failure = common_.mode() == runtime::Mode::kLockstep ? run_lockstep() : run_realtime();
     wall_time_s_ = std::chrono::duration<double>(SteadyClock::now() - wall_start).count();
     if (failure) {
-      status_.publish(armada_wire_STATE_FAILED, step_, 0, *failure);
+      node_.status.publish(armada_wire_STATE_FAILED, step_, 0, *failure);
       throw std::runtime_error(*failure);
     }
-    status_.publish(armada_wire_STATE_DONE, step_, 0);
+    node_.status.publish(armada_wire_STATE_DONE, step_, 0);
     return write_outputs();
   }
 
@@ -151,17 +144,17 @@ class Plant {
                                                 std::chrono::duration<double>(common_.start_timeout_s));
     while (true) {
       if (shutdown_.requested()) throw std::runtime_error("stopped by signal before the run started");
-      (void)waitset_.wait(DDS_MSECS(50));
-      board_.poll();
-      status_.heartbeat();
+      (void)node_.waitset.wait(DDS_MSECS(50));
+      node_.board.poll();
+      node_.status.heartbeat();
       take_formation();
-      const std::vector<std::uint32_t> missing = board_.agents_not_ready(ids_);
+      const std::vector<std::uint32_t> missing = node_.board.agents_not_ready(ids_);
       bool matched = true;
       for (const ArmLink& link : links_) {
         matched = matched && link.state_writer->matched_readers() > 0 && link.command_reader->matched_writers() > 0;
       }
       const bool formation = book_.complete() && !revisions_.empty() && revisions_.size() == book_.revisions().size();
-      if (missing.empty() && matched && formation && board_.coordinator_ready()) return;
+      if (missing.empty() && matched && formation && node_.board.coordinator_ready()) return;
       if (SteadyClock::now() > until) {
         std::string what;
         if (!missing.empty()) {
@@ -169,7 +162,7 @@ class Plant {
           if (missing.size() > 1) what += "s";
           for (std::size_t i = 0; i < missing.size(); ++i) what += (i ? ", " : " ") + std::to_string(missing[i]);
           what += " did not report ready";
-        } else if (!board_.coordinator_ready() || !formation) {
+        } else if (!node_.board.coordinator_ready() || !formation) {
           what = "no coordinator / complete formation";
         } else {
           what = "agents did not match the plant's topics";
@@ -255,9 +248,9 @@ class Plant {
     const auto started = SteadyClock::now();
     while (!all_fresh()) {
       if (shutdown_.requested()) return "stopped by signal at step " + std::to_string(k);
-      (void)waitset_.wait(DDS_MSECS(100));
+      (void)node_.waitset.wait(DDS_MSECS(100));
       take_commands(k);
-      status_.heartbeat();
+      node_.status.heartbeat();
       if (SteadyClock::now() - started > step_timeout) {
         std::string missing;
         for (std::size_t i = 0; i < fresh_.size(); ++i) {
@@ -280,7 +273,7 @@ class Plant {
       if (auto failure = collect_all_commands(k)) return failure;
       apply_and_record(k, k < steps);
       if ((k & 0xff) == 0) {
-        board_.poll();
+        node_.board.poll();
         take_formation();
       }
     }
@@ -318,7 +311,7 @@ class Plant {
       while (!all_fresh()) {
         const auto left = command_deadline - SteadyClock::now();
         if (left <= SteadyClock::duration::zero()) break;
-        (void)waitset_.wait(std::chrono::duration_cast<std::chrono::nanoseconds>(left).count());
+        (void)node_.waitset.wait(std::chrono::duration_cast<std::chrono::nanoseconds>(left).count());
         take_commands(k);
       }
       for (std::size_t i = 0; i < fresh_.size(); ++i) {
@@ -330,8 +323,8 @@ class Plant {
       }
       apply_and_record(k, k < steps);
       if ((k & 0x3f) == 0) {
-        board_.poll();
-        status_.heartbeat();
+        node_.board.poll();
+        node_.status.heartbeat();
         take_formation();
       }
     }
@@ -366,13 +359,8 @@ class Plant {
   const io::LoadedScenario& scenario_;
   const core::SystemSpec& spec_;
   dds::ShutdownSignal& shutdown_;
-  dds::Participant participant_;
-  dds::Topic<armada_wire_Formation> formation_topic_;
-  dds::Topic<armada_wire_Status> status_topic_;
+  runtime::Node node_;
   dds::Reader<armada_wire_Formation> formation_reader_;
-  runtime::StatusPublisher status_;
-  runtime::StatusBoard board_;
-  dds::WaitSet waitset_;
   std::vector<ArmLink> links_;
   std::vector<std::uint32_t> ids_;
   std::vector<core::ArmState> states_;

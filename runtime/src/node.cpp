@@ -1,0 +1,21 @@
+#include "armada/runtime/node.hpp"
+
+namespace armada::runtime {
+
+Node::Node(int domain_id, std::uint32_t role, std::uint32_t arm_id, dds::ShutdownSignal& shutdown)
+    : participant(domain_id),
+      formation_topic(participant, armada_wire_Formation_desc, kFormationTopic, formation_qos()),
+      status_topic(participant, armada_wire_Status_desc, kStatusTopic, status_writer_qos()),
+      status(participant, status_topic, make_identity(role, arm_id)),
+      board(participant, status_topic),
+      waitset(participant) {
+  board.attach_to(waitset, 0);
+  shutdown.add(waitset);
+}
+
+void Node::pump_status() {
+  board.poll();
+  status.heartbeat();
+}
+
+}  // namespace armada::runtime
