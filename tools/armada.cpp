@@ -20,8 +20,9 @@ using armada::tools::kExitNotConverged;
 using armada::tools::kExitOk;
 
 int run_sim(const std::string& scenario_path, std::optional<double> duration,
-            const std::string& out_dir, int csv_every, bool quiet) {
+            const std::string& out_dir, int csv_every, bool quiet, const armada::io::NetworkOverrides& network) {
   armada::io::LoadedScenario scenario = armada::io::load_scenario(scenario_path);
+  if (network.any()) scenario = armada::io::with_overrides(scenario, network);
   for (const std::string& w : scenario.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   if (duration) {
     if (*duration <= 0.0) throw armada::io::ScenarioError("--duration must be > 0");
@@ -60,6 +61,27 @@ int run_analyze(const std::string& scenario_path, bool json) {
 
 }  // namespace
 
+namespace armada::tools {
+
+void add_network_options(CLI::App& command, io::NetworkOverrides& o) {
+  const char* group = "Network (emulated, seeded; replace the scenario's link defaults)";
+  command.add_option("--neighbour-delay", o.neighbour_delay_s, "Delay on every agent -> agent link, s")
+      ->group(group)->check(CLI::NonNegativeNumber);
+  command.add_option("--neighbour-loss", o.neighbour_loss, "Drop probability on every agent -> agent link")
+      ->group(group)->check(CLI::Range(0.0, 1.0));
+  command.add_option("--state-delay", o.state_delay_s, "Delay on every plant -> agent link, s")
+      ->group(group)->check(CLI::NonNegativeNumber);
+  command.add_option("--state-loss", o.state_loss, "Drop probability on every plant -> agent link")
+      ->group(group)->check(CLI::Range(0.0, 1.0));
+  command.add_option("--command-delay", o.command_delay_s, "Delay on every agent -> plant link, s")
+      ->group(group)->check(CLI::NonNegativeNumber);
+  command.add_option("--command-loss", o.command_loss, "Drop probability on every agent -> plant link")
+      ->group(group)->check(CLI::Range(0.0, 1.0));
+  command.add_option("--network-seed", o.seed, "Seed of the link decisions")->group(group);
+}
+
+}  // namespace armada::tools
+
 int main(int argc, char** argv) {
   CLI::App app{
       "armada: distributed end-effector formation control of mixed fully-actuated and "
@@ -79,6 +101,8 @@ int main(int argc, char** argv) {
   sim->add_option("--csv-every", csv_every, "Write every Nth control step to trajectory.csv")
       ->capture_default_str()->check(CLI::PositiveNumber);
   sim->add_flag("--quiet", quiet, "Print nothing; rely on the exit code and the files");
+  armada::io::NetworkOverrides sim_network;
+  armada::tools::add_network_options(*sim, sim_network);
 
   bool json = false;
   CLI::App* analyze = app.add_subcommand("analyze", "Check rigidity, assumptions A1/A2/1, singular points, reachability.");
@@ -96,7 +120,7 @@ int main(int argc, char** argv) {
   }
 
   try {
-    if (sim->parsed()) return run_sim(scenario_path, duration, out_dir, csv_every, quiet);
+    if (sim->parsed()) return run_sim(scenario_path, duration, out_dir, csv_every, quiet, sim_network);
     if (analyze->parsed()) return run_analyze(scenario_path, json);
     if (run->parsed()) return armada::tools::run_distributed(run_options);
   } catch (const armada::io::ScenarioError& e) {

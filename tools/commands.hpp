@@ -5,6 +5,7 @@
 #include <string>
 
 #include "armada/io/exit_codes.hpp"
+#include "armada/io/scenario.hpp"
 
 namespace CLI {
 class App;
@@ -29,7 +30,11 @@ struct RunOptions {
   std::optional<double> command_deadline_fraction;  // realtime, passed to the plant
   std::string late_policy = "zero";                 // realtime, passed to the plant
   bool quiet = false;
+  io::NetworkOverrides network;
 };
+
+// --neighbour-delay, --neighbour-loss, --state-delay, … on a subcommand.
+void add_network_options(CLI::App& command, io::NetworkOverrides& overrides);
 
 CLI::App* add_run_command(CLI::App& app, RunOptions& options);
 int run_distributed(const RunOptions& options);

@@ -4,27 +4,49 @@ namespace armada::core {
 
 ClosedLoop::ClosedLoop(const SystemSpec& spec)
     : spec_(spec),
+      commands_(spec.arms, spec.network, spec.control_period_s),
       tau_applied_(spec.arms.size(), Vec2::Zero()),
       p_published_(Eigen::VectorXd::Zero(2 * spec.arm_count())) {
   for (const ArmSpec& arm : spec.arms) {
-    controllers_.emplace_back(arm.model, arm.actuation, arm.gains, arm.joint1_encoder,
-                              arm.initial.q);
+    neighbours_.push_back(all_neighbours(spec, arm.id));
+    agents_.emplace_back(arm, spec.network, spec.control_period_s, neighbours_.back());
     states_.push_back(arm.initial);
   }
 }
 
 void ClosedLoop::compute_commands() {
-  for (std::size_t i = 0; i < states_.size(); ++i) {
-    p_published_.segment<2>(2 * static_cast<Eigen::Index>(i)) =
-        controllers_[i].ee_position(states_[i].q);
+  const std::size_t n = states_.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    agents_[i].receive_state(step_, states_[i]);
+    p_published_.segment<2>(2 * static_cast<Eigen::Index>(i)) = agents_[i].position(step_);
   }
-  const Formation graph(spec_.arm_count(), formation().edges);
-  for (std::size_t i = 0; i < states_.size(); ++i) {
-    const std::vector<NeighbourTerm> terms =
-        graph.neighbour_terms(static_cast<int>(i), p_published_);
-    const Vec2 tau = controllers_[i].torque(states_[i].q, states_[i].q_dot, terms);
-    tau_applied_[i] = applied_torque(spec_.arms[i].actuation, tau);
+  for (std::size_t i = 0; i < n; ++i) {
+    for (std::uint32_t j : neighbours_[i]) {
+      const auto from = static_cast<Eigen::Index>(spec_.index_of_id(j));
+      agents_[i].receive_neighbour(j, step_, p_published_.segment<2>(2 * from));
+    }
   }
+  const FormationRevision& revision = formation();
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::vector<IncidentEdge> edges = incident_edges(spec_, revision, spec_.arms[i].id);
+    commands_.receive(i, step_, agents_[i].command(step_, edges));
+    tau_applied_[i] = applied_torque(spec_.arms[i].actuation, commands_.current(i, step_));
+  }
+}
+
+std::vector<LinkStats> ClosedLoop::link_stats() const {
+  std::vector<LinkStats> out;
+  for (const AgentCore& a : agents_) {
+    for (LinkStats& s : a.link_stats()) out.push_back(std::move(s));
+  }
+  for (LinkStats& s : commands_.link_stats()) out.push_back(std::move(s));
+  return out;
+}
+
+std::uint64_t ClosedLoop::terms_dropped() const {
+  std::uint64_t total = 0;
+  for (const AgentCore& a : agents_) total += a.terms_dropped();
+  return total;
 }
 
 void ClosedLoop::advance() {
@@ -54,7 +76,10 @@ RunStats simulate(const SystemSpec& spec, const std::function<void(const ClosedL
     if (on_sample) on_sample(loop);
     if (k < steps) loop.advance();
   }
-  return monitor.finish();
+  RunStats stats = monitor.finish();
+  stats.links = loop.link_stats();
+  stats.edge_terms_dropped = loop.terms_dropped();
+  return stats;
 }
 
 }  // namespace armada::core

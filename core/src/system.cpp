@@ -1,5 +1,7 @@
 #include "armada/core/system.hpp"
 
+#include "armada/core/agent_core.hpp"
+
 #include <cmath>
 #include <stdexcept>
 
@@ -29,6 +31,17 @@ int SystemSpec::index_of_id(std::uint32_t id) const {
 Vec2 applied_torque(Actuation actuation, const Vec2& tau_commanded) {
   if (actuation == Actuation::kPassiveActive) return Vec2(0.0, tau_commanded[1]);
   return tau_commanded;
+}
+
+std::vector<IncidentEdge> incident_edges(const SystemSpec& spec, const FormationRevision& revision,
+                                         std::uint32_t id) {
+  const int self = spec.index_of_id(id);
+  std::vector<IncidentEdge> out;
+  for (const Edge& e : revision.edges) {
+    if (e.tail == self) out.push_back({spec.arms[static_cast<std::size_t>(e.head)].id, e.distance_m});
+    if (e.head == self) out.push_back({spec.arms[static_cast<std::size_t>(e.tail)].id, e.distance_m});
+  }
+  return out;
 }
 
 }  // namespace armada::core

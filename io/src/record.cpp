@@ -1,5 +1,6 @@
 #include "armada/io/record.hpp"
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
@@ -71,6 +72,8 @@ armada::record::RunSummary make_summary(const LoadedScenario& scenario, const co
     out->set_distance_final_m(e.distance_final_m);
     out->set_error_final_m(e.error_final_m);
   }
+  for (const core::LinkStats& l : stats.links) *s.add_links() = summarize_link(l, spec.control_period_s);
+  s.set_edge_terms_dropped(stats.edge_terms_dropped);
   for (const core::RevisionStats& r : stats.revisions) {
     auto* out = s.add_revisions();
     out->set_revision(r.revision);
@@ -80,6 +83,26 @@ armada::record::RunSummary make_summary(const LoadedScenario& scenario, const co
     out->set_max_error_final_m(r.max_error_final_m);
   }
   return s;
+}
+
+armada::record::LinkSummary summarize_link(const core::LinkStats& stats, double period_s) {
+  armada::record::LinkSummary out;
+  out.set_name(stats.link.name());
+  out.set_sent(stats.sent);
+  out.set_delivered(stats.delivered);
+  out.set_dropped(stats.dropped);
+  if (!stats.delays_s.empty()) {
+    std::vector<double> d = stats.delays_s;
+    std::sort(d.begin(), d.end());
+    double sum = 0.0;
+    for (double x : d) sum += x;
+    out.set_delay_mean_s(sum / static_cast<double>(d.size()));
+    out.set_delay_p50_s(d[(d.size() - 1) / 2]);
+    out.set_delay_p99_s(d[static_cast<std::size_t>(0.99 * static_cast<double>(d.size() - 1))]);
+    out.set_delay_max_s(d.back());
+  }
+  out.set_max_age_used_s(static_cast<double>(stats.max_age_steps) * period_s);
+  return out;
 }
 
 std::string to_json(const google::protobuf::Message& message) {
@@ -262,6 +285,18 @@ std::string describe(const armada::record::RunSummary& s) {
                                       : std::string("not converged"))
           << "\n";
     }
+  }
+  std::uint64_t dropped = 0, sent = 0;
+  double worst_age = 0.0;
+  for (const auto& l : s.links()) {
+    dropped += l.dropped();
+    sent += l.sent();
+    worst_age = std::max(worst_age, l.max_age_used_s());
+  }
+  if (dropped > 0 || worst_age > 0.0) {
+    out << "  network: " << dropped << " of " << sent << " messages dropped on " << s.links_size()
+        << " links; oldest data used " << format_double(worst_age * 1e3, 4) << " ms; "
+        << s.edge_terms_dropped() << " edge terms left out\n";
   }
   if (s.has_timing()) {
     const auto& t = s.timing();

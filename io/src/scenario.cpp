@@ -109,6 +109,7 @@ class Builder {
     build_timing(spec);
     build_arms(spec);
     build_formations(spec);
+    build_network(spec);
     check_rigidity_and_reach(spec, options, warnings);
     return spec;
   }
@@ -265,6 +266,81 @@ class Builder {
     }
   }
 
+  core::LinkImpairment build_impairment(const armada::scenario::LinkImpairment& l, const std::string& what) const {
+    core::LinkImpairment out;
+    out.delay_s = l.delay_s();
+    out.jitter_s = l.jitter_s();
+    out.jitter = l.jitter() == armada::scenario::LinkImpairment::UNIFORM       ? core::JitterKind::kUniform
+                 : l.jitter() == armada::scenario::LinkImpairment::EXPONENTIAL ? core::JitterKind::kExponential
+                                                                               : core::JitterKind::kNone;
+    out.loss = l.loss();
+    if (out.delay_s < 0.0) fail(what + " delay_s must be >= 0");
+    if (out.jitter_s < 0.0) fail(what + " jitter_s must be >= 0");
+    if (out.jitter_s > 0.0 && out.jitter == core::JitterKind::kNone) {
+      fail(what + " has jitter_s but no jitter distribution (UNIFORM or EXPONENTIAL)");
+    }
+    if (out.loss < 0.0 || out.loss > 1.0) fail(what + " loss must be in [0, 1]");
+    if (l.has_p_good_to_bad() || l.has_p_bad_to_good() || l.has_loss_bad()) {
+      out.bursty = true;
+      out.p_good_to_bad = l.p_good_to_bad();
+      out.p_bad_to_good = l.has_p_bad_to_good() ? l.p_bad_to_good() : 1.0;
+      out.loss_bad = l.has_loss_bad() ? l.loss_bad() : 1.0;
+      for (double p : {out.p_good_to_bad, out.p_bad_to_good, out.loss_bad}) {
+        if (p < 0.0 || p > 1.0) fail(what + " Gilbert-Elliott probabilities must be in [0, 1]");
+      }
+      if (out.p_bad_to_good == 0.0 && out.p_good_to_bad > 0.0) {
+        fail(what + " p_bad_to_good = 0 makes the first burst last forever");
+      }
+    }
+    for (const auto& o : l.outages()) {
+      if (o.t_end_s() <= o.t_start_s() || o.t_start_s() < 0.0) {
+        fail(what + " outage [" + core::format_number(o.t_start_s()) + ", " + core::format_number(o.t_end_s()) +
+             ") is empty or negative");
+      }
+      out.outages.push_back({o.t_start_s(), o.t_end_s()});
+    }
+    return out;
+  }
+
+  void build_network(core::SystemSpec& spec) const {
+    const auto& n = proto_.network();
+    core::NetworkSpec& net = spec.network;
+    net.seed = n.has_seed() ? n.seed() : (proto_.has_seed() ? proto_.seed() : 1);
+    net.neighbour = build_impairment(n.neighbour(), "network.neighbour");
+    net.plant_to_agent = build_impairment(n.plant_to_agent(), "network.plant_to_agent");
+    net.agent_to_plant = build_impairment(n.agent_to_plant(), "network.agent_to_plant");
+    for (int i = 0; i < n.links_size(); ++i) {
+      const auto& o = n.links(i);
+      const std::string what = "network.links[" + std::to_string(i) + "]";
+      core::LinkId link;
+      switch (o.kind()) {
+        case armada::scenario::NEIGHBOUR:
+          link = {core::LinkKind::kNeighbour, o.from(), o.to()};
+          if (!ids_.count(o.from()) || !ids_.count(o.to()) || o.from() == o.to()) {
+            fail(what + " must join two different known arms, not " + std::to_string(o.from()) + " -> " +
+                 std::to_string(o.to()));
+          }
+          break;
+        case armada::scenario::PLANT_TO_AGENT:
+          link = {core::LinkKind::kPlantToAgent, 0, o.to()};
+          if (!ids_.count(o.to())) fail(what + " names unknown arm " + std::to_string(o.to()));
+          break;
+        case armada::scenario::AGENT_TO_PLANT:
+          link = {core::LinkKind::kAgentToPlant, o.from(), 0};
+          if (!ids_.count(o.from())) fail(what + " names unknown arm " + std::to_string(o.from()));
+          break;
+        default: fail(what + " needs kind NEIGHBOUR, PLANT_TO_AGENT or AGENT_TO_PLANT");
+      }
+      net.overrides.push_back({link, build_impairment(o.impairment(), what)});
+    }
+    if (n.stale_policy() == armada::scenario::DROP_AFTER_TIMEOUT) {
+      if (!n.has_stale_timeout_s() || n.stale_timeout_s() <= 0.0) {
+        fail("network.stale_policy DROP_AFTER_TIMEOUT needs stale_timeout_s > 0");
+      }
+      net.stale = {core::StalePolicy::Kind::kDropAfterTimeout, n.stale_timeout_s()};
+    }
+  }
+
   void check_rigidity_and_reach(const core::SystemSpec& spec, const LoadOptions& options,
                                 std::vector<std::string>& warnings) const {
     const std::uint64_t seed = proto_.has_seed() ? proto_.seed() : 1;
@@ -331,6 +407,27 @@ LoadedScenario parse_scenario(const std::string& text, const std::string& origin
   out.spec = builder.build(options, out.warnings);
   out.seed = out.proto.has_seed() ? out.proto.seed() : 1;
   return out;
+}
+
+bool NetworkOverrides::any() const {
+  return neighbour_delay_s || neighbour_loss || state_delay_s || state_loss || command_delay_s || command_loss ||
+         seed;
+}
+
+LoadedScenario with_overrides(const LoadedScenario& scenario, const NetworkOverrides& o, std::string* text) {
+  armada::scenario::Scenario proto = scenario.proto;
+  auto* net = proto.mutable_network();
+  if (o.neighbour_delay_s) net->mutable_neighbour()->set_delay_s(*o.neighbour_delay_s);
+  if (o.neighbour_loss) net->mutable_neighbour()->set_loss(*o.neighbour_loss);
+  if (o.state_delay_s) net->mutable_plant_to_agent()->set_delay_s(*o.state_delay_s);
+  if (o.state_loss) net->mutable_plant_to_agent()->set_loss(*o.state_loss);
+  if (o.command_delay_s) net->mutable_agent_to_plant()->set_delay_s(*o.command_delay_s);
+  if (o.command_loss) net->mutable_agent_to_plant()->set_loss(*o.command_loss);
+  if (o.seed) net->set_seed(*o.seed);
+  std::string printed;
+  pb::TextFormat::PrintToString(proto, &printed);
+  if (text) *text = printed;
+  return parse_scenario(printed, scenario.path + " (with command-line network options)");
 }
 
 LoadedScenario load_scenario(const std::string& path, const LoadOptions& options) {

@@ -1,14 +1,18 @@
 // The whole closed loop in one process: the reference the distributed system must equal.
 // One step k, in the order the distributed lockstep run follows:
-//   1. each agent i publishes x_i(k) = its controller's end-effector from q_i(k);
-//   2. each agent computes τ_i(k) from q_i(k), q̇_i(k) and its neighbours' x_j(k);
-//   3. the plant applies τ_i(k) (passive joints get 0) and integrates [t_k, t_k+1] with it held.
+//   1. the plant sends q_i(k), q̇_i(k) to each agent (through the emulated plant → agent link);
+//   2. each agent publishes x_i(k) from the newest state it has, to its neighbours (links j → i);
+//   3. each agent computes τ_i(k) from what it has and sends it (agent → plant link);
+//   4. the plant applies the newest command it has (passive joints get 0) and integrates
+//      [t_k, t_k+1] with it held.
+// With ideal links every message is delivered in its own step, which is the paper's loop.
 #pragma once
 
 #include <cstdint>
 #include <functional>
 #include <vector>
 
+#include "armada/core/agent_core.hpp"
 #include "armada/core/monitor.hpp"
 #include "armada/core/system.hpp"
 
@@ -32,10 +36,15 @@ class ClosedLoop {
   // True end-effector positions from the plant's state (stacked).
   [[nodiscard]] Eigen::VectorXd p_world_true() const;
   [[nodiscard]] const FormationRevision& formation() const { return spec_.revision_at(time_s()); }
+  // Every emulated link's statistics (plant → agent, neighbour, agent → plant).
+  [[nodiscard]] std::vector<LinkStats> link_stats() const;
+  [[nodiscard]] std::uint64_t terms_dropped() const;
 
  private:
   const SystemSpec& spec_;
-  std::vector<ArmController> controllers_;
+  std::vector<AgentCore> agents_;
+  CommandInbox commands_;
+  std::vector<std::vector<std::uint32_t>> neighbours_;
   std::vector<ArmState> states_;
   std::vector<Vec2> tau_applied_;
   Eigen::VectorXd p_published_;

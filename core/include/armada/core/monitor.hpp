@@ -10,6 +10,7 @@
 #include <span>
 #include <vector>
 
+#include "armada/core/network.hpp"
 #include "armada/core/system.hpp"
 
 namespace armada::core {
@@ -57,6 +58,9 @@ struct RunStats {
   std::vector<ArmStats> arms;
   std::vector<EdgeStats> edges;
   std::vector<RevisionStats> revisions;
+  // Filled by whoever emulates the links (the simulator; the distributed run merges its own).
+  std::vector<LinkStats> links;
+  std::uint64_t edge_terms_dropped = 0;
 };
 
 class RunMonitor {

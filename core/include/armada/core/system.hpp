@@ -8,6 +8,7 @@
 #include "armada/core/control.hpp"
 #include "armada/core/formation.hpp"
 #include "armada/core/integrator.hpp"
+#include "armada/core/network.hpp"
 
 namespace armada::core {
 
@@ -35,6 +36,7 @@ struct SystemSpec {
   Integrator integrator = Integrator::kRk4;
   double duration_s = 10.0;
   double tolerance_m = 1e-3;  // converged when every |‖z_k‖ − d_k| stays below this
+  NetworkSpec network;        // emulated link impairments (ideal by default)
 
   [[nodiscard]] int arm_count() const { return static_cast<int>(arms.size()); }
   [[nodiscard]] std::int64_t step_count() const;
@@ -49,5 +51,10 @@ struct SystemSpec {
 
 // The torque the physical joint receives: a PA arm's passive joint has no actuator.
 [[nodiscard]] Vec2 applied_torque(Actuation actuation, const Vec2& tau_commanded);
+
+struct IncidentEdge;
+// Arm `id`'s edges in a revision, in the revision's edge order (the order the gradient sums in).
+[[nodiscard]] std::vector<IncidentEdge> incident_edges(const SystemSpec& spec, const FormationRevision& revision,
+                                                       std::uint32_t id);
 
 }  // namespace armada::core

@@ -14,6 +14,8 @@ namespace armada::io {
 [[nodiscard]] armada::record::RunSummary make_summary(const LoadedScenario& scenario,
                                                       const core::RunStats& stats,
                                                       const std::string& source);
+// Per-link records: counts, the delay distribution applied, the oldest data used.
+[[nodiscard]] armada::record::LinkSummary summarize_link(const core::LinkStats& stats, double period_s);
 // Pretty JSON with every field present, so scripts need not guess defaults.
 [[nodiscard]] std::string to_json(const google::protobuf::Message& message);
 void write_text_file(const std::string& path, const std::string& text);

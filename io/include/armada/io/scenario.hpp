@@ -2,6 +2,7 @@
 // Every problem is reported as one ScenarioError line naming the file and what is wrong.
 #pragma once
 
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -28,6 +29,20 @@ struct LoadedScenario {
   std::uint64_t seed = 1;
   std::vector<std::string> warnings;  // not errors, but worth telling the user
 };
+
+// Command-line changes to a scenario's network defaults, for quick studies without editing files.
+struct NetworkOverrides {
+  std::optional<double> neighbour_delay_s, neighbour_loss;
+  std::optional<double> state_delay_s, state_loss;      // plant → agent
+  std::optional<double> command_delay_s, command_loss;  // agent → plant
+  std::optional<std::uint64_t> seed;
+
+  [[nodiscard]] bool any() const;
+};
+
+// The scenario with the overrides applied, validated again; its text is in `text`.
+[[nodiscard]] LoadedScenario with_overrides(const LoadedScenario& scenario, const NetworkOverrides& overrides,
+                                            std::string* text = nullptr);
 
 [[nodiscard]] LoadedScenario load_scenario(const std::string& path, const LoadOptions& options = {});
 // Same, from text already in memory (`origin` names it in messages).

@@ -1,0 +1,87 @@
+// One agent's step logic with its incoming links emulated: what it knows of its own joint state
+// and of its neighbours' positions at step k, what it publishes, and the torque it commands.
+// The in-process simulator and the armada-agent process both run this class, so with the same
+// seed they make the same decisions and compute the same numbers.
+//
+// Step k: receive_state(k, …) and receive_neighbour(j, k, …) for every message sent at step k
+// (the emulated link decides when, or whether, each is delivered), then position(k), then
+// command(k, edges).
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <span>
+#include <vector>
+
+#include "armada/core/control.hpp"
+#include "armada/core/integrator.hpp"
+#include "armada/core/network.hpp"
+#include "armada/core/system.hpp"
+
+namespace armada::core {
+
+struct IncidentEdge {
+  std::uint32_t neighbour = 0;  // arm id at the other end
+  double distance_m = 0.0;
+};
+
+class AgentCore {
+ public:
+  // `neighbours`: every arm id this agent may hear from (over all formation revisions).
+  AgentCore(const ArmSpec& arm, const NetworkSpec& network, double period_s,
+            const std::vector<std::uint32_t>& neighbours);
+
+  void receive_state(std::int64_t step, const ArmState& state);
+  void receive_neighbour(std::uint32_t neighbour, std::int64_t step, const Vec2& p_world);
+
+  // The end-effector position published at step k, from the newest joint state delivered (the
+  // initial state, known from the scenario, before any is).
+  [[nodiscard]] Vec2 position(std::int64_t step);
+  // τ(k) from the newest delivered state and the neighbours' newest delivered positions, under
+  // the stale-data policy; edges without usable data are left out (and counted).
+  [[nodiscard]] Vec2 command(std::int64_t step, std::span<const IncidentEdge> edges);
+
+  [[nodiscard]] std::vector<LinkStats> link_stats() const;
+  [[nodiscard]] std::uint64_t terms_dropped() const { return terms_dropped_; }
+  [[nodiscard]] std::uint32_t id() const { return id_; }
+
+ private:
+  struct NeighbourLink {
+    LinkChannel channel;
+    Inbox<Vec2> inbox;
+  };
+
+  std::uint32_t id_;
+  ArmController controller_;
+  StalePolicy stale_;
+  double period_s_;
+  ArmState initial_;
+  LinkChannel state_channel_;
+  Inbox<ArmState> state_inbox_;
+  std::map<std::uint32_t, NeighbourLink> neighbours_;
+  std::vector<NeighbourTerm> terms_;
+  std::uint64_t terms_dropped_ = 0;
+};
+
+// The plant's end of the agent → plant links: the torque each arm holds at step k is the newest
+// command delivered by then (zero before the first).
+class CommandInbox {
+ public:
+  CommandInbox(const std::vector<ArmSpec>& arms, const NetworkSpec& network, double period_s);
+
+  void receive(std::size_t arm, std::int64_t step, const Vec2& tau);
+  [[nodiscard]] Vec2 current(std::size_t arm, std::int64_t step);
+  [[nodiscard]] std::vector<LinkStats> link_stats() const;
+
+ private:
+  struct Link {
+    LinkChannel channel;
+    Inbox<Vec2> inbox;
+  };
+  std::vector<Link> links_;
+};
+
+// Every arm id arm `id` may hear from across the formation's revisions.
+[[nodiscard]] std::vector<std::uint32_t> all_neighbours(const SystemSpec& spec, std::uint32_t id);
+
+}  // namespace armada::core

@@ -1,0 +1,108 @@
+#include "armada/core/agent_core.hpp"
+
+#include <algorithm>
+#include <set>
+
+namespace armada::core {
+
+AgentCore::AgentCore(const ArmSpec& arm, const NetworkSpec& network, double period_s,
+                     const std::vector<std::uint32_t>& neighbours)
+    : id_(arm.id),
+      controller_(arm.model, arm.actuation, arm.gains, arm.joint1_encoder, arm.initial.q),
+      stale_(network.stale),
+      period_s_(period_s),
+      initial_(arm.initial),
+      state_channel_(LinkId{LinkKind::kPlantToAgent, 0, arm.id},
+                     network.impairment_of(LinkId{LinkKind::kPlantToAgent, 0, arm.id}), network.seed, period_s) {
+  for (std::uint32_t n : neighbours) {
+    const LinkId link{LinkKind::kNeighbour, n, arm.id};
+    neighbours_.emplace(n, NeighbourLink{LinkChannel(link, network.impairment_of(link), network.seed, period_s), {}});
+  }
+}
+
+void AgentCore::receive_state(std::int64_t step, const ArmState& state) {
+  const Fate fate = state_channel_.decide(step);
+  if (!fate.dropped) state_inbox_.push(step, step + fate.delay_steps, state);
+}
+
+void AgentCore::receive_neighbour(std::uint32_t neighbour, std::int64_t step, const Vec2& p_world) {
+  const auto it = neighbours_.find(neighbour);
+  if (it == neighbours_.end()) return;
+  const Fate fate = it->second.channel.decide(step);
+  if (!fate.dropped) it->second.inbox.push(step, step + fate.delay_steps, p_world);
+}
+
+Vec2 AgentCore::position(std::int64_t step) {
+  const auto* newest = state_inbox_.at(step);
+  return controller_.ee_position(newest ? newest->payload.q : initial_.q);
+}
+
+Vec2 AgentCore::command(std::int64_t step, std::span<const IncidentEdge> edges) {
+  const auto* newest_state = state_inbox_.at(step);
+  if (newest_state) state_channel_.record_use(step - newest_state->sent_step);
+  const ArmState& state = newest_state ? newest_state->payload : initial_;
+  terms_.clear();
+  for (const IncidentEdge& e : edges) {
+    const auto it = neighbours_.find(e.neighbour);
+    const auto* newest = it == neighbours_.end() ? nullptr : it->second.inbox.at(step);
+    if (newest == nullptr) {
+      ++terms_dropped_;
+      continue;
+    }
+    const std::int64_t age = step - newest->sent_step;
+    if (stale_.kind == StalePolicy::Kind::kDropAfterTimeout && static_cast<double>(age) * period_s_ > stale_.timeout_s) {
+      ++terms_dropped_;
+      continue;
+    }
+    it->second.channel.record_use(age);
+    terms_.push_back({newest->payload, e.distance_m});
+  }
+  return controller_.torque(state.q, state.q_dot, terms_);
+}
+
+std::vector<LinkStats> AgentCore::link_stats() const {
+  std::vector<LinkStats> out{state_channel_.stats()};
+  for (const auto& [id, link] : neighbours_) out.push_back(link.channel.stats());
+  return out;
+}
+
+CommandInbox::CommandInbox(const std::vector<ArmSpec>& arms, const NetworkSpec& network, double period_s) {
+  for (const ArmSpec& arm : arms) {
+    const LinkId link{LinkKind::kAgentToPlant, arm.id, 0};
+    links_.push_back(Link{LinkChannel(link, network.impairment_of(link), network.seed, period_s), {}});
+  }
+}
+
+void CommandInbox::receive(std::size_t arm, std::int64_t step, const Vec2& tau) {
+  Link& link = links_[arm];
+  const Fate fate = link.channel.decide(step);
+  if (!fate.dropped) link.inbox.push(step, step + fate.delay_steps, tau);
+}
+
+Vec2 CommandInbox::current(std::size_t arm, std::int64_t step) {
+  Link& link = links_[arm];
+  const auto* newest = link.inbox.at(step);
+  if (newest == nullptr) return Vec2::Zero();
+  link.channel.record_use(step - newest->sent_step);
+  return newest->payload;
+}
+
+std::vector<LinkStats> CommandInbox::link_stats() const {
+  std::vector<LinkStats> out;
+  for (const Link& l : links_) out.push_back(l.channel.stats());
+  return out;
+}
+
+std::vector<std::uint32_t> all_neighbours(const SystemSpec& spec, std::uint32_t id) {
+  const int self = spec.index_of_id(id);
+  std::set<std::uint32_t> out;
+  for (const FormationRevision& r : spec.formations) {
+    for (const Edge& e : r.edges) {
+      if (e.tail == self) out.insert(spec.arms[static_cast<std::size_t>(e.head)].id);
+      if (e.head == self) out.insert(spec.arms[static_cast<std::size_t>(e.tail)].id);
+    }
+  }
+  return {out.begin(), out.end()};
+}
+
+}  // namespace armada::core
