@@ -12,7 +12,8 @@
 
 #include <spdlog/spdlog.h>
 
-#include "armada/core/control.hpp"
+#include "armada/core/agent_core.hpp"
+#include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/node.hpp"
@@ -26,6 +27,7 @@ struct AgentOptions {
   std::uint32_t arm_id = 0;
   double neighbour_wait_s = 0.0;  // realtime: 0 = use the neighbours' latest positions at once
   double idle_timeout_s = 30.0;
+  std::string stats_file;  // where to write this agent's link records at the end (JSON)
 };
 
 struct NeighbourLink {
@@ -37,10 +39,13 @@ struct NeighbourLink {
 class Agent {
  public:
   Agent(const runtime::CommonOptions& common, const AgentOptions& options,
-        const core::ArmSpec& arm, dds::ShutdownSignal& shutdown)
+        const core::ArmSpec& arm, const core::NetworkSpec& network, double control_period_s,
+        dds::ShutdownSignal& shutdown)
       : common_(common),
         options_(options),
-        controller_(arm.model, arm.actuation, arm.gains, arm.joint1_encoder, arm.initial.q),
+        arm_(arm),
+        network_(network),
+        period_s_(control_period_s),
         neighbour_wait_(std::chrono::duration_cast<SteadyClock::duration>(std::chrono::duration<double>(
             options.neighbour_wait_s))),
         shutdown_(shutdown),
@@ -64,11 +69,12 @@ class Agent {
     wait_for_formation();
     node_.status.publish(armada_wire_STATE_READY, 0, 0);
     spdlog::info("ready: {} arm, neighbours over {} formation revision(s)",
-                 controller_.actuation() == core::Actuation::kPassiveActive ? "PA" : "FA",
+                 arm_.actuation == core::Actuation::kPassiveActive ? "PA" : "FA",
                  book_.revisions().size());
     const int code = control_loop();
-    spdlog::info("done: {} steps, {} rejected samples, {} stale neighbour positions used, {} edge terms dropped",
-                 steps_, rejected_, stale_used_, terms_dropped_);
+    spdlog::info("done: {} steps, {} rejected samples, {} edge terms dropped", steps_, rejected_,
+                 core_ ? core_->terms_dropped() : 0);
+    write_link_stats();
     node_.status.publish(code == kExitOk ? armada_wire_STATE_DONE : armada_wire_STATE_FAILED, last_step_, revision_);
     return code;
   }
@@ -144,6 +150,9 @@ class Agent {
       throw runtime::StartRefused("arm " + std::to_string(options_.arm_id) +
                                   " is in no edge of formation revision 1");
     }
+    std::vector<std::uint32_t> neighbours;
+    for (const auto& [id, link] : links_) neighbours.push_back(id);
+    core_.emplace(arm_, network_, period_s_, neighbours);
   }
 
   void take_state() {
@@ -156,6 +165,8 @@ class Agent {
         return;
       }
       state_ = s;
+      core_->receive_state(static_cast<std::int64_t>(s.step),
+                           core::ArmState{core::Vec2(s.q_rad[0], s.q_rad[1]), core::Vec2(s.q_dot_rad_s[0], s.q_dot_rad_s[1])});
       state_received_ = SteadyClock::now();
       pending_ = true;
       ee_published_ = false;
@@ -165,45 +176,49 @@ class Agent {
   void take_neighbours() {
     for (auto& [id, link] : links_) {
       (void)link.reader->take_with([&, id = id](const armada_wire_EePosition& p) {
+        if (link.latest && p.step == link.latest->step) return;  // a repeat, nothing new
         const bool valid = p.arm_id == id && runtime::all_finite(p.p_world_m, 2) &&
-                           (!link.latest || p.step >= link.latest->step);
+                           (!link.latest || p.step > link.latest->step);
         if (!valid) {
           ++rejected_;
           return;
         }
         link.latest = p;
+        core_->receive_neighbour(id, static_cast<std::int64_t>(p.step), core::Vec2(p.p_world_m[0], p.p_world_m[1]));
       });
     }
   }
 
-  // Builds the edge terms; false while lockstep still waits for a neighbour of this step.
-  bool gather_terms(const runtime::WireRevision& revision, std::vector<core::NeighbourTerm>& terms) {
-    terms.clear();
-    const bool deadline_passed = SteadyClock::now() - state_received_ >= neighbour_wait_;
-    std::size_t stale = 0, dropped = 0;
+  // Whether the neighbours' positions of this step are in, or need not be waited for: lockstep
+  // waits for every incident neighbour (each sends every step; the emulated link then decides
+  // what is delivered); realtime waits at most --neighbour-wait.
+  [[nodiscard]] bool neighbours_ready(const runtime::WireRevision& revision) const {
+    if (common_.mode() == runtime::Mode::kRealtime && SteadyClock::now() - state_received_ >= neighbour_wait_) {
+      return true;
+    }
     for (const runtime::WireEdge& e : revision.edges) {
       if (e.tail != options_.arm_id && e.head != options_.arm_id) continue;
       const std::uint32_t neighbour = e.tail == options_.arm_id ? e.head : e.tail;
       const NeighbourLink& link = links_.at(neighbour);
-      const bool fresh = link.latest && link.latest->step >= state_->step;
-      if (!fresh) {
-        if (common_.mode() == runtime::Mode::kLockstep || !deadline_passed) return false;
-        // Realtime policy: hold the neighbour's latest position; without any, drop the edge.
-        if (!link.latest) {
-          ++dropped;
-          continue;
-        }
-        ++stale;
-      }
-      terms.push_back({core::Vec2(link.latest->p_world_m[0], link.latest->p_world_m[1]), e.distance_m});
+      if (!link.latest || link.latest->step < state_->step) return false;
     }
-    stale_used_ += stale;
-    terms_dropped_ += dropped;
     return true;
   }
 
+  void write_link_stats() const {
+    if (options_.stats_file.empty() || !core_) return;
+    record::LinkReport report;
+    for (const core::LinkStats& l : core_->link_stats()) *report.add_links() = io::summarize_link(l, period_s_);
+    report.set_edge_terms_dropped(core_->terms_dropped());
+    try {
+      io::write_text_file(options_.stats_file, io::to_json(report));
+    } catch (const std::exception& e) {
+      spdlog::error("{}", e.what());
+    }
+  }
+
   void publish_ee() {
-    const core::Vec2 p = controller_.ee_position(core::Vec2(state_->q_rad[0], state_->q_rad[1]));
+    const core::Vec2 p = core_->position(static_cast<std::int64_t>(state_->step));
     armada_wire_EePosition out{};
     out.arm_id = options_.arm_id;
     out.step = state_->step;
@@ -215,9 +230,12 @@ class Agent {
   }
 
   void publish_command(const runtime::WireRevision& revision) {
-    const core::Vec2 tau = controller_.torque(core::Vec2(state_->q_rad[0], state_->q_rad[1]),
-                                              core::Vec2(state_->q_dot_rad_s[0], state_->q_dot_rad_s[1]),
-                                              terms_);
+    edges_.clear();
+    for (const runtime::WireEdge& e : revision.edges) {
+      if (e.tail == options_.arm_id) edges_.push_back({e.head, e.distance_m});
+      if (e.head == options_.arm_id) edges_.push_back({e.tail, e.distance_m});
+    }
+    const core::Vec2 tau = core_->command(static_cast<std::int64_t>(state_->step), edges_);
     armada_wire_TorqueCommand cmd{};
     cmd.arm_id = options_.arm_id;
     cmd.step = state_->step;
@@ -256,7 +274,7 @@ class Agent {
         last_progress = SteadyClock::now();
         if (!ee_published_) publish_ee();
         const runtime::WireRevision* revision = book_.at(state_->t_s);
-        if (revision != nullptr && gather_terms(*revision, terms_)) publish_command(*revision);
+        if (revision != nullptr && neighbours_ready(*revision)) publish_command(*revision);
       }
       node_.pump_status();
       if (const runtime::PeerStatus* plant = node_.board.plant()) {
@@ -281,7 +299,10 @@ class Agent {
 
   const runtime::CommonOptions& common_;
   AgentOptions options_;
-  core::ArmController controller_;
+  core::ArmSpec arm_;
+  core::NetworkSpec network_;
+  double period_s_;
+  std::optional<core::AgentCore> core_;
   SteadyClock::duration neighbour_wait_;
   dds::ShutdownSignal& shutdown_;
   runtime::Node node_;
@@ -298,10 +319,10 @@ class Agent {
   SteadyClock::time_point state_received_{};
   bool pending_ = false;
   bool ee_published_ = false;
-  std::vector<core::NeighbourTerm> terms_;
+  std::vector<core::IncidentEdge> edges_;
   std::uint64_t last_step_ = 0;
   std::uint32_t revision_ = 0;
-  std::uint64_t steps_ = 0, rejected_ = 0, stale_used_ = 0, terms_dropped_ = 0;
+  std::uint64_t steps_ = 0, rejected_ = 0;
 };
 
 }  // namespace
@@ -323,6 +344,7 @@ int main(int argc, char** argv) {
   app.add_option("--idle-timeout", options.idle_timeout_s, "Stop when no joint state arrives for this long (s)")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  app.add_option("--stats-file", options.stats_file, "Write this agent's per-link records here at the end (JSON)");
   return armada::runtime::run_process(app, argc, argv, "armada-agent", [&] {
     armada::runtime::setup_logging("agent " + std::to_string(options.arm_id), common.log_level);
     armada::io::LoadOptions load;
@@ -333,7 +355,8 @@ int main(int argc, char** argv) {
       throw armada::runtime::StartRefused("arm " + std::to_string(options.arm_id) + " is not in " +
                                           common.scenario_path);
     }
-    armada::Agent agent(common, options, scenario.spec.arms[static_cast<std::size_t>(index)], shutdown);
+    armada::Agent agent(common, options, scenario.spec.arms[static_cast<std::size_t>(index)], scenario.spec.network,
+                        scenario.spec.control_period_s, shutdown);
     return agent.run();
   });
 }

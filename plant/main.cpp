@@ -15,6 +15,7 @@
 #include <spdlog/spdlog.h>
 #include <time.h>
 
+#include "armada/core/agent_core.hpp"
 #include "armada/core/monitor.hpp"
 #include "armada/io/record.hpp"
 #include "armada/runtime/process.hpp"
@@ -66,7 +67,8 @@ class Plant {
         spec_(scenario.spec),
         shutdown_(shutdown),
         node_(common.domain_id, armada_wire_ROLE_PLANT, 0, shutdown),
-        formation_reader_(node_.participant, node_.formation_topic) {
+        formation_reader_(node_.participant, node_.formation_topic),
+        inbox_(spec_.arms, spec_.network, spec_.control_period_s) {
     for (std::size_t i = 0; i < spec_.arms.size(); ++i) {
       const std::uint32_t id = spec_.arms[i].id;
       ArmLink link;
@@ -84,7 +86,7 @@ class Plant {
     }
     formation_reader_.set_status_mask(DDS_DATA_AVAILABLE_STATUS);
     node_.waitset.attach(formation_reader_.handle(), 0);
-    commands_.assign(spec_.arms.size(), core::Vec2::Zero());
+    last_command_step_.assign(spec_.arms.size(), -1);
     fresh_.assign(spec_.arms.size(), false);
   }
 
@@ -188,24 +190,28 @@ class Plant {
     }
   }
 
-  // Takes every command that arrived; marks those for step k fresh.
+  // Takes every command that arrived and hands it to its emulated agent → plant link (in send
+  // order, late ones included); marks the arms whose step-k command is in.
   void take_commands(std::int64_t k) {
     for (std::size_t i = 0; i < links_.size(); ++i) {
       (void)links_[i].command_reader->take_with([&](const armada_wire_TorqueCommand& c) {
         const bool sane = c.arm_id == ids_[i] && runtime::all_finite(c.tau_nm, 2) &&
                           std::abs(c.tau_nm[0]) < kTorqueLimitNm && std::abs(c.tau_nm[1]) < kTorqueLimitNm;
-        if (!sane || c.step > static_cast<std::uint64_t>(k)) {
+        const auto step = static_cast<std::int64_t>(c.step);
+        if (!sane || step > k) {
           ++stats_.rejected;
           return;
         }
+        if (step <= last_command_step_[i]) return;  // a repeat of one already taken
         // Late answers count in the latency too: leaving them out would flatter the tail.
         stats_.round_trip_us.push_back(static_cast<double>(dds::now_realtime_ns() - c.state_stamp_ns) * 1e-3);
-        if (c.step < static_cast<std::uint64_t>(k)) {
+        last_command_step_[i] = step;
+        inbox_.receive(i, step, core::Vec2(c.tau_nm[0], c.tau_nm[1]));
+        if (step < k) {
           ++stats_.late;  // an answer to an earlier tick, after it was given up on
-          return;
+        } else {
+          fresh_[i] = true;
         }
-        commands_[i] = core::Vec2(c.tau_nm[0], c.tau_nm[1]);
-        fresh_[i] = true;
       });
     }
   }
@@ -217,7 +223,12 @@ class Plant {
   void apply_and_record(std::int64_t k, bool integrate_after) {
     std::vector<core::Vec2>& tau = tau_applied_;
     tau.resize(links_.size());
-    for (std::size_t i = 0; i < links_.size(); ++i) tau[i] = core::applied_torque(spec_.arms[i].actuation, commands_[i]);
+    for (std::size_t i = 0; i < links_.size(); ++i) {
+      // A realtime miss under the zero policy coasts; otherwise the link's newest delivered
+      // command applies (with ideal links: this step's).
+      const bool coast = !fresh_[i] && common_.mode() == runtime::Mode::kRealtime && options_.late_policy == "zero";
+      tau[i] = core::applied_torque(spec_.arms[i].actuation, coast ? core::Vec2::Zero() : inbox_.current(i, k));
+    }
     Eigen::VectorXd p(2 * spec_.arm_count());
     for (std::size_t i = 0; i < links_.size(); ++i) {
       p.segment<2>(2 * static_cast<Eigen::Index>(i)) = core::ee_position(spec_.arms[i].model, states_[i].q);
@@ -316,10 +327,9 @@ class Plant {
       }
       for (std::size_t i = 0; i < fresh_.size(); ++i) {
         if (fresh_[i]) continue;
-        ++stats_.held;
         // hold: zero-order hold of the previous command. zero: the arm coasts this tick; a
         // held damping torque answers an old velocity and, at K_D T / I ≈ 1.5, can pump energy.
-        if (options_.late_policy == "zero") commands_[i] = core::Vec2::Zero();
+        ++stats_.held;
       }
       apply_and_record(k, k < steps);
       if ((k & 0x3f) == 0) {
@@ -334,7 +344,9 @@ class Plant {
   int write_outputs() {
     const core::RunStats stats = monitor_->finish();
     trajectory_.reset();
-    record::RunSummary summary = io::make_summary(scenario_, stats, "run");
+    core::RunStats with_links = stats;
+    with_links.links = inbox_.link_stats();  // the agents' links are merged in by armada run
+    record::RunSummary summary = io::make_summary(scenario_, with_links, "run");
     record::TimingSummary* timing = summary.mutable_timing();
     timing->set_mode(common_.mode_name);
     timing->set_ticks(stats_.ticks);
@@ -364,7 +376,8 @@ class Plant {
   std::vector<ArmLink> links_;
   std::vector<std::uint32_t> ids_;
   std::vector<core::ArmState> states_;
-  std::vector<core::Vec2> commands_;
+  core::CommandInbox inbox_;
+  std::vector<std::int64_t> last_command_step_;
   std::vector<core::Vec2> tau_applied_;
   std::vector<bool> fresh_;
   runtime::FormationBook book_;

@@ -165,6 +165,29 @@ class Supervisor {
   std::vector<Child> children_;
 };
 
+// The summary lists every link as armada sim does: each agent's incoming links in arm order,
+// then the plant's (agent → plant) ones.
+void merge_link_reports(record::RunSummary& summary, const io::LoadedScenario& scenario, const std::string& dir) {
+  google::protobuf::RepeatedPtrField<record::LinkSummary> merged;
+  std::uint64_t dropped_terms = 0;
+  for (const core::ArmSpec& arm : scenario.spec.arms) {
+    const std::string path = dir + "/agent-" + std::to_string(arm.id) + ".json";
+    std::ifstream in(path);
+    std::stringstream text;
+    text << in.rdbuf();
+    record::LinkReport report;
+    if (!in || !google::protobuf::util::JsonStringToMessage(text.str(), &report).ok()) {
+      std::fprintf(stderr, "armada run: warning: no link records from agent %u (%s)\n", arm.id, path.c_str());
+      continue;
+    }
+    for (const auto& l : report.links()) *merged.Add() = l;
+    dropped_terms += report.edge_terms_dropped();
+  }
+  for (const auto& l : summary.links()) *merged.Add() = l;
+  summary.mutable_links()->Swap(&merged);
+  summary.set_edge_terms_dropped(dropped_terms);
+}
+
 }  // namespace
 
 CLI::App* add_run_command(CLI::App& app, RunOptions& o) {
@@ -196,19 +219,31 @@ CLI::App* add_run_command(CLI::App& app, RunOptions& o) {
       ->capture_default_str()
       ->check(CLI::IsMember({"hold", "zero"}));
   run->add_flag("--quiet", o.quiet, "Print only errors");
+  add_network_options(*run, o.network);
   return run;
 }
 
 int run_distributed(const RunOptions& o) {
   // Refuse bad input before starting anything.
-  const io::LoadedScenario scenario = io::load_scenario(o.scenario_path);
+  io::LoadedScenario scenario = io::load_scenario(o.scenario_path);
+  std::string scenario_path = o.scenario_path;
+  if (o.network.any()) {
+    // Every process reads the same file: the scenario with the command-line network options.
+    std::string text;
+    scenario = io::with_overrides(scenario, o.network, &text);
+    io::ensure_directory(o.out_dir);
+    scenario_path = o.out_dir + "/scenario.txtpb";
+    io::write_text_file(scenario_path, text);
+  }
   for (const std::string& w : scenario.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   std::optional<runtime::DomainLease> lease;
   if (o.domain_id < 0) lease.emplace(1 + static_cast<int>(::getpid() % 200));
   const int domain = lease ? lease->domain_id() : o.domain_id;
   const std::string bin = executable_dir();
   const std::string logs = o.out_dir + "/logs";
+  const std::string links = o.out_dir + "/links";
   io::ensure_directory(logs);
+  io::ensure_directory(links);
   std::remove((o.out_dir + "/summary.json").c_str());
 
   sigset_t blocked;
@@ -219,7 +254,7 @@ int run_distributed(const RunOptions& o) {
   sigaddset(&blocked, SIGHUP);
   ::sigprocmask(SIG_BLOCK, &blocked, nullptr);
 
-  const std::vector<std::string> common = {o.scenario_path, "--domain", std::to_string(domain), "--mode", o.mode,
+  const std::vector<std::string> common = {scenario_path, "--domain", std::to_string(domain), "--mode", o.mode,
                                            "--start-timeout", std::to_string(o.start_timeout_s)};
   Supervisor supervisor(blocked);
   auto with = [&](std::vector<std::string> extra) {
@@ -247,7 +282,8 @@ int run_distributed(const RunOptions& o) {
   for (const core::ArmSpec& arm : scenario.spec.arms) {
     supervisor.spawn("agent " + std::to_string(arm.id), bin + "/armada-agent",
                      with([&] {
-                       std::vector<std::string> a = {"--id", std::to_string(arm.id)};
+                       std::vector<std::string> a = {"--id", std::to_string(arm.id), "--stats-file",
+                                                     links + "/agent-" + std::to_string(arm.id) + ".json"};
                        a.insert(a.end(), agent_extra.begin(), agent_extra.end());
                        return a;
                      }()),
@@ -311,6 +347,8 @@ int run_distributed(const RunOptions& o) {
     std::fprintf(stderr, "armada run: error: the plant wrote no readable %s/summary.json\n", o.out_dir.c_str());
     return kExitRuntime;
   }
+  merge_link_reports(summary, scenario, links);
+  io::write_text_file(o.out_dir + "/summary.json", io::to_json(summary));
   if (!o.quiet) {
     std::printf("%s", io::describe(summary).c_str());
     std::printf("  wrote %s/summary.json and %s/trajectory.csv\n", o.out_dir.c_str(), o.out_dir.c_str());
