@@ -44,12 +44,12 @@ int run_sim(const std::string& scenario_path, std::optional<double> duration,
   return summary.converged() ? kExitOk : kExitNotConverged;
 }
 
-int run_analyze(const std::string& scenario_path, bool json) {
+int run_analyze(const std::string& scenario_path, bool json, const armada::io::DelayOptions& delay) {
   armada::io::LoadOptions options;
   // Analysis reports reachability itself rather than refusing the file for it.
   options.check_reachability = false;
   const armada::io::LoadedScenario scenario = armada::io::load_scenario(scenario_path, options);
-  const armada::record::Analysis analysis = armada::io::analyze(scenario);
+  const armada::record::Analysis analysis = armada::io::analyze(scenario, delay);
   if (json) {
     std::printf("%s\n", armada::io::to_json(analysis).c_str());
   } else {
@@ -108,6 +108,13 @@ int main(int argc, char** argv) {
   CLI::App* analyze = app.add_subcommand("analyze", "Check rigidity, assumptions A1/A2/1, singular points, reachability.");
   analyze->add_option("scenario", scenario_path, "Scenario file")->required();
   analyze->add_flag("--json", json, "Print the report as JSON");
+  armada::io::DelayOptions delay;
+  analyze->add_flag("--delay", delay.enabled,
+                    "Also: stability of the sampled-data loop linearised at the formation, against the control "
+                    "period, plant<->agent delay and neighbour-link delay, with the critical values");
+  analyze->add_option("--max-neighbour-delay", delay.max_neighbour_delay_steps,
+                      "Neighbour-delay search limit, steps (cost grows with its cube)")
+      ->capture_default_str()->check(CLI::Range(1, 1000));
 
   armada::tools::RunOptions run_options;
   CLI::App* run = armada::tools::add_run_command(app, run_options);
@@ -121,7 +128,7 @@ int main(int argc, char** argv) {
 
   try {
     if (sim->parsed()) return run_sim(scenario_path, duration, out_dir, csv_every, quiet, sim_network);
-    if (analyze->parsed()) return run_analyze(scenario_path, json);
+    if (analyze->parsed()) return run_analyze(scenario_path, json, delay);
     if (run->parsed()) return armada::tools::run_distributed(run_options);
   } catch (const armada::io::ScenarioError& e) {
     std::fprintf(stderr, "armada: error: %s\n", e.what());

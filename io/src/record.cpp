@@ -11,6 +11,7 @@
 #include <google/protobuf/util/json_util.h>
 
 #include "armada/core/analysis.hpp"
+#include "armada/core/delay_analysis.hpp"
 
 namespace armada::io {
 
@@ -177,7 +178,7 @@ void TrajectoryWriter::write(std::int64_t step, double t_s, std::span<const core
   std::fputc('\n', file_);
 }
 
-armada::record::Analysis analyze(const LoadedScenario& scenario) {
+armada::record::Analysis analyze(const LoadedScenario& scenario, const DelayOptions& delay) {
   const core::SystemSpec& spec = scenario.spec;
   armada::record::Analysis a;
   a.set_scenario(scenario.proto.name().empty() ? scenario.path : scenario.proto.name());
@@ -233,6 +234,25 @@ armada::record::Analysis analyze(const LoadedScenario& scenario) {
         ok = false;
         a.add_problems("arm " + std::to_string(arm.id) + " is PA and not at rest (Assumption 1)");
       }
+    }
+  }
+  if (delay.enabled && reach.reachable) {
+    const core::DelayAnalysis lin(spec, reach.q_solution);
+    auto* report = a.mutable_delay();
+    report->set_structural_modes(static_cast<std::uint32_t>(lin.evaluate(spec.control_period_s, 0, 0).structural_modes));
+    report->set_critical_period_s(lin.critical_period(16.0 * spec.control_period_s));
+    for (double period : {spec.control_period_s, 0.5 * spec.control_period_s}) {
+      auto* rate = report->add_rates();
+      rate->set_period_s(period);
+      rate->set_spectral_radius(lin.evaluate(period, 0, 0).spectral_radius);
+      const int own = lin.critical_own_delay(period, delay.max_own_delay_steps);
+      rate->set_critical_own_delay_steps(static_cast<std::uint32_t>(own));
+      rate->set_critical_own_delay_s(own * period);
+      const int nb = lin.critical_neighbour_delay(period, delay.max_neighbour_delay_steps);
+      rate->set_neighbour_boundary_found(nb <= delay.max_neighbour_delay_steps);
+      const int shown = std::min(nb, delay.max_neighbour_delay_steps);
+      rate->set_critical_neighbour_delay_steps(static_cast<std::uint32_t>(shown));
+      rate->set_critical_neighbour_delay_s(shown * period);
     }
   }
   a.set_ok(ok);
@@ -335,6 +355,26 @@ std::string describe(const armada::record::Analysis& a) {
       out << "; nearest to q2(0): " << format_double(arm.nearest_singular_point_rad(), 4) << " rad";
     }
     out << "\n";
+  }
+  if (a.has_delay()) {
+    const auto& d = a.delay();
+    out << "  delay stability (loop linearised at that configuration; " << d.structural_modes()
+        << " structural modes at 1 left out):\n"
+        << "    control period, no delay: unstable above T = " << format_double(d.critical_period_s() * 1e3, 4)
+        << " ms\n";
+    for (const auto& r : d.rates()) {
+      out << "    at T = " << format_double(r.period_s() * 1e3, 4) << " ms: spectral radius "
+          << format_double(r.spectral_radius(), 8) << "; plant<->agent delay unstable from "
+          << r.critical_own_delay_steps() << " steps (" << format_double(r.critical_own_delay_s() * 1e3, 4)
+          << " ms); neighbour-link delay ";
+      if (r.neighbour_boundary_found()) {
+        out << "unstable from " << r.critical_neighbour_delay_steps() << " steps ("
+            << format_double(r.critical_neighbour_delay_s() * 1e3, 4) << " ms)\n";
+      } else {
+        out << "stable up to the " << r.critical_neighbour_delay_steps() << "-step search limit ("
+            << format_double(r.critical_neighbour_delay_s() * 1e3, 4) << " ms)\n";
+      }
+    }
   }
   for (const auto& p : a.problems()) out << "  problem: " << p << "\n";
   out << (a.ok() ? "OK" : "PROBLEMS FOUND") << "\n";

@@ -41,7 +41,13 @@ class TrajectoryWriter {
   std::size_t max_edges_ = 0;
 };
 
-[[nodiscard]] armada::record::Analysis analyze(const LoadedScenario& scenario);
+struct DelayOptions {
+  bool enabled = false;
+  int max_own_delay_steps = 10;
+  int max_neighbour_delay_steps = 200;
+};
+
+[[nodiscard]] armada::record::Analysis analyze(const LoadedScenario& scenario, const DelayOptions& delay = {});
 
 // A short human summary of a run for the terminal.
 [[nodiscard]] std::string describe(const armada::record::RunSummary& summary);
