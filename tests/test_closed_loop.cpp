@@ -9,29 +9,7 @@
 namespace armada::core {
 namespace {
 
-constexpr double kPi = std::numbers::pi;
-
-// The paper's Case 1 built in code (the scenario files are tested through the loader).
-SystemSpec paper_case(int pa_count, double period_s = 1e-3, double duration_s = 20.0) {
-  const Vec2 bases[4] = {{0, 0}, {5, 0}, {5, 3}, {0, 3}};
-  const Vec2 q0[4] = {{-kPi / 2, kPi / 3}, {kPi / 6, kPi / 3}, {kPi / 2, kPi / 3}, {-kPi / 2, -kPi / 3}};
-  SystemSpec spec;
-  for (int i = 0; i < 4; ++i) {
-    ArmSpec arm;
-    arm.id = static_cast<std::uint32_t>(i + 1);
-    arm.model = test::paper_arm(bases[i]);
-    arm.actuation = i >= 4 - pa_count ? Actuation::kPassiveActive : Actuation::kFullyActuated;
-    arm.gains = {.kp = 800.0, .kd = 600.0};
-    arm.initial.q = q0[i];
-    spec.arms.push_back(arm);
-  }
-  spec.formations.push_back(
-      {.revision = 1, .t_effective_s = 0.0,
-       .edges = {{0, 1, 0.4}, {1, 2, 0.4}, {2, 3, 0.4}, {3, 0, 0.4}, {0, 2, 0.4 * std::sqrt(2.0)}}});
-  spec.control_period_s = period_s;
-  spec.duration_s = duration_s;
-  return spec;
-}
+using test::paper_case;
 
 TEST(ClosedLoop, PassiveJointNeverReceivesTorque) {
   const SystemSpec spec = paper_case(3, 1e-3, 0.5);

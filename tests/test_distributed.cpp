@@ -23,14 +23,16 @@ class Distributed : public ::testing::Test {
   std::string domain_arg() const { return std::to_string(domain()); }
 
   // armada sim and armada run (lockstep) of one scenario must agree bit for bit.
-  void expect_run_equals_sim(const std::string& scenario, seconds limit, record::RunSummary* run_summary = nullptr) {
+  void expect_run_equals_sim(const std::string& scenario, seconds limit, record::RunSummary* run_summary = nullptr,
+                             const std::vector<std::string>& extra = {}) {
     const std::string dir = fresh_dir(scenario);
-    const Process sim = spawn(binary("armada"), {"sim", scenario_file(scenario), "--out", dir + "/sim", "--quiet"},
-                              dir + "/sim.log");
+    std::vector<std::string> sim_args = {"sim", scenario_file(scenario), "--out", dir + "/sim", "--quiet"};
+    std::vector<std::string> run_args = {"run", scenario_file(scenario), "--out", dir + "/run", "--domain", domain_arg()};
+    sim_args.insert(sim_args.end(), extra.begin(), extra.end());
+    run_args.insert(run_args.end(), extra.begin(), extra.end());
+    const Process sim = spawn(binary("armada"), sim_args, dir + "/sim.log");
     ASSERT_EQ(exit_code(wait_for(sim, limit)), 0) << slurp(dir + "/sim.log");
-    const Process run = spawn(binary("armada"),
-                              {"run", scenario_file(scenario), "--out", dir + "/run", "--domain", domain_arg()},
-                              dir + "/run.log");
+    const Process run = spawn(binary("armada"), run_args, dir + "/run.log");
     ASSERT_EQ(exit_code(wait_for(run, limit)), 0) << slurp(dir + "/run.log");
 
     record::RunSummary from_sim = read_summary(dir + "/sim");
@@ -59,6 +61,18 @@ class Distributed : public ::testing::Test {
 TEST_F(Distributed, LockstepCase1EqualsSimBitForBit) { expect_run_equals_sim("paper-case1", seconds(120)); }
 TEST_F(Distributed, LockstepCase2EqualsSimBitForBit) { expect_run_equals_sim("paper-case2", seconds(120)); }
 TEST_F(Distributed, LockstepCase3EqualsSimBitForBit) { expect_run_equals_sim("paper-case3", seconds(600)); }
+
+TEST_F(Distributed, LockstepWithImpairedLinksEqualsSim) {
+  // 10 ms and 20 % loss on neighbour links, 10 % loss on commands: the same
+  // seeded decisions in every process as in the simulator.
+  record::RunSummary s;
+  expect_run_equals_sim("paper-case1", seconds(120), &s,
+                        {"--neighbour-delay", "0.01", "--neighbour-loss", "0.2", "--command-loss", "0.1"});
+  ASSERT_EQ(s.links_size(), 18);
+  std::uint64_t dropped = 0;
+  for (const auto& l : s.links()) dropped += l.dropped();
+  EXPECT_GT(dropped, 10000u);  // ≈ 0.2 · 10 links · 20001 + 0.1 · 4 · 20001
+}
 
 TEST_F(Distributed, FormationChangeMidRunIsFollowed) {
   record::RunSummary s;

@@ -153,6 +153,31 @@ TEST(ScenarioValidation, BadTimingAndSchedule) {
   expect_rejected(case1_text() + "\nschedule { t_s: 5 }\n", "changes nothing");
 }
 
+TEST(ScenarioValidation, BadNetwork) {
+  expect_rejected(case1_text() + "\nnetwork { neighbour { loss: 1.5 } }\n", "network.neighbour loss must be in [0, 1]");
+  expect_rejected(case1_text() + "\nnetwork { plant_to_agent { delay_s: -0.001 } }\n",
+                  "network.plant_to_agent delay_s must be >= 0");
+  expect_rejected(case1_text() + "\nnetwork { neighbour { jitter_s: 0.001 } }\n", "no jitter distribution");
+  expect_rejected(case1_text() + "\nnetwork { links { kind: NEIGHBOUR from: 1 to: 9 } }\n",
+                  "network.links[0] must join two different known arms");
+  expect_rejected(case1_text() + "\nnetwork { stale_policy: DROP_AFTER_TIMEOUT }\n", "needs stale_timeout_s > 0");
+  expect_rejected(case1_text() + "\nnetwork { neighbour { outages { t_start_s: 2 t_end_s: 1 } } }\n",
+                  "outage [2, 1) is empty or negative");
+}
+
+TEST(Scenario, NetworkOverridesApplyAndValidate) {
+  const LoadedScenario base = load_scenario(source_path("scenarios/paper-case1.txtpb"));
+  NetworkOverrides o;
+  o.neighbour_delay_s = 0.02;
+  o.command_loss = 0.1;
+  const LoadedScenario changed = with_overrides(base, o);
+  EXPECT_DOUBLE_EQ(changed.spec.network.neighbour.delay_s, 0.02);
+  EXPECT_DOUBLE_EQ(changed.spec.network.agent_to_plant.loss, 0.1);
+  EXPECT_TRUE(base.spec.network.ideal());
+  o.command_loss = 2.0;
+  EXPECT_THROW((void)with_overrides(base, o), ScenarioError);
+}
+
 TEST(ScenarioValidation, MissingFile) {
   EXPECT_THROW((void)load_scenario("/nonexistent/x.txtpb"), ScenarioError);
 }
