@@ -43,7 +43,7 @@ target_link_libraries(armada_core PUBLIC Eigen3::Eigen)
 target_compile_options(armada_core PRIVATE ${ARMADA_WARNINGS})
 
 # Scenario schema and run records (protobuf), scenario loading and validation, writers.
-add_library(armada_proto STATIC idl/scenario.proto idl/record.proto)
+add_library(armada_proto STATIC idl/scenario.proto idl/record.proto idl/sweep.proto)
 protobuf_generate(TARGET armada_proto IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}/idl
                   PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR}/proto)
 target_include_directories(armada_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR}/proto ${CMAKE_CURRENT_BINARY_DIR}/proto/idl)
@@ -68,7 +68,7 @@ foreach(process plant agent coordinator)
   target_compile_options(armada-${process} PRIVATE ${ARMADA_WARNINGS})
 endforeach()
 
-add_executable(armada tools/armada.cpp tools/run.cpp)
+add_executable(armada tools/armada.cpp tools/run.cpp tools/sweep.cpp)
 target_include_directories(armada PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(armada PRIVATE armada_io armada_runtime CLI11::CLI11)
 target_compile_options(armada PRIVATE ${ARMADA_WARNINGS})

@@ -118,6 +118,8 @@ int main(int argc, char** argv) {
 
   armada::tools::RunOptions run_options;
   CLI::App* run = armada::tools::add_run_command(app, run_options);
+  armada::tools::SweepOptions sweep_options;
+  CLI::App* sweep = armada::tools::add_sweep_command(app, sweep_options);
 
   try {
     app.parse(argc, argv);
@@ -130,6 +132,7 @@ int main(int argc, char** argv) {
     if (sim->parsed()) return run_sim(scenario_path, duration, out_dir, csv_every, quiet, sim_network);
     if (analyze->parsed()) return run_analyze(scenario_path, json, delay);
     if (run->parsed()) return armada::tools::run_distributed(run_options);
+    if (sweep->parsed()) return armada::tools::run_sweep(sweep_options);
   } catch (const armada::io::ScenarioError& e) {
     std::fprintf(stderr, "armada: error: %s\n", e.what());
     return kExitBadInput;

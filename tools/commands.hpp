@@ -33,6 +33,16 @@ struct RunOptions {
   io::NetworkOverrides network;
 };
 
+struct SweepOptions {
+  std::string sweep_path;
+  std::string out_dir = "out/sweep";
+  int jobs = 0;
+  bool quiet = false;
+};
+
+CLI::App* add_sweep_command(CLI::App& app, SweepOptions& options);
+int run_sweep(const SweepOptions& options);
+
 // --neighbour-delay, --neighbour-loss, --state-delay, … on a subcommand.
 void add_network_options(CLI::App& command, io::NetworkOverrides& overrides);
 

@@ -1,0 +1,347 @@
+// armada sweep SWEEP_FILE: a grid of `armada sim` runs over network, gain, timing and actuation
+// parameters × seeds, in parallel up to the core count, with a progress bar. Writes
+// OUT/results.csv, OUT/results.json and OUT/heatmap.svg; each run keeps its files in
+// OUT/runs/NNNN/. Interrupted, it resumes: a run whose directory already holds a summary for
+// the same scenario text is not run again.
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+#include <thread>
+
+#include <CLI/CLI.hpp>
+#include <google/protobuf/text_format.h>
+#include <google/protobuf/util/json_util.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "armada/core/format.hpp"
+#include "armada/io/record.hpp"
+#include "armada/io/scenario.hpp"
+#include "sweep.pb.h"
+#include "tools/commands.hpp"
+
+namespace armada::tools {
+
+namespace {
+
+namespace pb = google::protobuf;
+
+const std::set<std::string> kParameters = {
+    "neighbour_delay_s", "neighbour_loss", "neighbour_burst_steps", "state_delay_s", "state_loss",
+    "command_delay_s",   "command_loss",   "kp",                    "kd",            "control_period_s",
+    "pa_arms"};
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+struct Run {
+  std::uint32_t index = 0;
+  std::vector<double> values;
+  std::uint32_t seed = 1;
+  std::string dir;
+  std::string scenario_text;
+  std::string invalid;  // set when the point does not make a valid scenario
+  pid_t pid = -1;
+  bool done = false;
+};
+
+// Applies one grid point to the scenario; the result is validated by the loader afterwards.
+scenario::Scenario apply_point(scenario::Scenario s, const std::vector<std::string>& params,
+                               const std::vector<double>& values, std::uint32_t seed,
+                               std::optional<double> duration) {
+  auto* net = s.mutable_network();
+  std::optional<double> burst;
+  for (std::size_t i = 0; i < params.size(); ++i) {
+    const std::string& p = params[i];
+    const double v = values[i];
+    if (p == "neighbour_delay_s") net->mutable_neighbour()->set_delay_s(v);
+    if (p == "neighbour_loss") net->mutable_neighbour()->set_loss(v);
+    if (p == "neighbour_burst_steps") burst = v;
+    if (p == "state_delay_s") net->mutable_plant_to_agent()->set_delay_s(v);
+    if (p == "state_loss") net->mutable_plant_to_agent()->set_loss(v);
+    if (p == "command_delay_s") net->mutable_agent_to_plant()->set_delay_s(v);
+    if (p == "command_loss") net->mutable_agent_to_plant()->set_loss(v);
+    if (p == "kp") s.mutable_gains()->set_kp(v);
+    if (p == "kd") s.mutable_gains()->set_kd(v);
+    if (p == "control_period_s") s.mutable_timing()->set_control_period_s(v);
+    if (p == "pa_arms") {
+      const int pa = static_cast<int>(std::lround(v));
+      for (int a = 0; a < s.arms_size(); ++a) {
+        s.mutable_arms(a)->set_actuation(a >= s.arms_size() - pa ? scenario::PASSIVE_ACTIVE : scenario::FULLY_ACTUATED);
+      }
+    }
+  }
+  if (burst) {
+    // Long-run loss p with mean bursts of L steps: p_bg = 1/L, p_gb = p·p_bg/(1 − p).
+    auto* n = net->mutable_neighbour();
+    const double p = n->loss();
+    n->clear_loss();
+    n->set_p_bad_to_good(1.0 / std::max(1.0, *burst));
+    n->set_p_good_to_bad(p >= 1.0 ? 1.0 : p * n->p_bad_to_good() / (1.0 - p));
+    n->set_loss_bad(1.0);
+  }
+  net->set_seed(seed);
+  if (duration) s.mutable_timing()->set_duration_s(*duration);
+  return s;
+}
+
+std::string format_eta(double seconds) {
+  const int s = static_cast<int>(std::lround(seconds));
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%dm%02ds", s / 60, s % 60);
+  return buf;
+}
+
+// A grid of coloured cells: share of seeds that converged (red 0 → green 1), mean settle time
+// written in each; the first axis across, the second down (other axes pooled).
+std::string heatmap_svg(const sweep::SweepResults& results, const std::vector<std::vector<double>>& axis_values) {
+  const std::size_t nx = axis_values[0].size();
+  const std::size_t ny = axis_values.size() > 1 ? axis_values[1].size() : 1;
+  struct Cell {
+    int runs = 0, converged = 0;
+    double settle_sum = 0.0;
+  };
+  std::vector<Cell> cells(nx * ny);
+  for (const auto& row : results.rows()) {
+    if (row.status() == "invalid") continue;
+    const auto ix = static_cast<std::size_t>(std::find(axis_values[0].begin(), axis_values[0].end(), row.values(0)) - axis_values[0].begin());
+    std::size_t iy = 0;
+    if (ny > 1) iy = static_cast<std::size_t>(std::find(axis_values[1].begin(), axis_values[1].end(), row.values(1)) - axis_values[1].begin());
+    Cell& c = cells[iy * nx + ix];
+    ++c.runs;
+    if (row.status() == "converged") {
+      ++c.converged;
+      c.settle_sum += row.settle_time_s();
+    }
+  }
+  const int w = 90, h = 44, left = 120, top = 50;
+  std::ostringstream svg;
+  svg << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << left + w * nx + 30 << "\" height=\""
+      << top + h * ny + 70 << "\" font-family=\"sans-serif\" font-size=\"12\">\n";
+  svg << "<text x=\"10\" y=\"20\" font-size=\"14\">" << results.sweep()
+      << ": share converged (colour), mean settle time in s (text)</text>\n";
+  for (std::size_t iy = 0; iy < ny; ++iy) {
+    for (std::size_t ix = 0; ix < nx; ++ix) {
+      const Cell& c = cells[iy * nx + ix];
+      const double share = c.runs ? static_cast<double>(c.converged) / c.runs : 0.0;
+      const int red = static_cast<int>(std::lround(220 * (1.0 - share)));
+      const int green = static_cast<int>(std::lround(60 + 160 * share));
+      const auto x = left + w * static_cast<int>(ix), y = top + h * static_cast<int>(iy);
+      svg << "<rect x=\"" << x << "\" y=\"" << y << "\" width=\"" << w - 2 << "\" height=\"" << h - 2
+          << "\" fill=\"rgb(" << red << "," << green << ",80)\"/>\n";
+      svg << "<text x=\"" << x + w / 2 << "\" y=\"" << y + h / 2 + 4 << "\" text-anchor=\"middle\">"
+          << (c.converged ? core::format_number(std::round(c.settle_sum / c.converged * 100) / 100) : std::string("-"))
+          << " (" << c.converged << "/" << c.runs << ")</text>\n";
+    }
+  }
+  for (std::size_t ix = 0; ix < nx; ++ix) {
+    svg << "<text x=\"" << left + w * static_cast<int>(ix) + w / 2 << "\" y=\"" << top + h * ny + 18
+        << "\" text-anchor=\"middle\">" << core::format_number(axis_values[0][ix]) << "</text>\n";
+  }
+  svg << "<text x=\"" << left + w * static_cast<int>(nx) / 2 << "\" y=\"" << top + h * ny + 40
+      << "\" text-anchor=\"middle\">" << results.parameters(0) << "</text>\n";
+  if (ny > 1) {
+    for (std::size_t iy = 0; iy < ny; ++iy) {
+      svg << "<text x=\"" << left - 8 << "\" y=\"" << top + h * static_cast<int>(iy) + h / 2 + 4
+          << "\" text-anchor=\"end\">" << core::format_number(axis_values[1][iy]) << "</text>\n";
+    }
+    svg << "<text x=\"10\" y=\"" << top - 10 << "\">" << results.parameters(1) << " (rows)</text>\n";
+  }
+  svg << "</svg>\n";
+  return svg.str();
+}
+
+}  // namespace
+
+CLI::App* add_sweep_command(CLI::App& app, SweepOptions& o) {
+  CLI::App* sweep = app.add_subcommand("sweep", "Run a grid of simulations (parameters x seeds) in parallel; resumable.");
+  sweep->add_option("sweep_file", o.sweep_path, "Sweep file (protobuf text format, idl/sweep.proto)")->required();
+  sweep->add_option("--out", o.out_dir, "Directory for results.csv, results.json, heatmap.svg and runs/")
+      ->capture_default_str();
+  sweep->add_option("--jobs", o.jobs, "Parallel runs (default: the sweep file's, else the core count)")
+      ->check(CLI::PositiveNumber);
+  sweep->add_flag("--quiet", o.quiet, "No progress bar");
+  return sweep;
+}
+
+int run_sweep(const SweepOptions& o) {
+  sweep::Sweep spec;
+  {
+    const std::string text = slurp(o.sweep_path);
+    if (text.empty() && !std::filesystem::exists(o.sweep_path)) {
+      throw io::ScenarioError(o.sweep_path + ": cannot open sweep file");
+    }
+    if (!pb::TextFormat::ParseFromString(text, &spec)) throw io::ScenarioError(o.sweep_path + ": not a valid sweep file");
+  }
+  if (spec.axes_size() == 0) throw io::ScenarioError(o.sweep_path + ": no axes");
+  std::vector<std::string> params;
+  std::vector<std::vector<double>> axis_values;
+  for (const auto& axis : spec.axes()) {
+    if (!kParameters.count(axis.parameter())) {
+      throw io::ScenarioError(o.sweep_path + ": unknown parameter '" + axis.parameter() + "'");
+    }
+    if (axis.values_size() == 0) throw io::ScenarioError(o.sweep_path + ": axis " + axis.parameter() + " has no values");
+    params.push_back(axis.parameter());
+    axis_values.emplace_back(axis.values().begin(), axis.values().end());
+  }
+  const std::filesystem::path base = std::filesystem::path(o.sweep_path).parent_path();
+  const std::string scenario_path = (base / spec.scenario()).string();
+  const io::LoadedScenario scenario = io::load_scenario(scenario_path);
+  const std::uint32_t seeds = spec.has_seeds() ? std::max(1u, spec.seeds()) : 1;
+  const int jobs = o.jobs > 0 ? o.jobs : (spec.has_jobs() ? static_cast<int>(spec.jobs()) : static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
+  std::optional<double> duration;
+  if (spec.has_duration_s()) duration = spec.duration_s();
+
+  // The grid, row-major over the axes, seeds innermost.
+  std::vector<Run> runs;
+  std::vector<std::size_t> counter(params.size(), 0);
+  io::ensure_directory(o.out_dir + "/runs");
+  while (true) {
+    std::vector<double> values;
+    for (std::size_t a = 0; a < params.size(); ++a) values.push_back(axis_values[a][counter[a]]);
+    for (std::uint32_t seed = 1; seed <= seeds; ++seed) {
+      Run r;
+      r.index = static_cast<std::uint32_t>(runs.size());
+      r.values = values;
+      r.seed = seed;
+      char name[16];
+      std::snprintf(name, sizeof name, "%04u", r.index);
+      r.dir = o.out_dir + "/runs/" + name;
+      pb::TextFormat::PrintToString(apply_point(scenario.proto, params, values, seed, duration), &r.scenario_text);
+      try {
+        (void)io::parse_scenario(r.scenario_text, "grid point");
+      } catch (const io::ScenarioError& e) {
+        r.invalid = e.what();
+      }
+      runs.push_back(std::move(r));
+    }
+    std::size_t a = params.size();
+    while (a > 0 && ++counter[a - 1] == axis_values[a - 1].size()) counter[--a] = 0;
+    if (a == 0) break;
+  }
+
+  const std::string armada = std::filesystem::read_symlink("/proc/self/exe").string();
+  std::size_t next = 0, finished = 0, resumed = 0;
+  int running = 0;
+  const auto started = std::chrono::steady_clock::now();
+  for (Run& r : runs) {
+    if (!r.invalid.empty()) {
+      r.done = true;
+      ++finished;
+    } else if (slurp(r.dir + "/scenario.txtpb") == r.scenario_text && std::filesystem::exists(r.dir + "/summary.json")) {
+      r.done = true;
+      ++finished;
+      ++resumed;
+    }
+  }
+  auto progress = [&] {
+    if (o.quiet) return;
+    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    const std::size_t fresh_done = finished - resumed;
+    const std::size_t left = runs.size() - finished;
+    const double eta = fresh_done ? elapsed / static_cast<double>(fresh_done) * static_cast<double>(left) : 0.0;
+    const int width = 30;
+    const int filled = static_cast<int>(width * finished / std::max<std::size_t>(1, runs.size()));
+    std::fprintf(stderr, "\r[%s%s] %zu/%zu runs, %d running, ETA %s   ", std::string(static_cast<std::size_t>(filled), '#').c_str(),
+                 std::string(static_cast<std::size_t>(width - filled), '.').c_str(), finished, runs.size(), running,
+                 fresh_done ? format_eta(eta).c_str() : "--");
+    std::fflush(stderr);
+  };
+  bool any_failed = false;
+  while (finished < runs.size()) {
+    while (running < jobs && next < runs.size()) {
+      Run& r = runs[next++];
+      if (r.done) continue;
+      io::ensure_directory(r.dir);
+      std::filesystem::remove(r.dir + "/summary.json");
+      io::write_text_file(r.dir + "/scenario.txtpb", r.scenario_text);
+      r.pid = ::fork();
+      if (r.pid == 0) {
+        const std::string file = r.dir + "/scenario.txtpb";
+        const std::string log = r.dir + "/sim.log";
+        std::freopen(log.c_str(), "w", stdout);
+        std::freopen(log.c_str(), "a", stderr);
+        ::execl(armada.c_str(), armada.c_str(), "sim", file.c_str(), "--out", r.dir.c_str(), "--quiet",
+                "--csv-every", "100", static_cast<char*>(nullptr));
+        ::_exit(127);
+      }
+      ++running;
+    }
+    progress();
+    int status = 0;
+    const pid_t pid = ::wait(&status);
+    if (pid < 0) break;
+    for (Run& r : runs) {
+      if (r.pid != pid || r.done) continue;
+      r.done = true;
+      --running;
+      ++finished;
+      const bool ran = WIFEXITED(status) && (WEXITSTATUS(status) == kExitOk || WEXITSTATUS(status) == kExitNotConverged);
+      if (!ran) {
+        any_failed = true;
+        std::filesystem::remove(r.dir + "/summary.json");
+        std::fprintf(stderr, "\narmada sweep: run %u failed (%s); see %s/sim.log\n", r.index,
+                     WIFSIGNALED(status) ? "killed by a signal" : "exit code", r.dir.c_str());
+      }
+    }
+  }
+  progress();
+  if (!o.quiet) std::fprintf(stderr, "\n");
+
+  sweep::SweepResults results;
+  results.set_sweep(o.sweep_path);
+  for (const std::string& p : params) results.add_parameters(p);
+  std::ostringstream csv;
+  csv << "index";
+  for (const std::string& p : params) csv << "," << p;
+  csv << ",seed,status,settle_time_s,max_distance_error_m,messages_dropped,error\n";
+  for (const Run& r : runs) {
+    auto* row = results.add_rows();
+    row->set_index(r.index);
+    for (double v : r.values) row->add_values(v);
+    row->set_seed(r.seed);
+    if (!r.invalid.empty()) {
+      row->set_status("invalid");
+      row->set_error(r.invalid);
+    } else {
+      record::RunSummary summary;
+      if (!pb::util::JsonStringToMessage(slurp(r.dir + "/summary.json"), &summary).ok()) continue;
+      const double err = summary.max_distance_error_m();
+      const bool diverged = !std::isfinite(err);
+      row->set_status(summary.converged() ? "converged" : (diverged ? "diverged" : "not-converged"));
+      if (summary.has_settle_time_s() && summary.converged()) row->set_settle_time_s(summary.settle_time_s());
+      row->set_max_distance_error_m(diverged ? 1e300 : err);
+      std::uint64_t dropped = 0;
+      for (const auto& l : summary.links()) dropped += l.dropped();
+      row->set_messages_dropped(dropped);
+    }
+    csv << row->index();
+    for (double v : row->values()) csv << "," << core::format_number(v);
+    csv << "," << row->seed() << "," << row->status() << ","
+        << (row->has_settle_time_s() ? core::format_number(row->settle_time_s()) : "") << ","
+        << core::format_number(row->max_distance_error_m()) << "," << row->messages_dropped() << ",\""
+        << row->error() << "\"\n";
+  }
+  io::write_text_file(o.out_dir + "/results.csv", csv.str());
+  io::write_text_file(o.out_dir + "/results.json", io::to_json(results));
+  io::write_text_file(o.out_dir + "/heatmap.svg", heatmap_svg(results, axis_values));
+  if (!o.quiet) {
+    int converged = 0;
+    for (const auto& row : results.rows()) converged += row.status() == "converged";
+    std::printf("armada sweep: %d runs (%zu resumed), %d converged; wrote %s/results.csv, results.json, heatmap.svg\n",
+                results.rows_size(), resumed, converged, o.out_dir.c_str());
+  }
+  return any_failed ? kExitRuntime : kExitOk;
+}
+
+}  // namespace armada::tools
