@@ -1,7 +1,9 @@
 // armada-agent --id I SCENARIO: the controller of one manipulator, the only place the control
 // law runs. It keeps only its own arm's section of the scenario file (model, type, gains, base,
-// initial state); the formation comes from the coordinator and its neighbours' end-effector
-// positions from their agents, over DDS. Nothing of other arms' joints, gains or types reaches it.
+// initial state) and the network section (the emulated impairments of its incoming links); the
+// formation comes from the coordinator and its neighbours' end-effector positions from their
+// agents, over DDS. Nothing of other arms' joints, gains or types reaches it. The step logic is
+// core::AgentCore, the same object the in-process simulator runs.
 //
 // Each step: JointState k arrives → publish own end-effector x_i(k) → wait for the neighbours'
 // x_j(k) (lockstep: until they are in; realtime: at most --neighbour-wait, by default not at all,

@@ -1,4 +1,5 @@
 // The armada command as a user runs it: exit codes, files written, one-line errors.
+#include <algorithm>
 #include <array>
 #include <cstdio>
 #include <filesystem>
@@ -10,6 +11,7 @@
 #include <gtest/gtest.h>
 
 #include "record.pb.h"
+#include "sweep.pb.h"
 
 namespace {
 
@@ -104,8 +106,54 @@ TEST(Cli, BadInputGivesOneLineErrorAndExitCode2) {
   EXPECT_EQ(run("sim").exit_code, 2);
 }
 
+TEST(Cli, SweepRunsTheGridAndResumes) {
+  const std::string dir = temp_dir("sweep");
+  std::filesystem::create_directories(dir);
+  const std::string file = dir + "/grid.txtpb";
+  std::ofstream(file) << "scenario: \"" << scenario("paper-case1") << "\"\n"
+                      << "axes { parameter: \"state_delay_s\" values: [0, 0.001] }\n"
+                      << "seeds: 2\nduration_s: 3\n";
+  const Result first = run("sweep " + file + " --out " + dir + "/out --quiet");
+  ASSERT_EQ(first.exit_code, 0) << first.output;
+  EXPECT_NE(first.output.find("4 runs (0 resumed)"), std::string::npos) << first.output;
+  armada::sweep::SweepResults results;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(slurp(dir + "/out/results.json"), &results).ok());
+  ASSERT_EQ(results.rows_size(), 4);
+  // 3 s is too short to settle without delay; one step of plant -> agent delay diverges (the
+  // delay analysis predicts it, test_delay.cpp checks the boundary).
+  EXPECT_EQ(results.rows(0).status(), "not-converged");
+  EXPECT_EQ(results.rows(1).status(), "not-converged");
+  EXPECT_EQ(results.rows(2).status(), "diverged");
+  EXPECT_EQ(results.rows(3).seed(), 2u);
+  EXPECT_NE(slurp(dir + "/out/heatmap.svg").find("<svg"), std::string::npos);
+  const std::string csv = slurp(dir + "/out/results.csv");
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 5);  // a header and 4 rows
+
+  std::filesystem::remove(dir + "/out/runs/0003/summary.json");  // as if interrupted in that run
+  const Result again = run("sweep " + file + " --out " + dir + "/out --quiet");
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_NE(again.output.find("4 runs (3 resumed)"), std::string::npos) << again.output;
+
+  std::ofstream(file) << "scenario: \"" << scenario("paper-case1") << "\"\naxes { parameter: \"warp\" values: [1] }\n";
+  const Result bad = run("sweep " + file + " --out " + dir + "/bad");
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.output.find("unknown parameter 'warp'"), std::string::npos) << bad.output;
+}
+
+TEST(Cli, AnalyzeDelayReportsTheBoundaries) {
+  const Result r = run("analyze " + scenario("paper-case1") + " --delay --json --max-neighbour-delay 20");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  armada::record::Analysis analysis;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(r.output, &analysis).ok()) << r.output;
+  ASSERT_EQ(analysis.delay().rates_size(), 2);
+  EXPECT_EQ(analysis.delay().rates(0).critical_own_delay_steps(), 1u);  // 1 kHz: one step is too much
+  EXPECT_EQ(analysis.delay().rates(1).critical_own_delay_steps(), 2u);  // 2 kHz: two steps are
+  EXPECT_FALSE(analysis.delay().rates(0).neighbour_boundary_found());
+  EXPECT_GT(analysis.delay().critical_period_s(), 1e-3);
+}
+
 TEST(Cli, HelpOnEveryCommand) {
-  for (const char* args : {"--help", "sim --help", "analyze --help"}) {
+  for (const char* args : {"--help", "sim --help", "analyze --help", "run --help", "sweep --help"}) {
     const Result r = run(args);
     EXPECT_EQ(r.exit_code, 0) << args;
     EXPECT_NE(r.output.find("Usage"), std::string::npos) << args << ": " << r.output;

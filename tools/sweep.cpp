@@ -170,7 +170,7 @@ CLI::App* add_sweep_command(CLI::App& app, SweepOptions& o) {
       ->capture_default_str();
   sweep->add_option("--jobs", o.jobs, "Parallel runs (default: the sweep file's, else the core count)")
       ->check(CLI::PositiveNumber);
-  sweep->add_flag("--quiet", o.quiet, "No progress bar");
+  sweep->add_flag("--quiet", o.quiet, "No progress bar (the closing line is still printed)");
   return sweep;
 }
 
@@ -335,7 +335,7 @@ int run_sweep(const SweepOptions& o) {
   io::write_text_file(o.out_dir + "/results.csv", csv.str());
   io::write_text_file(o.out_dir + "/results.json", io::to_json(results));
   io::write_text_file(o.out_dir + "/heatmap.svg", heatmap_svg(results, axis_values));
-  if (!o.quiet) {
+  {
     int converged = 0;
     for (const auto& row : results.rows()) converged += row.status() == "converged";
     std::printf("armada sweep: %d runs (%zu resumed), %d converged; wrote %s/results.csv, results.json, heatmap.svg\n",
