@@ -8,6 +8,7 @@
 // Each step: JointState k arrives → publish own end-effector x_i(k) → wait for the neighbours'
 // x_j(k) (lockstep: until they are in; realtime: at most --neighbour-wait, by default not at all,
 // then use the latest, counted as stale) → τ_i(k) = core law → TorqueCommand k.
+#include <algorithm>
 #include <map>
 #include <memory>
 #include <optional>
@@ -154,25 +155,52 @@ class Agent {
     }
     std::vector<std::uint32_t> neighbours;
     for (const auto& [id, link] : links_) neighbours.push_back(id);
-    core_.emplace(arm_, network_, period_s_, neighbours);
+    core_.emplace(arm_, network_, period_s_, neighbours,
+                  wall_clock() ? core::LinkClock::kWallClock : core::LinkClock::kSteps);
   }
 
   void take_state() {
     (void)state_reader_.take_with([&](const armada_wire_JointState& s) {
       const bool valid = s.arm_id == options_.arm_id && runtime::all_finite(s.q_rad, 2) &&
                          runtime::all_finite(s.q_dot_rad_s, 2) && std::isfinite(s.t_s) &&
-                         (!state_ || s.step > state_->step);
+                         (last_received_step_ < 0 || static_cast<std::int64_t>(s.step) > last_received_step_);
       if (!valid) {
         ++rejected_;
         return;
       }
-      state_ = s;
-      core_->receive_state(static_cast<std::int64_t>(s.step),
-                           core::ArmState{core::Vec2(s.q_rad[0], s.q_rad[1]), core::Vec2(s.q_dot_rad_s[0], s.q_dot_rad_s[1])});
-      state_received_ = SteadyClock::now();
-      pending_ = true;
-      ee_published_ = false;
+      last_received_step_ = static_cast<std::int64_t>(s.step);
+      core_->receive_state(last_received_step_,
+                           core::ArmState{core::Vec2(s.q_rad[0], s.q_rad[1]), core::Vec2(s.q_dot_rad_s[0], s.q_dot_rad_s[1])},
+                           now_ns());
+      if (wall_clock()) {
+        received_[s.step] = s;  // answered once its emulated delay has passed
+        return;
+      }
+      answer(s);
     });
+  }
+
+  void answer(const armada_wire_JointState& s) {
+    state_ = s;
+    state_received_ = SteadyClock::now();
+    pending_ = true;
+    ee_published_ = false;
+  }
+
+  // Real time: answer the newest joint state whose emulated delay has passed.
+  void answer_delivered_state() {
+    if (!wall_clock()) return;
+    const std::int64_t delivered = core_->delivered_state_step(now_ns());
+    if (delivered < 0 || (state_ && delivered <= static_cast<std::int64_t>(state_->step))) return;
+    const auto it = received_.find(static_cast<std::uint64_t>(delivered));
+    if (it == received_.end()) return;
+    answer(it->second);
+    received_.erase(received_.begin(), std::next(it));  // older ones can no longer be answered
+  }
+
+  [[nodiscard]] bool wall_clock() const { return common_.mode() == runtime::Mode::kRealtime; }
+  [[nodiscard]] static std::int64_t now_ns() {
+    return std::chrono::duration_cast<std::chrono::nanoseconds>(SteadyClock::now().time_since_epoch()).count();
   }
 
   void take_neighbours() {
@@ -186,7 +214,8 @@ class Agent {
           return;
         }
         link.latest = p;
-        core_->receive_neighbour(id, static_cast<std::int64_t>(p.step), core::Vec2(p.p_world_m[0], p.p_world_m[1]));
+        core_->receive_neighbour(id, static_cast<std::int64_t>(p.step), core::Vec2(p.p_world_m[0], p.p_world_m[1]),
+                                 now_ns());
       });
     }
   }
@@ -220,7 +249,7 @@ class Agent {
   }
 
   void publish_ee() {
-    const core::Vec2 p = core_->position(static_cast<std::int64_t>(state_->step));
+    const core::Vec2 p = core_->position(static_cast<std::int64_t>(state_->step), now_ns());
     armada_wire_EePosition out{};
     out.arm_id = options_.arm_id;
     out.step = state_->step;
@@ -237,7 +266,7 @@ class Agent {
       if (e.tail == options_.arm_id) edges_.push_back({e.head, e.distance_m});
       if (e.head == options_.arm_id) edges_.push_back({e.tail, e.distance_m});
     }
-    const core::Vec2 tau = core_->command(static_cast<std::int64_t>(state_->step), edges_);
+    const core::Vec2 tau = core_->command(static_cast<std::int64_t>(state_->step), edges_, now_ns());
     armada_wire_TorqueCommand cmd{};
     cmd.arm_id = options_.arm_id;
     cmd.step = state_->step;
@@ -263,11 +292,14 @@ class Agent {
       if (pending_ && common_.mode() == runtime::Mode::kRealtime) {
         const auto left = neighbour_wait_ - (SteadyClock::now() - state_received_);
         timeout = std::max<dds_duration_t>(0, std::chrono::duration_cast<std::chrono::nanoseconds>(left).count());
+      } else if (const auto next = core_->next_state_arrival(); next && wall_clock()) {
+        timeout = std::clamp<dds_duration_t>(*next - now_ns(), 0, timeout);  // a delayed state falls due
       }
       (void)node_.waitset.wait(timeout);
       take_formation();
       take_state();
       take_neighbours();
+      answer_delivered_state();
       if (pending_) {
         if (!running) {
           node_.status.publish(armada_wire_STATE_RUNNING, state_->step, revision_);
@@ -317,7 +349,9 @@ class Agent {
   dds::Reader<armada_wire_Formation> formation_reader_;
   std::map<std::uint32_t, NeighbourLink> links_;
   runtime::FormationBook book_;
-  std::optional<armada_wire_JointState> state_;
+  std::optional<armada_wire_JointState> state_;            // the state being answered
+  std::map<std::uint64_t, armada_wire_JointState> received_;  // real time: in emulated flight
+  std::int64_t last_received_step_ = -1;
   SteadyClock::time_point state_received_{};
   bool pending_ = false;
   bool ee_published_ = false;

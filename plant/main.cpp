@@ -68,7 +68,8 @@ class Plant {
         shutdown_(shutdown),
         node_(common.domain_id, armada_wire_ROLE_PLANT, 0, shutdown),
         formation_reader_(node_.participant, node_.formation_topic),
-        inbox_(spec_.arms, spec_.network, spec_.control_period_s) {
+        inbox_(spec_.arms, spec_.network, spec_.control_period_s,
+               common.mode() == runtime::Mode::kRealtime ? core::LinkClock::kWallClock : core::LinkClock::kSteps) {
     for (std::size_t i = 0; i < spec_.arms.size(); ++i) {
       const std::uint32_t id = spec_.arms[i].id;
       ArmLink link;
@@ -88,6 +89,7 @@ class Plant {
     node_.waitset.attach(formation_reader_.handle(), 0);
     last_command_step_.assign(spec_.arms.size(), -1);
     fresh_.assign(spec_.arms.size(), false);
+    arrived_.assign(spec_.arms.size(), false);
   }
 
   int run() {
@@ -206,18 +208,32 @@ class Plant {
         // Late answers count in the latency too: leaving them out would flatter the tail.
         stats_.round_trip_us.push_back(static_cast<double>(dds::now_realtime_ns() - c.state_stamp_ns) * 1e-3);
         last_command_step_[i] = step;
-        inbox_.receive(i, step, core::Vec2(c.tau_nm[0], c.tau_nm[1]));
+        inbox_.receive(i, step, core::Vec2(c.tau_nm[0], c.tau_nm[1]), now_ns());
         if (step < k) {
           ++stats_.late;  // an answer to an earlier tick, after it was given up on
         } else {
-          fresh_[i] = true;
+          arrived_[i] = true;
+          if (common_.mode() == runtime::Mode::kLockstep) fresh_[i] = true;
         }
       });
+      // Real time: fresh once this step's command has also passed its emulated delay.
+      if (common_.mode() == runtime::Mode::kRealtime && inbox_.delivered_step(i, now_ns()) == k) fresh_[i] = true;
     }
+  }
+
+  [[nodiscard]] static std::int64_t now_ns() {
+    return std::chrono::duration_cast<std::chrono::nanoseconds>(SteadyClock::now().time_since_epoch()).count();
   }
 
   [[nodiscard]] bool all_fresh() const {
     return std::all_of(fresh_.begin(), fresh_.end(), [](bool f) { return f; });
+  }
+  [[nodiscard]] bool all_arrived() const {
+    return std::all_of(arrived_.begin(), arrived_.end(), [](bool f) { return f; });
+  }
+  void start_step() {
+    std::fill(fresh_.begin(), fresh_.end(), false);
+    std::fill(arrived_.begin(), arrived_.end(), false);
   }
 
   void apply_and_record(std::int64_t k, bool integrate_after) {
@@ -227,7 +243,7 @@ class Plant {
       // A realtime miss under the zero policy coasts; otherwise the link's newest delivered
       // command applies (with ideal links: this step's).
       const bool coast = !fresh_[i] && common_.mode() == runtime::Mode::kRealtime && options_.late_policy == "zero";
-      tau[i] = core::applied_torque(spec_.arms[i].actuation, coast ? core::Vec2::Zero() : inbox_.current(i, k));
+      tau[i] = core::applied_torque(spec_.arms[i].actuation, coast ? core::Vec2::Zero() : inbox_.current(i, k, now_ns()));
     }
     Eigen::VectorXd p(2 * spec_.arm_count());
     for (std::size_t i = 0; i < links_.size(); ++i) {
@@ -253,11 +269,12 @@ class Plant {
     stats_.round_trip_us.reserve(static_cast<std::size_t>(spec_.step_count() + 1) * links_.size());
   }
 
-  // Waits (lockstep style) until every command of step k is in; an error names the silent agents.
+  // Waits (lockstep style) until every agent's command of step k has come over DDS (whatever the
+  // emulated link then does with it); an error names the silent agents.
   std::optional<std::string> collect_all_commands(std::int64_t k) {
     const auto step_timeout = std::chrono::duration<double>(options_.step_timeout_s);
     const auto started = SteadyClock::now();
-    while (!all_fresh()) {
+    while (!all_arrived()) {
       if (shutdown_.requested()) return "stopped by signal at step " + std::to_string(k);
       (void)node_.waitset.wait(DDS_MSECS(100));
       take_commands(k);
@@ -265,7 +282,7 @@ class Plant {
       if (SteadyClock::now() - started > step_timeout) {
         std::string missing;
         for (std::size_t i = 0; i < fresh_.size(); ++i) {
-          if (!fresh_[i]) missing += (missing.empty() ? "" : ", ") + std::to_string(ids_[i]);
+          if (!arrived_[i]) missing += (missing.empty() ? "" : ", ") + std::to_string(ids_[i]);
         }
         return "no command for step " + std::to_string(k) + " from agent(s) " + missing + " within " +
                fmt::format("{:g}", options_.step_timeout_s) + " s";
@@ -279,7 +296,7 @@ class Plant {
     const std::int64_t steps = spec_.step_count();
     for (std::int64_t k = 0; k <= steps; ++k) {
       step_ = static_cast<std::uint64_t>(k);
-      std::fill(fresh_.begin(), fresh_.end(), false);
+      start_step();
       publish_states(k);
       if (auto failure = collect_all_commands(k)) return failure;
       apply_and_record(k, k < steps);
@@ -298,7 +315,7 @@ class Plant {
     const auto deadline = std::chrono::duration_cast<SteadyClock::duration>(period * options_.command_deadline_fraction);
     // Step 0 waits for every agent, so first-call costs (page faults, first allocations) do not
     // count as late commands; the clock starts when the last one is in.
-    std::fill(fresh_.begin(), fresh_.end(), false);
+    start_step();
     publish_states(0);
     if (auto failure = collect_all_commands(0)) return failure;
     auto t0 = SteadyClock::now();
@@ -316,13 +333,15 @@ class Plant {
         t0 += behind;
         tick += behind;
       }
-      std::fill(fresh_.begin(), fresh_.end(), false);
+      start_step();
       publish_states(k);
       const auto command_deadline = tick + deadline;
       while (!all_fresh()) {
         const auto left = command_deadline - SteadyClock::now();
         if (left <= SteadyClock::duration::zero()) break;
-        (void)node_.waitset.wait(std::chrono::duration_cast<std::chrono::nanoseconds>(left).count());
+        auto timeout = std::chrono::duration_cast<std::chrono::nanoseconds>(left).count();
+        if (const auto next = inbox_.next_arrival()) timeout = std::clamp<std::int64_t>(*next - now_ns(), 0, timeout);
+        (void)node_.waitset.wait(timeout);
         take_commands(k);
       }
       for (std::size_t i = 0; i < fresh_.size(); ++i) {
@@ -379,7 +398,8 @@ class Plant {
   core::CommandInbox inbox_;
   std::vector<std::int64_t> last_command_step_;
   std::vector<core::Vec2> tau_applied_;
-  std::vector<bool> fresh_;
+  std::vector<bool> fresh_;    // this step's command is delivered (past its emulated link)
+  std::vector<bool> arrived_;  // this step's command came over DDS
   runtime::FormationBook book_;
   std::vector<core::FormationRevision> revisions_;
   std::unique_ptr<core::RunMonitor> monitor_;

@@ -40,5 +40,34 @@ TEST(Realtime, Case1ConvergesWithSaneTiming) {
   EXPECT_EQ(t.rejected_samples(), 0u);
 }
 
+TEST(Realtime, ImpairmentsAreAppliedInWallClockTime) {
+  const runtime::DomainLease lease(1 + static_cast<int>(::getpid() % 200));
+  const std::string dir = fresh_dir("realtime-impaired");
+  const Process run = spawn(binary("armada"),
+                            {"run", scenario_file("paper-case1"), "--mode", "realtime", "--out", dir, "--domain",
+                             std::to_string(lease.domain_id()), "--csv-every", "100", "--neighbour-delay", "0.05",
+                             "--neighbour-loss", "0.2"},
+                            dir + "/run.log");
+  ASSERT_EQ(exit_code(wait_for(run, seconds(90))), 0) << slurp(dir + "/run.log");
+  const record::RunSummary s = read_summary(dir);
+  // The simulator with the same impairments settles at 14.14 s; neighbour delay is harmless.
+  EXPECT_TRUE(s.converged());
+  ASSERT_EQ(s.links_size(), 18);
+  int neighbour_links = 0;
+  for (const auto& l : s.links()) {
+    if (l.name().find("plant") != std::string::npos) continue;
+    ++neighbour_links;
+    EXPECT_DOUBLE_EQ(l.delay_p50_s(), 0.05) << l.name();  // a fixed delay, no jitter
+    // Counted over the messages that reached the receiver: ≈ 20 % of some 18 000.
+    const double loss = static_cast<double>(l.dropped()) / static_cast<double>(l.sent());
+    EXPECT_GT(loss, 0.15) << l.name();
+    EXPECT_LT(loss, 0.25) << l.name();
+    // Data is at least the delay old when used, and (20 % loss) seldom much older.
+    EXPECT_GE(l.max_age_used_s(), 0.05) << l.name();
+    EXPECT_LT(l.max_age_used_s(), 0.2) << l.name();
+  }
+  EXPECT_EQ(neighbour_links, 10);
+}
+
 }  // namespace
 }  // namespace armada::test

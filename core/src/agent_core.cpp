@@ -6,8 +6,9 @@
 namespace armada::core {
 
 AgentCore::AgentCore(const ArmSpec& arm, const NetworkSpec& network, double period_s,
-                     const std::vector<std::uint32_t>& neighbours)
+                     const std::vector<std::uint32_t>& neighbours, LinkClock clock)
     : id_(arm.id),
+      clock_(clock),
       controller_(arm.model, arm.actuation, arm.gains, arm.joint1_encoder, arm.initial.q),
       stale_(network.stale),
       period_s_(period_s),
@@ -20,31 +21,37 @@ AgentCore::AgentCore(const ArmSpec& arm, const NetworkSpec& network, double peri
   }
 }
 
-void AgentCore::receive_state(std::int64_t step, const ArmState& state) {
+void AgentCore::receive_state(std::int64_t step, const ArmState& state, std::int64_t now_ns) {
   const Fate fate = state_channel_.decide(step);
-  if (!fate.dropped) state_inbox_.push(step, step + fate.delay_steps, state);
+  if (!fate.dropped) state_inbox_.push(step, arrival_key(clock_, fate, step, now_ns), state);
 }
 
-void AgentCore::receive_neighbour(std::uint32_t neighbour, std::int64_t step, const Vec2& p_world) {
+void AgentCore::receive_neighbour(std::uint32_t neighbour, std::int64_t step, const Vec2& p_world,
+                                  std::int64_t now_ns) {
   const auto it = neighbours_.find(neighbour);
   if (it == neighbours_.end()) return;
   const Fate fate = it->second.channel.decide(step);
-  if (!fate.dropped) it->second.inbox.push(step, step + fate.delay_steps, p_world);
+  if (!fate.dropped) it->second.inbox.push(step, arrival_key(clock_, fate, step, now_ns), p_world);
 }
 
-Vec2 AgentCore::position(std::int64_t step) {
-  const auto* newest = state_inbox_.at(step);
+Vec2 AgentCore::position(std::int64_t step, std::int64_t now_ns) {
+  const auto* newest = state_inbox_.at(key(step, now_ns));
   return controller_.ee_position(newest ? newest->payload.q : initial_.q);
 }
 
-Vec2 AgentCore::command(std::int64_t step, std::span<const IncidentEdge> edges) {
-  const auto* newest_state = state_inbox_.at(step);
+std::int64_t AgentCore::delivered_state_step(std::int64_t now_ns) {
+  const auto* newest = state_inbox_.at(now_ns);
+  return newest ? newest->sent_step : -1;
+}
+
+Vec2 AgentCore::command(std::int64_t step, std::span<const IncidentEdge> edges, std::int64_t now_ns) {
+  const auto* newest_state = state_inbox_.at(key(step, now_ns));
   if (newest_state) state_channel_.record_use(step - newest_state->sent_step);
   const ArmState& state = newest_state ? newest_state->payload : initial_;
   terms_.clear();
   for (const IncidentEdge& e : edges) {
     const auto it = neighbours_.find(e.neighbour);
-    const auto* newest = it == neighbours_.end() ? nullptr : it->second.inbox.at(step);
+    const auto* newest = it == neighbours_.end() ? nullptr : it->second.inbox.at(key(step, now_ns));
     if (newest == nullptr) {
       ++terms_dropped_;
       continue;
@@ -66,22 +73,38 @@ std::vector<LinkStats> AgentCore::link_stats() const {
   return out;
 }
 
-CommandInbox::CommandInbox(const std::vector<ArmSpec>& arms, const NetworkSpec& network, double period_s) {
+CommandInbox::CommandInbox(const std::vector<ArmSpec>& arms, const NetworkSpec& network, double period_s,
+                           LinkClock clock)
+    : clock_(clock) {
   for (const ArmSpec& arm : arms) {
     const LinkId link{LinkKind::kAgentToPlant, arm.id, 0};
     links_.push_back(Link{LinkChannel(link, network.impairment_of(link), network.seed, period_s), {}});
   }
 }
 
-void CommandInbox::receive(std::size_t arm, std::int64_t step, const Vec2& tau) {
+void CommandInbox::receive(std::size_t arm, std::int64_t step, const Vec2& tau, std::int64_t now_ns) {
   Link& link = links_[arm];
   const Fate fate = link.channel.decide(step);
-  if (!fate.dropped) link.inbox.push(step, step + fate.delay_steps, tau);
+  if (!fate.dropped) link.inbox.push(step, arrival_key(clock_, fate, step, now_ns), tau);
 }
 
-Vec2 CommandInbox::current(std::size_t arm, std::int64_t step) {
+std::int64_t CommandInbox::delivered_step(std::size_t arm, std::int64_t now_ns) {
+  const auto* newest = links_[arm].inbox.at(now_ns);
+  return newest ? newest->sent_step : -1;
+}
+
+std::optional<std::int64_t> CommandInbox::next_arrival() const {
+  std::optional<std::int64_t> first;
+  for (const Link& l : links_) {
+    const auto a = l.inbox.next_arrival();
+    if (a && (!first || *a < *first)) first = a;
+  }
+  return first;
+}
+
+Vec2 CommandInbox::current(std::size_t arm, std::int64_t step, std::int64_t now_ns) {
   Link& link = links_[arm];
-  const auto* newest = link.inbox.at(step);
+  const auto* newest = link.inbox.at(clock_ == LinkClock::kSteps ? step : now_ns);
   if (newest == nullptr) return Vec2::Zero();
   link.channel.record_use(step - newest->sent_step);
   return newest->payload;

@@ -88,6 +88,11 @@ Fate LinkChannel::decide(std::int64_t step) {
   return fate;
 }
 
+std::int64_t arrival_key(LinkClock clock, const Fate& fate, std::int64_t step, std::int64_t now_ns) {
+  if (clock == LinkClock::kSteps) return step + fate.delay_steps;
+  return now_ns + static_cast<std::int64_t>(std::llround(fate.delay_s * 1e9));
+}
+
 void LinkChannel::record_use(std::int64_t age_steps) {
   stats_.max_age_steps = std::max(stats_.max_age_steps, age_steps);
 }

@@ -5,11 +5,14 @@
 //
 // Step k: receive_state(k, …) and receive_neighbour(j, k, …) for every message sent at step k
 // (the emulated link decides when, or whether, each is delivered), then position(k), then
-// command(k, edges).
+// command(k, edges). With LinkClock::kWallClock (real time) every call also passes the wall
+// clock `now_ns`: delays then run from the moment a message really arrived, and what is
+// delivered is what has arrived by now.
 #pragma once
 
 #include <cstdint>
 #include <map>
+#include <optional>
 #include <span>
 #include <vector>
 
@@ -29,17 +32,21 @@ class AgentCore {
  public:
   // `neighbours`: every arm id this agent may hear from (over all formation revisions).
   AgentCore(const ArmSpec& arm, const NetworkSpec& network, double period_s,
-            const std::vector<std::uint32_t>& neighbours);
+            const std::vector<std::uint32_t>& neighbours, LinkClock clock = LinkClock::kSteps);
 
-  void receive_state(std::int64_t step, const ArmState& state);
-  void receive_neighbour(std::uint32_t neighbour, std::int64_t step, const Vec2& p_world);
+  void receive_state(std::int64_t step, const ArmState& state, std::int64_t now_ns = 0);
+  void receive_neighbour(std::uint32_t neighbour, std::int64_t step, const Vec2& p_world, std::int64_t now_ns = 0);
 
   // The end-effector position published at step k, from the newest joint state delivered (the
   // initial state, known from the scenario, before any is).
-  [[nodiscard]] Vec2 position(std::int64_t step);
+  [[nodiscard]] Vec2 position(std::int64_t step, std::int64_t now_ns = 0);
   // τ(k) from the newest delivered state and the neighbours' newest delivered positions, under
   // the stale-data policy; edges without usable data are left out (and counted).
-  [[nodiscard]] Vec2 command(std::int64_t step, std::span<const IncidentEdge> edges);
+  [[nodiscard]] Vec2 command(std::int64_t step, std::span<const IncidentEdge> edges, std::int64_t now_ns = 0);
+  // Real time: the step of the newest joint state delivered by now (−1 before any), and when
+  // the next one in flight arrives.
+  [[nodiscard]] std::int64_t delivered_state_step(std::int64_t now_ns);
+  [[nodiscard]] std::optional<std::int64_t> next_state_arrival() const { return state_inbox_.next_arrival(); }
 
   [[nodiscard]] std::vector<LinkStats> link_stats() const;
   [[nodiscard]] std::uint64_t terms_dropped() const { return terms_dropped_; }
@@ -51,7 +58,12 @@ class AgentCore {
     Inbox<Vec2> inbox;
   };
 
+  [[nodiscard]] std::int64_t key(std::int64_t step, std::int64_t now_ns) const {
+    return clock_ == LinkClock::kSteps ? step : now_ns;
+  }
+
   std::uint32_t id_;
+  LinkClock clock_;
   ArmController controller_;
   StalePolicy stale_;
   double period_s_;
@@ -67,10 +79,15 @@ class AgentCore {
 // command delivered by then (zero before the first).
 class CommandInbox {
  public:
-  CommandInbox(const std::vector<ArmSpec>& arms, const NetworkSpec& network, double period_s);
+  CommandInbox(const std::vector<ArmSpec>& arms, const NetworkSpec& network, double period_s,
+               LinkClock clock = LinkClock::kSteps);
 
-  void receive(std::size_t arm, std::int64_t step, const Vec2& tau);
-  [[nodiscard]] Vec2 current(std::size_t arm, std::int64_t step);
+  void receive(std::size_t arm, std::int64_t step, const Vec2& tau, std::int64_t now_ns = 0);
+  [[nodiscard]] Vec2 current(std::size_t arm, std::int64_t step, std::int64_t now_ns = 0);
+  // Real time: the step of the newest command delivered by now (−1 before any), and the next
+  // arrival still in flight on any link.
+  [[nodiscard]] std::int64_t delivered_step(std::size_t arm, std::int64_t now_ns);
+  [[nodiscard]] std::optional<std::int64_t> next_arrival() const;
   [[nodiscard]] std::vector<LinkStats> link_stats() const;
 
  private:
@@ -78,6 +95,7 @@ class CommandInbox {
     LinkChannel channel;
     Inbox<Vec2> inbox;
   };
+  LinkClock clock_;
   std::vector<Link> links_;
 };
 

@@ -85,8 +85,15 @@ class LinkChannel {
   std::int64_t chain_step_ = -1;  // last step the Gilbert–Elliott chain was advanced to
 };
 
-// Messages in flight on one link, delivered by step: at step k the receiver sees the newest
-// message (by send step) whose arrival step is ≤ k.
+// What arrival times count in: lockstep delivers by step (a delay is a whole number of steps),
+// real time by the wall clock (a delay is added to the moment the message really arrived).
+enum class LinkClock { kSteps, kWallClock };
+
+// When a message with this fate, sent at `step` and received at `now_ns`, becomes visible.
+[[nodiscard]] std::int64_t arrival_key(LinkClock clock, const Fate& fate, std::int64_t step, std::int64_t now_ns);
+
+// Messages in flight on one link: at key k (a step, or a wall-clock time in ns) the receiver
+// sees the newest message (by send step) whose arrival key is ≤ k.
 template <typename Payload>
 class Inbox {
  public:
@@ -111,6 +118,15 @@ class Inbox {
       }
     }
     return newest_ ? &*newest_ : nullptr;
+  }
+
+  // The earliest arrival key still in flight, to wake up for it.
+  [[nodiscard]] std::optional<std::int64_t> next_arrival() const {
+    std::optional<std::int64_t> first;
+    for (const auto& [arrival, item] : in_flight_) {
+      if (!first || arrival < *first) first = arrival;
+    }
+    return first;
   }
 
  private:
