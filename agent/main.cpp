@@ -171,7 +171,7 @@ class Agent {
       last_received_step_ = static_cast<std::int64_t>(s.step);
       core_->receive_state(last_received_step_,
                            core::ArmState{core::Vec2(s.q_rad[0], s.q_rad[1]), core::Vec2(s.q_dot_rad_s[0], s.q_dot_rad_s[1])},
-                           now_ns());
+                           runtime::steady_now_ns());
       if (wall_clock()) {
         received_[s.step] = s;  // answered once its emulated delay has passed
         return;
@@ -190,7 +190,7 @@ class Agent {
   // Real time: answer the newest joint state whose emulated delay has passed.
   void answer_delivered_state() {
     if (!wall_clock()) return;
-    const std::int64_t delivered = core_->delivered_state_step(now_ns());
+    const std::int64_t delivered = core_->delivered_state_step(runtime::steady_now_ns());
     if (delivered < 0 || (state_ && delivered <= static_cast<std::int64_t>(state_->step))) return;
     const auto it = received_.find(static_cast<std::uint64_t>(delivered));
     if (it == received_.end()) return;
@@ -199,9 +199,7 @@ class Agent {
   }
 
   [[nodiscard]] bool wall_clock() const { return common_.mode() == runtime::Mode::kRealtime; }
-  [[nodiscard]] static std::int64_t now_ns() {
-    return std::chrono::duration_cast<std::chrono::nanoseconds>(SteadyClock::now().time_since_epoch()).count();
-  }
+
 
   void take_neighbours() {
     for (auto& [id, link] : links_) {
@@ -215,7 +213,7 @@ class Agent {
         }
         link.latest = p;
         core_->receive_neighbour(id, static_cast<std::int64_t>(p.step), core::Vec2(p.p_world_m[0], p.p_world_m[1]),
-                                 now_ns());
+                                 runtime::steady_now_ns());
       });
     }
   }
@@ -249,7 +247,7 @@ class Agent {
   }
 
   void publish_ee() {
-    const core::Vec2 p = core_->position(static_cast<std::int64_t>(state_->step), now_ns());
+    const core::Vec2 p = core_->position(static_cast<std::int64_t>(state_->step), runtime::steady_now_ns());
     armada_wire_EePosition out{};
     out.arm_id = options_.arm_id;
     out.step = state_->step;
@@ -266,7 +264,7 @@ class Agent {
       if (e.tail == options_.arm_id) edges_.push_back({e.head, e.distance_m});
       if (e.head == options_.arm_id) edges_.push_back({e.tail, e.distance_m});
     }
-    const core::Vec2 tau = core_->command(static_cast<std::int64_t>(state_->step), edges_, now_ns());
+    const core::Vec2 tau = core_->command(static_cast<std::int64_t>(state_->step), edges_, runtime::steady_now_ns());
     armada_wire_TorqueCommand cmd{};
     cmd.arm_id = options_.arm_id;
     cmd.step = state_->step;
@@ -293,7 +291,7 @@ class Agent {
         const auto left = neighbour_wait_ - (SteadyClock::now() - state_received_);
         timeout = std::max<dds_duration_t>(0, std::chrono::duration_cast<std::chrono::nanoseconds>(left).count());
       } else if (const auto next = core_->next_state_arrival(); next && wall_clock()) {
-        timeout = std::clamp<dds_duration_t>(*next - now_ns(), 0, timeout);  // a delayed state falls due
+        timeout = std::clamp<dds_duration_t>(*next - runtime::steady_now_ns(), 0, timeout);  // a delayed state falls due
       }
       (void)node_.waitset.wait(timeout);
       take_formation();

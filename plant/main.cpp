@@ -208,7 +208,7 @@ class Plant {
         // Late answers count in the latency too: leaving them out would flatter the tail.
         stats_.round_trip_us.push_back(static_cast<double>(dds::now_realtime_ns() - c.state_stamp_ns) * 1e-3);
         last_command_step_[i] = step;
-        inbox_.receive(i, step, core::Vec2(c.tau_nm[0], c.tau_nm[1]), now_ns());
+        inbox_.receive(i, step, core::Vec2(c.tau_nm[0], c.tau_nm[1]), runtime::steady_now_ns());
         if (step < k) {
           ++stats_.late;  // an answer to an earlier tick, after it was given up on
         } else {
@@ -217,13 +217,11 @@ class Plant {
         }
       });
       // Real time: fresh once this step's command has also passed its emulated delay.
-      if (common_.mode() == runtime::Mode::kRealtime && inbox_.delivered_step(i, now_ns()) == k) fresh_[i] = true;
+      if (common_.mode() == runtime::Mode::kRealtime && inbox_.delivered_step(i, runtime::steady_now_ns()) == k) fresh_[i] = true;
     }
   }
 
-  [[nodiscard]] static std::int64_t now_ns() {
-    return std::chrono::duration_cast<std::chrono::nanoseconds>(SteadyClock::now().time_since_epoch()).count();
-  }
+
 
   [[nodiscard]] bool all_fresh() const {
     return std::all_of(fresh_.begin(), fresh_.end(), [](bool f) { return f; });
@@ -243,7 +241,7 @@ class Plant {
       // A realtime miss under the zero policy coasts; otherwise the link's newest delivered
       // command applies (with ideal links: this step's).
       const bool coast = !fresh_[i] && common_.mode() == runtime::Mode::kRealtime && options_.late_policy == "zero";
-      tau[i] = core::applied_torque(spec_.arms[i].actuation, coast ? core::Vec2::Zero() : inbox_.current(i, k, now_ns()));
+      tau[i] = core::applied_torque(spec_.arms[i].actuation, coast ? core::Vec2::Zero() : inbox_.current(i, k, runtime::steady_now_ns()));
     }
     Eigen::VectorXd p(2 * spec_.arm_count());
     for (std::size_t i = 0; i < links_.size(); ++i) {
@@ -340,7 +338,7 @@ class Plant {
         const auto left = command_deadline - SteadyClock::now();
         if (left <= SteadyClock::duration::zero()) break;
         auto timeout = std::chrono::duration_cast<std::chrono::nanoseconds>(left).count();
-        if (const auto next = inbox_.next_arrival()) timeout = std::clamp<std::int64_t>(*next - now_ns(), 0, timeout);
+        if (const auto next = inbox_.next_arrival()) timeout = std::clamp<std::int64_t>(*next - runtime::steady_now_ns(), 0, timeout);
         (void)node_.waitset.wait(timeout);
         take_commands(k);
       }

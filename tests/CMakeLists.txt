@@ -21,22 +21,19 @@ target_compile_definitions(armada_io_tests PRIVATE
 add_dependencies(armada_io_tests armada)
 gtest_discover_tests(armada_io_tests DISCOVERY_TIMEOUT 30)
 
-add_executable(armada_distributed_tests test_distributed.cpp)
-target_link_libraries(armada_distributed_tests PRIVATE armada_runtime GTest::gtest_main)
-target_compile_options(armada_distributed_tests PRIVATE ${ARMADA_WARNINGS})
-target_compile_definitions(armada_distributed_tests PRIVATE
-  ARMADA_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-  ARMADA_BINARY_DIR="$<TARGET_FILE_DIR:armada>")
-add_dependencies(armada_distributed_tests armada)
-# Each test runs whole processes for tens of simulated seconds; Case 3 is 200 s of lockstep.
-gtest_discover_tests(armada_distributed_tests DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 900 LABELS distributed)
+# Tests that start armada's processes: they find the binaries next to `armada`.
+function(armada_process_tests target source)
+  add_executable(${target} ${source})
+  target_link_libraries(${target} PRIVATE armada_runtime GTest::gtest_main)
+  target_compile_options(${target} PRIVATE ${ARMADA_WARNINGS})
+  target_compile_definitions(${target} PRIVATE
+    ARMADA_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    ARMADA_BINARY_DIR="$<TARGET_FILE_DIR:armada>")
+  add_dependencies(${target} armada)
+  gtest_discover_tests(${target} DISCOVERY_TIMEOUT 30 PROPERTIES LABELS distributed ${ARGN})
+endfunction()
 
-add_executable(armada_realtime_tests test_realtime.cpp)
-target_link_libraries(armada_realtime_tests PRIVATE armada_runtime GTest::gtest_main)
-target_compile_options(armada_realtime_tests PRIVATE ${ARMADA_WARNINGS})
-target_compile_definitions(armada_realtime_tests PRIVATE
-  ARMADA_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-  ARMADA_BINARY_DIR="$<TARGET_FILE_DIR:armada>")
-add_dependencies(armada_realtime_tests armada)
-gtest_discover_tests(armada_realtime_tests DISCOVERY_TIMEOUT 30
-                     PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE LABELS distributed)
+# Each test runs whole processes for tens of simulated seconds; Case 3 is 200 s of lockstep.
+armada_process_tests(armada_distributed_tests test_distributed.cpp TIMEOUT 900)
+# Real time is what these measure, so they run alone: a parallel test would take their cores.
+armada_process_tests(armada_realtime_tests test_realtime.cpp TIMEOUT 300 RUN_SERIAL TRUE)

@@ -11,6 +11,7 @@
 #include "armada/core/closed_loop.hpp"
 #include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
+#include "armada/runtime/process.hpp"
 #include "tools/commands.hpp"
 
 namespace {
@@ -121,24 +122,11 @@ int main(int argc, char** argv) {
   armada::tools::SweepOptions sweep_options;
   CLI::App* sweep = armada::tools::add_sweep_command(app, sweep_options);
 
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    const int code = app.exit(e);
-    return code == 0 ? kExitOk : kExitBadInput;
-  }
-
-  try {
+  return armada::runtime::run_process(app, argc, argv, "armada", [&] {
     if (sim->parsed()) return run_sim(scenario_path, duration, out_dir, csv_every, quiet, sim_network);
     if (analyze->parsed()) return run_analyze(scenario_path, json, delay);
     if (run->parsed()) return armada::tools::run_distributed(run_options);
     if (sweep->parsed()) return armada::tools::run_sweep(sweep_options);
-  } catch (const armada::io::ScenarioError& e) {
-    std::fprintf(stderr, "armada: error: %s\n", e.what());
-    return kExitBadInput;
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "armada: error: %s\n", e.what());
-    return armada::tools::kExitRuntime;
-  }
-  return kExitBadInput;
+    return kExitBadInput;  // require_subcommand(1) makes this unreachable
+  });
 }

@@ -16,6 +16,11 @@ namespace armada::runtime {
 
 using SteadyClock = std::chrono::steady_clock;
 
+// The monotonic clock in ns: what emulated link delays run on in real time.
+[[nodiscard]] inline std::int64_t steady_now_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(SteadyClock::now().time_since_epoch()).count();
+}
+
 // Heartbeat period and the silence after which a peer counts as gone (3 heartbeats lost).
 inline constexpr std::chrono::milliseconds kHeartbeatPeriod{200};
 inline constexpr std::chrono::milliseconds kPresenceTimeout{1500};
