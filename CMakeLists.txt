@@ -37,7 +37,8 @@ add_library(armada_core STATIC
   core/src/format.cpp
   core/src/network.cpp
   core/src/agent_core.cpp
-  core/src/delay_analysis.cpp)
+  core/src/delay_analysis.cpp
+  core/src/sample_summary.cpp)
 target_include_directories(armada_core PUBLIC core/include)
 target_link_libraries(armada_core PUBLIC Eigen3::Eigen)
 target_compile_options(armada_core PRIVATE ${ARMADA_WARNINGS})

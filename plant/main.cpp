@@ -17,6 +17,7 @@
 
 #include "armada/core/agent_core.hpp"
 #include "armada/core/monitor.hpp"
+#include "armada/core/sample_summary.hpp"
 #include "armada/io/record.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/node.hpp"
@@ -47,15 +48,8 @@ struct ArmLink {
 
 struct Stats {
   std::uint64_t ticks = 0, overruns = 0, late = 0, held = 0, rejected = 0;
-  std::vector<double> round_trip_us;
+  core::SampleSummary round_trip_us;
 };
-
-double percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0.0;
-  const auto k = static_cast<std::size_t>(p * static_cast<double>(v.size() - 1));
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
-  return v[k];
-}
 
 class Plant {
  public:
@@ -206,7 +200,7 @@ class Plant {
         }
         if (step <= last_command_step_[i]) return;  // a repeat of one already taken
         // Late answers count in the latency too: leaving them out would flatter the tail.
-        stats_.round_trip_us.push_back(static_cast<double>(dds::now_realtime_ns() - c.state_stamp_ns) * 1e-3);
+        stats_.round_trip_us.add(static_cast<double>(dds::now_realtime_ns() - c.state_stamp_ns) * 1e-3);
         last_command_step_[i] = step;
         inbox_.receive(i, step, core::Vec2(c.tau_nm[0], c.tau_nm[1]), runtime::steady_now_ns());
         if (step < k) {
@@ -264,7 +258,6 @@ class Plant {
     io::ensure_directory(options_.out_dir);
     monitor_ = std::make_unique<core::RunMonitor>(spec_);
     trajectory_ = std::make_unique<io::TrajectoryWriter>(options_.out_dir + "/trajectory.csv", spec_, options_.csv_every);
-    stats_.round_trip_us.reserve(static_cast<std::size_t>(spec_.step_count() + 1) * links_.size());
   }
 
   // Waits (lockstep style) until every agent's command of step k has come over DDS (whatever the
@@ -373,10 +366,10 @@ class Plant {
     timing->set_rejected_samples(stats_.rejected);
     timing->set_wall_time_s(wall_time_s_);
     record::LatencySummary* rtt = timing->mutable_command_round_trip();
-    rtt->set_count(stats_.round_trip_us.size());
-    rtt->set_p50_us(percentile(stats_.round_trip_us, 0.5));
-    rtt->set_p99_us(percentile(stats_.round_trip_us, 0.99));
-    rtt->set_max_us(stats_.round_trip_us.empty() ? 0.0 : *std::max_element(stats_.round_trip_us.begin(), stats_.round_trip_us.end()));
+    rtt->set_count(stats_.round_trip_us.count());
+    rtt->set_p50_us(stats_.round_trip_us.percentile(0.5));
+    rtt->set_p99_us(stats_.round_trip_us.percentile(0.99));
+    rtt->set_max_us(stats_.round_trip_us.max());
     io::write_text_file(options_.out_dir + "/summary.json", io::to_json(summary));
     spdlog::info("done: {} steps in {:.2f} s wall; {}", stats_.ticks, wall_time_s_,
                  summary.converged() ? "converged" : "NOT converged");

@@ -142,3 +142,25 @@ TEST(ImpairedLoop, DropAfterTimeoutLeavesOutAnEdgeDuringAnOutage) {
 
 }  // namespace
 }  // namespace armada::core
+
+namespace armada::core {
+namespace {
+
+TEST(SampleSummary, ExactWhileSmallBoundedAndUnbiasedWhenLarge) {
+  SampleSummary small(100);
+  for (int i = 1; i <= 99; ++i) small.add(i);
+  EXPECT_DOUBLE_EQ(small.percentile(0.5), 50.0);
+  EXPECT_DOUBLE_EQ(small.max(), 99.0);
+  EXPECT_DOUBLE_EQ(small.mean(), 50.0);
+
+  SampleSummary large(1000);
+  for (int i = 0; i < 200000; ++i) large.add(i % 1000);  // uniform on 0..999
+  EXPECT_EQ(large.count(), 200000u);
+  EXPECT_DOUBLE_EQ(large.max(), 999.0);
+  EXPECT_DOUBLE_EQ(large.mean(), 499.5);
+  // A uniform sample of 1000: the median's standard error is ≈ 0.5·1000/√1000 ≈ 16; 80 is 5σ.
+  EXPECT_NEAR(large.percentile(0.5), 500.0, 80.0);
+}
+
+}  // namespace
+}  // namespace armada::core

@@ -84,7 +84,7 @@ Fate LinkChannel::decide(std::int64_t step) {
   // multiple of the period (0.002 s at 1 ms) from rounding up to the next step.
   fate.delay_steps = static_cast<std::int64_t>(std::ceil(delay / period_s_ - 1e-9));
   ++stats_.delivered;
-  stats_.delays_s.push_back(delay);
+  stats_.delays_s.add(delay);
   return fate;
 }
 

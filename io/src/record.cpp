@@ -92,15 +92,11 @@ armada::record::LinkSummary summarize_link(const core::LinkStats& stats, double 
   out.set_sent(stats.sent);
   out.set_delivered(stats.delivered);
   out.set_dropped(stats.dropped);
-  if (!stats.delays_s.empty()) {
-    std::vector<double> d = stats.delays_s;
-    std::sort(d.begin(), d.end());
-    double sum = 0.0;
-    for (double x : d) sum += x;
-    out.set_delay_mean_s(sum / static_cast<double>(d.size()));
-    out.set_delay_p50_s(d[(d.size() - 1) / 2]);
-    out.set_delay_p99_s(d[static_cast<std::size_t>(0.99 * static_cast<double>(d.size() - 1))]);
-    out.set_delay_max_s(d.back());
+  if (stats.delays_s.count() > 0) {
+    out.set_delay_mean_s(stats.delays_s.mean());
+    out.set_delay_p50_s(stats.delays_s.percentile(0.5));
+    out.set_delay_p99_s(stats.delays_s.percentile(0.99));
+    out.set_delay_max_s(stats.delays_s.max());
   }
   out.set_max_age_used_s(static_cast<double>(stats.max_age_steps) * period_s);
   return out;

@@ -10,6 +10,8 @@
 #include <string>
 #include <vector>
 
+#include "armada/core/sample_summary.hpp"
+
 namespace armada::core {
 
 enum class JitterKind { kNone, kUniform, kExponential };
@@ -58,7 +60,7 @@ struct LinkStats {
   std::uint64_t sent = 0;
   std::uint64_t delivered = 0;
   std::uint64_t dropped = 0;
-  std::vector<double> delays_s;   // applied to each delivered message
+  SampleSummary delays_s;          // applied to each delivered message
   std::int64_t max_age_steps = 0;  // oldest data the receiver used (steps since it was sent)
 };
 
