@@ -41,9 +41,10 @@ void RunMonitor::close_revision() {
 void RunMonitor::observe(std::int64_t step, double t_s, std::span<const ArmState> states,
                          std::span<const Vec2> tau_applied, const Eigen::VectorXd& p_world_ee,
                          const FormationRevision& formation) {
-  const Formation graph(spec_.arm_count(), formation.edges);
   const bool new_revision = !have_revision_ || formation.revision != current_.revision;
   if (new_revision) {
+    // Built once per revision: observe() runs every control step of the plant.
+    graph_.emplace(spec_.arm_count(), formation.edges);
     close_revision();
     current_ = RevisionStats{};
     current_.revision = formation.revision;
@@ -53,7 +54,7 @@ void RunMonitor::observe(std::int64_t step, double t_s, std::span<const ArmState
     current_edges_ = formation.edges;
   }
 
-  const Eigen::VectorXd errors = graph.distance_errors(p_world_ee);
+  const Eigen::VectorXd errors = graph_->distance_errors(p_world_ee);
   const bool below = errors.size() == 0 || errors.cwiseAbs().maxCoeff() < spec_.tolerance_m;
   if (below && !all_below_) current_.settle_time_s = t_s;
   all_below_ = below;
@@ -63,7 +64,7 @@ void RunMonitor::observe(std::int64_t step, double t_s, std::span<const ArmState
     last_distances_[static_cast<Eigen::Index>(k)] += formation.edges[k].distance_m;
   }
 
-  const double potential = graph.potential(p_world_ee);
+  const double potential = graph_->potential(p_world_ee);
   double kinetic = 0.0;
   for (std::size_t i = 0; i < states.size(); ++i) {
     const ArmSpec& arm = spec_.arms[i];

@@ -90,6 +90,7 @@ class RunMonitor {
   bool have_previous_ = false;
   bool all_below_ = false;
   std::vector<Edge> current_edges_;
+  std::optional<Formation> graph_;  // of the current revision
   Eigen::VectorXd last_distances_;
   Eigen::VectorXd last_errors_;
 };
