@@ -16,6 +16,13 @@ if(ARMADA_WERROR)
   list(APPEND ARMADA_WARNINGS -Werror)
 endif()
 
+option(ARMADA_FUZZ "Build the libFuzzer targets in tests/fuzz (needs clang)" OFF)
+option(ARMADA_SANITIZE "Build everything with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+if(ARMADA_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Protobuf REQUIRED)
 find_package(CLI11 REQUIRED)
@@ -38,7 +45,8 @@ add_library(armada_core STATIC
   core/src/network.cpp
   core/src/agent_core.cpp
   core/src/delay_analysis.cpp
-  core/src/sample_summary.cpp)
+  core/src/sample_summary.cpp
+  core/src/faults.cpp)
 target_include_directories(armada_core PUBLIC core/include)
 target_link_libraries(armada_core PUBLIC Eigen3::Eigen)
 target_compile_options(armada_core PRIVATE ${ARMADA_WARNINGS})
@@ -58,7 +66,7 @@ target_compile_options(armada_io PRIVATE ${ARMADA_WARNINGS})
 # DDS: wire types, the RAII layer, and what the three processes share.
 add_subdirectory(dds)
 add_library(armada_runtime STATIC runtime/src/wire.cpp runtime/src/status.cpp runtime/src/process.cpp
-            runtime/src/domain_lease.cpp runtime/src/node.cpp)
+            runtime/src/domain_lease.cpp runtime/src/node.cpp runtime/src/rejections.cpp)
 target_include_directories(armada_runtime PUBLIC runtime/include)
 target_link_libraries(armada_runtime PUBLIC armada_io armada_dds CLI11::CLI11 spdlog::spdlog)
 target_compile_options(armada_runtime PRIVATE ${ARMADA_WARNINGS})
@@ -84,3 +92,7 @@ target_compile_options(armada_bench PRIVATE ${ARMADA_WARNINGS})
 
 enable_testing()
 add_subdirectory(tests)
+
+if(ARMADA_FUZZ)
+  add_subdirectory(tests/fuzz)
+endif()

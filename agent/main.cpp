@@ -1,4 +1,4 @@
-// armada-agent --id I SCENARIO: the controller of one manipulator, the only place the control
+// armada-agent --id I[,J...] SCENARIO: the controller of one manipulator, the only place the control
 // law runs. It keeps only its own arm's section of the scenario file (model, type, gains, base,
 // initial state) and the network section (the emulated impairments of its incoming links); the
 // formation comes from the coordinator and its neighbours' end-effector positions from their
@@ -8,10 +8,20 @@
 // Each step: JointState k arrives → publish own end-effector x_i(k) → wait for the neighbours'
 // x_j(k) (lockstep: until they are in; realtime: at most --neighbour-wait, by default not at all,
 // then use the latest, counted as stale) → τ_i(k) = core law → TorqueCommand k.
+//
+// Several ids (--id 1,3) run that many agents in one process, each on its own thread with its own
+// participant, exactly as separate processes would (for hosts with few cores or a fixed process
+// budget). Malformed samples (non-finite, another arm's id, steps going backwards, a formation
+// revision that is not rigid or rewrites an accepted one) are never used, and are counted by
+// reason in --stats-file. A lost plant (no heartbeat, or its joint-state writer no longer alive)
+// stops the agent commanding; it resumes if that plant returns within --plant-lost-timeout and
+// fails otherwise. An actuator fault in the scenario switches the agent to the PA law at its time.
+#include <thread>
 #include <algorithm>
 #include <map>
 #include <memory>
 #include <optional>
+#include <set>
 
 #include <spdlog/spdlog.h>
 
@@ -20,6 +30,7 @@
 #include "armada/io/scenario.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/node.hpp"
+#include "armada/runtime/rejections.hpp"
 
 namespace armada {
 namespace {
@@ -27,11 +38,19 @@ namespace {
 using runtime::SteadyClock;
 
 struct AgentOptions {
-  std::uint32_t arm_id = 0;
+  std::vector<std::uint32_t> arm_ids;
+  std::uint32_t arm_id = 0;       // the one this Agent serves
   double neighbour_wait_s = 0.0;  // realtime: 0 = use the neighbours' latest positions at once
   double idle_timeout_s = 30.0;
-  std::string stats_file;  // where to write this agent's link records at the end (JSON)
+  double plant_lost_timeout_s = 5.0;
+  std::string stats_file;  // where to write this agent's records at the end (JSON); {id} → arm id
 };
+
+std::string stats_path_for(const std::string& pattern, std::uint32_t id) {
+  std::string out = pattern;
+  if (const auto at = out.find("{id}"); at != std::string::npos) out.replace(at, 4, std::to_string(id));
+  return out;
+}
 
 struct NeighbourLink {
   std::unique_ptr<dds::Topic<armada_wire_EePosition>> topic;
@@ -41,14 +60,16 @@ struct NeighbourLink {
 
 class Agent {
  public:
-  Agent(const runtime::CommonOptions& common, const AgentOptions& options,
-        const core::ArmSpec& arm, const core::NetworkSpec& network, double control_period_s,
-        dds::ShutdownSignal& shutdown)
+  Agent(const runtime::CommonOptions& common, const AgentOptions& options, const core::SystemSpec& spec,
+        const core::ArmSpec& arm, dds::ShutdownSignal& shutdown)
       : common_(common),
         options_(options),
         arm_(arm),
-        network_(network),
-        period_s_(control_period_s),
+        network_(spec.network),
+        period_s_(spec.control_period_s),
+        fault_(spec.faults.actuator_fault(arm.id) ? std::optional(*spec.faults.actuator_fault(arm.id)) : std::nullopt),
+        log_(spdlog::default_logger()->clone("agent " + std::to_string(arm.id))),
+        rejections_("agent " + std::to_string(arm.id)),
         neighbour_wait_(std::chrono::duration_cast<SteadyClock::duration>(std::chrono::duration<double>(
             options.neighbour_wait_s))),
         shutdown_(shutdown),
@@ -56,7 +77,7 @@ class Agent {
         state_topic_(node_.participant, armada_wire_JointState_desc, runtime::state_topic(options.arm_id), runtime::per_step_qos(common.mode())),
         command_topic_(node_.participant, armada_wire_TorqueCommand_desc, runtime::command_topic(options.arm_id), runtime::per_step_qos(common.mode())),
         ee_topic_(node_.participant, armada_wire_EePosition_desc, runtime::ee_topic(options.arm_id), runtime::per_step_qos(common.mode())),
-        state_reader_(node_.participant, state_topic_),
+        state_reader_(node_.participant, state_topic_, runtime::per_step_reader_qos(common.mode())),
         command_writer_(node_.participant, command_topic_),
         ee_writer_(node_.participant, ee_topic_),
         formation_reader_(node_.participant, node_.formation_topic) {
@@ -71,12 +92,12 @@ class Agent {
     refuse_if_duplicate();
     wait_for_formation();
     node_.status.publish(armada_wire_STATE_READY, 0, 0);
-    spdlog::info("ready: {} arm, neighbours over {} formation revision(s)",
+    log_->info("ready: {} arm, neighbours over {} formation revision(s)",
                  arm_.actuation == core::Actuation::kPassiveActive ? "PA" : "FA",
                  book_.revisions().size());
     const int code = control_loop();
-    spdlog::info("done: {} steps, {} rejected samples, {} edge terms dropped", steps_, rejected_,
-                 core_ ? core_->terms_dropped() : 0);
+    log_->info("done: {} steps, {} rejected samples, {} edge terms dropped", steps_, rejections_.total(),
+               core_ ? core_->terms_dropped() : 0);
     write_link_stats();
     node_.status.publish(code == kExitOk ? armada_wire_STATE_DONE : armada_wire_STATE_FAILED, last_step_, revision_);
     return code;
@@ -102,8 +123,7 @@ class Agent {
     (void)formation_reader_.take_with([&](const armada_wire_Formation& f) {
       std::string why;
       if (!book_.offer(runtime::from_wire(f), &why)) {
-        ++rejected_;
-        spdlog::warn("rejected {}", why);
+        rejections_.count(runtime::kBadRevision, why, *log_);
         return;
       }
       for (const runtime::WireEdge& e : book_.revisions().back().edges) {
@@ -118,7 +138,8 @@ class Agent {
     NeighbourLink link;
     link.topic = std::make_unique<dds::Topic<armada_wire_EePosition>>(
         node_.participant, armada_wire_EePosition_desc, runtime::ee_topic(neighbour), runtime::per_step_qos(common_.mode()));
-    link.reader = std::make_unique<dds::Reader<armada_wire_EePosition>>(node_.participant, *link.topic);
+    link.reader = std::make_unique<dds::Reader<armada_wire_EePosition>>(node_.participant, *link.topic,
+                                                                         runtime::per_step_reader_qos(common_.mode()));
     // Wake on neighbours only when this agent waits for them; otherwise their latest positions
     // are taken when a joint state arrives, saving a wake-up per neighbour per tick.
     if (waits_for_neighbours()) {
@@ -157,15 +178,23 @@ class Agent {
     for (const auto& [id, link] : links_) neighbours.push_back(id);
     core_.emplace(arm_, network_, period_s_, neighbours,
                   wall_clock() ? core::LinkClock::kWallClock : core::LinkClock::kSteps);
+    if (fault_) core_->set_actuator_fault(*fault_);
   }
 
   void take_state() {
     (void)state_reader_.take_with([&](const armada_wire_JointState& s) {
-      const bool valid = s.arm_id == options_.arm_id && runtime::all_finite(s.q_rad, 2) &&
-                         runtime::all_finite(s.q_dot_rad_s, 2) && std::isfinite(s.t_s) &&
-                         (last_received_step_ < 0 || static_cast<std::int64_t>(s.step) > last_received_step_);
-      if (!valid) {
-        ++rejected_;
+      const std::string what = fmt::format("joint state step {}", s.step);
+      if (s.arm_id != options_.arm_id) {
+        rejections_.count(runtime::kWrongId, what + fmt::format(" claiming arm {}", s.arm_id), *log_);
+        return;
+      }
+      if (!runtime::all_finite(s.q_rad, 2) || !runtime::all_finite(s.q_dot_rad_s, 2) || !std::isfinite(s.t_s)) {
+        rejections_.count(runtime::kNonFinite, what, *log_);
+        return;
+      }
+      if (static_cast<std::int64_t>(s.step) == last_received_step_) return;  // a repeat
+      if (static_cast<std::int64_t>(s.step) < last_received_step_) {
+        rejections_.count(runtime::kStepBackwards, what + fmt::format(" after step {}", last_received_step_), *log_);
         return;
       }
       last_received_step_ = static_cast<std::int64_t>(s.step);
@@ -204,11 +233,18 @@ class Agent {
   void take_neighbours() {
     for (auto& [id, link] : links_) {
       (void)link.reader->take_with([&, id = id](const armada_wire_EePosition& p) {
+        const std::string what = fmt::format("position of arm {} step {}", id, p.step);
+        if (p.arm_id != id) {
+          rejections_.count(runtime::kWrongId, what + fmt::format(" claiming arm {}", p.arm_id), *log_);
+          return;
+        }
+        if (!runtime::all_finite(p.p_world_m, 2)) {
+          rejections_.count(runtime::kNonFinite, what, *log_);
+          return;
+        }
         if (link.latest && p.step == link.latest->step) return;  // a repeat, nothing new
-        const bool valid = p.arm_id == id && runtime::all_finite(p.p_world_m, 2) &&
-                           (!link.latest || p.step > link.latest->step);
-        if (!valid) {
-          ++rejected_;
+        if (link.latest && p.step < link.latest->step) {
+          rejections_.count(runtime::kStepBackwards, what + fmt::format(" after step {}", link.latest->step), *log_);
           return;
         }
         link.latest = p;
@@ -235,14 +271,18 @@ class Agent {
   }
 
   void write_link_stats() const {
-    if (options_.stats_file.empty() || !core_) return;
+    if (options_.stats_file.empty()) return;
     record::LinkReport report;
-    for (const core::LinkStats& l : core_->link_stats()) *report.add_links() = io::summarize_link(l, period_s_);
-    report.set_edge_terms_dropped(core_->terms_dropped());
+    if (core_) {
+      for (const core::LinkStats& l : core_->link_stats()) *report.add_links() = io::summarize_link(l, period_s_);
+      report.set_edge_terms_dropped(core_->terms_dropped());
+    }
+    rejections_.add_to(report.mutable_rejections());
+    report.set_plant_lost(plant_lost_count_);
     try {
-      io::write_text_file(options_.stats_file, io::to_json(report));
+      io::write_text_file(stats_path_for(options_.stats_file, options_.arm_id), io::to_json(report));
     } catch (const std::exception& e) {
-      spdlog::error("{}", e.what());
+      log_->error("{}", e.what());
     }
   }
 
@@ -254,7 +294,7 @@ class Agent {
     out.p_world_m[0] = p[0];
     out.p_world_m[1] = p[1];
     out.stamp_ns = dds::now_realtime_ns();
-    if (ee_writer_.try_write(out) < 0) spdlog::warn("end-effector write failed at step {}", state_->step);
+    if (ee_writer_.try_write(out) < 0) log_->warn("end-effector write failed at step {}", state_->step);
     ee_published_ = true;
   }
 
@@ -273,7 +313,12 @@ class Agent {
     cmd.formation_revision = revision.revision;
     cmd.state_stamp_ns = state_->stamp_ns;
     cmd.stamp_ns = dds::now_realtime_ns();
-    if (command_writer_.try_write(cmd) < 0) spdlog::warn("command write failed at step {}", state_->step);
+    if (command_writer_.try_write(cmd) < 0) log_->warn("command write failed at step {}", state_->step);
+    if (fault_ && !degraded_logged_ && state_->t_s >= fault_->t_s + fault_->detection_delay_s) {
+      degraded_logged_ = true;
+      log_->warn("joint 1 actuator failed at t = {:g} s (scenario fault): running the passive-active law from t = {:.3f} s",
+                 fault_->t_s, state_->t_s);
+    }
     pending_ = false;
     last_step_ = state_->step;
     revision_ = revision.revision;
@@ -298,6 +343,7 @@ class Agent {
       take_state();
       take_neighbours();
       answer_delivered_state();
+      if (plant_lost_) pending_ = false;  // commands would go nowhere, and must not go to a new plant
       if (pending_) {
         if (!running) {
           node_.status.publish(armada_wire_STATE_RUNNING, state_->step, revision_);
@@ -309,24 +355,66 @@ class Agent {
         if (revision != nullptr && neighbours_ready(*revision)) publish_command(*revision);
       }
       node_.pump_status();
-      if (const runtime::PeerStatus* plant = node_.board.plant()) {
+      const runtime::PeerStatus* plant = node_.board.plant();
+      if (plant != nullptr) {
         if (plant->status.state == armada_wire_STATE_DONE) return kExitOk;
         if (plant->status.state == armada_wire_STATE_FAILED) {
-          spdlog::error("the plant failed: {}", plant->status.text);
+          log_->error("the plant failed: {}", plant->status.text);
+          return kExitRuntime;
+        }
+        if (!plant_nonce_) plant_nonce_ = plant->status.nonce;
+        if (*plant_nonce_ != plant->status.nonce) {
+          log_->error("a new plant (pid {} on {}) started on this domain; this agent belongs to the previous run: "
+                      "stopping (start it again to join the new run)",
+                      plant->status.pid, plant->status.host);
           return kExitRuntime;
         }
       }
+      if (const std::optional<int> code = watch_plant(plant != nullptr); code) return *code;
       if (node_.board.older_agent_with_same_id(node_.status.identity()) != nullptr) {
-        spdlog::error("another agent for arm {} is running; stopping", options_.arm_id);
+        log_->error("another agent for arm {} is running; stopping", options_.arm_id);
         return kExitRuntime;
       }
-      if (SteadyClock::now() - last_progress > idle_limit) {
-        spdlog::error("no joint state from the plant for {} s; stopping", options_.idle_timeout_s);
+      if (!plant_lost_ && SteadyClock::now() - last_progress > idle_limit) {
+        log_->error("no joint state from the plant for {} s; stopping", options_.idle_timeout_s);
         return kExitRuntime;
       }
     }
-    spdlog::info("stopped by signal {}", shutdown_.signal_number());
+    log_->info("stopped by signal {}", shutdown_.signal_number());
     return kExitOk;
+  }
+
+  // Whether the plant this agent serves is still there: its heartbeat (the status board) and the
+  // liveliness of its joint-state writer (a SIGKILLed plant's writer drops within the 1 s lease).
+  // Returns an exit code once it has been gone for --plant-lost-timeout.
+  std::optional<int> watch_plant(bool heartbeat_present) {
+    const auto now = SteadyClock::now();
+    if (now - last_liveliness_poll_ >= std::chrono::milliseconds(50)) {
+      last_liveliness_poll_ = now;
+      writer_alive_ = state_reader_.alive_writers() > 0;
+      if (writer_alive_) writer_seen_ = true;
+    }
+    if (!plant_nonce_ || !writer_seen_) return std::nullopt;  // not met yet: the start-up gate's job
+    const bool present = heartbeat_present && writer_alive_;
+    if (!present && !plant_lost_) {
+      plant_lost_ = true;
+      plant_lost_since_ = now;
+      ++plant_lost_count_;
+      log_->error("lost the plant ({}): stopped commanding; waiting {} s for it to return",
+                  writer_alive_ ? "no heartbeat for 1.5 s" : "its joint-state writer is no longer alive",
+                  options_.plant_lost_timeout_s);
+      node_.status.note("plant lost; not commanding");
+    } else if (present && plant_lost_) {
+      plant_lost_ = false;
+      log_->warn("the plant is back after {:.2f} s; commanding again",
+                 std::chrono::duration<double>(now - plant_lost_since_).count());
+      node_.status.note("");
+    }
+    if (plant_lost_ && now - plant_lost_since_ > std::chrono::duration<double>(options_.plant_lost_timeout_s)) {
+      log_->error("lost the plant: gone for {} s; stopping", options_.plant_lost_timeout_s);
+      return kExitRuntime;
+    }
+    return std::nullopt;
   }
 
   const runtime::CommonOptions& common_;
@@ -334,6 +422,9 @@ class Agent {
   core::ArmSpec arm_;
   core::NetworkSpec network_;
   double period_s_;
+  std::optional<core::ActuatorFault> fault_;
+  std::shared_ptr<spdlog::logger> log_;
+  runtime::Rejections rejections_;
   std::optional<core::AgentCore> core_;
   SteadyClock::duration neighbour_wait_;
   dds::ShutdownSignal& shutdown_;
@@ -356,19 +447,65 @@ class Agent {
   std::vector<core::IncidentEdge> edges_;
   std::uint64_t last_step_ = 0;
   std::uint32_t revision_ = 0;
-  std::uint64_t steps_ = 0, rejected_ = 0;
+  std::uint64_t steps_ = 0;
+  bool degraded_logged_ = false;
+  std::optional<std::uint64_t> plant_nonce_;  // the plant of this run, from its first heartbeat
+  bool plant_lost_ = false, writer_alive_ = false, writer_seen_ = false;
+  std::uint64_t plant_lost_count_ = 0;
+  SteadyClock::time_point plant_lost_since_{}, last_liveliness_poll_{};
 };
+
+}  // namespace
+}  // namespace armada
+
+namespace armada {
+namespace {
+
+// Runs one Agent per id, each on its own thread; returns the worst exit code. One agent's failure
+// does not stop the others: they are independent controllers that happen to share a process.
+int run_agents(const runtime::CommonOptions& common, const AgentOptions& options, const io::LoadedScenario& scenario,
+               dds::ShutdownSignal& shutdown) {
+  auto run_one = [&](std::uint32_t id) {
+    AgentOptions own = options;
+    own.arm_id = id;
+    const int index = scenario.spec.index_of_id(id);
+    Agent agent(common, own, scenario.spec, scenario.spec.arms[static_cast<std::size_t>(index)], shutdown);
+    return agent.run();
+  };
+  if (options.arm_ids.size() == 1) return run_one(options.arm_ids.front());
+  std::vector<int> codes(options.arm_ids.size(), kExitOk);
+  std::vector<std::thread> threads;
+  for (std::size_t i = 0; i < options.arm_ids.size(); ++i) {
+    threads.emplace_back([&, i] {
+      const std::uint32_t id = options.arm_ids[i];
+      try {
+        codes[i] = run_one(id);
+      } catch (const runtime::StartRefused& e) {
+        spdlog::error("agent {}: {}", id, e.what());
+        codes[i] = kExitBadInput;
+      } catch (const std::exception& e) {
+        spdlog::error("agent {}: {}", id, e.what());
+        codes[i] = kExitRuntime;
+      }
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  return *std::max_element(codes.begin(), codes.end());
+}
 
 }  // namespace
 }  // namespace armada
 
 int main(int argc, char** argv) {
   armada::dds::ShutdownSignal shutdown;  // first: its signal mask must reach Cyclone's threads
-  CLI::App app{"armada-agent: the controller of one manipulator, over DDS."};
+  CLI::App app{"armada-agent: the controller of one manipulator (or of several, one thread each), over DDS."};
   armada::runtime::CommonOptions common;
   armada::AgentOptions options;
   armada::runtime::add_common_options(app, common);
-  app.add_option("--id", options.arm_id, "Arm id this agent controls (as in the scenario)")->required();
+  app.add_option("--id", options.arm_ids,
+                 "Arm id(s) this process controls, as in the scenario: 3, or 1,3 for several agents in one process")
+      ->required()
+      ->delimiter(',');
   app.add_option("--neighbour-wait", options.neighbour_wait_s,
                  "realtime: seconds after a joint state to wait for the neighbours' positions of the "
                  "same tick before using their latest ones; 0 (default) never waits: the formation "
@@ -378,19 +515,31 @@ int main(int argc, char** argv) {
   app.add_option("--idle-timeout", options.idle_timeout_s, "Stop when no joint state arrives for this long (s)")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  app.add_option("--stats-file", options.stats_file, "Write this agent's per-link records here at the end (JSON)");
+  app.add_option("--plant-lost-timeout", options.plant_lost_timeout_s,
+                 "Stop (exit 3) when the plant has been gone this long (s); until then wait for it, not commanding")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--stats-file", options.stats_file,
+                 "Write the agent's link records and rejected-sample counts here at the end (JSON); "
+                 "{id} in the path becomes the arm id (required with several ids)");
   return armada::runtime::run_process(app, argc, argv, "armada-agent", [&] {
-    armada::runtime::setup_logging("agent " + std::to_string(options.arm_id), common.log_level);
+    const std::string name = options.arm_ids.size() == 1 ? "agent " + std::to_string(options.arm_ids.front()) : "agents";
+    armada::runtime::setup_logging(name, common.log_level);
+    std::set<std::uint32_t> unique;
+    for (std::uint32_t id : options.arm_ids) {
+      if (!unique.insert(id).second) throw armada::runtime::StartRefused("--id lists arm " + std::to_string(id) + " twice");
+    }
+    if (options.arm_ids.size() > 1 && !options.stats_file.empty() && options.stats_file.find("{id}") == std::string::npos) {
+      throw armada::runtime::StartRefused("--stats-file needs {id} in its path when the process runs several agents");
+    }
     armada::io::LoadOptions load;
     load.check_reachability = false;  // the coordinator and plant check the whole formation
     const armada::io::LoadedScenario scenario = armada::io::load_scenario(common.scenario_path, load);
-    const int index = scenario.spec.index_of_id(options.arm_id);
-    if (index < 0) {
-      throw armada::runtime::StartRefused("arm " + std::to_string(options.arm_id) + " is not in " +
-                                          common.scenario_path);
+    for (std::uint32_t id : options.arm_ids) {
+      if (scenario.spec.index_of_id(id) < 0) {
+        throw armada::runtime::StartRefused("arm " + std::to_string(id) + " is not in " + common.scenario_path);
+      }
     }
-    armada::Agent agent(common, options, scenario.spec.arms[static_cast<std::size_t>(index)], scenario.spec.network,
-                        scenario.spec.control_period_s, shutdown);
-    return agent.run();
+    return armada::run_agents(common, options, scenario, shutdown);
   });
 }

@@ -5,6 +5,11 @@
 //   realtime: ticks on an absolute-deadline clock; commands later than --command-deadline in the
 //             tick are not waited for: the arm gets zero torque for that tick (--late-policy
 //             zero, the default) or its last command again (hold), and the miss is counted.
+// Between the newest delivered command and the joints sits the command watchdog (core, the same
+// as in `armada sim`): a command older than faults.watchdog.command_timeout_s is replaced by the
+// safe torque until fresh ones return; an actuator fault zeroes joint 1 from its time on.
+// Received samples that are malformed (non-finite, out of range, another arm's id, a step from
+// the future or going backwards) are never used: they are counted by reason in the record.
 // At the end it writes summary.json and trajectory.csv, the same files as `armada sim`, plus
 // the timing statistics.
 #include <algorithm>
@@ -21,6 +26,7 @@
 #include "armada/io/record.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/node.hpp"
+#include "armada/runtime/rejections.hpp"
 
 namespace armada {
 namespace {
@@ -47,7 +53,7 @@ struct ArmLink {
 };
 
 struct Stats {
-  std::uint64_t ticks = 0, overruns = 0, late = 0, held = 0, rejected = 0;
+  std::uint64_t ticks = 0, overruns = 0, late = 0, held = 0;
   core::SampleSummary round_trip_us;
 };
 
@@ -63,7 +69,8 @@ class Plant {
         node_(common.domain_id, armada_wire_ROLE_PLANT, 0, shutdown),
         formation_reader_(node_.participant, node_.formation_topic),
         inbox_(spec_.arms, spec_.network, spec_.control_period_s,
-               common.mode() == runtime::Mode::kRealtime ? core::LinkClock::kWallClock : core::LinkClock::kSteps) {
+               common.mode() == runtime::Mode::kRealtime ? core::LinkClock::kWallClock : core::LinkClock::kSteps),
+        watchdog_(spec_.arms, spec_.faults.watchdog, spec_.control_period_s) {
     for (std::size_t i = 0; i < spec_.arms.size(); ++i) {
       const std::uint32_t id = spec_.arms[i].id;
       ArmLink link;
@@ -72,7 +79,8 @@ class Plant {
       link.command_topic = std::make_unique<dds::Topic<armada_wire_TorqueCommand>>(
           node_.participant, armada_wire_TorqueCommand_desc, runtime::command_topic(id), runtime::per_step_qos(common.mode()));
       link.state_writer = std::make_unique<dds::Writer<armada_wire_JointState>>(node_.participant, *link.state_topic);
-      link.command_reader = std::make_unique<dds::Reader<armada_wire_TorqueCommand>>(node_.participant, *link.command_topic);
+      link.command_reader = std::make_unique<dds::Reader<armada_wire_TorqueCommand>>(
+          node_.participant, *link.command_topic, runtime::per_step_reader_qos(common.mode()));
       link.command_reader->set_status_mask(DDS_DATA_AVAILABLE_STATUS);
       node_.waitset.attach(link.command_reader->handle(), static_cast<dds_attach_t>(i + 1));
       links_.push_back(std::move(link));
@@ -84,6 +92,7 @@ class Plant {
     last_command_step_.assign(spec_.arms.size(), -1);
     fresh_.assign(spec_.arms.size(), false);
     arrived_.assign(spec_.arms.size(), false);
+    invalid_now_.assign(spec_.arms.size(), false);
   }
 
   int run() {
@@ -107,17 +116,17 @@ class Plant {
       const runtime::WireRevision wire = runtime::from_wire(f);
       std::string why;
       if (!book_.offer(wire, &why)) {
-        ++stats_.rejected;
-        spdlog::warn("rejected {}", why);
+        rejections_.count(runtime::kBadRevision, why, log());
         return;
       }
       core::FormationRevision revision{.revision = wire.revision, .t_effective_s = wire.t_effective_s, .edges = {}};
       for (const runtime::WireEdge& e : wire.edges) {
         const int tail = spec_.index_of_id(e.tail), head = spec_.index_of_id(e.head);
         if (tail < 0 || head < 0) {
-          ++stats_.rejected;
-          spdlog::warn("rejected formation revision {}: names arm {}, which this plant does not simulate",
-                       wire.revision, tail < 0 ? e.tail : e.head);
+          rejections_.count(runtime::kBadRevision,
+                            fmt::format("formation revision {}: names arm {}, which this plant does not simulate",
+                                        wire.revision, tail < 0 ? e.tail : e.head),
+                            log());
           return;
         }
         revision.edges.push_back({tail, head, e.distance_m});
@@ -191,14 +200,31 @@ class Plant {
   void take_commands(std::int64_t k) {
     for (std::size_t i = 0; i < links_.size(); ++i) {
       (void)links_[i].command_reader->take_with([&](const armada_wire_TorqueCommand& c) {
-        const bool sane = c.arm_id == ids_[i] && runtime::all_finite(c.tau_nm, 2) &&
-                          std::abs(c.tau_nm[0]) < kTorqueLimitNm && std::abs(c.tau_nm[1]) < kTorqueLimitNm;
         const auto step = static_cast<std::int64_t>(c.step);
-        if (!sane || step > k) {
-          ++stats_.rejected;
+        const std::string what = fmt::format("command for arm {} step {}", ids_[i], c.step);
+        if (c.arm_id != ids_[i]) {
+          rejections_.count(runtime::kWrongId, what + fmt::format(" claiming arm {}", c.arm_id), log());
           return;
         }
-        if (step <= last_command_step_[i]) return;  // a repeat of one already taken
+        const bool finite = runtime::all_finite(c.tau_nm, 2);
+        if (!finite || std::abs(c.tau_nm[0]) >= kTorqueLimitNm || std::abs(c.tau_nm[1]) >= kTorqueLimitNm) {
+          rejections_.count(finite ? runtime::kOutOfRange : runtime::kNonFinite,
+                            what + fmt::format(" tau = ({}, {}) N m", c.tau_nm[0], c.tau_nm[1]), log());
+          watchdog_.count_invalid(i);
+          // Real time: this tick's answer was unusable, so the arm gets the safe torque now
+          // rather than an old command. Lockstep waits on for a valid one (--step-timeout).
+          if (step == k) invalid_now_[i] = true;
+          return;
+        }
+        if (step > k) {
+          rejections_.count(runtime::kStepAhead, what + fmt::format(" while the plant is at step {}", k), log());
+          return;
+        }
+        if (step < last_command_step_[i]) {
+          rejections_.count(runtime::kStepBackwards, what + fmt::format(" after step {}", last_command_step_[i]), log());
+          return;
+        }
+        if (step == last_command_step_[i]) return;  // a repeat of one already taken
         // Late answers count in the latency too: leaving them out would flatter the tail.
         stats_.round_trip_us.add(static_cast<double>(dds::now_realtime_ns() - c.state_stamp_ns) * 1e-3);
         last_command_step_[i] = step;
@@ -226,23 +252,50 @@ class Plant {
   void start_step() {
     std::fill(fresh_.begin(), fresh_.end(), false);
     std::fill(arrived_.begin(), arrived_.end(), false);
+    std::fill(invalid_now_.begin(), invalid_now_.end(), false);
   }
+
+  static spdlog::logger& log() { return *spdlog::default_logger_raw(); }
 
   void apply_and_record(std::int64_t k, bool integrate_after) {
     std::vector<core::Vec2>& tau = tau_applied_;
     tau.resize(links_.size());
+    const double t_now = spec_.time_of_step(k);
     for (std::size_t i = 0; i < links_.size(); ++i) {
-      // A realtime miss under the zero policy coasts; otherwise the link's newest delivered
-      // command applies (with ideal links: this step's).
-      const bool coast = !fresh_[i] && common_.mode() == runtime::Mode::kRealtime && options_.late_policy == "zero";
-      tau[i] = core::applied_torque(spec_.arms[i].actuation, coast ? core::Vec2::Zero() : inbox_.current(i, k, runtime::steady_now_ns()));
+      // The link's newest delivered command (with ideal links: this step's); a realtime miss
+      // under the zero policy coasts, an invalid answer gets the safe torque; then the watchdog.
+      std::int64_t command_step = -1;
+      core::Vec2 command = inbox_.current(i, k, runtime::steady_now_ns(), &command_step);
+      const bool realtime = common_.mode() == runtime::Mode::kRealtime;
+      if (realtime && invalid_now_[i]) {
+        command = watchdog_.safe_torque(i, states_[i]);
+      } else if (realtime && !fresh_[i] && options_.late_policy == "zero") {
+        command = core::Vec2::Zero();
+      }
+      core::CommandWatchdog::Change change = core::CommandWatchdog::Change::kNone;
+      command = watchdog_.filter(i, k, command_step, command, states_[i], &change);
+      if (change == core::CommandWatchdog::Change::kEngaged) {
+        spdlog::warn("arm {}: newest command is {} at t = {:.3f} s (watchdog {} s): applying the {} torque", ids_[i],
+                     command_step < 0 ? std::string("missing") : fmt::format("{} steps old", k - command_step), t_now,
+                     spec_.faults.watchdog.timeout_s,
+                     spec_.faults.watchdog.safe == core::SafeTorque::kDamping ? "damping" : "zero");
+      } else if (change == core::CommandWatchdog::Change::kReleased) {
+        spdlog::info("arm {}: fresh commands again at t = {:.3f} s; watchdog released", ids_[i], t_now);
+      }
+      tau[i] = core::physical_torque(spec_.arms[i], spec_.faults, t_now, command);
+      if (spec_.faults.joint1_failed(ids_[i], t_now) && !joint1_failure_logged_[i]) {
+        joint1_failure_logged_[i] = true;
+        spdlog::warn("arm {}: joint 1 actuator failed at t = {:.3f} s (scenario fault): it gets no torque from now on",
+                     ids_[i], t_now);
+      }
     }
     Eigen::VectorXd p(2 * spec_.arm_count());
     for (std::size_t i = 0; i < links_.size(); ++i) {
       p.segment<2>(2 * static_cast<Eigen::Index>(i)) = core::ee_position(spec_.arms[i].model, states_[i].q);
     }
-    const double t = spec_.time_of_step(k);
+    const double t = t_now;
     const core::FormationRevision& formation = formation_at(t);
+    node_.status.progress(static_cast<std::uint64_t>(k), formation.revision);
     monitor_->observe(k, t, states_, tau, p, formation);
     trajectory_->write(k, t, states_, tau, p, formation);
     if (integrate_after) {
@@ -275,8 +328,10 @@ class Plant {
         for (std::size_t i = 0; i < fresh_.size(); ++i) {
           if (!arrived_[i]) missing += (missing.empty() ? "" : ", ") + std::to_string(ids_[i]);
         }
+        std::string invalid;
+        if (const std::uint64_t n = rejections_.total()) invalid = " (" + std::to_string(n) + " samples rejected so far)";
         return "no command for step " + std::to_string(k) + " from agent(s) " + missing + " within " +
-               fmt::format("{:g}", options_.step_timeout_s) + " s";
+               fmt::format("{:g}", options_.step_timeout_s) + " s" + invalid;
       }
     }
     return std::nullopt;
@@ -356,14 +411,16 @@ class Plant {
     trajectory_.reset();
     core::RunStats with_links = stats;
     with_links.links = inbox_.link_stats();  // the agents' links are merged in by armada run
+    with_links.watchdog = watchdog_.stats();
     record::RunSummary summary = io::make_summary(scenario_, with_links, "run");
+    rejections_.add_to(summary.mutable_rejections());
     record::TimingSummary* timing = summary.mutable_timing();
     timing->set_mode(common_.mode_name);
     timing->set_ticks(stats_.ticks);
     timing->set_tick_overruns(stats_.overruns);
     timing->set_late_commands(stats_.late);
     timing->set_missing_commands_held(stats_.held);
-    timing->set_rejected_samples(stats_.rejected);
+    timing->set_rejected_samples(rejections_.total());
     timing->set_wall_time_s(wall_time_s_);
     record::LatencySummary* rtt = timing->mutable_command_round_trip();
     rtt->set_count(stats_.round_trip_us.count());
@@ -387,6 +444,10 @@ class Plant {
   std::vector<std::uint32_t> ids_;
   std::vector<core::ArmState> states_;
   core::CommandInbox inbox_;
+  core::CommandWatchdog watchdog_;
+  runtime::Rejections rejections_{"plant"};
+  std::vector<bool> invalid_now_;  // real time: this step's only answer was malformed
+  std::vector<bool> joint1_failure_logged_ = std::vector<bool>(spec_.arms.size(), false);
   std::vector<std::int64_t> last_command_step_;
   std::vector<core::Vec2> tau_applied_;
   std::vector<bool> fresh_;    // this step's command is delivered (past its emulated link)

@@ -10,6 +10,7 @@ AgentCore::AgentCore(const ArmSpec& arm, const NetworkSpec& network, double peri
     : id_(arm.id),
       clock_(clock),
       controller_(arm.model, arm.actuation, arm.gains, arm.joint1_encoder, arm.initial.q),
+      gains_(arm.gains),
       stale_(network.stale),
       period_s_(period_s),
       initial_(arm.initial),
@@ -19,6 +20,12 @@ AgentCore::AgentCore(const ArmSpec& arm, const NetworkSpec& network, double peri
     const LinkId link{LinkKind::kNeighbour, n, arm.id};
     neighbours_.emplace(n, NeighbourLink{LinkChannel(link, network.impairment_of(link), network.seed, period_s), {}});
   }
+}
+
+void AgentCore::set_actuator_fault(const ActuatorFault& fault) {
+  // The arm keeps its joint-1 encoder, so the PA law uses the measured q1 (no Lemma 2.1 rebuild).
+  degraded_.emplace(controller_.arm(), Actuation::kPassiveActive, gains_, true, initial_.q);
+  degraded_from_s_ = fault.t_s + fault.detection_delay_s;
 }
 
 void AgentCore::receive_state(std::int64_t step, const ArmState& state, std::int64_t now_ns) {
@@ -64,7 +71,9 @@ Vec2 AgentCore::command(std::int64_t step, std::span<const IncidentEdge> edges, 
     it->second.channel.record_use(age);
     terms_.push_back({newest->payload, e.distance_m});
   }
-  return controller_.torque(state.q, state.q_dot, terms_);
+  // t_k = k T as SystemSpec::time_of_step computes it, so the switch lands on the same step everywhere.
+  const bool degraded = degraded_ && static_cast<double>(step) * period_s_ >= degraded_from_s_;
+  return (degraded ? *degraded_ : controller_).torque(state.q, state.q_dot, terms_);
 }
 
 std::vector<LinkStats> AgentCore::link_stats() const {
@@ -102,9 +111,10 @@ std::optional<std::int64_t> CommandInbox::next_arrival() const {
   return first;
 }
 
-Vec2 CommandInbox::current(std::size_t arm, std::int64_t step, std::int64_t now_ns) {
+Vec2 CommandInbox::current(std::size_t arm, std::int64_t step, std::int64_t now_ns, std::int64_t* sent_step) {
   Link& link = links_[arm];
   const auto* newest = link.inbox.at(clock_ == LinkClock::kSteps ? step : now_ns);
+  if (sent_step != nullptr) *sent_step = newest ? newest->sent_step : -1;
   if (newest == nullptr) return Vec2::Zero();
   link.channel.record_use(step - newest->sent_step);
   return newest->payload;

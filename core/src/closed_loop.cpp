@@ -5,11 +5,13 @@ namespace armada::core {
 ClosedLoop::ClosedLoop(const SystemSpec& spec)
     : spec_(spec),
       commands_(spec.arms, spec.network, spec.control_period_s),
+      watchdog_(spec.arms, spec.faults.watchdog, spec.control_period_s),
       tau_applied_(spec.arms.size(), Vec2::Zero()),
       p_published_(Eigen::VectorXd::Zero(2 * spec.arm_count())) {
   for (const ArmSpec& arm : spec.arms) {
     neighbours_.push_back(all_neighbours(spec, arm.id));
     agents_.emplace_back(arm, spec.network, spec.control_period_s, neighbours_.back());
+    if (const ActuatorFault* fault = spec.faults.actuator_fault(arm.id)) agents_.back().set_actuator_fault(*fault);
     states_.push_back(arm.initial);
   }
 }
@@ -30,7 +32,10 @@ void ClosedLoop::compute_commands() {
   for (std::size_t i = 0; i < n; ++i) {
     const std::vector<IncidentEdge> edges = incident_edges(spec_, revision, spec_.arms[i].id);
     commands_.receive(i, step_, agents_[i].command(step_, edges));
-    tau_applied_[i] = applied_torque(spec_.arms[i].actuation, commands_.current(i, step_));
+    std::int64_t command_step = -1;
+    const Vec2 tau = commands_.current(i, step_, 0, &command_step);
+    tau_applied_[i] = physical_torque(spec_.arms[i], spec_.faults, time_s(),
+                                      watchdog_.filter(i, step_, command_step, tau, states_[i]));
   }
 }
 
@@ -79,6 +84,7 @@ RunStats simulate(const SystemSpec& spec, const std::function<void(const ClosedL
   RunStats stats = monitor.finish();
   stats.links = loop.link_stats();
   stats.edge_terms_dropped = loop.terms_dropped();
+  stats.watchdog = loop.watchdog_stats();
   return stats;
 }
 

@@ -354,6 +354,12 @@ std::uint32_t subscription_matched_count(dds_entity_t reader) {
   return status.current_count;
 }
 
+std::uint32_t alive_writer_count(dds_entity_t reader) {
+  dds_liveliness_changed_status_t status{};
+  check(dds_get_liveliness_changed_status(reader, &status), "dds_get_liveliness_changed_status");
+  return status.alive_count;
+}
+
 namespace detail {
 
 dds_entity_t create_topic(dds_entity_t participant, const dds_topic_descriptor_t& descriptor,

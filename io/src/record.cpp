@@ -64,6 +64,14 @@ armada::record::RunSummary make_summary(const LoadedScenario& scenario, const co
     out->set_q2_min_rad(a.q2_min_rad);
     out->set_q2_max_rad(a.q2_max_rad);
     if (a.lemma_deviation_max_rad) out->set_lemma_deviation_max_rad(*a.lemma_deviation_max_rad);
+    if (i < stats.watchdog.size()) {
+      out->set_watchdog_engagements(stats.watchdog[i].engagements);
+      out->set_watchdog_safe_steps(stats.watchdog[i].safe_steps);
+      out->set_invalid_commands(stats.watchdog[i].invalid_commands);
+    }
+    if (const core::ActuatorFault* f = spec.faults.actuator_fault(a.id)) out->set_joint1_failed_at_s(f->t_s);
+    const core::Mat2 m = core::mass_matrix(spec.arms[i].model, a.final_state.q);
+    out->set_joint1_momentum_final(m.row(0).dot(a.final_state.q_dot));
   }
   for (const core::EdgeStats& e : stats.edges) {
     auto* out = s.add_edges();
@@ -280,6 +288,15 @@ std::string describe(const armada::record::RunSummary& s) {
     if (arm.has_lemma_deviation_max_rad()) {
       out << ", max |q1 - f(q2)| " << format_double(arm.lemma_deviation_max_rad(), 3) << " rad";
     }
+    if (arm.has_joint1_failed_at_s()) {
+      out << ", joint 1 failed at t = " << format_double(arm.joint1_failed_at_s(), 4) << " s (momentum now "
+          << format_double(arm.joint1_momentum_final(), 3) << " kg m^2/s)";
+    }
+    if (arm.watchdog_engagements() > 0) {
+      out << ", watchdog: " << arm.watchdog_engagements() << " engagement(s), " << arm.watchdog_safe_steps()
+          << " steps on the safe torque";
+    }
+    if (arm.invalid_commands() > 0) out << ", " << arm.invalid_commands() << " invalid commands";
     out << "\n";
   }
   out << "  V: " << format_double(s.potential_initial(), 4) << " -> "
@@ -322,6 +339,14 @@ std::string describe(const armada::record::RunSummary& s) {
         << " us, p99 " << format_double(t.command_round_trip().p99_us(), 3) << " us, max "
         << format_double(t.command_round_trip().max_us(), 3) << " us; wall time "
         << format_double(t.wall_time_s(), 4) << " s\n";
+  }
+  if (s.rejections_size() > 0) {
+    out << "  rejected samples:";
+    for (const auto& r : s.rejections()) out << " " << r.process() << " " << r.count() << " (" << r.reason() << ");";
+    out << "\n";
+  }
+  for (const auto& e : s.process_events()) {
+    out << "  " << e.process() << " " << e.event() << " at t = " << format_double(e.t_s(), 4) << " s\n";
   }
   return out.str();
 }

@@ -110,6 +110,7 @@ class Builder {
     build_arms(spec);
     build_formations(spec);
     build_network(spec);
+    build_faults(spec, warnings);
     check_rigidity_and_reach(spec, options, warnings);
     return spec;
   }
@@ -300,6 +301,66 @@ class Builder {
       out.outages.push_back({o.t_start_s(), o.t_end_s()});
     }
     return out;
+  }
+
+  void build_faults(core::SystemSpec& spec, std::vector<std::string>& warnings) const {
+    const auto& f = proto_.faults();
+    core::FaultSpec& out = spec.faults;
+    if (f.watchdog().has_command_timeout_s()) {
+      out.watchdog.timeout_s = f.watchdog().command_timeout_s();
+      if (out.watchdog.timeout_s <= 0.0) fail("faults.watchdog.command_timeout_s must be > 0");
+    }
+    if (out.watchdog.timeout_s < spec.control_period_s) {
+      fail("faults.watchdog.command_timeout_s = " + core::format_number(out.watchdog.timeout_s) +
+           " s is shorter than the control period: every command would count as stale");
+    }
+    switch (f.watchdog().safe_torque()) {
+      case armada::scenario::DAMPING: out.watchdog.safe = core::SafeTorque::kDamping; break;
+      case armada::scenario::ZERO: out.watchdog.safe = core::SafeTorque::kZero; break;
+      default: fail("faults.watchdog.safe_torque must be DAMPING or ZERO");
+    }
+    for (int i = 0; i < f.actuators_size(); ++i) {
+      const auto& a = f.actuators(i);
+      const std::string what = "faults.actuators[" + std::to_string(i) + "]";
+      const int index = spec.index_of_id(a.arm());
+      if (index < 0) fail(what + " names unknown arm " + std::to_string(a.arm()));
+      if (spec.arms[static_cast<std::size_t>(index)].actuation != core::Actuation::kFullyActuated) {
+        fail(what + ": arm " + std::to_string(a.arm()) + " is PASSIVE_ACTIVE: its joint 1 has no actuator to fail");
+      }
+      if (out.actuator_fault(a.arm()) != nullptr) fail(what + ": arm " + std::to_string(a.arm()) + " already has a fault");
+      if (a.t_s() < 0.0) fail(what + " t_s must be >= 0");
+      if (a.detection_delay_s() < 0.0) fail(what + " detection_delay_s must be >= 0");
+      if (a.t_s() > spec.duration_s) {
+        warnings.push_back(what + " at t = " + core::format_number(a.t_s()) + " s is after the run ends");
+      }
+      out.actuators.push_back({a.arm(), a.t_s(), a.detection_delay_s()});
+    }
+    for (int i = 0; i < f.processes_size(); ++i) {
+      const auto& p = f.processes(i);
+      const std::string what = "faults.processes[" + std::to_string(i) + "]";
+      core::ProcessFault fault;
+      switch (p.kind()) {
+        case armada::scenario::ProcessFault::KILL_AGENT:
+          fault.kind = core::ProcessFaultKind::kKillAgent;
+          if (!ids_.count(p.arm())) fail(what + " names unknown arm " + std::to_string(p.arm()));
+          break;
+        case armada::scenario::ProcessFault::KILL_COORDINATOR:
+          fault.kind = core::ProcessFaultKind::kKillCoordinator;
+          if (p.arm() != 0) fail(what + ": KILL_COORDINATOR takes no arm");
+          break;
+        default: fail(what + " needs kind KILL_AGENT or KILL_COORDINATOR");
+      }
+      if (p.t_s() <= 0.0 || p.t_s() >= spec.duration_s) {
+        fail(what + " t_s must be inside the run, in (0, " + core::format_number(spec.duration_s) + ")");
+      }
+      if (p.has_restart_after_s()) {
+        if (p.restart_after_s() < 0.0) fail(what + " restart_after_s must be >= 0");
+        fault.restart_after_s = p.restart_after_s();
+      }
+      fault.arm_id = p.arm();
+      fault.t_s = p.t_s();
+      out.processes.push_back(fault);
+    }
   }
 
   void build_network(core::SystemSpec& spec) const {

@@ -57,6 +57,11 @@ bool StatusPublisher::publish(std::uint32_t state, std::uint64_t step, std::uint
   return writer_.try_write(last_) >= 0;
 }
 
+void StatusPublisher::note(const std::string& text) {
+  copy_string(last_.text, text);
+  last_sent_ = {};  // goes out with the next heartbeat() call
+}
+
 void StatusPublisher::heartbeat() {
   if (SteadyClock::now() - last_sent_ < kHeartbeatPeriod) return;
   last_.stamp_ns = dds::now_realtime_ns();

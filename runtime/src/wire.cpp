@@ -22,6 +22,13 @@ dds::Qos per_step_qos(Mode mode) {
   } else {
     q.best_effort().keep_last(1).volatile_();
   }
+  q.liveliness_automatic(kPerStepLease);
+  return q;
+}
+
+dds::Qos per_step_reader_qos(Mode mode) {
+  dds::Qos q = per_step_qos(mode);
+  q.keep_last(4);
   return q;
 }
 
@@ -100,7 +107,20 @@ bool FormationBook::offer(const WireRevision& r, std::string* why_rejected) {
   const auto same = std::find_if(revisions_.begin(), revisions_.end(),
                                  [&](const WireRevision& x) { return x.revision == r.revision; });
   if (same != revisions_.end()) {
-    *same = r;  // a restarted coordinator republishes the same revision
+    const bool identical = same->t_effective_s == r.t_effective_s && same->edges.size() == r.edges.size() &&
+                           std::equal(r.edges.begin(), r.edges.end(), same->edges.begin(),
+                                      [](const WireEdge& a, const WireEdge& b) {
+                                        return a.tail == b.tail && a.head == b.head && a.distance_m == b.distance_m;
+                                      });
+    if (!identical) {
+      if (why_rejected) {
+        *why_rejected = "formation revision " + std::to_string(r.revision) +
+                        ": differs from the accepted revision of that number (revisions are never rewritten)";
+      }
+      return false;
+    }
+    same->revisions_scheduled = std::max(same->revisions_scheduled, r.revisions_scheduled);
+    return true;  // a restarted coordinator republishes what it published before
   } else {
     revisions_.push_back(r);
   }

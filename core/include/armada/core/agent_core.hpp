@@ -34,6 +34,9 @@ class AgentCore {
   AgentCore(const ArmSpec& arm, const NetworkSpec& network, double period_s,
             const std::vector<std::uint32_t>& neighbours, LinkClock clock = LinkClock::kSteps);
 
+  // From fault.t_s + fault.detection_delay_s on, command() runs the PA law (joint 1 failed).
+  void set_actuator_fault(const ActuatorFault& fault);
+
   void receive_state(std::int64_t step, const ArmState& state, std::int64_t now_ns = 0);
   void receive_neighbour(std::uint32_t neighbour, std::int64_t step, const Vec2& p_world, std::int64_t now_ns = 0);
 
@@ -65,6 +68,9 @@ class AgentCore {
   std::uint32_t id_;
   LinkClock clock_;
   ArmController controller_;
+  Gains gains_;
+  std::optional<ArmController> degraded_;  // the PA law for a failed joint 1
+  double degraded_from_s_ = 0.0;
   StalePolicy stale_;
   double period_s_;
   ArmState initial_;
@@ -83,7 +89,9 @@ class CommandInbox {
                LinkClock clock = LinkClock::kSteps);
 
   void receive(std::size_t arm, std::int64_t step, const Vec2& tau, std::int64_t now_ns = 0);
-  [[nodiscard]] Vec2 current(std::size_t arm, std::int64_t step, std::int64_t now_ns = 0);
+  // `sent_step` (optional) gets the step of that command, −1 before the first.
+  [[nodiscard]] Vec2 current(std::size_t arm, std::int64_t step, std::int64_t now_ns = 0,
+                             std::int64_t* sent_step = nullptr);
   // Real time: the step of the newest command delivered by now (−1 before any), and the next
   // arrival still in flight on any link.
   [[nodiscard]] std::int64_t delivered_step(std::size_t arm, std::int64_t now_ns);

@@ -3,8 +3,9 @@
 //   1. the plant sends q_i(k), q̇_i(k) to each agent (through the emulated plant → agent link);
 //   2. each agent publishes x_i(k) from the newest state it has, to its neighbours (links j → i);
 //   3. each agent computes τ_i(k) from what it has and sends it (agent → plant link);
-//   4. the plant applies the newest command it has (passive joints get 0) and integrates
-//      [t_k, t_k+1] with it held.
+//   4. the plant applies the newest command it has, through its watchdog (a command too old is
+//      replaced by a safe torque; passive and failed joints get 0), and integrates [t_k, t_k+1]
+//      with it held.
 // With ideal links every message is delivered in its own step, which is the paper's loop.
 #pragma once
 
@@ -39,11 +40,13 @@ class ClosedLoop {
   // Every emulated link's statistics (plant → agent, neighbour, agent → plant).
   [[nodiscard]] std::vector<LinkStats> link_stats() const;
   [[nodiscard]] std::uint64_t terms_dropped() const;
+  [[nodiscard]] const std::vector<WatchdogStats>& watchdog_stats() const { return watchdog_.stats(); }
 
  private:
   const SystemSpec& spec_;
   std::vector<AgentCore> agents_;
   CommandInbox commands_;
+  CommandWatchdog watchdog_;
   std::vector<std::vector<std::uint32_t>> neighbours_;
   std::vector<ArmState> states_;
   std::vector<Vec2> tau_applied_;

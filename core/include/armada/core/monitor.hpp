@@ -61,6 +61,7 @@ struct RunStats {
   // Filled by whoever emulates the links (the simulator; the distributed run merges its own).
   std::vector<LinkStats> links;
   std::uint64_t edge_terms_dropped = 0;
+  std::vector<WatchdogStats> watchdog;  // per arm, filled by whoever runs the plant
 };
 
 class RunMonitor {

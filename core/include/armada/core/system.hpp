@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "armada/core/control.hpp"
+#include "armada/core/faults.hpp"
 #include "armada/core/formation.hpp"
 #include "armada/core/integrator.hpp"
 #include "armada/core/network.hpp"
@@ -37,6 +38,7 @@ struct SystemSpec {
   double duration_s = 10.0;
   double tolerance_m = 1e-3;  // converged when every |‖z_k‖ − d_k| stays below this
   NetworkSpec network;        // emulated link impairments (ideal by default)
+  FaultSpec faults;           // actuator faults, the plant's command watchdog, process faults
 
   [[nodiscard]] int arm_count() const { return static_cast<int>(arms.size()); }
   [[nodiscard]] std::int64_t step_count() const;

@@ -272,6 +272,7 @@ class WaitSet {
 // Number of currently matched remote (or local) readers of `writer`, or writers of `reader`.
 std::uint32_t publication_matched_count(dds_entity_t writer);
 std::uint32_t subscription_matched_count(dds_entity_t reader);
+std::uint32_t alive_writer_count(dds_entity_t reader);
 
 namespace detail {
 
@@ -384,6 +385,9 @@ class Reader {
   }
 
   std::uint32_t matched_writers() const { return subscription_matched_count(reader_.handle()); }
+  // Matched writers whose liveliness holds (LIVELINESS_CHANGED alive_count): a writer whose
+  // process died drops out within its lease, a deleted one at once.
+  std::uint32_t alive_writers() const { return alive_writer_count(reader_.handle()); }
   // Waits until at least n writers match; false on timeout or when shutdown is requested.
   bool wait_for_writers(std::uint32_t n, dds_duration_t timeout,
                         const ShutdownSignal* shutdown = nullptr) const {

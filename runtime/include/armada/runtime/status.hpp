@@ -45,6 +45,14 @@ class StatusPublisher {
                const std::string& text = {});
   // Republishes the last state when a heartbeat period has passed; cheap to call every step.
   void heartbeat();
+  // Updates the step and revision the next heartbeat reports (no publish): observers follow a
+  // run's progress from heartbeats.
+  void progress(std::uint64_t step, std::uint32_t revision) {
+    last_.step = step;
+    last_.formation_revision = revision;
+  }
+  // Sets the text the next heartbeat carries (e.g. "plant lost"), without a state change.
+  void note(const std::string& text);
   [[nodiscard]] const Identity& identity() const { return identity_; }
 
  private:

@@ -9,7 +9,9 @@
 //   armada_status        Status         everyone → everyone (life cycle, heartbeats)
 //
 // QoS and why:
-//   per-step topics, KEEP_LAST 1 (only the latest value matters; the step index says which):
+//   per-step topics, KEEP_LAST 1 (only the latest value matters; the step index says which;
+//   readers keep 4, see per_step_reader_qos), liveliness AUTOMATIC with a 1 s lease (an agent
+//   tells a dead plant from a slow one by its joint-state writer's liveliness):
 //     lockstep: RELIABLE, TRANSIENT_LOCAL. Lockstep waits for each sample, so a lost one would
 //       stall it; TRANSIENT_LOCAL delivers a sample written before a reader matched (discovery
 //       is asynchronous) once it does.
@@ -42,6 +44,11 @@ inline constexpr const char* kStatusTopic = "armada_status";
 enum class Mode { kLockstep, kRealtime };
 
 [[nodiscard]] dds::Qos per_step_qos(Mode mode);
+// For readers of per-step topics: a few samples per instance, so a stray sample written between
+// two takes cannot push a genuine one out unseen.
+[[nodiscard]] dds::Qos per_step_reader_qos(Mode mode);
+// Liveliness lease of per-step writers: a reader sees a writer's process gone within about this.
+inline constexpr dds_duration_t kPerStepLease = DDS_MSECS(1000);
 [[nodiscard]] dds::Qos formation_qos();
 [[nodiscard]] dds::Qos status_writer_qos();
 [[nodiscard]] dds::Qos status_reader_qos();
@@ -70,7 +77,9 @@ struct WireRevision {
 // The revisions a process has accepted, by number.
 class FormationBook {
  public:
-  // Returns false (and leaves the book as it was) when the revision is rejected.
+  // Returns false (and leaves the book as it was) when the revision is rejected: invalid, or
+  // numbered like an accepted one but different (a restarted coordinator may repeat a revision,
+  // never rewrite one; a new revision takes a new number).
   bool offer(const WireRevision& r, std::string* why_rejected);
   // The highest accepted revision with t_effective_s ≤ t; null before revision 1 arrived.
   [[nodiscard]] const WireRevision* at(double t_s) const;
