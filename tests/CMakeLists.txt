@@ -7,7 +7,8 @@ add_executable(armada_core_tests
   test_closed_loop.cpp
   test_analysis.cpp
   test_network.cpp
-  test_delay.cpp)
+  test_delay.cpp
+  test_faults.cpp)
 target_link_libraries(armada_core_tests PRIVATE armada_core GTest::gtest_main)
 target_compile_options(armada_core_tests PRIVATE ${ARMADA_WARNINGS})
 gtest_discover_tests(armada_core_tests DISCOVERY_TIMEOUT 30)

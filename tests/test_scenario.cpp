@@ -165,6 +165,49 @@ TEST(ScenarioValidation, BadNetwork) {
                   "outage [2, 1) is empty or negative");
 }
 
+TEST(ScenarioValidation, BadFaults) {
+  const auto with = [](const std::string& faults) { return case1_text() + "\nfaults { " + faults + " }\n"; };
+  expect_rejected(with("actuators { arm: 4 t_s: 1 }"), "arm 4 is PASSIVE_ACTIVE: its joint 1 has no actuator to fail");
+  expect_rejected(with("actuators { arm: 9 t_s: 1 }"), "faults.actuators[0] names unknown arm 9");
+  expect_rejected(with("actuators { arm: 1 t_s: 1 } actuators { arm: 1 t_s: 2 }"), "arm 1 already has a fault");
+  expect_rejected(with("actuators { arm: 1 t_s: -1 }"), "t_s must be >= 0");
+  expect_rejected(with("actuators { arm: 1 t_s: 1 detection_delay_s: -0.1 }"), "detection_delay_s must be >= 0");
+  expect_rejected(with("processes { arm: 1 t_s: 1 }"), "needs kind KILL_AGENT or KILL_COORDINATOR");
+  expect_rejected(with("processes { kind: KILL_AGENT arm: 7 t_s: 1 }"), "names unknown arm 7");
+  expect_rejected(with("processes { kind: KILL_AGENT arm: 1 t_s: 25 }"), "t_s must be inside the run, in (0, 20)");
+  expect_rejected(with("processes { kind: KILL_COORDINATOR arm: 2 t_s: 1 }"), "KILL_COORDINATOR takes no arm");
+  expect_rejected(with("processes { kind: KILL_AGENT arm: 1 t_s: 1 restart_after_s: -2 }"), "restart_after_s must be >= 0");
+  expect_rejected(with("watchdog { command_timeout_s: 0 }"), "command_timeout_s must be > 0");
+  expect_rejected(with("watchdog { command_timeout_s: 0.0005 }"), "shorter than the control period");
+  expect_rejected(with("actuators { arm: 1 t_s: nan }"), "faults.actuators[0].t_s");
+}
+
+TEST(Scenario, FaultsLoad) {
+  const LoadedScenario s = parse_scenario(case1_text() + R"(
+faults {
+  watchdog { command_timeout_s: 0.02 safe_torque: ZERO }
+  actuators { arm: 2 t_s: 3 detection_delay_s: 0.1 }
+  processes { kind: KILL_AGENT arm: 3 t_s: 5 restart_after_s: 1.5 }
+  processes { kind: KILL_COORDINATOR t_s: 6 }
+})", "faults.txtpb");
+  const core::FaultSpec& f = s.spec.faults;
+  EXPECT_DOUBLE_EQ(f.watchdog.timeout_s, 0.02);
+  EXPECT_EQ(f.watchdog.safe, core::SafeTorque::kZero);
+  ASSERT_NE(f.actuator_fault(2), nullptr);
+  EXPECT_FALSE(f.joint1_failed(2, 2.999));
+  EXPECT_TRUE(f.joint1_failed(2, 3.0));
+  EXPECT_FALSE(f.agent_degraded(2, 3.05));
+  EXPECT_TRUE(f.agent_degraded(2, 3.1));
+  ASSERT_EQ(f.processes.size(), 2u);
+  EXPECT_EQ(f.processes[0].kind, core::ProcessFaultKind::kKillAgent);
+  EXPECT_EQ(f.processes[0].restart_after_s, 1.5);
+  EXPECT_FALSE(f.processes[1].restart_after_s.has_value());
+  // Defaults when the section is absent: a 50 ms watchdog with damping.
+  const LoadedScenario plain = parse_scenario(case1_text(), "plain.txtpb");
+  EXPECT_DOUBLE_EQ(plain.spec.faults.watchdog.timeout_s, 0.05);
+  EXPECT_EQ(plain.spec.faults.watchdog.safe, core::SafeTorque::kDamping);
+}
+
 TEST(Scenario, NetworkOverridesApplyAndValidate) {
   const LoadedScenario base = load_scenario(source_path("scenarios/paper-case1.txtpb"));
   NetworkOverrides o;

@@ -31,6 +31,7 @@ struct RunOptions {
   std::string late_policy = "zero";                 // realtime, passed to the plant
   bool quiet = false;
   io::NetworkOverrides network;
+  std::string security_dir;  // deploy/security-init.sh output: each child runs with its own identity
 };
 
 struct SweepOptions {

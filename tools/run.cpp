@@ -3,6 +3,14 @@
 // plant's summary. A child that dies is reported by name and the rest are stopped; SIGINT or
 // SIGTERM stops every child before armada exits. Children also get SIGTERM if armada itself dies
 // (PR_SET_PDEATHSIG), so no process is left behind.
+//
+// Process faults from the scenario (faults.processes) are carried out here: the launcher follows
+// the plant's simulated time from its status heartbeats (every 200 ms of wall time, so a fault
+// lands within about that much of its t_s), SIGKILLs the named process and starts it again
+// restart_after_s later. Each kill and restart is in summary.json (process_events).
+//
+// --security DIR runs every child with its own identity from deploy/security-init.sh: the child
+// gets CYCLONEDDS_URI = this run's loopback profile + DIR/<process>.xml.
 #include <cerrno>
 #include <optional>
 #include <chrono>
@@ -24,6 +32,7 @@
 #include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
 #include "armada/runtime/domain_lease.hpp"
+#include "armada/runtime/status.hpp"
 #include "tools/commands.hpp"
 
 namespace armada::tools {
@@ -33,8 +42,12 @@ namespace {
 struct Child {
   std::string name;  // "plant", "coordinator", "agent 3"
   std::string log_path;
+  std::string binary;
+  std::vector<std::string> args;
+  std::vector<std::string> env;  // NAME=value added to the child's environment
   pid_t pid = -1;
   bool running = false;
+  bool killed_by_fault = false;  // its end is expected, not a failure
   int status = 0;
 };
 
@@ -71,13 +84,27 @@ class Supervisor {
   explicit Supervisor(sigset_t blocked) : blocked_(blocked) {}
   ~Supervisor() { stop_all(std::chrono::seconds(3)); }
 
-  void spawn(const std::string& name, const std::string& binary, std::vector<std::string> args,
-             const std::string& log_path) {
-    Child child{name, log_path};
+  void spawn(const std::string& name, const std::string& binary, const std::vector<std::string>& args,
+             const std::string& log_path, const std::vector<std::string>& env = {}) {
+    Child child{.name = name, .log_path = log_path, .binary = binary, .args = args, .env = env};
+    start(child, false);
+    children_.push_back(child);
+  }
+
+  // Starts a child that ended again, with the same arguments, appending to its log.
+  void restart(Child& child) {
+    child.killed_by_fault = false;
+    start(child, true);
+  }
+
+  void start(Child& child, bool append_log) {
+    std::vector<std::string> args = child.args;
+    args.insert(args.begin(), child.binary);
     std::vector<char*> argv;
-    args.insert(args.begin(), binary);
     for (std::string& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);
+    const std::string& binary = child.binary;
+    const std::string& log_path = child.log_path;
     const pid_t parent = ::getpid();
     const pid_t pid = ::fork();
     if (pid < 0) throw std::runtime_error("fork failed: " + std::string(std::strerror(errno)));
@@ -88,7 +115,8 @@ class Supervisor {
       sigset_t none;
       sigemptyset(&none);
       ::sigprocmask(SIG_SETMASK, &none, nullptr);
-      const int fd = ::open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      for (const std::string& e : child.env) ::putenv(const_cast<char*>(e.c_str()));
+      const int fd = ::open(log_path.c_str(), O_WRONLY | O_CREAT | (append_log ? O_APPEND : O_TRUNC), 0644);
       if (fd >= 0) {
         ::dup2(fd, STDOUT_FILENO);
         ::dup2(fd, STDERR_FILENO);
@@ -100,7 +128,6 @@ class Supervisor {
     }
     child.pid = pid;
     child.running = true;
-    children_.push_back(child);
   }
 
   // Reaps ended children; returns those that ended in this call.
@@ -182,6 +209,11 @@ void merge_link_reports(record::RunSummary& summary, const io::LoadedScenario& s
     }
     for (const auto& l : report.links()) *merged.Add() = l;
     dropped_terms += report.edge_terms_dropped();
+    for (const auto& r : report.rejections()) *summary.add_rejections() = r;
+    if (report.plant_lost() > 0) {
+      std::fprintf(stderr, "armada run: warning: agent %u lost the plant %llu time(s)\n", arm.id,
+                   static_cast<unsigned long long>(report.plant_lost()));
+    }
   }
   for (const auto& l : summary.links()) *merged.Add() = l;
   summary.mutable_links()->Swap(&merged);
@@ -219,9 +251,105 @@ CLI::App* add_run_command(CLI::App& app, RunOptions& o) {
       ->capture_default_str()
       ->check(CLI::IsMember({"hold", "zero"}));
   run->add_flag("--quiet", o.quiet, "Print only errors");
+  run->add_option("--security", o.security_dir,
+                  "Run with DDS Security: the directory deploy/security-init.sh wrote (each process gets its own "
+                  "identity and permissions)");
   add_network_options(*run, o.network);
   return run;
 }
+
+namespace {
+
+// Carries out the scenario's process faults at the plant's simulated time, which it reads from the
+// plant's status heartbeats over DDS (a participant of its own on the run's domain).
+class FaultScheduler {
+ public:
+  FaultScheduler(const core::SystemSpec& spec, int domain)
+      : spec_(spec),
+        participant_(domain),
+        topic_(participant_, armada_wire_Status_desc, runtime::kStatusTopic, runtime::status_writer_qos()),
+        board_(participant_, topic_) {
+    for (const core::ProcessFault& f : spec.faults.processes) pending_.push_back({f, false, {}});
+  }
+
+  // Kills and restarts what is due; returns the events that happened, in order.
+  void tick(Supervisor& supervisor, record::RunSummary& events) {
+    board_.poll();
+    const runtime::PeerStatus* plant = board_.plant();
+    if (plant != nullptr && plant->status.state == armada_wire_STATE_RUNNING) {
+      t_s_ = spec_.time_of_step(static_cast<std::int64_t>(plant->status.step));
+    }
+    const auto now = std::chrono::steady_clock::now();
+    for (Pending& p : pending_) {
+      const std::string name = p.fault.kind == core::ProcessFaultKind::kKillCoordinator
+                                   ? "coordinator"
+                                   : "agent " + std::to_string(p.fault.arm_id);
+      Child* child = supervisor.find(name);
+      if (child == nullptr) continue;
+      if (!p.killed && t_s_ >= p.fault.t_s && child->running) {
+        child->killed_by_fault = true;
+        ::kill(child->pid, SIGKILL);
+        p.killed = true;
+        if (p.fault.restart_after_s) {
+          p.restart_at = now + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                   std::chrono::duration<double>(*p.fault.restart_after_s));
+        }
+        add(events, name, "killed (SIGKILL)");
+      } else if (p.killed && p.restart_at && now >= *p.restart_at && !child->running) {
+        supervisor.restart(*child);
+        p.restart_at.reset();
+        add(events, name, "restarted");
+      }
+    }
+  }
+
+  [[nodiscard]] bool restart_pending() const {
+    return std::any_of(pending_.begin(), pending_.end(), [](const Pending& p) { return p.restart_at.has_value(); });
+  }
+
+ private:
+  struct Pending {
+    core::ProcessFault fault;
+    bool killed = false;
+    std::optional<std::chrono::steady_clock::time_point> restart_at;
+  };
+
+  void add(record::RunSummary& events, const std::string& process, const std::string& event) const {
+    record::ProcessEvent* e = events.add_process_events();
+    e->set_process(process);
+    e->set_event(event);
+    e->set_t_s(t_s_);
+    std::fprintf(stderr, "armada run: fault: %s %s at t = %.3f s\n", process.c_str(), event.c_str(), t_s_);
+  }
+
+  const core::SystemSpec& spec_;
+  dds::Participant participant_;
+  dds::Topic<armada_wire_Status> topic_;
+  runtime::StatusBoard board_;
+  std::vector<Pending> pending_;
+  double t_s_ = 0.0;
+};
+
+// Each child's CYCLONEDDS_URI under --security: the run's loopback profile (written out, since
+// the compiled-in copy is not a file), then the child's own Security section.
+std::vector<std::string> security_env(const std::string& dir, const std::string& profile, const std::string& identity) {
+  if (dir.empty()) return {};
+  const std::string fragment = dir + "/" + identity + ".xml";
+  if (!std::ifstream(fragment)) {
+    throw io::ScenarioError("--security " + dir + ": no credentials for " + identity + " (" + fragment +
+                            "); create them with deploy/security-init.sh");
+  }
+  return {"CYCLONEDDS_URI=file://" + profile + ",file://" + fragment};
+}
+
+std::string absolute(const std::string& path) {
+  if (!path.empty() && path.front() == '/') return path;
+  char cwd[4096];
+  if (::getcwd(cwd, sizeof cwd) == nullptr) throw std::runtime_error("cannot read the working directory");
+  return std::string(cwd) + "/" + path;
+}
+
+}  // namespace
 
 int run_distributed(const RunOptions& o) {
   // Refuse bad input before starting anything.
@@ -262,7 +390,18 @@ int run_distributed(const RunOptions& o) {
     args.insert(args.end(), extra.begin(), extra.end());
     return args;
   };
-  supervisor.spawn("coordinator", bin + "/armada-coordinator", common, logs + "/coordinator.log");
+  if (!o.security_dir.empty() && !scenario.spec.faults.processes.empty()) {
+    throw io::ScenarioError("--security with process faults is not supported: the launcher follows the plant "
+                            "over DDS and has no credentials of its own");
+  }
+  std::string profile;
+  if (!o.security_dir.empty()) {
+    profile = absolute(o.out_dir) + "/cyclonedds-loopback.xml";
+    io::write_text_file(profile, dds::loopback_config());
+  }
+  const std::string security = o.security_dir.empty() ? "" : absolute(o.security_dir);
+  supervisor.spawn("coordinator", bin + "/armada-coordinator", common, logs + "/coordinator.log",
+                   security_env(security, profile, "coordinator"));
   std::vector<std::string> plant_args = {"--out", o.out_dir, "--csv-every", std::to_string(o.csv_every),
                                          "--late-policy", o.late_policy};
   if (o.duration_s) {
@@ -278,7 +417,8 @@ int run_distributed(const RunOptions& o) {
     agent_extra.push_back("--neighbour-wait");
     agent_extra.push_back(std::to_string(*o.neighbour_wait_s));
   }
-  supervisor.spawn("plant", bin + "/armada-plant", with(plant_args), logs + "/plant.log");
+  supervisor.spawn("plant", bin + "/armada-plant", with(plant_args), logs + "/plant.log",
+                   security_env(security, profile, "plant"));
   for (const core::ArmSpec& arm : scenario.spec.arms) {
     supervisor.spawn("agent " + std::to_string(arm.id), bin + "/armada-agent",
                      with([&] {
@@ -287,8 +427,12 @@ int run_distributed(const RunOptions& o) {
                        a.insert(a.end(), agent_extra.begin(), agent_extra.end());
                        return a;
                      }()),
-                     logs + "/agent-" + std::to_string(arm.id) + ".log");
+                     logs + "/agent-" + std::to_string(arm.id) + ".log",
+                     security_env(security, profile, "agent-" + std::to_string(arm.id)));
   }
+  std::optional<FaultScheduler> faults;
+  if (!scenario.spec.faults.processes.empty()) faults.emplace(scenario.spec, domain);
+  record::RunSummary events;  // process events, merged into the summary at the end
   if (!o.quiet) {
     std::printf("armada run: %s, %s mode, DDS domain %d (loopback), %zu agents; logs in %s\n",
                 scenario.proto.name().c_str(), o.mode.c_str(), domain, scenario.spec.arms.size(), logs.c_str());
@@ -298,12 +442,14 @@ int run_distributed(const RunOptions& o) {
   int plant_code = -1;
   std::string failure;
   while (supervisor.any_running()) {
-    if (const int sig = supervisor.wait_event(std::chrono::milliseconds(200)); sig != 0) {
+    if (const int sig = supervisor.wait_event(std::chrono::milliseconds(faults ? 50 : 200)); sig != 0) {
       std::fprintf(stderr, "armada run: %s: stopping every process\n", strsignal(sig));
       supervisor.stop_all(std::chrono::seconds(5));
       return 128 + sig;
     }
+    if (faults) faults->tick(supervisor, events);
     for (Child* c : supervisor.reap()) {
+      if (c->killed_by_fault) continue;  // the scenario's fault, not a failure
       if (c->name == "plant") {
         if (WIFEXITED(c->status) && (WEXITSTATUS(c->status) == kExitOk || WEXITSTATUS(c->status) == kExitNotConverged)) {
           plant_code = WEXITSTATUS(c->status);
@@ -348,6 +494,7 @@ int run_distributed(const RunOptions& o) {
     return kExitRuntime;
   }
   merge_link_reports(summary, scenario, links);
+  for (const auto& e : events.process_events()) *summary.add_process_events() = e;
   io::write_text_file(o.out_dir + "/summary.json", io::to_json(summary));
   if (!o.quiet) {
     std::printf("%s", io::describe(summary).c_str());
