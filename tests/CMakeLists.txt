@@ -34,7 +34,13 @@ function(armada_process_tests target source)
   gtest_discover_tests(${target} DISCOVERY_TIMEOUT 30 PROPERTIES LABELS distributed ${ARGN})
 endfunction()
 
+# A rogue participant the bad-data tests run beside a real run.
+add_executable(armada_inject inject_main.cpp)
+target_link_libraries(armada_inject PRIVATE armada_runtime)
+target_compile_options(armada_inject PRIVATE ${ARMADA_WARNINGS})
 # Each test runs whole processes for tens of simulated seconds; Case 3 is 200 s of lockstep.
 armada_process_tests(armada_distributed_tests test_distributed.cpp TIMEOUT 900)
+add_dependencies(armada_distributed_tests armada_inject)
+target_compile_definitions(armada_distributed_tests PRIVATE ARMADA_INJECT="$<TARGET_FILE:armada_inject>")
 # Real time is what these measure, so they run alone: a parallel test would take their cores.
 armada_process_tests(armada_realtime_tests test_realtime.cpp TIMEOUT 300 RUN_SERIAL TRUE)

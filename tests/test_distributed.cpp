@@ -2,6 +2,8 @@
 // (loopback, a domain no other test holds). These are the slow tests: each runs the whole loop.
 #include <chrono>
 #include <cmath>
+#include <functional>
+#include <map>
 
 #include <google/protobuf/util/json_util.h>
 #include <google/protobuf/util/message_differencer.h>
@@ -19,12 +21,15 @@ using std::chrono::seconds;
 class Distributed : public ::testing::Test {
  protected:
   runtime::DomainLease lease_{1 + static_cast<int>(::getpid() % 200)};
+  bool compare_links_ = true;  // false when agents restart: their link records cover their own lives
   int domain() const { return lease_.domain_id(); }
   std::string domain_arg() const { return std::to_string(domain()); }
 
   // armada sim and armada run (lockstep) of one scenario must agree bit for bit.
+  // `during` runs once the distributed run has started (e.g. a rogue participant beside it).
   void expect_run_equals_sim(const std::string& scenario, seconds limit, record::RunSummary* run_summary = nullptr,
-                             const std::vector<std::string>& extra = {}) {
+                             const std::vector<std::string>& extra = {},
+                             const std::function<void(const std::string& dir)>& during = {}) {
     const std::string dir = fresh_dir(scenario);
     std::vector<std::string> sim_args = {"sim", scenario_file(scenario), "--out", dir + "/sim", "--quiet"};
     std::vector<std::string> run_args = {"run", scenario_file(scenario), "--out", dir + "/run", "--domain", domain_arg()};
@@ -33,6 +38,7 @@ class Distributed : public ::testing::Test {
     const Process sim = spawn(binary("armada"), sim_args, dir + "/sim.log");
     ASSERT_EQ(exit_code(wait_for(sim, limit)), 0) << slurp(dir + "/sim.log");
     const Process run = spawn(binary("armada"), run_args, dir + "/run.log");
+    if (during) during(dir);
     ASSERT_EQ(exit_code(wait_for(run, limit)), 0) << slurp(dir + "/run.log");
 
     record::RunSummary from_sim = read_summary(dir + "/sim");
@@ -42,11 +48,21 @@ class Distributed : public ::testing::Test {
     EXPECT_EQ(from_run.timing().mode(), "lockstep");
     EXPECT_EQ(from_run.timing().ticks(), from_run.steps());
     EXPECT_EQ(from_run.timing().late_commands(), 0u);
-    EXPECT_EQ(from_run.timing().rejected_samples(), 0u);
+    if (!during) {
+      EXPECT_EQ(from_run.timing().rejected_samples(), 0u);
+      EXPECT_EQ(from_run.rejections_size(), 0);
+    }
     // Bit-identical: the same law on the same doubles in the same order, only carried by DDS.
     from_sim.clear_source();
     from_run.clear_source();
     from_run.clear_timing();
+    from_run.clear_rejections();      // what the processes refused: nothing of it was used
+    from_run.clear_process_events();  // kills and restarts: the simulator has no processes
+    for (auto& arm : *from_run.mutable_arms()) arm.clear_invalid_commands();  // counted, not used
+    if (!compare_links_) {
+      from_sim.clear_links();
+      from_run.clear_links();
+    }
     std::string diff;
     google::protobuf::util::MessageDifferencer differencer;
     differencer.ReportDifferencesToString(&diff);
@@ -164,6 +180,130 @@ TEST_F(Distributed, InterruptStopsEveryProcess) {
   }
   ::kill(run.pid, SIGINT);
   EXPECT_EQ(exit_code(wait_for(run, seconds(20))), 128 + SIGINT);
+  EXPECT_TRUE(processes_on_domain(domain()).empty());
+}
+
+// A rogue participant writes malformed samples on the plant's, agent 1's and agent 2's topics and
+// the formation topic for 3 s of the run: each is rejected and counted by reason, and none is
+// used — the run still equals armada sim bit for bit.
+TEST_F(Distributed, RogueSamplesAreRejectedCountedAndNeverUsed) {
+  record::RunSummary s;
+  Process rogue;
+  expect_run_equals_sim("paper-case1", seconds(120), &s, {}, [&](const std::string& dir) {
+    rogue = spawn(ARMADA_INJECT, {"--domain", domain_arg(), "--after", "3", "--for", "3"}, dir + "/inject.log");
+  });
+  EXPECT_EQ(exit_code(wait_for(rogue, seconds(30))), 0);
+  std::map<std::string, std::map<std::string, std::uint64_t>> counts;  // process → reason → count
+  for (const auto& r : s.rejections()) counts[r.process()][r.reason()] += r.count();
+  for (const char* reason : {"non-finite value", "value out of range", "claims another arm's id",
+                             "step ahead of the plant", "step went backwards", "formation revision refused"}) {
+    EXPECT_GT(counts["plant"][reason], 0u) << "plant: " << reason;
+  }
+  for (const char* reason : {"non-finite value", "claims another arm's id", "formation revision refused"}) {
+    EXPECT_GT(counts["agent 1"][reason], 0u) << "agent 1: " << reason;  // joint states on its topic
+  }
+  for (const char* agent : {"agent 1", "agent 3"}) {  // arm 2's neighbours read armada_ee_2
+    for (const char* reason : {"non-finite value", "claims another arm's id", "step went backwards"}) {
+      EXPECT_GT(counts[agent][reason], 0u) << agent << ": " << reason;
+    }
+  }
+  EXPECT_EQ(s.timing().rejected_samples(), [&] {
+    std::uint64_t n = 0;
+    for (const auto& [reason, c] : counts["plant"]) n += c;
+    return n;
+  }());
+  EXPECT_GT(s.arms(0).invalid_commands(), 0u);  // the plant's per-arm count of malformed commands
+}
+
+// SIGKILLed processes started again by armada run (the scenario's schedule): in lockstep the
+// restarted agent answers the step the plant waits at, with the same numbers.
+TEST_F(Distributed, KilledAndRestartedProcessesRejoinAndTheRunEqualsSim) {
+  record::RunSummary s;
+  compare_links_ = false;
+  expect_run_equals_sim("faults/case1-restarts", seconds(180), &s);
+  ASSERT_EQ(s.process_events_size(), 6) << s.DebugString();
+  EXPECT_EQ(s.process_events(0).process(), "agent 2");
+  EXPECT_EQ(s.process_events(1).event(), "restarted");
+  EXPECT_EQ(s.process_events(4).process(), "coordinator");
+  // Heartbeats come every 200 ms of wall time: a fault lands within about 0.35 s of simulated
+  // time after its t_s at the ≈ 0.6 ms per step lockstep runs at; the run then waits for the
+  // killed agent, so the restart is seen at most a heartbeat's worth of steps later.
+  EXPECT_GE(s.process_events(0).t_s(), 3.0);
+  EXPECT_LT(s.process_events(0).t_s(), 3.6);
+  EXPECT_GE(s.process_events(1).t_s(), s.process_events(0).t_s());
+  EXPECT_LT(s.process_events(1).t_s() - s.process_events(0).t_s(), 0.4);
+}
+
+TEST_F(Distributed, ActuatorFaultAtRestConvergesOverDdsAsInSim) {
+  record::RunSummary s;
+  expect_run_equals_sim("faults/case1-actuator-at-rest", seconds(180), &s);
+  EXPECT_TRUE(s.arms(1).has_joint1_failed_at_s());
+  EXPECT_LT(std::abs(s.arms(1).joint1_momentum_final()), 1e-12);  // started at rest: stays 0
+}
+
+// Two processes of two agents each (--id 1,3 and --id 2,4) are four agents to the plant.
+TEST_F(Distributed, SeveralAgentsPerProcessEqualSim) {
+  const std::string dir = fresh_dir("multi");
+  const std::string s = scenario_file("paper-case1");
+  const std::vector<std::string> common = {s, "--domain", domain_arg(), "--start-timeout", "20"};
+  auto with = [&](std::vector<std::string> extra) {
+    std::vector<std::string> a = common;
+    a.insert(a.end(), extra.begin(), extra.end());
+    return a;
+  };
+  const Process sim = spawn(binary("armada"), {"sim", s, "--out", dir + "/sim", "--quiet", "--duration", "5"}, dir + "/sim.log");
+  std::vector<Process> others;
+  others.push_back(spawn(binary("armada-coordinator"), common, dir + "/coordinator.log"));
+  others.push_back(spawn(binary("armada-agent"), with({"--id", "1,3", "--stats-file", dir + "/agent-{id}.json"}),
+                         dir + "/agents-1-3.log"));
+  others.push_back(spawn(binary("armada-agent"), with({"--id", "2,4"}), dir + "/agents-2-4.log"));
+  const Process plant = spawn(binary("armada-plant"), with({"--out", dir + "/run", "--duration", "5"}), dir + "/plant.log");
+  EXPECT_EQ(exit_code(wait_for(plant, seconds(60))), 1) << slurp(dir + "/plant.log");  // 5 s: not yet converged
+  for (const Process& p : others) EXPECT_EQ(exit_code(wait_for(p, seconds(15))), 0) << p.log_path << "\n" << slurp(p.log_path);
+  EXPECT_EQ(exit_code(wait_for(sim, seconds(60))), 1);
+  EXPECT_EQ(slurp(dir + "/sim/trajectory.csv"), slurp(dir + "/run/trajectory.csv"));
+  EXPECT_TRUE(std::filesystem::exists(dir + "/agent-1.json"));
+  EXPECT_TRUE(std::filesystem::exists(dir + "/agent-3.json"));
+  const std::string log = slurp(dir + "/agents-1-3.log");
+  EXPECT_NE(log.find("[agent 1]"), std::string::npos) << log;  // each agent logs under its own name
+  EXPECT_NE(log.find("[agent 3]"), std::string::npos) << log;
+}
+
+TEST_F(Distributed, AgentsDetectALostPlantStopCommandingAndSaySo) {
+  const std::string dir = fresh_dir("lost-plant");
+  const std::string s = scenario_file("paper-case1");
+  const std::vector<std::string> common = {s, "--domain", domain_arg(), "--start-timeout", "20"};
+  auto with = [&](std::vector<std::string> extra) {
+    std::vector<std::string> a = common;
+    a.insert(a.end(), extra.begin(), extra.end());
+    return a;
+  };
+  const Process coordinator = spawn(binary("armada-coordinator"), common, dir + "/coordinator.log");
+  std::vector<Process> agents;
+  for (const char* id : {"1", "2", "3", "4"}) {
+    agents.push_back(spawn(binary("armada-agent"), with({"--id", id, "--plant-lost-timeout", "2"}),
+                           dir + "/agent" + id + ".log"));
+  }
+  const Process plant = spawn(binary("armada-plant"), with({"--out", dir}), dir + "/plant.log");
+  const auto until = std::chrono::steady_clock::now() + seconds(30);
+  while (!std::filesystem::exists(dir + "/trajectory.csv") && std::chrono::steady_clock::now() < until) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+  ::kill(plant.pid, SIGKILL);
+  (void)wait_for(plant, seconds(5));
+  const auto killed = std::chrono::steady_clock::now();
+  for (const Process& a : agents) {
+    // Lost within the 1 s liveliness lease (or the 1.5 s heartbeat silence), then 2 s of waiting.
+    EXPECT_EQ(exit_code(wait_for(a, seconds(15))), 3) << slurp(a.log_path);
+    const std::string log = slurp(a.log_path);
+    EXPECT_NE(log.find("lost the plant"), std::string::npos) << log;
+    EXPECT_NE(log.find("stopped commanding"), std::string::npos) << log;
+  }
+  const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - killed).count();
+  EXPECT_LT(took, 10.0);  // detection (≤ 1.5 s) + the 2 s timeout, with room for a loaded host
+  ::kill(coordinator.pid, SIGTERM);
+  (void)wait_for(coordinator, seconds(15));
   EXPECT_TRUE(processes_on_domain(domain()).empty());
 }
 

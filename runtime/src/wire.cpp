@@ -28,7 +28,14 @@ dds::Qos per_step_qos(Mode mode) {
 
 dds::Qos per_step_reader_qos(Mode mode) {
   dds::Qos q = per_step_qos(mode);
-  q.keep_last(4);
+  if (mode == Mode::kLockstep) {
+    // KEEP_ALL: a burst of stray samples on an arm's instance cannot push the genuine one out
+    // before it is taken (lockstep would wait for it forever). The limit bounds memory under a
+    // flood; past it a reliable sample is refused and resent, never lost.
+    q.keep_all().resource_limits(4096, 64, 1024);
+  } else {
+    q.keep_last(32);  // real time: a lost sample is superseded next tick; the watchdog covers more
+  }
   return q;
 }
 

@@ -10,7 +10,7 @@
 //
 // QoS and why:
 //   per-step topics, KEEP_LAST 1 (only the latest value matters; the step index says which;
-//   readers keep 4, see per_step_reader_qos), liveliness AUTOMATIC with a 1 s lease (an agent
+//   readers keep more, see per_step_reader_qos), liveliness AUTOMATIC with a 1 s lease (an agent
 //   tells a dead plant from a slow one by its joint-state writer's liveliness):
 //     lockstep: RELIABLE, TRANSIENT_LOCAL. Lockstep waits for each sample, so a lost one would
 //       stall it; TRANSIENT_LOCAL delivers a sample written before a reader matched (discovery
@@ -44,8 +44,10 @@ inline constexpr const char* kStatusTopic = "armada_status";
 enum class Mode { kLockstep, kRealtime };
 
 [[nodiscard]] dds::Qos per_step_qos(Mode mode);
-// For readers of per-step topics: a few samples per instance, so a stray sample written between
-// two takes cannot push a genuine one out unseen.
+// For readers of per-step topics: several writers may write one arm's instance (a restarted
+// agent, a stray or hostile participant), so the reader keeps more than the latest sample —
+// lockstep keeps all (bounded), realtime the last 32 — and a burst of stray samples between two
+// takes cannot push a genuine one out unseen.
 [[nodiscard]] dds::Qos per_step_reader_qos(Mode mode);
 // Liveliness lease of per-step writers: a reader sees a writer's process gone within about this.
 inline constexpr dds_duration_t kPerStepLease = DDS_MSECS(1000);
