@@ -70,5 +70,30 @@ TEST(Realtime, ImpairmentsAreAppliedInWallClockTime) {
   EXPECT_EQ(neighbour_links, 10);
 }
 
+// Agents 2 and 4 and the coordinator SIGKILLed and restarted in real time: the plant's watchdog
+// brakes each orphaned arm (damping) until its agent is back, which then rejoins; the formation
+// still converges within the 25 s run.
+TEST(Realtime, KilledAgentsRejoinWhileTheWatchdogHoldsTheirArms) {
+  const runtime::DomainLease lease(1 + static_cast<int>(::getpid() % 200));
+  const std::string dir = fresh_dir("realtime-restarts");
+  const Process run = spawn(binary("armada"),
+                            {"run", scenario_file("faults/case1-restarts"), "--mode", "realtime", "--out", dir,
+                             "--domain", std::to_string(lease.domain_id()), "--csv-every", "100"},
+                            dir + "/run.log");
+  ASSERT_EQ(exit_code(wait_for(run, seconds(120))), 0) << slurp(dir + "/run.log");
+  const record::RunSummary s = read_summary(dir);
+  EXPECT_TRUE(s.converged());
+  ASSERT_EQ(s.process_events_size(), 6);
+  for (const int arm : {1, 3}) {  // arms 2 and 4: each down for 1.5-2 s of wall time
+    EXPECT_EQ(s.arms(arm).watchdog_engagements(), 1u) << "arm " << s.arms(arm).id();
+    // ≥ the restart delay less the 50 ms timeout, plus the restarted agent's start-up (≈ 1.5 s).
+    EXPECT_GT(s.arms(arm).watchdog_safe_steps(), 1000u) << "arm " << s.arms(arm).id();
+    EXPECT_LT(s.arms(arm).watchdog_safe_steps(), 10000u) << "arm " << s.arms(arm).id();
+  }
+  EXPECT_EQ(s.arms(0).watchdog_engagements(), 0u);  // arm 1's agent was never away
+  const std::string plant_log = slurp(dir + "/logs/plant.log");
+  EXPECT_NE(plant_log.find("arm 2: fresh commands again"), std::string::npos) << plant_log;
+}
+
 }  // namespace
 }  // namespace armada::test
