@@ -11,7 +11,7 @@ packages=(
   libspdlog-dev libfmt-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libcli11-dev
-  procps iproute2
+  procps iproute2 openssl
 )
 
 sudo_cmd=()

@@ -42,5 +42,11 @@ target_compile_options(armada_inject PRIVATE ${ARMADA_WARNINGS})
 armada_process_tests(armada_distributed_tests test_distributed.cpp TIMEOUT 900)
 add_dependencies(armada_distributed_tests armada_inject)
 target_compile_definitions(armada_distributed_tests PRIVATE ARMADA_INJECT="$<TARGET_FILE:armada_inject>")
+# Network namespaces as hosts (skips where they cannot be made); the namespaces are per test.
+armada_process_tests(armada_multihost_tests test_multihost.cpp TIMEOUT 300)
+# DDS Security: credentials made by deploy/security-init.sh (openssl) in a temporary directory.
+armada_process_tests(armada_security_tests test_security.cpp TIMEOUT 300)
+add_dependencies(armada_security_tests armada_inject)
+target_compile_definitions(armada_security_tests PRIVATE ARMADA_INJECT="$<TARGET_FILE:armada_inject>")
 # Real time is what these measure, so they run alone: a parallel test would take their cores.
 armada_process_tests(armada_realtime_tests test_realtime.cpp TIMEOUT 300 RUN_SERIAL TRUE)

@@ -3,10 +3,15 @@
 // joint states and commands, positions and commands claiming another arm's id, steps going
 // backwards or from the future, a formation revision that is not rigid and one that rewrites
 // revision 1. A correct run rejects and counts every one and is otherwise unchanged.
+//
+// --try-writer TOPIC only tries to create a writer on one armada topic and exits 0 if DDS let it,
+// 4 if DDS refused (e.g. DDS Security: NOT_ALLOWED_BY_SECURITY), printing the error.
 #include <chrono>
 #include <cmath>
 #include <limits>
 #include <thread>
+
+#include <cstdio>
 
 #include <CLI/CLI.hpp>
 
@@ -21,9 +26,31 @@ int main(int argc, char** argv) {
   app.add_option("--mode", mode)->check(CLI::IsMember({"lockstep", "realtime"}));
   app.add_option("--after", after_s);
   app.add_option("--for", for_s);
+  std::string try_writer;
+  app.add_option("--try-writer", try_writer);
   CLI11_PARSE(app, argc, argv);
   using namespace armada;
   const runtime::Mode m = mode == "realtime" ? runtime::Mode::kRealtime : runtime::Mode::kLockstep;
+  if (!try_writer.empty()) {
+    try {
+      dds::Participant participant(domain);
+      if (try_writer.rfind("armada_command_", 0) == 0) {
+        dds::Topic<armada_wire_TorqueCommand> t(participant, armada_wire_TorqueCommand_desc, try_writer, runtime::per_step_qos(m));
+        dds::Writer<armada_wire_TorqueCommand> w(participant, t);
+      } else if (try_writer.rfind("armada_ee_", 0) == 0) {
+        dds::Topic<armada_wire_EePosition> t(participant, armada_wire_EePosition_desc, try_writer, runtime::per_step_qos(m));
+        dds::Writer<armada_wire_EePosition> w(participant, t);
+      } else {
+        std::fprintf(stderr, "--try-writer: armada_command_N or armada_ee_N\n");
+        return 2;
+      }
+      std::printf("writer on %s created\n", try_writer.c_str());
+      return 0;
+    } catch (const std::exception& e) {
+      std::printf("refused: %s\n", e.what());
+      return 4;
+    }
+  }
   dds::Participant participant(domain);
   dds::Topic<armada_wire_JointState> state1(participant, armada_wire_JointState_desc, runtime::state_topic(1),
                                             runtime::per_step_qos(m));
