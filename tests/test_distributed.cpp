@@ -2,6 +2,8 @@
 // (loopback, a domain no other test holds). These are the slow tests: each runs the whole loop.
 #include <chrono>
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <functional>
 #include <map>
 
@@ -30,9 +32,11 @@ class Distributed : public ::testing::Test {
   void expect_run_equals_sim(const std::string& scenario, seconds limit, record::RunSummary* run_summary = nullptr,
                              const std::vector<std::string>& extra = {},
                              const std::function<void(const std::string& dir)>& during = {}) {
-    const std::string dir = fresh_dir(scenario);
-    std::vector<std::string> sim_args = {"sim", scenario_file(scenario), "--out", dir + "/sim", "--quiet"};
-    std::vector<std::string> run_args = {"run", scenario_file(scenario), "--out", dir + "/run", "--domain", domain_arg()};
+    // A shipped scenario's name, or an absolute path.
+    const std::string path = scenario.front() == '/' ? scenario : scenario_file(scenario);
+    const std::string dir = fresh_dir(std::filesystem::path(scenario).stem().string());
+    std::vector<std::string> sim_args = {"sim", path, "--out", dir + "/sim", "--quiet"};
+    std::vector<std::string> run_args = {"run", path, "--out", dir + "/run", "--domain", domain_arg()};
     sim_args.insert(sim_args.end(), extra.begin(), extra.end());
     run_args.insert(run_args.end(), extra.begin(), extra.end());
     const Process sim = spawn(binary("armada"), sim_args, dir + "/sim.log");
@@ -232,6 +236,21 @@ TEST_F(Distributed, KilledAndRestartedProcessesRejoinAndTheRunEqualsSim) {
   EXPECT_LT(s.process_events(0).t_s(), 3.6);
   EXPECT_GE(s.process_events(1).t_s(), s.process_events(0).t_s());
   EXPECT_LT(s.process_events(1).t_s() - s.process_events(0).t_s(), 0.4);
+}
+
+// Restarted at once (as a supervisor would): the dead agent's last heartbeat is fresh, but on
+// this host its pid is gone, so the new agent is not refused as a duplicate.
+TEST_F(Distributed, AgentRestartedAtOnceIsNotTakenForADuplicate) {
+  const std::string path = fresh_dir("restart-at-once") + "/case1-restart-at-once.txtpb";
+  {
+    std::ofstream out(path);
+    out << slurp(scenario_file("paper-case1")) << "\nfaults { processes { kind: KILL_AGENT arm: 3 t_s: 2 restart_after_s: 0 } }\n";
+  }
+  record::RunSummary s;
+  compare_links_ = false;
+  expect_run_equals_sim(path, seconds(120), &s);
+  ASSERT_EQ(s.process_events_size(), 2);
+  EXPECT_EQ(s.process_events(1).event(), "restarted");
 }
 
 TEST_F(Distributed, ActuatorFaultAtRestConvergesOverDdsAsInSim) {

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cstring>
+#include <cerrno>
+#include <csignal>
 #include <random>
 
 #include <unistd.h>
@@ -14,6 +16,16 @@ void copy_string(char (&dst)[N], const std::string& src) {
   const std::size_t n = std::min(src.size(), N - 1);
   std::memcpy(dst, src.data(), n);
   dst[n] = '\0';
+}
+std::string this_host() {
+  char host[65] = {};
+  ::gethostname(host, sizeof host - 1);
+  return host;
+}
+
+bool local_process_gone(const armada_wire_Status& s) {
+  static const std::string host = this_host();
+  return host == s.host && s.pid > 0 && ::kill(s.pid, 0) != 0 && errno == ESRCH;
 }
 }  // namespace
 
@@ -116,6 +128,9 @@ const PeerStatus* StatusBoard::older_agent_with_same_id(const Identity& self) co
     if (s.role != armada_wire_ROLE_AGENT || s.arm_id != self.arm_id || s.nonce == self.nonce) continue;
     if (now - p.heard >= kPresenceTimeout) continue;
     if (s.state == armada_wire_STATE_DONE || s.state == armada_wire_STATE_FAILED) continue;
+    // On this host a dead process is certain at once (its last heartbeat may be < 1.5 s old when
+    // a supervisor restarts it): the pid is gone. Elsewhere only the silence tells.
+    if (local_process_gone(s)) continue;
     const bool older = s.started_ns < self.started_ns ||
                        (s.started_ns == self.started_ns && s.nonce < self.nonce);
     if (older) return &p;
