@@ -25,6 +25,12 @@ struct Process {
   std::string log_path;
 };
 
+// `head` followed by `tail`: a process's common arguments plus its own.
+inline std::vector<std::string> concat(std::vector<std::string> head, const std::vector<std::string>& tail) {
+  head.insert(head.end(), tail.begin(), tail.end());
+  return head;
+}
+
 inline std::string binary(const std::string& name) { return std::string(ARMADA_BINARY_DIR) + "/" + name; }
 
 inline std::string scenario_file(const std::string& name) {

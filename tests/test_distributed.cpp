@@ -113,17 +113,12 @@ TEST_F(Distributed, MissingAgentIsNamed) {
   const std::string dir = fresh_dir("missing");
   const std::string s = scenario_file("paper-case1");
   const std::vector<std::string> common = {s, "--domain", domain_arg(), "--start-timeout", "4"};
-  auto with = [&](std::vector<std::string> extra) {
-    std::vector<std::string> a = common;
-    a.insert(a.end(), extra.begin(), extra.end());
-    return a;
-  };
   std::vector<Process> others;
   others.push_back(spawn(binary("armada-coordinator"), common, dir + "/coordinator.log"));
   for (const char* id : {"1", "2", "3"}) {
-    others.push_back(spawn(binary("armada-agent"), with({"--id", id}), dir + "/agent" + id + ".log"));
+    others.push_back(spawn(binary("armada-agent"), concat(common, {"--id", id}), dir + "/agent" + id + ".log"));
   }
-  const Process plant = spawn(binary("armada-plant"), with({"--out", dir}), dir + "/plant.log");
+  const Process plant = spawn(binary("armada-plant"), concat(common, {"--out", dir}), dir + "/plant.log");
   EXPECT_EQ(exit_code(wait_for(plant, seconds(30))), 3);
   const std::string log = slurp(dir + "/plant.log");
   EXPECT_NE(log.find("agent 4 did not report ready within 4 s"), std::string::npos) << log;
@@ -265,18 +260,13 @@ TEST_F(Distributed, SeveralAgentsPerProcessEqualSim) {
   const std::string dir = fresh_dir("multi");
   const std::string s = scenario_file("paper-case1");
   const std::vector<std::string> common = {s, "--domain", domain_arg(), "--start-timeout", "20"};
-  auto with = [&](std::vector<std::string> extra) {
-    std::vector<std::string> a = common;
-    a.insert(a.end(), extra.begin(), extra.end());
-    return a;
-  };
   const Process sim = spawn(binary("armada"), {"sim", s, "--out", dir + "/sim", "--quiet", "--duration", "5"}, dir + "/sim.log");
   std::vector<Process> others;
   others.push_back(spawn(binary("armada-coordinator"), common, dir + "/coordinator.log"));
-  others.push_back(spawn(binary("armada-agent"), with({"--id", "1,3", "--stats-file", dir + "/agent-{id}.json"}),
+  others.push_back(spawn(binary("armada-agent"), concat(common, {"--id", "1,3", "--stats-file", dir + "/agent-{id}.json"}),
                          dir + "/agents-1-3.log"));
-  others.push_back(spawn(binary("armada-agent"), with({"--id", "2,4"}), dir + "/agents-2-4.log"));
-  const Process plant = spawn(binary("armada-plant"), with({"--out", dir + "/run", "--duration", "5"}), dir + "/plant.log");
+  others.push_back(spawn(binary("armada-agent"), concat(common, {"--id", "2,4"}), dir + "/agents-2-4.log"));
+  const Process plant = spawn(binary("armada-plant"), concat(common, {"--out", dir + "/run", "--duration", "5"}), dir + "/plant.log");
   EXPECT_EQ(exit_code(wait_for(plant, seconds(60))), 1) << slurp(dir + "/plant.log");  // 5 s: not yet converged
   for (const Process& p : others) EXPECT_EQ(exit_code(wait_for(p, seconds(15))), 0) << p.log_path << "\n" << slurp(p.log_path);
   EXPECT_EQ(exit_code(wait_for(sim, seconds(60))), 1);
@@ -292,18 +282,13 @@ TEST_F(Distributed, AgentsDetectALostPlantStopCommandingAndSaySo) {
   const std::string dir = fresh_dir("lost-plant");
   const std::string s = scenario_file("paper-case1");
   const std::vector<std::string> common = {s, "--domain", domain_arg(), "--start-timeout", "20"};
-  auto with = [&](std::vector<std::string> extra) {
-    std::vector<std::string> a = common;
-    a.insert(a.end(), extra.begin(), extra.end());
-    return a;
-  };
   const Process coordinator = spawn(binary("armada-coordinator"), common, dir + "/coordinator.log");
   std::vector<Process> agents;
   for (const char* id : {"1", "2", "3", "4"}) {
-    agents.push_back(spawn(binary("armada-agent"), with({"--id", id, "--plant-lost-timeout", "2"}),
+    agents.push_back(spawn(binary("armada-agent"), concat(common, {"--id", id, "--plant-lost-timeout", "2"}),
                            dir + "/agent" + id + ".log"));
   }
-  const Process plant = spawn(binary("armada-plant"), with({"--out", dir}), dir + "/plant.log");
+  const Process plant = spawn(binary("armada-plant"), concat(common, {"--out", dir}), dir + "/plant.log");
   const auto until = std::chrono::steady_clock::now() + seconds(30);
   while (!std::filesystem::exists(dir + "/trajectory.csv") && std::chrono::steady_clock::now() < until) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));

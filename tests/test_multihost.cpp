@@ -76,19 +76,14 @@ TEST_F(MultiHost, LockstepAcrossNamespacesEqualsSim) {
 
   const std::string s = scenario_file("paper-case1");
   const std::vector<std::string> common = {s, "--domain", std::to_string(lease_.domain_id()), "--start-timeout", "30"};
-  auto with = [&](std::vector<std::string> extra) {
-    std::vector<std::string> a = common;
-    a.insert(a.end(), extra.begin(), extra.end());
-    return a;
-  };
   const Process sim = spawn(binary("armada"), {"sim", s, "--out", dir_ + "/sim", "--quiet", "--duration", "5"},
                             dir_ + "/sim.log");
   std::vector<Process> others;
   others.push_back(on_host(0, binary("armada-coordinator"), common, dir_ + "/coordinator.log"));
-  others.push_back(on_host(1, binary("armada-agent"), with({"--id", "1,2"}), dir_ + "/agents-1-2.log"));
-  others.push_back(on_host(2, binary("armada-agent"), with({"--id", "3"}), dir_ + "/agent-3.log"));
-  others.push_back(on_host(2, binary("armada-agent"), with({"--id", "4"}), dir_ + "/agent-4.log"));
-  const Process plant = on_host(0, binary("armada-plant"), with({"--out", dir_ + "/run", "--duration", "5"}),
+  others.push_back(on_host(1, binary("armada-agent"), concat(common, {"--id", "1,2"}), dir_ + "/agents-1-2.log"));
+  others.push_back(on_host(2, binary("armada-agent"), concat(common, {"--id", "3"}), dir_ + "/agent-3.log"));
+  others.push_back(on_host(2, binary("armada-agent"), concat(common, {"--id", "4"}), dir_ + "/agent-4.log"));
+  const Process plant = on_host(0, binary("armada-plant"), concat(common, {"--out", dir_ + "/run", "--duration", "5"}),
                                 dir_ + "/plant.log");
   EXPECT_EQ(exit_code(wait_for(plant, seconds(90))), 1) << slurp(dir_ + "/plant.log");  // 5 s: not yet converged
   for (const Process& p : others) EXPECT_EQ(exit_code(wait_for(p, seconds(20))), 0) << p.log_path << "\n" << slurp(p.log_path);
