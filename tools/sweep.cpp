@@ -35,7 +35,7 @@ namespace pb = google::protobuf;
 const std::set<std::string> kParameters = {
     "neighbour_delay_s", "neighbour_loss", "neighbour_burst_steps", "state_delay_s", "state_loss",
     "command_delay_s",   "command_loss",   "kp",                    "kd",            "control_period_s",
-    "pa_arms"};
+    "pa_arms",           "actuator_fault_t_s", "watchdog_timeout_s"};
 
 std::string slurp(const std::string& path) {
   std::ifstream in(path);
@@ -74,6 +74,9 @@ scenario::Scenario apply_point(scenario::Scenario s, const std::vector<std::stri
     if (p == "kp") s.mutable_gains()->set_kp(v);
     if (p == "kd") s.mutable_gains()->set_kd(v);
     if (p == "control_period_s") s.mutable_timing()->set_control_period_s(v);
+    // The scenario's one actuator fault (checked when the sweep is read), moved to time v.
+    if (p == "actuator_fault_t_s") s.mutable_faults()->mutable_actuators(0)->set_t_s(v);
+    if (p == "watchdog_timeout_s") s.mutable_faults()->mutable_watchdog()->set_command_timeout_s(v);
     if (p == "pa_arms") {
       const int pa = static_cast<int>(std::lround(v));
       for (int a = 0; a < s.arms_size(); ++a) {
@@ -197,6 +200,10 @@ int run_sweep(const SweepOptions& o) {
   const std::filesystem::path base = std::filesystem::path(o.sweep_path).parent_path();
   const std::string scenario_path = (base / spec.scenario()).string();
   const io::LoadedScenario scenario = io::load_scenario(scenario_path);
+  if (std::count(params.begin(), params.end(), "actuator_fault_t_s") > 0 && scenario.proto.faults().actuators_size() != 1) {
+    throw io::ScenarioError(o.sweep_path + ": axis actuator_fault_t_s needs a scenario with exactly one faults.actuators entry, " +
+                            scenario_path + " has " + std::to_string(scenario.proto.faults().actuators_size()));
+  }
   const std::uint32_t seeds = spec.has_seeds() ? std::max(1u, spec.seeds()) : 1;
   const int jobs = o.jobs > 0 ? o.jobs : (spec.has_jobs() ? static_cast<int>(spec.jobs()) : static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
   std::optional<double> duration;
