@@ -140,6 +140,28 @@ TEST(Cli, SweepRunsTheGridAndResumes) {
   EXPECT_NE(bad.output.find("unknown parameter 'warp'"), std::string::npos) << bad.output;
 }
 
+// The fault-time axis: a fault at rest (t = 0) converges, one in motion (t = 1 s) does not.
+TEST(Cli, SweepMovesTheActuatorFault) {
+  const std::string dir = temp_dir("sweep-fault");
+  std::filesystem::create_directories(dir);
+  const std::string file = dir + "/grid.txtpb";
+  std::ofstream(file) << "scenario: \"" << scenario("faults/case1-actuator-at-rest") << "\"\n"
+                      << "axes { parameter: \"actuator_fault_t_s\" values: [0, 1] }\nduration_s: 25\n";
+  const Result r = run("sweep " + file + " --out " + dir + "/out --quiet");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  armada::sweep::SweepResults results;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(slurp(dir + "/out/results.json"), &results).ok());
+  ASSERT_EQ(results.rows_size(), 2);
+  EXPECT_EQ(results.rows(0).status(), "converged");
+  EXPECT_EQ(results.rows(1).status(), "not-converged");
+
+  std::ofstream(file) << "scenario: \"" << scenario("paper-case1") << "\"\n"
+                      << "axes { parameter: \"actuator_fault_t_s\" values: [1] }\n";
+  const Result bad = run("sweep " + file + " --out " + dir + "/bad");
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.output.find("needs a scenario with exactly one faults.actuators entry"), std::string::npos) << bad.output;
+}
+
 TEST(Cli, AnalyzeDelayReportsTheBoundaries) {
   const Result r = run("analyze " + scenario("paper-case1") + " --delay --json --max-neighbour-delay 20");
   ASSERT_EQ(r.exit_code, 0) << r.output;
