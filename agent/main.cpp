@@ -106,27 +106,29 @@ class Agent {
  private:
   void refuse_if_duplicate() {
     // Long enough for discovery on loopback and for an existing agent's latest heartbeat (kept
-    // TRANSIENT_LOCAL) to arrive.
+    // TRANSIENT_LOCAL) to arrive; decided at the end, when a dead predecessor has been silent
+    // for the whole second (see StatusBoard::older_agent_with_same_id).
     const auto until = SteadyClock::now() + std::chrono::milliseconds(1000);
     while (SteadyClock::now() < until && !shutdown_.requested()) {
       (void)node_.waitset.wait(DDS_MSECS(50));
       node_.pump_status();
-      if (const runtime::PeerStatus* other = node_.board.older_agent_with_same_id(node_.status.identity())) {
-        throw runtime::StartRefused("arm " + std::to_string(options_.arm_id) +
-                                    " already has an agent (pid " + std::to_string(other->status.pid) +
-                                    " on " + other->status.host + "); refusing to start a second one");
-      }
+    }
+    if (const runtime::PeerStatus* other = node_.board.older_agent_with_same_id(node_.status.identity())) {
+      throw runtime::StartRefused("arm " + std::to_string(options_.arm_id) +
+                                  " already has an agent (pid " + std::to_string(other->status.pid) +
+                                  " on " + other->status.host + "); refusing to start a second one");
     }
   }
 
   void take_formation() {
     (void)formation_reader_.take_with([&](const armada_wire_Formation& f) {
       std::string why;
-      if (!book_.offer(runtime::from_wire(f), &why)) {
+      const runtime::WireRevision offered = runtime::from_wire(f);
+      if (!book_.offer(offered, &why)) {
         rejections_.count(runtime::kBadRevision, why, *log_);
         return;
       }
-      for (const runtime::WireEdge& e : book_.revisions().back().edges) {
+      for (const runtime::WireEdge& e : offered.edges) {
         if (e.tail == options_.arm_id) ensure_link(e.head);
         if (e.head == options_.arm_id) ensure_link(e.tail);
       }
@@ -343,8 +345,9 @@ class Agent {
       take_state();
       take_neighbours();
       answer_delivered_state();
-      if (plant_lost_) pending_ = false;  // commands would go nowhere, and must not go to a new plant
-      if (pending_) {
+      // While the plant counts as lost the state stays pending, unanswered: if it was a false
+      // alarm (a starved host, a healed partition), lockstep's plant still waits for exactly it.
+      if (pending_ && !plant_lost_) {
         if (!running) {
           node_.status.publish(armada_wire_STATE_RUNNING, state_->step, revision_);
           running = true;

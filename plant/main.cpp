@@ -267,7 +267,7 @@ class Plant {
       std::int64_t command_step = -1;
       core::Vec2 command = inbox_.current(i, k, runtime::steady_now_ns(), &command_step);
       const bool realtime = common_.mode() == runtime::Mode::kRealtime;
-      if (realtime && invalid_now_[i]) {
+      if (realtime && invalid_now_[i] && !fresh_[i]) {  // a malformed sample never beats a valid one
         command = watchdog_.safe_torque(i, states_[i]);
       } else if (realtime && !fresh_[i] && options_.late_policy == "zero") {
         command = core::Vec2::Zero();
@@ -397,9 +397,9 @@ class Plant {
         ++stats_.held;
       }
       apply_and_record(k, k < steps);
+      node_.status.heartbeat();  // rate-limited to one per 200 ms: at any control period
       if ((k & 0x3f) == 0) {
         node_.board.poll();
-        node_.status.heartbeat();
         take_formation();
       }
     }

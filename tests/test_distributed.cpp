@@ -278,6 +278,43 @@ TEST_F(Distributed, SeveralAgentsPerProcessEqualSim) {
   EXPECT_NE(log.find("[agent 3]"), std::string::npos) << log;
 }
 
+// The plant frozen (SIGSTOP) for 3 s, as a starved host or a partition would look: the agents
+// count it lost, stop commanding, and when it returns they answer the very step it waits at —
+// the run completes exactly as armada sim.
+TEST_F(Distributed, AgentsResumeWhenTheSamePlantReturns) {
+  const std::string dir = fresh_dir("plant-back");
+  const std::string s = scenario_file("paper-case1");
+  const std::vector<std::string> common = {s, "--domain", domain_arg(), "--start-timeout", "20"};
+  const Process sim = spawn(binary("armada"), {"sim", s, "--out", dir + "/sim", "--quiet", "--duration", "4"}, dir + "/sim.log");
+  const Process coordinator = spawn(binary("armada-coordinator"), common, dir + "/coordinator.log");
+  std::vector<Process> agents;
+  for (const char* id : {"1", "2", "3", "4"}) {
+    agents.push_back(spawn(binary("armada-agent"), concat(common, {"--id", id, "--plant-lost-timeout", "15"}),
+                           dir + "/agent" + id + ".log"));
+  }
+  const Process plant = spawn(binary("armada-plant"), concat(common, {"--out", dir + "/run", "--duration", "4"}),
+                              dir + "/plant.log");
+  const auto until = std::chrono::steady_clock::now() + seconds(30);
+  while (!std::filesystem::exists(dir + "/run/trajectory.csv") && std::chrono::steady_clock::now() < until) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  ::kill(plant.pid, SIGSTOP);
+  std::this_thread::sleep_for(seconds(3));  // > the 1 s lease and the 1.5 s heartbeat silence
+  ::kill(plant.pid, SIGCONT);
+  EXPECT_EQ(exit_code(wait_for(plant, seconds(60))), 1) << slurp(dir + "/plant.log");  // 4 s: not yet converged
+  for (const Process& a : agents) {
+    EXPECT_EQ(exit_code(wait_for(a, seconds(15))), 0) << slurp(a.log_path);
+    const std::string log = slurp(a.log_path);
+    EXPECT_NE(log.find("lost the plant"), std::string::npos) << log;
+    EXPECT_NE(log.find("the plant is back"), std::string::npos) << log;
+  }
+  EXPECT_EQ(exit_code(wait_for(sim, seconds(60))), 1);
+  EXPECT_EQ(slurp(dir + "/sim/trajectory.csv"), slurp(dir + "/run/trajectory.csv"));
+  ::kill(coordinator.pid, SIGTERM);
+  (void)wait_for(coordinator, seconds(15));
+}
+
 TEST_F(Distributed, AgentsDetectALostPlantStopCommandingAndSaySo) {
   const std::string dir = fresh_dir("lost-plant");
   const std::string s = scenario_file("paper-case1");

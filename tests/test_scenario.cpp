@@ -176,7 +176,9 @@ TEST(ScenarioValidation, BadFaults) {
   expect_rejected(with("processes { kind: KILL_AGENT arm: 7 t_s: 1 }"), "names unknown arm 7");
   expect_rejected(with("processes { kind: KILL_AGENT arm: 1 t_s: 25 }"), "t_s must be inside the run, in (0, 20)");
   expect_rejected(with("processes { kind: KILL_COORDINATOR arm: 2 t_s: 1 }"), "KILL_COORDINATOR takes no arm");
-  expect_rejected(with("processes { kind: KILL_AGENT arm: 1 t_s: 1 restart_after_s: -2 }"), "restart_after_s must be >= 0");
+  expect_rejected(with("processes { kind: KILL_AGENT arm: 1 t_s: 1 restart_after_s: -2 }"), "restart_after_s must be in [0, 1e6] s");
+  expect_rejected(with("processes { kind: KILL_AGENT arm: 1 t_s: 1 restart_after_s: 1e300 }"), "restart_after_s must be in [0, 1e6] s");
+  expect_rejected(with("watchdog { command_timeout_s: 1e300 }"), "command_timeout_s must be <= 1e6 s");
   expect_rejected(with("watchdog { command_timeout_s: 0 }"), "command_timeout_s must be > 0");
   expect_rejected(with("watchdog { command_timeout_s: 0.0005 }"), "shorter than the control period");
   expect_rejected(with("actuators { arm: 1 t_s: nan }"), "faults.actuators[0].t_s");
@@ -206,6 +208,10 @@ faults {
   const LoadedScenario plain = parse_scenario(case1_text(), "plain.txtpb");
   EXPECT_DOUBLE_EQ(plain.spec.faults.watchdog.timeout_s, 0.05);
   EXPECT_EQ(plain.spec.faults.watchdog.safe, core::SafeTorque::kDamping);
+  // A slow loop without a faults section still loads: the default grows to 50 periods.
+  const LoadedScenario slow = parse_scenario(
+      case1_with("control_period_s: 0.001", "control_period_s: 0.1"), "slow.txtpb");
+  EXPECT_DOUBLE_EQ(slow.spec.faults.watchdog.timeout_s, 5.0);
 }
 
 TEST(Scenario, NetworkOverridesApplyAndValidate) {

@@ -86,6 +86,7 @@ TEST_F(Security, RunWithoutCredentialsForAnAgentIsRefusedUpFront) {
   EXPECT_EQ(exit_code(wait_for(run, seconds(30))), 2);
   const std::string log = slurp(dir_ + "/hexa.log");
   EXPECT_NE(log.find("no credentials for agent-5"), std::string::npos) << log;
+  EXPECT_FALSE(std::filesystem::exists(dir_ + "/hexa/logs/coordinator.log"));  // refused before any start
 }
 
 }  // namespace

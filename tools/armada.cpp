@@ -26,10 +26,13 @@ int run_sim(const std::string& scenario_path, std::optional<double> duration,
   if (network.any()) scenario = armada::io::with_overrides(scenario, network);
   for (const std::string& w : scenario.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   if (!scenario.spec.faults.processes.empty()) {
-    // In lockstep a restarted agent answers the same step with the same numbers, so the
-    // simulator's result is what armada run gives with these faults.
-    std::fprintf(stderr, "warning: armada sim runs no processes: the %zu process fault(s) apply to armada run only\n",
-                 scenario.spec.faults.processes.size());
+    // In lockstep with ideal links a restarted agent answers the same step with the same
+    // numbers, so the simulator's result is what armada run gives with these faults.
+    std::fprintf(stderr, "warning: armada sim runs no processes: the %zu process fault(s) apply to armada run only%s\n",
+                 scenario.spec.faults.processes.size(),
+                 scenario.spec.network.ideal() ? ""
+                                               : " (with these link impairments a restarted agent loses what was in "
+                                                 "flight to it, so armada run will differ from this)");
   }
   if (duration) {
     if (*duration <= 0.0) throw armada::io::ScenarioError("--duration must be > 0");

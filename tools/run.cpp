@@ -11,6 +11,7 @@
 //
 // --security DIR runs every child with its own identity from deploy/security-init.sh: the child
 // gets CYCLONEDDS_URI = this run's loopback profile + DIR/<process>.xml.
+#include <algorithm>
 #include <cerrno>
 #include <optional>
 #include <chrono>
@@ -18,6 +19,7 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <map>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -34,6 +36,8 @@
 #include "armada/runtime/domain_lease.hpp"
 #include "armada/runtime/status.hpp"
 #include "tools/commands.hpp"
+
+extern char** environ;  // POSIX: the process environment, copied for each child
 
 namespace armada::tools {
 
@@ -103,6 +107,22 @@ class Supervisor {
     std::vector<char*> argv;
     for (std::string& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);
+    // The environment and the message for a failed exec are made before fork: between fork and
+    // exec only async-signal-safe calls are allowed (Cyclone's threads may hold locks).
+    std::vector<std::string> env_strings;
+    for (char** e = environ; *e != nullptr; ++e) {
+      const std::string entry(*e);
+      const std::string name = entry.substr(0, entry.find('='));
+      const bool replaced = std::any_of(child.env.begin(), child.env.end(), [&](const std::string& x) {
+        return x.compare(0, name.size() + 1, name + "=") == 0;
+      });
+      if (!replaced) env_strings.push_back(entry);
+    }
+    env_strings.insert(env_strings.end(), child.env.begin(), child.env.end());
+    std::vector<char*> envp;
+    for (std::string& e : env_strings) envp.push_back(e.data());
+    envp.push_back(nullptr);
+    const std::string exec_failed = "cannot start " + child.binary + "\n";
     const std::string& binary = child.binary;
     const std::string& log_path = child.log_path;
     const pid_t parent = ::getpid();
@@ -115,15 +135,14 @@ class Supervisor {
       sigset_t none;
       sigemptyset(&none);
       ::sigprocmask(SIG_SETMASK, &none, nullptr);
-      for (const std::string& e : child.env) ::putenv(const_cast<char*>(e.c_str()));
       const int fd = ::open(log_path.c_str(), O_WRONLY | O_CREAT | (append_log ? O_APPEND : O_TRUNC), 0644);
       if (fd >= 0) {
         ::dup2(fd, STDOUT_FILENO);
         ::dup2(fd, STDERR_FILENO);
         ::close(fd);
       }
-      ::execv(binary.c_str(), argv.data());
-      std::fprintf(stderr, "cannot start %s: %s\n", binary.c_str(), std::strerror(errno));
+      ::execve(binary.c_str(), argv.data(), envp.data());
+      (void)!::write(STDERR_FILENO, exec_failed.data(), exec_failed.size());
       ::_exit(127);
     }
     child.pid = pid;
@@ -400,8 +419,14 @@ int run_distributed(const RunOptions& o) {
     io::write_text_file(profile, dds::loopback_config());
   }
   const std::string security = o.security_dir.empty() ? "" : absolute(o.security_dir);
-  supervisor.spawn("coordinator", bin + "/armada-coordinator", common, logs + "/coordinator.log",
-                   security_env(security, profile, "coordinator"));
+  // Every child's credentials are checked before the first one starts.
+  std::map<std::string, std::vector<std::string>> env;
+  env["coordinator"] = security_env(security, profile, "coordinator");
+  env["plant"] = security_env(security, profile, "plant");
+  for (const core::ArmSpec& arm : scenario.spec.arms) {
+    env["agent-" + std::to_string(arm.id)] = security_env(security, profile, "agent-" + std::to_string(arm.id));
+  }
+  supervisor.spawn("coordinator", bin + "/armada-coordinator", common, logs + "/coordinator.log", env["coordinator"]);
   std::vector<std::string> plant_args = {"--out", o.out_dir, "--csv-every", std::to_string(o.csv_every),
                                          "--late-policy", o.late_policy};
   if (o.duration_s) {
@@ -417,8 +442,7 @@ int run_distributed(const RunOptions& o) {
     agent_extra.push_back("--neighbour-wait");
     agent_extra.push_back(std::to_string(*o.neighbour_wait_s));
   }
-  supervisor.spawn("plant", bin + "/armada-plant", with(plant_args), logs + "/plant.log",
-                   security_env(security, profile, "plant"));
+  supervisor.spawn("plant", bin + "/armada-plant", with(plant_args), logs + "/plant.log", env["plant"]);
   for (const core::ArmSpec& arm : scenario.spec.arms) {
     supervisor.spawn("agent " + std::to_string(arm.id), bin + "/armada-agent",
                      with([&] {
@@ -428,7 +452,7 @@ int run_distributed(const RunOptions& o) {
                        return a;
                      }()),
                      logs + "/agent-" + std::to_string(arm.id) + ".log",
-                     security_env(security, profile, "agent-" + std::to_string(arm.id)));
+                     env["agent-" + std::to_string(arm.id)]);
   }
   std::optional<FaultScheduler> faults;
   if (!scenario.spec.faults.processes.empty()) faults.emplace(scenario.spec, domain);
@@ -449,7 +473,10 @@ int run_distributed(const RunOptions& o) {
     }
     if (faults) faults->tick(supervisor, events);
     for (Child* c : supervisor.reap()) {
-      if (c->killed_by_fault) continue;  // the scenario's fault, not a failure
+      // The scenario's fault, not a failure — if the SIGKILL is what ended it (a child that had
+      // already failed on its own before the kill is reported as such).
+      if (c->killed_by_fault && WIFSIGNALED(c->status) && WTERMSIG(c->status) == SIGKILL) continue;
+      c->killed_by_fault = false;
       if (c->name == "plant") {
         if (WIFEXITED(c->status) && (WEXITSTATUS(c->status) == kExitOk || WEXITSTATUS(c->status) == kExitNotConverged)) {
           plant_code = WEXITSTATUS(c->status);

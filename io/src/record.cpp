@@ -69,7 +69,8 @@ armada::record::RunSummary make_summary(const LoadedScenario& scenario, const co
       out->set_watchdog_safe_steps(stats.watchdog[i].safe_steps);
       out->set_invalid_commands(stats.watchdog[i].invalid_commands);
     }
-    if (const core::ActuatorFault* f = spec.faults.actuator_fault(a.id)) out->set_joint1_failed_at_s(f->t_s);
+    const core::ActuatorFault* fault = spec.faults.actuator_fault(a.id);
+    if (fault != nullptr && fault->t_s <= stats.duration_s) out->set_joint1_failed_at_s(fault->t_s);
     const core::Mat2 m = core::mass_matrix(spec.arms[i].model, a.final_state.q);
     out->set_joint1_momentum_final(m.row(0).dot(a.final_state.q_dot));
   }

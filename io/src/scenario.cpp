@@ -306,13 +306,16 @@ class Builder {
   void build_faults(core::SystemSpec& spec, std::vector<std::string>& warnings) const {
     const auto& f = proto_.faults();
     core::FaultSpec& out = spec.faults;
+    // Unset: 50 ms, or 50 control periods when the period is longer than 1 ms.
+    out.watchdog.timeout_s = std::max(0.05, 50.0 * spec.control_period_s);
     if (f.watchdog().has_command_timeout_s()) {
       out.watchdog.timeout_s = f.watchdog().command_timeout_s();
       if (out.watchdog.timeout_s <= 0.0) fail("faults.watchdog.command_timeout_s must be > 0");
-    }
-    if (out.watchdog.timeout_s < spec.control_period_s) {
-      fail("faults.watchdog.command_timeout_s = " + core::format_number(out.watchdog.timeout_s) +
-           " s is shorter than the control period: every command would count as stale");
+      if (out.watchdog.timeout_s < spec.control_period_s) {
+        fail("faults.watchdog.command_timeout_s = " + core::format_number(out.watchdog.timeout_s) +
+             " s is shorter than the control period: every command would count as stale");
+      }
+      if (out.watchdog.timeout_s > 1e6) fail("faults.watchdog.command_timeout_s must be <= 1e6 s");
     }
     switch (f.watchdog().safe_torque()) {
       case armada::scenario::DAMPING: out.watchdog.safe = core::SafeTorque::kDamping; break;
@@ -354,7 +357,7 @@ class Builder {
         fail(what + " t_s must be inside the run, in (0, " + core::format_number(spec.duration_s) + ")");
       }
       if (p.has_restart_after_s()) {
-        if (p.restart_after_s() < 0.0) fail(what + " restart_after_s must be >= 0");
+        if (p.restart_after_s() < 0.0 || p.restart_after_s() > 1e6) fail(what + " restart_after_s must be in [0, 1e6] s");
         fault.restart_after_s = p.restart_after_s();
       }
       fault.arm_id = p.arm();

@@ -128,9 +128,11 @@ const PeerStatus* StatusBoard::older_agent_with_same_id(const Identity& self) co
     if (s.role != armada_wire_ROLE_AGENT || s.arm_id != self.arm_id || s.nonce == self.nonce) continue;
     if (now - p.heard >= kPresenceTimeout) continue;
     if (s.state == armada_wire_STATE_DONE || s.state == armada_wire_STATE_FAILED) continue;
-    // On this host a dead process is certain at once (its last heartbeat may be < 1.5 s old when
-    // a supervisor restarts it): the pid is gone. Elsewhere only the silence tells.
-    if (local_process_gone(s)) continue;
+    // A supervisor may restart an agent before its predecessor's last heartbeat is 1.5 s old.
+    // On this host the pid tells at once that it is gone — but only together with a few
+    // heartbeats of silence, because a live agent in another PID namespace (a container
+    // sharing the host name) has a pid this process cannot see. Elsewhere only silence tells.
+    if (now - p.heard > 2 * kHeartbeatPeriod && local_process_gone(s)) continue;
     const bool older = s.started_ns < self.started_ns ||
                        (s.started_ns == self.started_ns && s.nonce < self.nonce);
     if (older) return &p;

@@ -9,8 +9,10 @@
 //     torque, damping only (−K_D q̇, the law with no formation term: it removes energy) or zero;
 //     the arm takes fresh commands again as soon as they return.
 //   Process faults (an agent or the coordinator killed, and restarted) are carried out by
-//     `armada run`; the in-process simulator has no processes to kill, and in lockstep a
-//     restarted agent answers the same step with the same numbers, so they change nothing there.
+//     `armada run`; the in-process simulator has no processes to kill. In lockstep with ideal
+//     agent-side links a restarted agent answers the same step with the same numbers, so they
+//     change nothing there; with delayed or lossy links it starts with empty link buffers
+//     (what was in flight, and held neighbour positions, died with its predecessor).
 #pragma once
 
 #include <cstdint>
