@@ -373,7 +373,7 @@ class Agent {
           return kExitRuntime;
         }
       }
-      if (const std::optional<int> code = watch_plant(plant != nullptr); code) return *code;
+      if (const std::optional<int> code = watch_plant(plant); code) return *code;
       if (node_.board.older_agent_with_same_id(node_.status.identity()) != nullptr) {
         log_->error("another agent for arm {} is running; stopping", options_.arm_id);
         return kExitRuntime;
@@ -387,18 +387,21 @@ class Agent {
     return kExitOk;
   }
 
-  // Whether the plant this agent serves is still there: its heartbeat (the status board) and the
-  // liveliness of its joint-state writer (a SIGKILLed plant's writer drops within the 1 s lease).
-  // Returns an exit code once it has been gone for --plant-lost-timeout.
-  std::optional<int> watch_plant(bool heartbeat_present) {
+  // Whether the plant this agent serves is still there. Lost: no heartbeat for 1.5 s (the status
+  // board), or its joint-state writer's liveliness gone (a SIGKILLed plant's writer drops within
+  // the 1 s lease, sooner than the heartbeat tells). Back: a heartbeat heard after the loss — the
+  // plant's own word; the writer's liveliness is then trusted again only once it is seen alive
+  // (it may lag the heartbeat). Returns an exit code once gone for --plant-lost-timeout.
+  std::optional<int> watch_plant(const runtime::PeerStatus* plant) {
     const auto now = SteadyClock::now();
     if (now - last_liveliness_poll_ >= std::chrono::milliseconds(50)) {
       last_liveliness_poll_ = now;
       writer_alive_ = state_reader_.alive_writers() > 0;
-      if (writer_alive_) writer_seen_ = true;
+      if (writer_alive_) writer_seen_ = watching_ = true;
     }
-    if (!plant_nonce_ || !writer_seen_) return std::nullopt;  // not met yet: the start-up gate's job
-    const bool present = heartbeat_present && writer_alive_;
+    if (!plant_nonce_ || !watching_) return std::nullopt;  // not met yet: the start-up gate's job
+    const bool heartbeat_present = plant != nullptr;
+    const bool present = heartbeat_present && (writer_alive_ || !writer_seen_);
     if (!present && !plant_lost_) {
       plant_lost_ = true;
       plant_lost_since_ = now;
@@ -407,8 +410,9 @@ class Agent {
                   writer_alive_ ? "no heartbeat for 1.5 s" : "its joint-state writer is no longer alive",
                   options_.plant_lost_timeout_s);
       node_.status.note("plant lost; not commanding");
-    } else if (present && plant_lost_) {
+    } else if (plant_lost_ && heartbeat_present && plant->heard > plant_lost_since_) {
       plant_lost_ = false;
+      writer_seen_ = writer_alive_;
       log_->warn("the plant is back after {:.2f} s; commanding again",
                  std::chrono::duration<double>(now - plant_lost_since_).count());
       node_.status.note("");
@@ -453,7 +457,9 @@ class Agent {
   std::uint64_t steps_ = 0;
   bool degraded_logged_ = false;
   std::optional<std::uint64_t> plant_nonce_;  // the plant of this run, from its first heartbeat
-  bool plant_lost_ = false, writer_alive_ = false, writer_seen_ = false;
+  bool plant_lost_ = false, writer_alive_ = false;
+  bool writer_seen_ = false;  // its liveliness counts: seen alive (since the plant last came back)
+  bool watching_ = false;     // the plant's writer was seen alive once: from then on it is watched
   std::uint64_t plant_lost_count_ = 0;
   SteadyClock::time_point plant_lost_since_{}, last_liveliness_poll_{};
 };
