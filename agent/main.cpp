@@ -185,18 +185,19 @@ class Agent {
 
   void take_state() {
     (void)state_reader_.take_with([&](const armada_wire_JointState& s) {
-      const std::string what = fmt::format("joint state step {}", s.step);
+      // Formatted only for a rejection: valid samples, every step, cost no string.
+        auto what = [&] { return fmt::format("joint state step {}", s.step); };
       if (s.arm_id != options_.arm_id) {
-        rejections_.count(runtime::kWrongId, what + fmt::format(" claiming arm {}", s.arm_id), *log_);
+        rejections_.count(runtime::kWrongId, what() + fmt::format(" claiming arm {}", s.arm_id), *log_);
         return;
       }
       if (!runtime::all_finite(s.q_rad, 2) || !runtime::all_finite(s.q_dot_rad_s, 2) || !std::isfinite(s.t_s)) {
-        rejections_.count(runtime::kNonFinite, what, *log_);
+        rejections_.count(runtime::kNonFinite, what(), *log_);
         return;
       }
       if (static_cast<std::int64_t>(s.step) == last_received_step_) return;  // a repeat
       if (static_cast<std::int64_t>(s.step) < last_received_step_) {
-        rejections_.count(runtime::kStepBackwards, what + fmt::format(" after step {}", last_received_step_), *log_);
+        rejections_.count(runtime::kStepBackwards, what() + fmt::format(" after step {}", last_received_step_), *log_);
         return;
       }
       last_received_step_ = static_cast<std::int64_t>(s.step);
@@ -235,18 +236,19 @@ class Agent {
   void take_neighbours() {
     for (auto& [id, link] : links_) {
       (void)link.reader->take_with([&, id = id](const armada_wire_EePosition& p) {
-        const std::string what = fmt::format("position of arm {} step {}", id, p.step);
+        // Formatted only for a rejection: valid samples, every step, cost no string.
+        auto what = [&] { return fmt::format("position of arm {} step {}", id, p.step); };
         if (p.arm_id != id) {
-          rejections_.count(runtime::kWrongId, what + fmt::format(" claiming arm {}", p.arm_id), *log_);
+          rejections_.count(runtime::kWrongId, what() + fmt::format(" claiming arm {}", p.arm_id), *log_);
           return;
         }
         if (!runtime::all_finite(p.p_world_m, 2)) {
-          rejections_.count(runtime::kNonFinite, what, *log_);
+          rejections_.count(runtime::kNonFinite, what(), *log_);
           return;
         }
         if (link.latest && p.step == link.latest->step) return;  // a repeat, nothing new
         if (link.latest && p.step < link.latest->step) {
-          rejections_.count(runtime::kStepBackwards, what + fmt::format(" after step {}", link.latest->step), *log_);
+          rejections_.count(runtime::kStepBackwards, what() + fmt::format(" after step {}", link.latest->step), *log_);
           return;
         }
         link.latest = p;

@@ -201,15 +201,16 @@ class Plant {
     for (std::size_t i = 0; i < links_.size(); ++i) {
       (void)links_[i].command_reader->take_with([&](const armada_wire_TorqueCommand& c) {
         const auto step = static_cast<std::int64_t>(c.step);
-        const std::string what = fmt::format("command for arm {} step {}", ids_[i], c.step);
+        // Formatted only for a rejection: valid samples, every step, cost no string.
+        auto what = [&] { return fmt::format("command for arm {} step {}", ids_[i], c.step); };
         if (c.arm_id != ids_[i]) {
-          rejections_.count(runtime::kWrongId, what + fmt::format(" claiming arm {}", c.arm_id), log());
+          rejections_.count(runtime::kWrongId, what() + fmt::format(" claiming arm {}", c.arm_id), log());
           return;
         }
         const bool finite = runtime::all_finite(c.tau_nm, 2);
         if (!finite || std::abs(c.tau_nm[0]) >= kTorqueLimitNm || std::abs(c.tau_nm[1]) >= kTorqueLimitNm) {
           rejections_.count(finite ? runtime::kOutOfRange : runtime::kNonFinite,
-                            what + fmt::format(" tau = ({}, {}) N m", c.tau_nm[0], c.tau_nm[1]), log());
+                            what() + fmt::format(" tau = ({}, {}) N m", c.tau_nm[0], c.tau_nm[1]), log());
           watchdog_.count_invalid(i);
           // Real time: this tick's answer was unusable, so the arm gets the safe torque now
           // rather than an old command. Lockstep waits on for a valid one (--step-timeout).
@@ -217,11 +218,11 @@ class Plant {
           return;
         }
         if (step > k) {
-          rejections_.count(runtime::kStepAhead, what + fmt::format(" while the plant is at step {}", k), log());
+          rejections_.count(runtime::kStepAhead, what() + fmt::format(" while the plant is at step {}", k), log());
           return;
         }
         if (step < last_command_step_[i]) {
-          rejections_.count(runtime::kStepBackwards, what + fmt::format(" after step {}", last_command_step_[i]), log());
+          rejections_.count(runtime::kStepBackwards, what() + fmt::format(" after step {}", last_command_step_[i]), log());
           return;
         }
         if (step == last_command_step_[i]) return;  // a repeat of one already taken
