@@ -9,6 +9,12 @@
 // x_j(k) (lockstep: until they are in; realtime: at most --neighbour-wait, by default not at all,
 // then use the latest, counted as stale) → τ_i(k) = core law → TorqueCommand k.
 //
+// The step runs on Cyclone's receive thread, in the readers' listeners, as the samples arrive:
+// no wake-up of a thread of this process per sample. The agent's own thread only looks after
+// the rest (formation, status, the plant's presence) and, in real time, the timed parts: an
+// emulated link delay falling due, the end of --neighbour-wait. Samples are written after the
+// agent's lock is released (a write may deliver, on the same thread, to an agent of this process).
+//
 // Several ids (--id 1,3) run that many agents in one process, each on its own thread with its own
 // participant, exactly as separate processes would (for hosts with few cores or a fixed process
 // budget). Malformed samples (non-finite, another arm's id, steps going backwards, a formation
@@ -16,26 +22,32 @@
 // reason in --stats-file. A lost plant (no heartbeat, or its joint-state writer no longer alive)
 // stops the agent commanding; it resumes if that plant returns within --plant-lost-timeout and
 // fails otherwise. An actuator fault in the scenario switches the agent to the PA law at its time.
-#include <thread>
 #include <algorithm>
+#include <atomic>
+#include <condition_variable>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <set>
+#include <thread>
 
 #include <spdlog/spdlog.h>
 
 #include "armada/core/agent_core.hpp"
 #include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
-#include "armada/runtime/process.hpp"
 #include "armada/runtime/node.hpp"
+#include "armada/runtime/process.hpp"
 #include "armada/runtime/rejections.hpp"
 
 namespace armada {
 namespace {
 
 using runtime::SteadyClock;
+
+// How often the agent's own thread looks after status, formation and the plant's presence.
+constexpr std::chrono::milliseconds kHousekeepingPeriod{50};
 
 struct AgentOptions {
   std::vector<std::uint32_t> arm_ids;
@@ -58,6 +70,12 @@ struct NeighbourLink {
   std::optional<armada_wire_EePosition> latest;
 };
 
+// What one pass of the step logic decided to send; written once the lock is released.
+struct Outbox {
+  std::optional<armada_wire_EePosition> ee, watch;
+  std::optional<armada_wire_TorqueCommand> command;
+};
+
 class Agent {
  public:
   Agent(const runtime::CommonOptions& common, const AgentOptions& options, const core::SystemSpec& spec,
@@ -67,6 +85,8 @@ class Agent {
         arm_(arm),
         network_(spec.network),
         period_s_(spec.control_period_s),
+        watch_every_(runtime::watch_every_steps(spec.control_period_s)),
+        realtime_(common.mode() == runtime::Mode::kRealtime),
         fault_(spec.faults.actuator_fault(arm.id) ? std::optional(*spec.faults.actuator_fault(arm.id)) : std::nullopt),
         log_(spdlog::default_logger()->clone("agent " + std::to_string(arm.id))),
         rejections_("agent " + std::to_string(arm.id)),
@@ -74,18 +94,24 @@ class Agent {
             options.neighbour_wait_s))),
         shutdown_(shutdown),
         node_(common.domain_id, armada_wire_ROLE_AGENT, options.arm_id, shutdown),
-        state_topic_(node_.participant, armada_wire_JointState_desc, runtime::state_topic(options.arm_id), runtime::per_step_qos(common.mode())),
-        command_topic_(node_.participant, armada_wire_TorqueCommand_desc, runtime::command_topic(options.arm_id), runtime::per_step_qos(common.mode())),
-        ee_topic_(node_.participant, armada_wire_EePosition_desc, runtime::ee_topic(options.arm_id), runtime::per_step_qos(common.mode())),
-        state_reader_(node_.participant, state_topic_, runtime::per_step_reader_qos(common.mode())),
+        state_topic_(node_.participant, armada_wire_JointState_desc, runtime::state_topic(options.arm_id),
+                     runtime::per_step_qos(common.mode())),
+        command_topic_(node_.participant, armada_wire_TorqueCommand_desc, runtime::command_topic(options.arm_id),
+                       runtime::per_step_qos(common.mode())),
+        ee_topic_(node_.participant, armada_wire_EePosition_desc, runtime::ee_topic(options.arm_id),
+                  runtime::per_step_qos(common.mode())),
+        watch_topic_(node_.participant, armada_wire_EePosition_desc, runtime::kWatchTopic, runtime::watch_qos()),
+        state_reader_(node_.participant, state_topic_, runtime::per_step_reader_qos(common.mode()),
+                      [this] { on_sample([this] { take_state(); }); }),
         command_writer_(node_.participant, command_topic_),
         ee_writer_(node_.participant, ee_topic_),
+        watch_writer_(node_.participant, watch_topic_),
         formation_reader_(node_.participant, node_.formation_topic) {
-    state_reader_.set_status_mask(DDS_DATA_AVAILABLE_STATUS);
-    node_.waitset.attach(state_reader_.handle(), 0);
     formation_reader_.set_status_mask(DDS_DATA_AVAILABLE_STATUS);
     node_.waitset.attach(formation_reader_.handle(), 0);
   }
+
+  ~Agent() { close_readers(); }
 
   int run() {
     node_.status.publish(armada_wire_STATE_STARTING, 0, 0);
@@ -93,9 +119,10 @@ class Agent {
     wait_for_formation();
     node_.status.publish(armada_wire_STATE_READY, 0, 0);
     log_->info("ready: {} arm, neighbours over {} formation revision(s)",
-                 arm_.actuation == core::Actuation::kPassiveActive ? "PA" : "FA",
-                 book_.revisions().size());
+               arm_.actuation == core::Actuation::kPassiveActive ? "PA" : "FA", book_.revisions().size());
+    start_listening();
     const int code = control_loop();
+    close_readers();  // no step runs from here on
     log_->info("done: {} steps, {} rejected samples, {} edge terms dropped", steps_, rejections_.total(),
                core_ ? core_->terms_dropped() : 0);
     write_link_stats();
@@ -104,6 +131,11 @@ class Agent {
   }
 
  private:
+  void close_readers() {
+    state_reader_.close();
+    for (auto& [id, link] : links_) link.reader->close();
+  }
+
   void refuse_if_duplicate() {
     // Long enough for discovery on loopback and for an existing agent's latest heartbeat (kept
     // TRANSIENT_LOCAL) to arrive; decided at the end, when a dead predecessor has been silent
@@ -114,12 +146,14 @@ class Agent {
       node_.pump_status();
     }
     if (const runtime::PeerStatus* other = node_.board.older_agent_with_same_id(node_.status.identity())) {
-      throw runtime::StartRefused("arm " + std::to_string(options_.arm_id) +
-                                  " already has an agent (pid " + std::to_string(other->status.pid) +
-                                  " on " + other->status.host + "); refusing to start a second one");
+      throw runtime::StartRefused("arm " + std::to_string(options_.arm_id) + " already has an agent (pid " +
+                                  std::to_string(other->status.pid) + " on " + other->status.host +
+                                  "); refusing to start a second one");
     }
   }
 
+  // Main thread. Before the step runs it also creates the neighbours' readers; after, it
+  // creates none (creating one while a listener waits for the lock could deadlock in Cyclone).
   void take_formation() {
     (void)formation_reader_.take_with([&](const armada_wire_Formation& f) {
       std::string why;
@@ -128,6 +162,7 @@ class Agent {
         rejections_.count(runtime::kBadRevision, why, *log_);
         return;
       }
+      if (listening_) return;
       for (const runtime::WireEdge& e : offered.edges) {
         if (e.tail == options_.arm_id) ensure_link(e.head);
         if (e.head == options_.arm_id) ensure_link(e.tail);
@@ -140,19 +175,10 @@ class Agent {
     NeighbourLink link;
     link.topic = std::make_unique<dds::Topic<armada_wire_EePosition>>(
         node_.participant, armada_wire_EePosition_desc, runtime::ee_topic(neighbour), runtime::per_step_qos(common_.mode()));
-    link.reader = std::make_unique<dds::Reader<armada_wire_EePosition>>(node_.participant, *link.topic,
-                                                                         runtime::per_step_reader_qos(common_.mode()));
-    // Wake on neighbours only when this agent waits for them; otherwise their latest positions
-    // are taken when a joint state arrives, saving a wake-up per neighbour per tick.
-    if (waits_for_neighbours()) {
-      link.reader->set_status_mask(DDS_DATA_AVAILABLE_STATUS);
-      node_.waitset.attach(link.reader->handle(), static_cast<dds_attach_t>(neighbour));
-    }
+    link.reader = std::make_unique<dds::Reader<armada_wire_EePosition>>(
+        node_.participant, *link.topic, runtime::per_step_reader_qos(common_.mode()),
+        [this, neighbour] { on_sample([this, neighbour] { take_neighbour(neighbour); }); });
     links_.emplace(neighbour, std::move(link));
-  }
-
-  [[nodiscard]] bool waits_for_neighbours() const {
-    return common_.mode() == runtime::Mode::kLockstep || neighbour_wait_ > SteadyClock::duration::zero();
   }
 
   void wait_for_formation() {
@@ -173,20 +199,48 @@ class Agent {
       return e.tail == options_.arm_id || e.head == options_.arm_id;
     });
     if (!incident) {
-      throw runtime::StartRefused("arm " + std::to_string(options_.arm_id) +
-                                  " is in no edge of formation revision 1");
+      throw runtime::StartRefused("arm " + std::to_string(options_.arm_id) + " is in no edge of formation revision 1");
     }
     std::vector<std::uint32_t> neighbours;
     for (const auto& [id, link] : links_) neighbours.push_back(id);
-    core_.emplace(arm_, network_, period_s_, neighbours,
-                  wall_clock() ? core::LinkClock::kWallClock : core::LinkClock::kSteps);
+    core_.emplace(arm_, network_, period_s_, neighbours, realtime_ ? core::LinkClock::kWallClock : core::LinkClock::kSteps);
     if (fault_) core_->set_actuator_fault(*fault_);
+  }
+
+  // From here on the listeners run the step; what arrived before is taken now.
+  void start_listening() {
+    Outbox out;
+    {
+      const std::lock_guard lock(mutex_);
+      listening_ = true;
+      last_progress_ = SteadyClock::now();  // the idle timeout runs from here
+      take_state();
+      for (const auto& [id, link] : links_) take_neighbour(id);
+      step(out);
+    }
+    send(out);
+  }
+
+  // A listener: `take` the new samples and run the step, under the lock; send after it.
+  template <typename Take>
+  void on_sample(Take&& take) {
+    Outbox out;
+    bool timed = false;
+    {
+      const std::lock_guard lock(mutex_);
+      if (!listening_) return;  // before the run: left in the reader for start_listening()
+      take();
+      step(out);
+      timed = realtime_ && next_deadline_ns().has_value();
+    }
+    send(out);
+    if (timed) timer_.notify_one();  // a delay or a neighbour wait now falls due: see control_loop
   }
 
   void take_state() {
     (void)state_reader_.take_with([&](const armada_wire_JointState& s) {
       // Formatted only for a rejection: valid samples, every step, cost no string.
-        auto what = [&] { return fmt::format("joint state step {}", s.step); };
+      auto what = [&] { return fmt::format("joint state step {}", s.step); };
       if (s.arm_id != options_.arm_id) {
         rejections_.count(runtime::kWrongId, what() + fmt::format(" claiming arm {}", s.arm_id), *log_);
         return;
@@ -204,11 +258,35 @@ class Agent {
       core_->receive_state(last_received_step_,
                            core::ArmState{core::Vec2(s.q_rad[0], s.q_rad[1]), core::Vec2(s.q_dot_rad_s[0], s.q_dot_rad_s[1])},
                            runtime::steady_now_ns());
-      if (wall_clock()) {
+      if (realtime_) {
         received_[s.step] = s;  // answered once its emulated delay has passed
         return;
       }
       answer(s);
+    });
+  }
+
+  void take_neighbour(std::uint32_t id) {
+    NeighbourLink& link = links_.at(id);
+    (void)link.reader->take_with([&](const armada_wire_EePosition& p) {
+      // Formatted only for a rejection: valid samples, every step, cost no string.
+      auto what = [&] { return fmt::format("position of arm {} step {}", id, p.step); };
+      if (p.arm_id != id) {
+        rejections_.count(runtime::kWrongId, what() + fmt::format(" claiming arm {}", p.arm_id), *log_);
+        return;
+      }
+      if (!runtime::all_finite(p.p_world_m, 2)) {
+        rejections_.count(runtime::kNonFinite, what(), *log_);
+        return;
+      }
+      if (link.latest && p.step == link.latest->step) return;  // a repeat, nothing new
+      if (link.latest && p.step < link.latest->step) {
+        rejections_.count(runtime::kStepBackwards, what() + fmt::format(" after step {}", link.latest->step), *log_);
+        return;
+      }
+      link.latest = p;
+      core_->receive_neighbour(id, static_cast<std::int64_t>(p.step), core::Vec2(p.p_world_m[0], p.p_world_m[1]),
+                               runtime::steady_now_ns());
     });
   }
 
@@ -221,7 +299,7 @@ class Agent {
 
   // Real time: answer the newest joint state whose emulated delay has passed.
   void answer_delivered_state() {
-    if (!wall_clock()) return;
+    if (!realtime_ || received_.empty()) return;
     const std::int64_t delivered = core_->delivered_state_step(runtime::steady_now_ns());
     if (delivered < 0 || (state_ && delivered <= static_cast<std::int64_t>(state_->step))) return;
     const auto it = received_.find(static_cast<std::uint64_t>(delivered));
@@ -230,41 +308,11 @@ class Agent {
     received_.erase(received_.begin(), std::next(it));  // older ones can no longer be answered
   }
 
-  [[nodiscard]] bool wall_clock() const { return common_.mode() == runtime::Mode::kRealtime; }
-
-
-  void take_neighbours() {
-    for (auto& [id, link] : links_) {
-      (void)link.reader->take_with([&, id = id](const armada_wire_EePosition& p) {
-        // Formatted only for a rejection: valid samples, every step, cost no string.
-        auto what = [&] { return fmt::format("position of arm {} step {}", id, p.step); };
-        if (p.arm_id != id) {
-          rejections_.count(runtime::kWrongId, what() + fmt::format(" claiming arm {}", p.arm_id), *log_);
-          return;
-        }
-        if (!runtime::all_finite(p.p_world_m, 2)) {
-          rejections_.count(runtime::kNonFinite, what(), *log_);
-          return;
-        }
-        if (link.latest && p.step == link.latest->step) return;  // a repeat, nothing new
-        if (link.latest && p.step < link.latest->step) {
-          rejections_.count(runtime::kStepBackwards, what() + fmt::format(" after step {}", link.latest->step), *log_);
-          return;
-        }
-        link.latest = p;
-        core_->receive_neighbour(id, static_cast<std::int64_t>(p.step), core::Vec2(p.p_world_m[0], p.p_world_m[1]),
-                                 runtime::steady_now_ns());
-      });
-    }
-  }
-
   // Whether the neighbours' positions of this step are in, or need not be waited for: lockstep
   // waits for every incident neighbour (each sends every step; the emulated link then decides
   // what is delivered); realtime waits at most --neighbour-wait.
   [[nodiscard]] bool neighbours_ready(const runtime::WireRevision& revision) const {
-    if (common_.mode() == runtime::Mode::kRealtime && SteadyClock::now() - state_received_ >= neighbour_wait_) {
-      return true;
-    }
+    if (realtime_ && SteadyClock::now() - state_received_ >= neighbour_wait_) return true;
     for (const runtime::WireEdge& e : revision.edges) {
       if (e.tail != options_.arm_id && e.head != options_.arm_id) continue;
       const std::uint32_t neighbour = e.tail == options_.arm_id ? e.head : e.tail;
@@ -272,6 +320,80 @@ class Agent {
       if (!link.latest || link.latest->step < state_->step) return false;
     }
     return true;
+  }
+
+  // Real time: when the step next has something to do without a sample arriving.
+  [[nodiscard]] std::optional<std::int64_t> next_deadline_ns() const {
+    std::optional<std::int64_t> next = core_->next_state_arrival();
+    if (pending_ && !plant_lost_ && neighbour_wait_ > SteadyClock::duration::zero()) {
+      const std::int64_t wait_end = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                        (state_received_ + neighbour_wait_).time_since_epoch()).count();
+      next = next ? std::min(*next, wait_end) : wait_end;
+    }
+    return next;
+  }
+
+  // The step: the newest delivered state is answered with the end-effector position at once,
+  // and with the command once the neighbours' positions are in (or not waited for). While the
+  // plant counts as lost the state stays pending, unanswered: if it was a false alarm (a starved
+  // host, a healed partition), lockstep's plant still waits for exactly it.
+  void step(Outbox& out) {
+    answer_delivered_state();
+    if (!pending_ || plant_lost_) return;
+    answered_any_ = true;
+    last_progress_ = SteadyClock::now();
+    if (!ee_published_) {
+      const core::Vec2 p = core_->position(static_cast<std::int64_t>(state_->step), runtime::steady_now_ns());
+      armada_wire_EePosition ee{};
+      ee.arm_id = options_.arm_id;
+      ee.step = state_->step;
+      ee.p_world_m[0] = p[0];
+      ee.p_world_m[1] = p[1];
+      ee.stamp_ns = dds::now_realtime_ns();
+      out.ee = ee;
+      if (static_cast<std::int64_t>(state_->step) % watch_every_ == 0) out.watch = ee;
+      ee_published_ = true;
+    }
+    const runtime::WireRevision* revision = book_.at(state_->t_s);
+    if (revision == nullptr || !neighbours_ready(*revision)) return;
+    edges_.clear();
+    for (const runtime::WireEdge& e : revision->edges) {
+      if (e.tail == options_.arm_id) edges_.push_back({e.head, e.distance_m});
+      if (e.head == options_.arm_id) edges_.push_back({e.tail, e.distance_m});
+    }
+    const core::Vec2 tau = core_->command(static_cast<std::int64_t>(state_->step), edges_, runtime::steady_now_ns());
+    armada_wire_TorqueCommand cmd{};
+    cmd.arm_id = options_.arm_id;
+    cmd.step = state_->step;
+    cmd.tau_nm[0] = tau[0];
+    cmd.tau_nm[1] = tau[1];
+    cmd.formation_revision = revision->revision;
+    cmd.state_stamp_ns = state_->stamp_ns;
+    cmd.stamp_ns = dds::now_realtime_ns();
+    out.command = cmd;
+    if (fault_ && !degraded_logged_ && state_->t_s >= fault_->t_s + fault_->detection_delay_s) {
+      degraded_logged_ = true;
+      log_->warn("joint 1 actuator failed at t = {:g} s (scenario fault): running the passive-active law from t = {:.3f} s",
+                 fault_->t_s, state_->t_s);
+    }
+    pending_ = false;
+    last_step_ = state_->step;
+    revision_ = revision->revision;
+    ++steps_;
+  }
+
+  // Lockstep: the position first, which the neighbours wait for. Real time: the command first,
+  // which the plant's deadline waits for; the neighbours use the position a tick later anyway.
+  void send(const Outbox& out) {
+    auto send_ee = [&] {
+      if (out.ee && ee_writer_.try_write(*out.ee) < 0) log_->warn("end-effector write failed at step {}", out.ee->step);
+    };
+    if (!realtime_) send_ee();
+    if (out.command && command_writer_.try_write(*out.command) < 0) {
+      log_->warn("command write failed at step {}", out.command->step);
+    }
+    if (realtime_) send_ee();
+    if (out.watch) (void)watch_writer_.try_write(*out.watch);  // best effort, for observers
   }
 
   void write_link_stats() const {
@@ -290,74 +412,29 @@ class Agent {
     }
   }
 
-  void publish_ee() {
-    const core::Vec2 p = core_->position(static_cast<std::int64_t>(state_->step), runtime::steady_now_ns());
-    armada_wire_EePosition out{};
-    out.arm_id = options_.arm_id;
-    out.step = state_->step;
-    out.p_world_m[0] = p[0];
-    out.p_world_m[1] = p[1];
-    out.stamp_ns = dds::now_realtime_ns();
-    if (ee_writer_.try_write(out) < 0) log_->warn("end-effector write failed at step {}", state_->step);
-    ee_published_ = true;
-  }
-
-  void publish_command(const runtime::WireRevision& revision) {
-    edges_.clear();
-    for (const runtime::WireEdge& e : revision.edges) {
-      if (e.tail == options_.arm_id) edges_.push_back({e.head, e.distance_m});
-      if (e.head == options_.arm_id) edges_.push_back({e.tail, e.distance_m});
-    }
-    const core::Vec2 tau = core_->command(static_cast<std::int64_t>(state_->step), edges_, runtime::steady_now_ns());
-    armada_wire_TorqueCommand cmd{};
-    cmd.arm_id = options_.arm_id;
-    cmd.step = state_->step;
-    cmd.tau_nm[0] = tau[0];
-    cmd.tau_nm[1] = tau[1];
-    cmd.formation_revision = revision.revision;
-    cmd.state_stamp_ns = state_->stamp_ns;
-    cmd.stamp_ns = dds::now_realtime_ns();
-    if (command_writer_.try_write(cmd) < 0) log_->warn("command write failed at step {}", state_->step);
-    if (fault_ && !degraded_logged_ && state_->t_s >= fault_->t_s + fault_->detection_delay_s) {
-      degraded_logged_ = true;
-      log_->warn("joint 1 actuator failed at t = {:g} s (scenario fault): running the passive-active law from t = {:.3f} s",
-                 fault_->t_s, state_->t_s);
-    }
-    pending_ = false;
-    last_step_ = state_->step;
-    revision_ = revision.revision;
-    ++steps_;
-  }
-
   int control_loop() {
     bool running = false;
-    auto last_progress = SteadyClock::now();
     const auto idle_limit = std::chrono::duration<double>(options_.idle_timeout_s);
     while (!shutdown_.requested()) {
-      // Realtime: wake at the neighbour deadline at the latest; otherwise poll status regularly.
-      dds_duration_t timeout = DDS_MSECS(100);
-      if (pending_ && common_.mode() == runtime::Mode::kRealtime) {
-        const auto left = neighbour_wait_ - (SteadyClock::now() - state_received_);
-        timeout = std::max<dds_duration_t>(0, std::chrono::duration_cast<std::chrono::nanoseconds>(left).count());
-      } else if (const auto next = core_->next_state_arrival(); next && wall_clock()) {
-        timeout = std::clamp<dds_duration_t>(*next - runtime::steady_now_ns(), 0, timeout);  // a delayed state falls due
-      }
-      (void)node_.waitset.wait(timeout);
-      take_formation();
-      take_state();
-      take_neighbours();
-      answer_delivered_state();
-      // While the plant counts as lost the state stays pending, unanswered: if it was a false
-      // alarm (a starved host, a healed partition), lockstep's plant still waits for exactly it.
-      if (pending_ && !plant_lost_) {
-        if (!running) {
-          node_.status.publish(armada_wire_STATE_RUNNING, state_->step, revision_);
-          running = true;
+      Outbox out;
+      bool answered = false;
+      SteadyClock::time_point last_progress;
+      {
+        std::unique_lock lock(mutex_);
+        auto wake = SteadyClock::now() + kHousekeepingPeriod;
+        if (const auto next = next_deadline_ns()) {
+          wake = std::min(wake, SteadyClock::time_point(std::chrono::nanoseconds(*next)));
         }
-        last_progress = SteadyClock::now();
-        if (!ee_published_) publish_ee();
-        const runtime::WireRevision* revision = book_.at(state_->t_s);
-        if (revision != nullptr && neighbours_ready(*revision)) publish_command(*revision);
+        timer_.wait_until(lock, wake);
+        take_formation();
+        step(out);  // a delay or a neighbour wait that fell due, or the plant back
+        answered = answered_any_;
+        last_progress = last_progress_;
+      }
+      send(out);
+      if (answered && !running) {
+        node_.status.publish(armada_wire_STATE_RUNNING, last_step_, revision_);
+        running = true;
       }
       node_.pump_status();
       const runtime::PeerStatus* plant = node_.board.plant();
@@ -380,7 +457,11 @@ class Agent {
         log_->error("another agent for arm {} is running; stopping", options_.arm_id);
         return kExitRuntime;
       }
-      if (!plant_lost_ && SteadyClock::now() - last_progress > idle_limit) {
+      const bool lost = [&] {
+        const std::lock_guard lock(mutex_);
+        return plant_lost_;
+      }();
+      if (!lost && SteadyClock::now() - last_progress > idle_limit) {
         log_->error("no joint state from the plant for {} s; stopping", options_.idle_timeout_s);
         return kExitRuntime;
       }
@@ -396,14 +477,12 @@ class Agent {
   // (it may lag the heartbeat). Returns an exit code once gone for --plant-lost-timeout.
   std::optional<int> watch_plant(const runtime::PeerStatus* plant) {
     const auto now = SteadyClock::now();
-    if (now - last_liveliness_poll_ >= std::chrono::milliseconds(50)) {
-      last_liveliness_poll_ = now;
-      writer_alive_ = state_reader_.alive_writers() > 0;
-      if (writer_alive_) writer_seen_ = watching_ = true;
-    }
+    writer_alive_ = state_reader_.alive_writers() > 0;
+    if (writer_alive_) writer_seen_ = watching_ = true;
     if (!plant_nonce_ || !watching_) return std::nullopt;  // not met yet: the start-up gate's job
     const bool heartbeat_present = plant != nullptr;
     const bool present = heartbeat_present && (writer_alive_ || !writer_seen_);
+    const std::lock_guard lock(mutex_);
     if (!present && !plant_lost_) {
       plant_lost_ = true;
       plant_lost_since_ = now;
@@ -418,6 +497,7 @@ class Agent {
       log_->warn("the plant is back after {:.2f} s; commanding again",
                  std::chrono::duration<double>(now - plant_lost_since_).count());
       node_.status.note("");
+      timer_.notify_one();  // answer the pending state at once
     }
     if (plant_lost_ && now - plant_lost_since_ > std::chrono::duration<double>(options_.plant_lost_timeout_s)) {
       log_->error("lost the plant: gone for {} s; stopping", options_.plant_lost_timeout_s);
@@ -431,39 +511,51 @@ class Agent {
   core::ArmSpec arm_;
   core::NetworkSpec network_;
   double period_s_;
+  std::int64_t watch_every_;
+  bool realtime_;
   std::optional<core::ActuatorFault> fault_;
   std::shared_ptr<spdlog::logger> log_;
+  // Shared by this thread and the listeners (Cyclone's threads): everything below up to node_.
+  std::mutex mutex_;
+  std::condition_variable timer_;  // wakes control_loop() for a new deadline or a returned plant
+  bool listening_ = false;
   runtime::Rejections rejections_;
   std::optional<core::AgentCore> core_;
   SteadyClock::duration neighbour_wait_;
-  dds::ShutdownSignal& shutdown_;
-  runtime::Node node_;
-  dds::Topic<armada_wire_JointState> state_topic_;
-  dds::Topic<armada_wire_TorqueCommand> command_topic_;
-  dds::Topic<armada_wire_EePosition> ee_topic_;
-  dds::Reader<armada_wire_JointState> state_reader_;
-  dds::Writer<armada_wire_TorqueCommand> command_writer_;
-  dds::Writer<armada_wire_EePosition> ee_writer_;
-  dds::Reader<armada_wire_Formation> formation_reader_;
-  std::map<std::uint32_t, NeighbourLink> links_;
   runtime::FormationBook book_;
-  std::optional<armada_wire_JointState> state_;            // the state being answered
+  std::optional<armada_wire_JointState> state_;               // the state being answered
   std::map<std::uint64_t, armada_wire_JointState> received_;  // real time: in emulated flight
   std::int64_t last_received_step_ = -1;
   SteadyClock::time_point state_received_{};
   bool pending_ = false;
   bool ee_published_ = false;
+  bool answered_any_ = false;
+  SteadyClock::time_point last_progress_{};
   std::vector<core::IncidentEdge> edges_;
   std::uint64_t last_step_ = 0;
   std::uint32_t revision_ = 0;
   std::uint64_t steps_ = 0;
   bool degraded_logged_ = false;
+  bool plant_lost_ = false;
+  std::uint64_t plant_lost_count_ = 0;
+  SteadyClock::time_point plant_lost_since_{};
+  // This thread only.
+  dds::ShutdownSignal& shutdown_;
   std::optional<std::uint64_t> plant_nonce_;  // the plant of this run, from its first heartbeat
-  bool plant_lost_ = false, writer_alive_ = false;
+  bool writer_alive_ = false;
   bool writer_seen_ = false;  // its liveliness counts: seen alive (since the plant last came back)
   bool watching_ = false;     // the plant's writer was seen alive once: from then on it is watched
-  std::uint64_t plant_lost_count_ = 0;
-  SteadyClock::time_point plant_lost_since_{}, last_liveliness_poll_{};
+  runtime::Node node_;
+  dds::Topic<armada_wire_JointState> state_topic_;
+  dds::Topic<armada_wire_TorqueCommand> command_topic_;
+  dds::Topic<armada_wire_EePosition> ee_topic_;
+  dds::Topic<armada_wire_EePosition> watch_topic_;
+  dds::Reader<armada_wire_JointState> state_reader_;
+  dds::Writer<armada_wire_TorqueCommand> command_writer_;
+  dds::Writer<armada_wire_EePosition> ee_writer_;
+  dds::Writer<armada_wire_EePosition> watch_writer_;
+  dds::Reader<armada_wire_Formation> formation_reader_;
+  std::map<std::uint32_t, NeighbourLink> links_;
 };
 
 }  // namespace
@@ -536,6 +628,7 @@ int main(int argc, char** argv) {
   return armada::runtime::run_process(app, argc, argv, "armada-agent", [&] {
     const std::string name = options.arm_ids.size() == 1 ? "agent " + std::to_string(options.arm_ids.front()) : "agents";
     armada::runtime::setup_logging(name, common.log_level);
+    armada::runtime::apply_scheduling(common);
     std::set<std::uint32_t> unique;
     for (std::uint32_t id : options.arm_ids) {
       if (!unique.insert(id).second) throw armada::runtime::StartRefused("--id lists arm " + std::to_string(id) + " twice");

@@ -2,7 +2,9 @@
 // Every revision of the scenario's schedule is published at start, each as its own durable
 // instance with the simulated time it takes effect (agents switch by time, so lockstep runs stay
 // deterministic and late or restarted agents get all of them). It then follows the agents'
-// end-effector positions and reports, per revision, when every distance came within tolerance.
+// end-effector positions on the watch topic (every agent samples the same steps, 50 Hz of
+// simulated time: the coordinator is not in the loop and adds nothing to it) and reports, per
+// revision, when every distance came within tolerance.
 #include <map>
 #include <memory>
 #include <optional>
@@ -18,11 +20,6 @@ namespace {
 
 using runtime::SteadyClock;
 
-struct Watch {
-  std::unique_ptr<dds::Topic<armada_wire_EePosition>> topic;
-  std::unique_ptr<dds::Reader<armada_wire_EePosition>> reader;
-  std::optional<armada_wire_EePosition> latest;
-};
 
 struct RevisionProgress {
   std::optional<double> within_since_s;  // start of the current stretch within tolerance
@@ -37,14 +34,11 @@ class Coordinator {
         spec_(scenario.spec),
         shutdown_(shutdown),
         node_(common.domain_id, armada_wire_ROLE_COORDINATOR, 0, shutdown),
-        formation_writer_(node_.participant, node_.formation_topic) {
-    for (const core::ArmSpec& arm : spec_.arms) {
-      Watch w;
-      w.topic = std::make_unique<dds::Topic<armada_wire_EePosition>>(
-          node_.participant, armada_wire_EePosition_desc, runtime::ee_topic(arm.id), runtime::per_step_qos(common_.mode()));
-      w.reader = std::make_unique<dds::Reader<armada_wire_EePosition>>(node_.participant, *w.topic);
-      watches_.push_back(std::move(w));
-    }
+        formation_writer_(node_.participant, node_.formation_topic),
+        watch_topic_(node_.participant, armada_wire_EePosition_desc, runtime::kWatchTopic, runtime::watch_qos()),
+        // Keeps one sample per arm: a watch is the latest position, never a queue.
+        watch_reader_(node_.participant, watch_topic_, runtime::watch_qos()),
+        latest_(spec_.arms.size()) {
     progress_.resize(spec_.formations.size());
   }
 
@@ -83,9 +77,8 @@ class Coordinator {
     const double t = spec_.time_of_step(static_cast<std::int64_t>(step));
     const core::FormationRevision& revision = spec_.revision_at(t);
     Eigen::VectorXd p(2 * spec_.arm_count());
-    for (std::size_t i = 0; i < watches_.size(); ++i) {
-      p.segment<2>(2 * static_cast<Eigen::Index>(i)) =
-          core::Vec2(watches_[i].latest->p_world_m[0], watches_[i].latest->p_world_m[1]);
+    for (std::size_t i = 0; i < latest_.size(); ++i) {
+      p.segment<2>(2 * static_cast<Eigen::Index>(i)) = core::Vec2(latest_[i]->p_world_m[0], latest_[i]->p_world_m[1]);
     }
     const double err = core::Formation(spec_.arm_count(), revision.edges).distance_errors(p).cwiseAbs().maxCoeff();
     RevisionProgress& pr = progress_[revision.revision - 1];
@@ -113,16 +106,16 @@ class Coordinator {
     bool plant_seen = false;
     while (!shutdown_.requested()) {
       (void)node_.waitset.wait(DDS_MSECS(100));
-      for (Watch& w : watches_) {
-        (void)w.reader->take_with([&](const armada_wire_EePosition& e) {
-          if (runtime::all_finite(e.p_world_m, 2) && (!w.latest || e.step >= w.latest->step)) w.latest = e;
-        });
-      }
-      const bool all = std::all_of(watches_.begin(), watches_.end(), [](const Watch& w) { return w.latest.has_value(); });
+      (void)watch_reader_.take_with([&](const armada_wire_EePosition& e) {
+        const int index = spec_.index_of_id(e.arm_id);
+        if (index < 0 || !runtime::all_finite(e.p_world_m, 2)) return;  // not an arm of this run
+        std::optional<armada_wire_EePosition>& latest = latest_[static_cast<std::size_t>(index)];
+        if (!latest || e.step >= latest->step) latest = e;
+      });
+      const bool all = std::all_of(latest_.begin(), latest_.end(), [](const auto& l) { return l.has_value(); });
       if (all) {
-        const std::uint64_t step = watches_.front().latest->step;
-        const bool same = std::all_of(watches_.begin(), watches_.end(),
-                                      [step](const Watch& w) { return w.latest->step == step; });
+        const std::uint64_t step = latest_.front()->step;
+        const bool same = std::all_of(latest_.begin(), latest_.end(), [step](const auto& l) { return l->step == step; });
         if (same && (step > last_step_ || !evaluated_any_)) {
           evaluate(step);
           last_step_ = step;
@@ -164,7 +157,9 @@ class Coordinator {
   dds::ShutdownSignal& shutdown_;
   runtime::Node node_;
   dds::Writer<armada_wire_Formation> formation_writer_;
-  std::vector<Watch> watches_;
+  dds::Topic<armada_wire_EePosition> watch_topic_;
+  dds::Reader<armada_wire_EePosition> watch_reader_;
+  std::vector<std::optional<armada_wire_EePosition>> latest_;  // per arm, in scenario order
   std::vector<RevisionProgress> progress_;
   std::uint64_t last_step_ = 0;
   bool evaluated_any_ = false;
@@ -180,6 +175,9 @@ int main(int argc, char** argv) {
   armada::runtime::add_common_options(app, common);
   return armada::runtime::run_process(app, argc, argv, "armada-coordinator", [&] {
     armada::runtime::setup_logging("coordinator", common.log_level);
+    // Not in the loop: normal scheduling unless asked, so it never competes with the step threads.
+    if (common.rt_priority < 0) common.rt_priority = 0;
+    armada::runtime::apply_scheduling(common);
     const armada::io::LoadedScenario scenario = armada::io::load_scenario(common.scenario_path);
     armada::Coordinator coordinator(common, scenario, shutdown);
     return coordinator.run();

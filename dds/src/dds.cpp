@@ -146,12 +146,29 @@ Qos& Qos::resource_limits(std::int32_t max_samples, std::int32_t max_instances,
 
 std::string loopback_config() { return detail::kLoopbackProfile; }
 
+namespace {
+std::mutex overlay_mutex;
+std::string config_overlay;  // appended to every profile; empty: none
+}  // namespace
+
+void set_config_overlay(std::string xml) {
+  const std::lock_guard lock(overlay_mutex);
+  config_overlay = std::move(xml);
+}
+
 std::optional<std::string> default_config() {
+  std::string overlay;
+  {
+    const std::lock_guard lock(overlay_mutex);
+    overlay = config_overlay;
+  }
   const char* uri = std::getenv("CYCLONEDDS_URI");
   if (uri != nullptr && uri[0] != '\0') {
-    return std::nullopt;
+    if (overlay.empty()) return std::nullopt;
+    // dds_create_domain reads no environment of its own; Cyclone expands the reference.
+    return "${CYCLONEDDS_URI}," + overlay;
   }
-  return loopback_config();
+  return overlay.empty() ? loopback_config() : loopback_config() + "," + overlay;
 }
 
 namespace {
@@ -380,10 +397,21 @@ dds_entity_t create_writer(dds_entity_t participant, dds_entity_t topic,
                "dds_create_writer(" + topic_name + ")");
 }
 
+namespace {
+void call_data_available(dds_entity_t /*reader*/, void* arg) { (*static_cast<std::function<void()>*>(arg))(); }
+}  // namespace
+
 dds_entity_t create_reader(dds_entity_t participant, dds_entity_t topic,
-                           const std::string& topic_name, const Qos& qos) {
-  return check(dds_create_reader(participant, topic, qos.get(), nullptr),
-               "dds_create_reader(" + topic_name + ")");
+                           const std::string& topic_name, const Qos& qos,
+                           std::function<void()>* on_data_available) {
+  dds_listener_t* listener = nullptr;
+  if (on_data_available != nullptr) {
+    listener = dds_create_listener(on_data_available);
+    dds_lset_data_available(listener, &call_data_available);
+  }
+  const dds_entity_t reader = dds_create_reader(participant, topic, qos.get(), listener);
+  if (listener != nullptr) dds_delete_listener(listener);  // the reader keeps a copy
+  return check(reader, "dds_create_reader(" + topic_name + ")");
 }
 
 void set_status_mask(dds_entity_t entity, std::uint32_t mask) {

@@ -7,6 +7,7 @@
 
 #include "armada/dds/dds.hpp"
 #include "armada/io/scenario.hpp"
+#include "armada/runtime/realtime.hpp"
 
 namespace armada::runtime {
 
@@ -21,9 +22,40 @@ void add_common_options(CLI::App& app, CommonOptions& options) {
   app.add_option("--start-timeout", options.start_timeout_s, "Seconds to wait for peers before giving up")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  app.add_option("--rt-priority", options.rt_priority,
+                 "SCHED_FIFO priority for the step thread and DDS threads, with memory locked; 0 = normal "
+                 "scheduling; default 50 in realtime mode (where permitted), 0 in lockstep")
+      ->check(CLI::Range(0, 98));
+  app.add_option("--cpu-affinity", options.cpu_affinity, "CPUs this process may run on, e.g. 1 or 0-1 (default: any)")
+      ->check([](const std::string& text) {
+        try {
+          (void)parse_cpu_list(text);
+          return std::string();
+        } catch (const std::invalid_argument& e) {
+          return std::string(e.what());
+        }
+      });
   app.add_option("--log-level", options.log_level, "trace, debug, info, warn, error or off")
       ->capture_default_str()
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "off"}));
+}
+
+int effective_rt_priority(const CommonOptions& options) {
+  if (options.rt_priority >= 0) return options.rt_priority;
+  return options.mode() == Mode::kRealtime ? kDefaultRealtimePriority : 0;
+}
+
+void apply_scheduling(const CommonOptions& options) {
+  SchedulingRequest request;
+  request.priority = effective_rt_priority(options);
+  if (!options.cpu_affinity.empty()) request.cpus = parse_cpu_list(options.cpu_affinity);
+  const SchedulingResult result = apply_scheduling(request);
+  if (!result.problem.empty()) {
+    spdlog::warn("{}", result.problem);
+  } else if (result.fifo || result.pinned) {
+    spdlog::info("scheduling: {}{}", result.describe(),
+                 result.fifo ? fmt::format(" (priority {})", request.priority) : std::string());
+  }
 }
 
 void setup_logging(const std::string& name, const std::string& level) {

@@ -15,6 +15,7 @@
 
 #include "armada/core/agent_core.hpp"
 #include "armada/core/monitor.hpp"
+#include "armada/core/plant_core.hpp"
 #include "armada/core/system.hpp"
 
 namespace armada::core {
@@ -23,35 +24,32 @@ class ClosedLoop {
  public:
   explicit ClosedLoop(const SystemSpec& spec);
 
-  // Computes positions and torques for the current step (idempotent until advance()).
+  // Computes positions and torques for the current step (once; again only after advance()).
   void compute_commands();
   // Integrates one control period with the computed torques.
   void advance();
 
-  [[nodiscard]] std::int64_t step() const { return step_; }
-  [[nodiscard]] double time_s() const { return spec_.time_of_step(step_); }
-  [[nodiscard]] const std::vector<ArmState>& states() const { return states_; }
-  [[nodiscard]] const std::vector<Vec2>& tau_applied() const { return tau_applied_; }
+  [[nodiscard]] std::int64_t step() const { return plant_.step(); }
+  [[nodiscard]] double time_s() const { return plant_.time_s(); }
+  [[nodiscard]] const std::vector<ArmState>& states() const { return plant_.states(); }
+  [[nodiscard]] const std::vector<Vec2>& tau_applied() const { return plant_.tau_applied(); }
   // End-effector positions the agents published this step (stacked).
   [[nodiscard]] const Eigen::VectorXd& p_world_published() const { return p_published_; }
   // True end-effector positions from the plant's state (stacked).
-  [[nodiscard]] Eigen::VectorXd p_world_true() const;
+  [[nodiscard]] Eigen::VectorXd p_world_true() const { return plant_.p_world(); }
   [[nodiscard]] const FormationRevision& formation() const { return spec_.revision_at(time_s()); }
   // Every emulated link's statistics (plant → agent, neighbour, agent → plant).
   [[nodiscard]] std::vector<LinkStats> link_stats() const;
   [[nodiscard]] std::uint64_t terms_dropped() const;
-  [[nodiscard]] const std::vector<WatchdogStats>& watchdog_stats() const { return watchdog_.stats(); }
+  [[nodiscard]] const std::vector<WatchdogStats>& watchdog_stats() const { return plant_.watchdog_stats(); }
 
  private:
   const SystemSpec& spec_;
   std::vector<AgentCore> agents_;
-  CommandInbox commands_;
-  CommandWatchdog watchdog_;
+  PlantCore plant_;  // the same step logic armada-plant runs
   std::vector<std::vector<std::uint32_t>> neighbours_;
-  std::vector<ArmState> states_;
-  std::vector<Vec2> tau_applied_;
   Eigen::VectorXd p_published_;
-  std::int64_t step_ = 0;
+  bool computed_ = false;  // compute_commands() ran for this step
 };
 
 // Runs spec.step_count() periods and returns the monitor's statistics. `on_sample` sees the loop

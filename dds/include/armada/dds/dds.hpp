@@ -19,6 +19,8 @@
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <span>
@@ -140,6 +142,11 @@ std::string loopback_config();
 // non-empty (Cyclone then reads it), loopback_config() otherwise. So a process never leaves
 // loopback unless the user asks for it through CYCLONEDDS_URI.
 std::optional<std::string> default_config();
+
+// An XML fragment (a whole <CycloneDDS> document) added after the profile of every domain this
+// process creates from now on: the real-time thread scheduling, say. default_config() then
+// also covers CYCLONEDDS_URI, which it names as ${CYCLONEDDS_URI} for Cyclone to expand.
+void set_config_overlay(std::string xml);
 
 namespace detail {
 
@@ -280,8 +287,10 @@ dds_entity_t create_topic(dds_entity_t participant, const dds_topic_descriptor_t
                           std::size_t sample_size, const std::string& name, const Qos& qos);
 dds_entity_t create_writer(dds_entity_t participant, dds_entity_t topic,
                            const std::string& topic_name, const Qos& qos);
+// on_data_available: called (from Cyclone's thread) when samples arrive; may be null.
 dds_entity_t create_reader(dds_entity_t participant, dds_entity_t topic,
-                           const std::string& topic_name, const Qos& qos);
+                           const std::string& topic_name, const Qos& qos,
+                           std::function<void()>* on_data_available = nullptr);
 void set_status_mask(dds_entity_t entity, std::uint32_t mask);
 // Polls `count(entity)` until it reaches `at_least`; false on timeout or shutdown.
 bool wait_for_matched(std::uint32_t (*count)(dds_entity_t), dds_entity_t entity,
@@ -363,6 +372,25 @@ class Reader {
         infos_(loans_.size()),
         reader_(detail::create_reader(participant.handle(), topic.handle(), topic_name_, qos)) {}
 
+  // With on_data_available called on Cyclone's delivering thread (its receive thread, for data
+  // from other processes; the writer's thread for a writer in this process) as samples arrive:
+  // no waitset wake-up and no thread hop per sample. The callback must not block, and must not
+  // hold a lock of its own while writing (a write can deliver, in the same thread, to a reader
+  // of this process whose callback takes that lock). It is installed at creation: Cyclone 0.10
+  // does not fire a listener attached after data is pending. close() or destruction waits for
+  // a running callback to return.
+  Reader(const Participant& participant, const Topic<T>& topic, const Qos& qos,
+         std::function<void()> on_data_available, std::uint32_t max_batch = 16)
+      : topic_name_(topic.name()),
+        fixed_size_((topic.descriptor().m_flagset & DDS_TOPIC_FIXED_SIZE) != 0),
+        loans_(max_batch == 0 ? 1 : max_batch, nullptr),
+        infos_(loans_.size()),
+        callback_(std::make_unique<std::function<void()>>(std::move(on_data_available))),
+        reader_(detail::create_reader(participant.handle(), topic.handle(), topic_name_, qos, callback_.get())) {}
+
+  // Deletes the reader now (its callback is not called again once this returns).
+  void close() { reader_.reset(); }
+
   // Takes every available sample, loaning them from Cyclone (no allocation per call for
   // fixed-size types; sequences are allocated by Cyclone while loaned), and calls
   // f(const T&, const dds_sample_info_t&) -- or f(const T&) -- for each one with valid data.
@@ -406,6 +434,7 @@ class Reader {
   bool fixed_size_;
   std::vector<void*> loans_;
   std::vector<dds_sample_info_t> infos_;
+  std::unique_ptr<std::function<void()>> callback_;  // outlives reader_ (declared before it)
   Entity reader_;
 };
 

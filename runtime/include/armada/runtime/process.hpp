@@ -18,11 +18,23 @@ struct CommonOptions {
   std::string mode_name = "lockstep";
   double start_timeout_s = 20.0;
   std::string log_level = "info";
+  int rt_priority = -1;      // SCHED_FIFO priority; 0 = normal; -1 = the mode's default
+  std::string cpu_affinity;  // "0", "0,1", "0-1"; empty = any CPU
 
   [[nodiscard]] Mode mode() const { return mode_name == "realtime" ? Mode::kRealtime : Mode::kLockstep; }
 };
 
 void add_common_options(CLI::App& app, CommonOptions& options);
+
+// The real-time priority a mode runs at unless told otherwise: real time holds deadlines at
+// SCHED_FIFO 50 (ros2_control's default; above the kernel's threaded IRQs' 50 would starve
+// them); lockstep does not need it.
+inline constexpr int kDefaultRealtimePriority = 50;
+[[nodiscard]] int effective_rt_priority(const CommonOptions& options);
+
+// Applies --rt-priority / --cpu-affinity to this process (before any DDS entity exists) and
+// logs what is in force, or in one warning line why real-time scheduling is not.
+void apply_scheduling(const CommonOptions& options);
 
 // stderr logger named after the process ("agent 3"); level one of trace..off.
 void setup_logging(const std::string& name, const std::string& level);

@@ -4,7 +4,9 @@
 // reaches it; the arm id is in the name and, checked, in the sample):
 //   armada_state_<id>    JointState     plant → agent id
 //   armada_command_<id>  TorqueCommand  agent id → plant
-//   armada_ee_<id>       EePosition     agent id → its neighbours (and the coordinator)
+//   armada_ee_<id>       EePosition     agent id → its neighbours, every step
+//   armada_watch         EePosition     every agent → observers (the coordinator), one instance
+//                                       per arm, every kWatchPeriod of simulated time
 //   armada_formation     Formation      coordinator → all, one instance per revision
 //   armada_status        Status         everyone → everyone (life cycle, heartbeats)
 //
@@ -18,6 +20,8 @@
 //     realtime: BEST_EFFORT, VOLATILE. A lost sample is superseded a tick later, and the
 //       acknowledgements of a reliable protocol roughly double the packets per tick, which on a
 //       small host costs more latency than an occasional loss.
+//   watch: BEST_EFFORT, VOLATILE, KEEP_LAST 1 per arm: observers follow the formation at 50 Hz
+//     of simulated time without adding a message per agent per step to the loop.
 //   formation: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1 per revision instance: every revision
 //     reaches late and restarted agents while the coordinator lives.
 //   status: RELIABLE, TRANSIENT_LOCAL, liveliness AUTOMATIC with a short lease, readers keep 16
@@ -38,6 +42,12 @@ namespace armada::runtime {
 [[nodiscard]] std::string state_topic(std::uint32_t arm_id);
 [[nodiscard]] std::string command_topic(std::uint32_t arm_id);
 [[nodiscard]] std::string ee_topic(std::uint32_t arm_id);
+inline constexpr const char* kWatchTopic = "armada_watch";
+// Simulated time between two watch samples of an agent: 50 Hz, as fast as a person follows.
+inline constexpr double kWatchPeriodS = 0.02;
+// Steps between watch samples at this control period (≥ 1); every agent samples the same steps.
+[[nodiscard]] std::int64_t watch_every_steps(double control_period_s);
+[[nodiscard]] dds::Qos watch_qos();
 inline constexpr const char* kFormationTopic = "armada_formation";
 inline constexpr const char* kStatusTopic = "armada_status";
 
