@@ -59,7 +59,7 @@ protobuf_generate(TARGET armada_proto IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}/id
 target_include_directories(armada_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR}/proto ${CMAKE_CURRENT_BINARY_DIR}/proto/idl)
 target_link_libraries(armada_proto PUBLIC protobuf::libprotobuf)
 
-add_library(armada_io STATIC io/src/scenario.cpp io/src/record.cpp)
+add_library(armada_io STATIC io/src/scenario.cpp io/src/record.cpp io/src/generate.cpp)
 target_include_directories(armada_io PUBLIC io/include)
 target_link_libraries(armada_io PUBLIC armada_core armada_proto)
 target_compile_options(armada_io PRIVATE ${ARMADA_WARNINGS})

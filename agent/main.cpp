@@ -100,7 +100,7 @@ class Agent {
                        runtime::per_step_qos(common.mode())),
         ee_topic_(node_.participant, armada_wire_EePosition_desc, runtime::ee_topic(options.arm_id),
                   runtime::per_step_qos(common.mode())),
-        watch_topic_(node_.participant, armada_wire_EePosition_desc, runtime::kWatchTopic, runtime::watch_qos()),
+        watch_topic_(node_.participant, armada_wire_EePosition_desc, runtime::watch_topic(options.arm_id), runtime::watch_qos()),
         state_reader_(node_.participant, state_topic_, runtime::per_step_reader_qos(common.mode()),
                       [this] { on_sample([this] { take_state(); }); }),
         command_writer_(node_.participant, command_topic_),

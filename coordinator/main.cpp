@@ -2,7 +2,7 @@
 // Every revision of the scenario's schedule is published at start, each as its own durable
 // instance with the simulated time it takes effect (agents switch by time, so lockstep runs stay
 // deterministic and late or restarted agents get all of them). It then follows the agents'
-// end-effector positions on the watch topic (every agent samples the same steps, 50 Hz of
+// end-effector positions on the watch topics (every agent samples the same steps, 50 Hz of
 // simulated time: the coordinator is not in the loop and adds nothing to it) and reports, per
 // revision, when every distance came within tolerance.
 #include <map>
@@ -21,6 +21,11 @@ namespace {
 using runtime::SteadyClock;
 
 
+struct Watch {
+  std::unique_ptr<dds::Topic<armada_wire_EePosition>> topic;
+  std::unique_ptr<dds::Reader<armada_wire_EePosition>> reader;
+};
+
 struct RevisionProgress {
   std::optional<double> within_since_s;  // start of the current stretch within tolerance
   double max_error_m = 0.0;              // at the last evaluated step
@@ -35,10 +40,14 @@ class Coordinator {
         shutdown_(shutdown),
         node_(common.domain_id, armada_wire_ROLE_COORDINATOR, 0, shutdown),
         formation_writer_(node_.participant, node_.formation_topic),
-        watch_topic_(node_.participant, armada_wire_EePosition_desc, runtime::kWatchTopic, runtime::watch_qos()),
-        // Keeps one sample per arm: a watch is the latest position, never a queue.
-        watch_reader_(node_.participant, watch_topic_, runtime::watch_qos()),
         latest_(spec_.arms.size()) {
+    for (const core::ArmSpec& arm : spec_.arms) {
+      Watch w;
+      w.topic = std::make_unique<dds::Topic<armada_wire_EePosition>>(
+          node_.participant, armada_wire_EePosition_desc, runtime::watch_topic(arm.id), runtime::watch_qos());
+      w.reader = std::make_unique<dds::Reader<armada_wire_EePosition>>(node_.participant, *w.topic, runtime::watch_qos());
+      watches_.push_back(std::move(w));
+    }
     progress_.resize(spec_.formations.size());
   }
 
@@ -106,12 +115,12 @@ class Coordinator {
     bool plant_seen = false;
     while (!shutdown_.requested()) {
       (void)node_.waitset.wait(DDS_MSECS(100));
-      (void)watch_reader_.take_with([&](const armada_wire_EePosition& e) {
-        const int index = spec_.index_of_id(e.arm_id);
-        if (index < 0 || !runtime::all_finite(e.p_world_m, 2)) return;  // not an arm of this run
-        std::optional<armada_wire_EePosition>& latest = latest_[static_cast<std::size_t>(index)];
-        if (!latest || e.step >= latest->step) latest = e;
-      });
+      for (std::size_t i = 0; i < watches_.size(); ++i) {
+        (void)watches_[i].reader->take_with([&](const armada_wire_EePosition& e) {
+          if (e.arm_id != spec_.arms[i].id || !runtime::all_finite(e.p_world_m, 2)) return;
+          if (!latest_[i] || e.step >= latest_[i]->step) latest_[i] = e;
+        });
+      }
       const bool all = std::all_of(latest_.begin(), latest_.end(), [](const auto& l) { return l.has_value(); });
       if (all) {
         const std::uint64_t step = latest_.front()->step;
@@ -157,8 +166,7 @@ class Coordinator {
   dds::ShutdownSignal& shutdown_;
   runtime::Node node_;
   dds::Writer<armada_wire_Formation> formation_writer_;
-  dds::Topic<armada_wire_EePosition> watch_topic_;
-  dds::Reader<armada_wire_EePosition> watch_reader_;
+  std::vector<Watch> watches_;
   std::vector<std::optional<armada_wire_EePosition>> latest_;  // per arm, in scenario order
   std::vector<RevisionProgress> progress_;
   std::uint64_t last_step_ = 0;

@@ -302,11 +302,11 @@ write_permissions plant \
   'armada_command_*' armada_formation armada_status
 write_permissions coordinator \
   armada_formation armada_status -- \
-  'armada_ee_*' armada_status
+  'armada_watch_*' armada_status
 for a in "${agents[@]}"; do
   # Any agent may read any ee topic: formation revisions change the neighbour sets.
   write_permissions "agent-$a" \
-    "armada_command_$a" "armada_ee_$a" armada_status -- \
+    "armada_command_$a" "armada_ee_$a" "armada_watch_$a" armada_status -- \
     "armada_state_$a" 'armada_ee_*' armada_formation armada_status
 done
 

@@ -84,7 +84,7 @@ int main(int argc, char** argv) {
     c.step = 0;
     c.tau_nm[0] = std::numeric_limits<double>::infinity();  // non-finite
     (void)command_writer.try_write(c);
-    c.tau_nm[0] = 1e9;  // out of range
+    c.tau_nm[0] = 1e9;  // huge but finite: refused only as a step gone backwards, never for its size
     (void)command_writer.try_write(c);
     c.tau_nm[0] = 1.0;
     c.step = 1u << 30;  // from the future

@@ -194,7 +194,9 @@ TEST_F(Distributed, RogueSamplesAreRejectedCountedAndNeverUsed) {
   EXPECT_EQ(exit_code(wait_for(rogue, seconds(30))), 0);
   std::map<std::string, std::map<std::string, std::uint64_t>> counts;  // process → reason → count
   for (const auto& r : s.rejections()) counts[r.process()][r.reason()] += r.count();
-  for (const char* reason : {"non-finite value", "value out of range", "claims another arm's id",
+  // No "value out of range": a torque is never refused for its size, which the same law in
+  // `armada sim` may compute (a limit, if any, would come from the scenario).
+  for (const char* reason : {"non-finite value", "claims another arm's id",
                              "step ahead of the plant", "step went backwards", "formation revision refused"}) {
     EXPECT_GT(counts["plant"][reason], 0u) << "plant: " << reason;
   }

@@ -9,6 +9,7 @@
 #include <CLI/CLI.hpp>
 
 #include "armada/core/closed_loop.hpp"
+#include "armada/io/generate.hpp"
 #include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
 #include "armada/runtime/process.hpp"
@@ -92,6 +93,25 @@ void add_network_options(CLI::App& command, io::NetworkOverrides& o) {
 
 }  // namespace armada::tools
 
+// Writes a generated scenario once it loads and validates like any other (rigid, reachable,
+// clear of singular points), so what it writes is always runnable.
+int run_generate(const armada::io::StripOptions& options, const std::string& out_path) {
+  std::string text;
+  try {
+    text = armada::io::strip_scenario_text(options);
+  } catch (const std::invalid_argument& e) {
+    throw armada::io::ScenarioError(std::string("scenario: ") + e.what());
+  }
+  (void)armada::io::parse_scenario(text, "the generated scenario");
+  if (out_path.empty()) {
+    std::fputs(text.c_str(), stdout);
+  } else {
+    armada::io::write_text_file(out_path, text);
+    std::fprintf(stderr, "wrote %s (%d arms, %d PA)\n", out_path.c_str(), options.arms, options.passive_active);
+  }
+  return kExitOk;
+}
+
 int main(int argc, char** argv) {
   CLI::App app{
       "armada: distributed end-effector formation control of mixed fully-actuated and "
@@ -126,6 +146,18 @@ int main(int argc, char** argv) {
                       "Neighbour-delay search limit, steps (cost grows with its cube)")
       ->capture_default_str()->check(CLI::Range(1, 1000));
 
+  armada::io::StripOptions strip;
+  std::string scenario_out;
+  CLI::App* generate = app.add_subcommand(
+      "scenario", "Write a scenario of N arms (K passive-active) whose end-effectors form a triangulated strip.");
+  generate->add_option("--arms", strip.arms, "Number of arms N (>= 3)")->capture_default_str();
+  generate->add_option("--pa", strip.passive_active, "How many of them are passive-active (spread along the strip)")
+      ->capture_default_str();
+  generate->add_option("--side", strip.side_m, "Side of the strip's triangles, m")->capture_default_str();
+  generate->add_option("--seed", strip.seed, "Seed of the start offsets")->capture_default_str();
+  generate->add_option("--duration", strip.duration_s, "Simulated time, s")->capture_default_str();
+  generate->add_option("--out", scenario_out, "File to write (default: standard output)");
+
   armada::tools::RunOptions run_options;
   CLI::App* run = armada::tools::add_run_command(app, run_options);
   armada::tools::SweepOptions sweep_options;
@@ -135,6 +167,7 @@ int main(int argc, char** argv) {
     if (sim->parsed()) return run_sim(scenario_path, duration, out_dir, csv_every, quiet, sim_network);
     if (analyze->parsed()) return run_analyze(scenario_path, json, delay);
     if (run->parsed()) return armada::tools::run_distributed(run_options);
+    if (generate->parsed()) return run_generate(strip, scenario_out);
     if (sweep->parsed()) return armada::tools::run_sweep(sweep_options);
     return kExitBadInput;  // require_subcommand(1) makes this unreachable
   });

@@ -14,6 +14,7 @@ namespace armada::runtime {
 std::string state_topic(std::uint32_t arm_id) { return "armada_state_" + std::to_string(arm_id); }
 std::string command_topic(std::uint32_t arm_id) { return "armada_command_" + std::to_string(arm_id); }
 std::string ee_topic(std::uint32_t arm_id) { return "armada_ee_" + std::to_string(arm_id); }
+std::string watch_topic(std::uint32_t arm_id) { return "armada_watch_" + std::to_string(arm_id); }
 
 std::int64_t watch_every_steps(double control_period_s) {
   return std::max<std::int64_t>(1, std::llround(kWatchPeriodS / control_period_s));

@@ -15,7 +15,6 @@ namespace armada::runtime {
 
 // Reasons, as they appear in the record.
 inline constexpr const char* kNonFinite = "non-finite value";
-inline constexpr const char* kOutOfRange = "value out of range";
 inline constexpr const char* kWrongId = "claims another arm's id";
 inline constexpr const char* kStepBackwards = "step went backwards";
 inline constexpr const char* kStepAhead = "step ahead of the plant";

@@ -5,8 +5,8 @@
 //   armada_state_<id>    JointState     plant → agent id
 //   armada_command_<id>  TorqueCommand  agent id → plant
 //   armada_ee_<id>       EePosition     agent id → its neighbours, every step
-//   armada_watch         EePosition     every agent → observers (the coordinator), one instance
-//                                       per arm, every kWatchPeriod of simulated time
+//   armada_watch_<id>    EePosition     agent id → observers (the coordinator), every
+//                                       kWatchPeriodS of simulated time
 //   armada_formation     Formation      coordinator → all, one instance per revision
 //   armada_status        Status         everyone → everyone (life cycle, heartbeats)
 //
@@ -20,7 +20,7 @@
 //     realtime: BEST_EFFORT, VOLATILE. A lost sample is superseded a tick later, and the
 //       acknowledgements of a reliable protocol roughly double the packets per tick, which on a
 //       small host costs more latency than an occasional loss.
-//   watch: BEST_EFFORT, VOLATILE, KEEP_LAST 1 per arm: observers follow the formation at 50 Hz
+//   watch: BEST_EFFORT, VOLATILE, KEEP_LAST 1: observers follow the formation at 50 Hz
 //     of simulated time without adding a message per agent per step to the loop.
 //   formation: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1 per revision instance: every revision
 //     reaches late and restarted agents while the coordinator lives.
@@ -42,7 +42,7 @@ namespace armada::runtime {
 [[nodiscard]] std::string state_topic(std::uint32_t arm_id);
 [[nodiscard]] std::string command_topic(std::uint32_t arm_id);
 [[nodiscard]] std::string ee_topic(std::uint32_t arm_id);
-inline constexpr const char* kWatchTopic = "armada_watch";
+[[nodiscard]] std::string watch_topic(std::uint32_t arm_id);
 // Simulated time between two watch samples of an agent: 50 Hz, as fast as a person follows.
 inline constexpr double kWatchPeriodS = 0.02;
 // Steps between watch samples at this control period (≥ 1); every agent samples the same steps.

@@ -1,0 +1,340 @@
+#!/usr/bin/env python3
+"""armada's benchmark: every figure of docs/performance.md, measured in one run beside its anchors.
+
+Anchors, measured in the same run because this machine is shared and its speed drifts:
+  - the DDS floor: ddsperf ping/pong on armada's own loopback profile (one-way latency, round trip);
+  - optionally the same runs with another build (--compare BUILD_DIR, e.g. a build of the
+    commit before a change), one after the other, so a change is judged against itself.
+
+Measured: lockstep steps/s for 4, 6, 8, 16, 32 arms (Case 1, hexa6-mixed, generated strips);
+real time at 1 kHz and 2 kHz, idle and beside two busy loops (late / held / overrun fractions,
+command round trip p50 / p99 / max, convergence); resident memory per process; `armada sim`
+simulated seconds per wall second; `armada sweep` runs per second.
+
+Prints a table and writes JSON (--json, default out/bench/bench.json). --quick runs every
+measurement briefly (CI's smoke test: it checks that the benchmark runs, not how fast).
+Only stdlib; DDS stays on the loopback interface (the profile armada compiles in).
+"""
+import argparse
+import json
+import os
+import platform
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PROFILE = os.path.join(ROOT, "deploy", "cyclonedds-loopback.xml")
+
+
+def log(msg):
+    print(msg, file=sys.stderr, flush=True)
+
+
+class Busy:
+    """Two busy shell loops beside a run (the interference the real-time targets name)."""
+
+    def __init__(self, count=2):
+        self.count = count
+        self.procs = []
+
+    def __enter__(self):
+        for _ in range(self.count):
+            self.procs.append(subprocess.Popen(["sh", "-c", "while :; do :; done"], start_new_session=True))
+        return self
+
+    def __exit__(self, *exc):
+        for p in self.procs:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+
+
+def ddsperf_floor(seconds, domain):
+    """One-way latency and round trip of ddsperf ping/pong on armada's profile (listener mode)."""
+    exe = shutil.which("ddsperf")
+    if exe is None:
+        return {"error": "ddsperf not found (Debian package cyclonedds-tools)"}
+    env = dict(os.environ, CYCLONEDDS_URI="file://" + PROFILE)
+    pong = subprocess.Popen([exe, "-D", str(seconds + 2), "-i", str(domain), "pong"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(0.5)
+        out = subprocess.run([exe, "-D", str(seconds), "-i", str(domain), "ping"], env=env, capture_output=True,
+                             text=True, timeout=seconds + 30).stdout
+    finally:
+        pong.kill()
+        pong.wait()
+    # Lines like "... size 12 mean 12.6us min 9.3us 50% 12.2us 90% 12.6us 99% 17.3us max 927us cnt 39549"
+    medians, p99s, counts = [], [], []
+    for line in out.splitlines():
+        m = re.search(r"50% ([\d.]+)us .*99% ([\d.]+)us .*cnt (\d+)", line)
+        if m:
+            medians.append(float(m.group(1)))
+            p99s.append(float(m.group(2)))
+            counts.append(int(m.group(3)))
+    if len(medians) > 1:  # the first second includes discovery
+        medians, p99s, counts = medians[1:], p99s[1:], counts[1:]
+    if not medians:
+        return {"error": "ddsperf printed no latency (discovery failed?)"}
+    medians.sort()
+    one_way = medians[len(medians) // 2]
+    return {"one_way_p50_us": one_way, "one_way_p99_us": max(p99s), "round_trip_p50_us": 2 * one_way,
+            "round_trips_per_s": max(counts)}
+
+
+class Rss:
+    """Largest resident set per armada process kind, sampled every 0.25 s while a run goes on."""
+
+    NAMES = ("armada-plant", "armada-agent", "armada-coordinator")
+
+    def __init__(self):
+        self.max_kb = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self):
+        while not self._stop.wait(0.25):
+            for pid in os.listdir("/proc"):
+                if not pid.isdigit():
+                    continue
+                try:
+                    with open(f"/proc/{pid}/status") as f:
+                        fields = dict(line.split(":", 1) for line in f if ":" in line)
+                except OSError:
+                    continue
+                # The kernel keeps 15 characters of a name: armada-coordina(tor).
+                name = next((n for n in self.NAMES if n[:15] == fields.get("Name", "").strip()), None)
+                if name and "VmRSS" in fields:
+                    kb = int(fields["VmRSS"].split()[0])
+                    self.max_kb[name] = max(self.max_kb.get(name, 0), kb)
+
+    def __enter__(self):
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+
+
+def run_armada(build, args, timeout):
+    start = time.monotonic()
+    proc = subprocess.run([os.path.join(build, "armada")] + args, capture_output=True, text=True, timeout=timeout)
+    return proc, time.monotonic() - start
+
+
+def read_summary(out_dir):
+    with open(os.path.join(out_dir, "summary.json")) as f:
+        return json.load(f)
+
+
+def scenario_with_period(src, period_s, duration_s, work):
+    """Case 1 at another control period: the same file with its timing line replaced."""
+    text = open(src).read()
+    text = re.sub(r"control_period_s:\s*[\d.eE+-]+", f"control_period_s: {period_s}", text)
+    text = re.sub(r"duration_s:\s*[\d.eE+-]+", f"duration_s: {duration_s}", text)
+    path = os.path.join(work, f"case1-{int(round(1 / period_s))}hz.txtpb")
+    with open(path, "w") as f:
+        f.write(text)
+    return path
+
+
+def lockstep(build, scenario, steps, work, label, domain):
+    out = os.path.join(work, f"lockstep-{label}")
+    period = 0.001
+    proc, _ = run_armada(build, ["run", scenario, "--duration", f"{steps * period:g}", "--out", out, "--csv-every",
+                                 "1000"], timeout=600)
+    if proc.returncode not in (0, 1):
+        return {"error": f"armada run exited {proc.returncode}: {proc.stderr.strip().splitlines()[-1:]}"}
+    s = read_summary(out)
+    t = s["timing"]
+    ticks, wall = int(t["ticks"]), float(t["wall_time_s"])
+    rtt = t.get("command_round_trip", {})
+    return {"arms": len(s["arms"]), "steps": ticks, "wall_s": wall, "steps_per_s": ticks / wall,
+            "arm_steps_per_s": ticks * len(s["arms"]) / wall, "round_trip_p50_us": rtt.get("p50_us"),
+            "round_trip_p99_us": rtt.get("p99_us")}
+
+
+def realtime(build, scenario, work, label, domain, busy):
+    out = os.path.join(work, f"realtime-{label}")
+    with Rss() as rss:
+        if busy:
+            with Busy():
+                proc, _ = run_armada(build, ["run", scenario, "--mode", "realtime", "--out", out, "--csv-every",
+                                             "1000"], timeout=900)
+        else:
+            proc, _ = run_armada(build, ["run", scenario, "--mode", "realtime", "--out", out, "--csv-every", "1000"],
+                               timeout=900)
+    if proc.returncode not in (0, 1):
+        return {"error": f"armada run exited {proc.returncode}: {proc.stderr.strip().splitlines()[-1:]}"}
+    s = read_summary(out)
+    t = s["timing"]
+    ticks, arms = int(t["ticks"]), len(s["arms"])
+    commands = ticks * arms
+    rtt = t.get("command_round_trip", {})
+    sched = "unknown"
+    plant_log = os.path.join(out, "logs", "plant.log")
+    if os.path.exists(plant_log):
+        text = open(plant_log).read()
+        sched = "SCHED_FIFO" if "SCHED_FIFO" in text else "normal (real-time scheduling not permitted)"
+    return {"ticks": ticks, "converged": bool(s.get("converged")),
+            "late_fraction": int(t.get("missing_commands_held", 0)) / commands,
+            "late_after_deadline_fraction": int(t.get("late_commands", 0)) / commands,
+            "overruns": int(t.get("tick_overruns", 0)), "overrun_fraction": int(t.get("tick_overruns", 0)) / ticks,
+            "round_trip_p50_us": rtt.get("p50_us"), "round_trip_p99_us": rtt.get("p99_us"),
+            "round_trip_max_us": rtt.get("max_us"), "scheduling": sched, "rss_kb": rss.max_kb}
+
+
+def sim_speed(build, scenario, duration, work):
+    proc, wall = run_armada(build, ["sim", scenario, "--duration", f"{duration:g}", "--out",
+                                    os.path.join(work, "sim"), "--csv-every", "1000", "--quiet"], timeout=600)
+    if proc.returncode not in (0, 1):
+        return {"error": f"armada sim exited {proc.returncode}"}
+    return {"simulated_s": duration, "wall_s": wall, "sim_s_per_wall_s": duration / wall}
+
+
+def sweep_speed(build, scenario, points, duration, work):
+    path = os.path.join(work, "bench-sweep.txtpb")
+    values = ", ".join(f"{0.001 * i:g}" for i in range(points))
+    with open(path, "w") as f:
+        f.write(f'scenario: "{os.path.abspath(scenario)}"\n'
+                f'axes {{ parameter: "neighbour_delay_s" values: [{values}] }}\n'
+                f"duration_s: {duration}\n")
+    proc, wall = run_armada(build, ["sweep", path, "--out", os.path.join(work, "sweep")], timeout=900)
+    if proc.returncode not in (0, 1):
+        return {"error": f"armada sweep exited {proc.returncode}: {proc.stderr.strip().splitlines()[-1:]}"}
+    return {"runs": points, "simulated_s_each": duration, "wall_s": wall, "runs_per_s": points / wall}
+
+
+def generated(build, arms, pa, work):
+    path = os.path.join(work, f"strip{arms}.txtpb")
+    subprocess.run([os.path.join(build, "armada"), "scenario", "--arms", str(arms), "--pa", str(pa), "--out", path],
+                   check=True, capture_output=True)
+    return path
+
+
+def measure(build, args, work, domain):
+    quick = args.quick
+    scen = os.path.join(ROOT, "scenarios")
+    case1 = os.path.join(scen, "paper-case1.txtpb")
+    r = {"build": build}
+    log(f"[{build}] lockstep")
+    sizes = [(4, case1), (6, os.path.join(scen, "hexa6-mixed.txtpb"))]
+    sizes += [(n, generated(build, n, 0, work)) for n in (8, 16, 32)]
+    r["lockstep"] = {}
+    for n, path in sizes:
+        steps = (300 if quick else 10000) if n <= 8 else (200 if quick else 3000)
+        r["lockstep"][str(n)] = lockstep(build, path, steps, work, f"{n}", domain)
+        log(f"  {n} arms: {r['lockstep'][str(n)]}")
+    rt_duration = 2 if quick else args.realtime_duration
+    r["realtime"] = {}
+    for hz in (1000, 2000):
+        path = scenario_with_period(case1, 1.0 / hz, rt_duration, work)
+        for busy in (False, True):
+            key = f"{hz}hz-{'busy' if busy else 'idle'}"
+            log(f"[{build}] realtime {key}")
+            r["realtime"][key] = realtime(build, path, work, key, domain, busy)
+            log(f"  {r['realtime'][key]}")
+    log(f"[{build}] sim and sweep")
+    r["sim"] = sim_speed(build, case1, 2 if quick else 20, work)
+    r["sweep"] = sweep_speed(build, case1, 2 if quick else 8, 1 if quick else 10, work)
+    return r
+
+
+def chain_rate(floor):
+    """Steps/s of a three-hop causal chain (state → position → command) at ddsperf's one-way latency."""
+    one_way = floor.get("one_way_p50_us")
+    return 1e6 / (3 * one_way) if one_way else None
+
+
+def fmt(v, spec="{:.3g}"):
+    return "-" if v is None else spec.format(v)
+
+
+def print_table(result):
+    floor = result["floor"]
+    print(f"machine: {result['machine']['cpus']} CPUs, {result['machine']['kernel']}; {result['when']}")
+    if "error" in floor:
+        print(f"ddsperf floor: {floor['error']}")
+    else:
+        print(f"ddsperf floor: one-way p50 {floor['one_way_p50_us']:.1f} us (p99 {floor['one_way_p99_us']:.1f}), "
+              f"round trip {floor['round_trip_p50_us']:.1f} us; a 3-hop chain at that latency: "
+              f"{chain_rate(floor):.0f} steps/s")
+    builds = result["runs"]
+    head = "".join(f" | {os.path.basename(os.path.dirname(b['build'] + '/')) or b['build']:>22}" for b in builds)
+    print(f"{'measure':<44}{head}")
+    rows = [("lockstep steps/s, N = " + n, lambda b, n=n: b["lockstep"][n].get("steps_per_s"), "{:.0f}")
+            for n in builds[0]["lockstep"]]
+    rows += [("lockstep arm-steps/s, N = " + n, lambda b, n=n: b["lockstep"][n].get("arm_steps_per_s"), "{:.0f}")
+             for n in builds[0]["lockstep"]]
+    rows.append(("lockstep Case 1 round trip p50 us", lambda b: b["lockstep"]["4"].get("round_trip_p50_us"), "{:.0f}"))
+    for key in builds[0]["realtime"]:
+        rows += [
+            (f"realtime {key}: late %", lambda b, k=key: 100 * b["realtime"][k].get("late_fraction", float("nan")), "{:.3f}"),
+            (f"realtime {key}: overruns", lambda b, k=key: b["realtime"][k].get("overruns"), "{:.0f}"),
+            (f"realtime {key}: rtt p50/p99/max us", lambda b, k=key: "/".join(
+                fmt(b["realtime"][k].get(x), "{:.0f}") for x in ("round_trip_p50_us", "round_trip_p99_us",
+                                                                  "round_trip_max_us")), "{}"),
+            (f"realtime {key}: converged", lambda b, k=key: b["realtime"][k].get("converged"), "{}"),
+        ]
+    rows.append(("resident memory, plant / agent / coord. MB", lambda b: "/".join(
+        fmt(b["realtime"]["1000hz-idle"].get("rss_kb", {}).get(n, 0) / 1024, "{:.1f}") for n in Rss.NAMES), "{}"))
+    rows.append(("sim: simulated s per wall s", lambda b: b["sim"].get("sim_s_per_wall_s"), "{:.1f}"))
+    rows.append(("sweep: runs per s", lambda b: b["sweep"].get("runs_per_s"), "{:.2f}"))
+    for name, get, spec in rows:
+        cells = ""
+        for b in builds:
+            try:
+                v = get(b)
+                cells += f" | {fmt(v, spec):>22}"
+            except (KeyError, TypeError):
+                cells += f" | {'-':>22}"
+        print(f"{name:<44}{cells}")
+    lk = builds[0]["lockstep"].get("4", {})
+    chain = chain_rate(floor)
+    if chain and lk.get("steps_per_s"):
+        print(f"lockstep Case 1 / 3-hop chain at the floor's latency: {lk['steps_per_s'] / chain:.2f}")
+    n4, n32 = builds[0]["lockstep"].get("4", {}), builds[0]["lockstep"].get("32", {})
+    if n4.get("arm_steps_per_s") and n32.get("arm_steps_per_s"):
+        print(f"arm-steps/s, N = 4 over N = 32: {n4['arm_steps_per_s'] / n32['arm_steps_per_s']:.2f}")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--build", default=os.path.join(ROOT, "build"), help="build directory to measure")
+    ap.add_argument("--compare", action="append", default=[],
+                    help="another build directory measured in the same run (repeatable)")
+    ap.add_argument("--quick", action="store_true", help="every measurement briefly (smoke test)")
+    ap.add_argument("--realtime-duration", type=float, default=60.0, help="seconds per real-time run")
+    ap.add_argument("--domain", type=int, default=0,
+                    help="DDS domain for ddsperf (default: one from this process id; armada run leases its own)")
+    ap.add_argument("--json", default=os.path.join(ROOT, "out", "bench", "bench.json"), help="JSON output")
+    args = ap.parse_args()
+    domain = args.domain or 180 + os.getpid() % 40
+    for b in [args.build] + args.compare:
+        if not os.path.exists(os.path.join(b, "armada")):
+            sys.exit(f"bench: error: {b}/armada not found (build first: bash deploy/build.sh)")
+    result = {"when": time.strftime("%Y-%m-%d %H:%M:%S"), "quick": args.quick,
+              "machine": {"cpus": os.cpu_count(), "kernel": platform.release(), "host": platform.node()}}
+    with tempfile.TemporaryDirectory(prefix="armada-bench-") as work:
+        log("ddsperf floor")
+        result["floor"] = ddsperf_floor(2 if args.quick else 5, domain)
+        log(f"  {result['floor']}")
+        result["runs"] = [measure(os.path.abspath(b), args, work, domain) for b in [args.build] + args.compare]
+    floor = result["floor"]
+    result["lockstep_case1_over_chain"] = (result["runs"][0]["lockstep"]["4"].get("steps_per_s", 0) /
+                                           chain_rate(floor)) if chain_rate(floor) else None
+    os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
+    with open(args.json, "w") as f:
+        json.dump(result, f, indent=2)
+    print_table(result)
+    print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()
