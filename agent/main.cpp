@@ -231,7 +231,7 @@ class Agent {
       if (!listening_) return;  // before the run: left in the reader for start_listening()
       take();
       step(out);
-      timed = realtime_ && next_deadline_ns().has_value();
+      timed = next_deadline_ns().has_value();
     }
     send(out);
     if (timed) timer_.notify_one();  // a delay or a neighbour wait now falls due: see control_loop
@@ -324,6 +324,7 @@ class Agent {
 
   // Real time: when the step next has something to do without a sample arriving.
   [[nodiscard]] std::optional<std::int64_t> next_deadline_ns() const {
+    if (!realtime_) return std::nullopt;  // lockstep's link delays count in steps, not time
     std::optional<std::int64_t> next = core_->next_state_arrival();
     if (pending_ && !plant_lost_ && neighbour_wait_ > SteadyClock::duration::zero()) {
       const std::int64_t wait_end = std::chrono::duration_cast<std::chrono::nanoseconds>(
