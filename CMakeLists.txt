@@ -27,6 +27,7 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Protobuf REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(spdlog REQUIRED)
+find_package(fmt REQUIRED)
 find_package(CycloneDDS REQUIRED)
 find_package(GTest REQUIRED)
 find_package(Threads REQUIRED)
@@ -61,7 +62,7 @@ target_link_libraries(armada_proto PUBLIC protobuf::libprotobuf)
 
 add_library(armada_io STATIC io/src/scenario.cpp io/src/record.cpp io/src/generate.cpp)
 target_include_directories(armada_io PUBLIC io/include)
-target_link_libraries(armada_io PUBLIC armada_core armada_proto)
+target_link_libraries(armada_io PUBLIC armada_core armada_proto PRIVATE fmt::fmt)
 target_compile_options(armada_io PRIVATE ${ARMADA_WARNINGS})
 
 # DDS: wire types, the RAII layer, and what the three processes share.

@@ -212,20 +212,24 @@ def sweep_speed(build, scenario, points, duration, work):
 
 
 def generated(build, arms, pa, work):
+    """A strip of `arms` arms, made by `build`'s armada scenario (the measured build's, so a
+    --compare build older than the generator runs the same files)."""
     path = os.path.join(work, f"strip{arms}.txtpb")
+    if os.path.exists(path):
+        return path
     subprocess.run([os.path.join(build, "armada"), "scenario", "--arms", str(arms), "--pa", str(pa), "--out", path],
                    check=True, capture_output=True)
     return path
 
 
-def measure(build, args, work, domain):
+def measure(build, args, work, domain, primary):
     quick = args.quick
     scen = os.path.join(ROOT, "scenarios")
     case1 = os.path.join(scen, "paper-case1.txtpb")
     r = {"build": build}
     log(f"[{build}] lockstep")
     sizes = [(4, case1), (6, os.path.join(scen, "hexa6-mixed.txtpb"))]
-    sizes += [(n, generated(build, n, 0, work)) for n in (8, 16, 32)]
+    sizes += [(n, generated(primary, n, 0, work)) for n in (8, 16, 32)]
     r["lockstep"] = {}
     for n, path in sizes:
         steps = (300 if quick else 10000) if n <= 8 else (200 if quick else 3000)
@@ -325,7 +329,8 @@ def main():
         log("ddsperf floor")
         result["floor"] = ddsperf_floor(2 if args.quick else 5, domain)
         log(f"  {result['floor']}")
-        result["runs"] = [measure(os.path.abspath(b), args, work, domain) for b in [args.build] + args.compare]
+        primary = os.path.abspath(args.build)
+        result["runs"] = [measure(os.path.abspath(b), args, work, domain, primary) for b in [args.build] + args.compare]
     floor = result["floor"]
     result["lockstep_case1_over_chain"] = (result["runs"][0]["lockstep"]["4"].get("steps_per_s", 0) /
                                            chain_rate(floor)) if chain_rate(floor) else None

@@ -8,7 +8,8 @@ add_executable(armada_core_tests
   test_analysis.cpp
   test_network.cpp
   test_delay.cpp
-  test_faults.cpp)
+  test_faults.cpp
+  test_plant_core.cpp)
 target_link_libraries(armada_core_tests PRIVATE armada_core GTest::gtest_main)
 target_compile_options(armada_core_tests PRIVATE ${ARMADA_WARNINGS})
 gtest_discover_tests(armada_core_tests DISCOVERY_TIMEOUT 30)
@@ -50,3 +51,9 @@ add_dependencies(armada_security_tests armada_inject)
 target_compile_definitions(armada_security_tests PRIVATE ARMADA_INJECT="$<TARGET_FILE:armada_inject>")
 # Real time is what these measure, so they run alone: a parallel test would take their cores.
 armada_process_tests(armada_realtime_tests test_realtime.cpp TIMEOUT 300 RUN_SERIAL TRUE)
+
+# runtime/ without other processes: scheduling, CPU lists, listeners (one in-process domain).
+add_executable(armada_runtime_tests test_runtime.cpp)
+target_link_libraries(armada_runtime_tests PRIVATE armada_runtime GTest::gtest_main)
+target_compile_options(armada_runtime_tests PRIVATE ${ARMADA_WARNINGS})
+gtest_discover_tests(armada_runtime_tests DISCOVERY_TIMEOUT 30)

@@ -34,10 +34,13 @@ TEST(Realtime, Case1ConvergesWithSaneTiming) {
   EXPECT_LT(rtt.p50_us(), 1000.0);              // the median command is in within its 1 ms tick
   EXPECT_LE(rtt.p50_us(), rtt.p99_us());
   EXPECT_LE(rtt.p99_us(), rtt.max_us());
-  // On a shared 2-core host a share of commands misses the 0.6 ms deadline (≈ 8 % alone, 25 %
-  // with another simulation running beside it); the run must still converge, and the misses must
-  // stay a minority.
-  EXPECT_LT(t.missing_commands_held(), 4u * 20001u / 2);
+  // Measured on this 2-core machine kind (docs/performance.md): at SCHED_FIFO, where permitted,
+  // 0-0.05 % of commands miss the 0.6 ms deadline, alone or beside two busy loops; at normal
+  // priority ≈ 1 % alone. The bounds leave a factor of 10-20 for a shared CI host.
+  const bool fifo = slurp(dir + "/logs/plant.log").find("SCHED_FIFO") != std::string::npos;
+  const double missed = static_cast<double>(t.missing_commands_held()) / (4.0 * 20001.0);
+  EXPECT_LT(missed, fifo ? 0.01 : 0.2) << (fifo ? "at SCHED_FIFO" : "at normal priority");
+  EXPECT_LT(t.tick_overruns(), fifo ? 20u : 400u);  // ≤ 0.1 % / 2 % of ticks: the simulator kept time
   EXPECT_EQ(t.rejected_samples(), 0u);
 }
 

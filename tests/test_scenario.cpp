@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "armada/core/closed_loop.hpp"
+#include "armada/io/generate.hpp"
 #include "armada/io/scenario.hpp"
 
 namespace armada::io {
@@ -253,6 +254,41 @@ TEST_P(PaperCase, ConvergesWithinItsHorizon) {
 
 INSTANTIATE_TEST_SUITE_P(Paper, PaperCase,
                          ::testing::Values("paper-case1", "paper-case2", "paper-case3"));
+
+}  // namespace
+}  // namespace armada::io
+
+// Generated strips (armada scenario): loadable, the right size, reachable for any K, and the
+// formation they describe is reached (the paper's law, 1 ms).
+namespace armada::io {
+namespace {
+
+TEST(StripScenario, LoadsWithNArmsKPaAnd2NMinus3Edges) {
+  for (const auto& [n, k] : std::vector<std::pair<int, int>>{{3, 0}, {8, 3}, {16, 0}, {32, 4}, {7, 7}}) {
+    const LoadedScenario s = parse_scenario(strip_scenario_text({.arms = n, .passive_active = k}), "strip");
+    EXPECT_EQ(s.spec.arm_count(), n);
+    int pa = 0;
+    for (const core::ArmSpec& a : s.spec.arms) pa += a.actuation == core::Actuation::kPassiveActive;
+    EXPECT_EQ(pa, k) << n;
+    EXPECT_EQ(s.spec.formations.front().edges.size(), static_cast<std::size_t>(2 * n - 3));
+  }
+}
+
+TEST(StripScenario, SixArmsTwoPassiveActiveConverge) {
+  const LoadedScenario s = parse_scenario(strip_scenario_text({.arms = 6, .passive_active = 2}), "strip");
+  EXPECT_TRUE(core::simulate(s.spec).converged);
+}
+
+TEST(StripScenario, BadOptionsAreNamed) {
+  EXPECT_THROW((void)strip_scenario_text({.arms = 2}), std::invalid_argument);
+  EXPECT_THROW((void)strip_scenario_text({.arms = 5, .passive_active = 6}), std::invalid_argument);
+  EXPECT_THROW((void)strip_scenario_text({.arms = 5, .side_m = -1}), std::invalid_argument);
+  try {
+    (void)strip_scenario_text({.arms = 4, .passive_active = -1});
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("--pa -1"), std::string::npos) << e.what();
+  }
+}
 
 }  // namespace
 }  // namespace armada::io

@@ -29,6 +29,8 @@ struct RunOptions {
   std::optional<double> neighbour_wait_s;          // realtime, passed to the agents
   std::optional<double> command_deadline_fraction;  // realtime, passed to the plant
   std::string late_policy = "zero";                 // realtime, passed to the plant
+  int rt_priority = -1;       // plant and agents: SCHED_FIFO priority; −1 = the mode's default
+  std::string cpu_affinity;   // every child: CPUs it may run on
   bool quiet = false;
   io::NetworkOverrides network;
   std::string security_dir;  // deploy/security-init.sh output: each child runs with its own identity

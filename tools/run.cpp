@@ -26,6 +26,7 @@
 
 #include <CLI/CLI.hpp>
 #include <fcntl.h>
+#include <fmt/format.h>
 #include <google/protobuf/util/json_util.h>
 #include <sys/prctl.h>
 #include <sys/wait.h>
@@ -34,6 +35,8 @@
 #include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
 #include "armada/runtime/domain_lease.hpp"
+#include "armada/runtime/process.hpp"
+#include "armada/runtime/realtime.hpp"
 #include "armada/runtime/status.hpp"
 #include "tools/commands.hpp"
 
@@ -269,6 +272,11 @@ CLI::App* add_run_command(CLI::App& app, RunOptions& o) {
                   "realtime: torque for an arm whose command is late: hold (the last one) or zero (coast)")
       ->capture_default_str()
       ->check(CLI::IsMember({"hold", "zero"}));
+  run->add_option("--rt-priority", o.rt_priority,
+                  "SCHED_FIFO priority of the plant's and agents' step and DDS threads, memory locked; 0 = normal "
+                  "scheduling; default 50 in realtime (where permitted), 0 in lockstep")
+      ->check(CLI::Range(0, 98));
+  run->add_option("--cpu-affinity", o.cpu_affinity, "CPUs every process may run on, e.g. 1 or 0-1 (default: any)");
   run->add_flag("--quiet", o.quiet, "Print only errors");
   run->add_option("--security", o.security_dir,
                   "Run with DDS Security: the directory deploy/security-init.sh wrote (each process gets its own "
@@ -401,8 +409,22 @@ int run_distributed(const RunOptions& o) {
   sigaddset(&blocked, SIGHUP);
   ::sigprocmask(SIG_BLOCK, &blocked, nullptr);
 
-  const std::vector<std::string> common = {scenario_path, "--domain", std::to_string(domain), "--mode", o.mode,
-                                           "--start-timeout", std::to_string(o.start_timeout_s)};
+  std::vector<std::string> common = {scenario_path, "--domain", std::to_string(domain), "--mode", o.mode,
+                                     "--start-timeout", fmt::format("{}", o.start_timeout_s)};
+  if (!o.cpu_affinity.empty()) {
+    (void)runtime::parse_cpu_list(o.cpu_affinity);  // a bad list is refused here, not by six children
+    common.insert(common.end(), {"--cpu-affinity", o.cpu_affinity});
+  }
+  // Real-time scheduling: the children apply it; whether it will be refused is said once here.
+  runtime::CommonOptions as_child;
+  as_child.mode_name = o.mode;
+  as_child.rt_priority = o.rt_priority;
+  const int rt_priority = runtime::effective_rt_priority(as_child);
+  if (rt_priority > 0 && !o.quiet) {
+    if (const auto refusal = runtime::realtime_refusal(rt_priority)) {
+      std::fprintf(stderr, "armada run: %s: the plant and agents run at normal priority\n", refusal->c_str());
+    }
+  }
   Supervisor supervisor(blocked);
   auto with = [&](std::vector<std::string> extra) {
     std::vector<std::string> args = common;
@@ -429,19 +451,16 @@ int run_distributed(const RunOptions& o) {
   supervisor.spawn("coordinator", bin + "/armada-coordinator", common, logs + "/coordinator.log", env["coordinator"]);
   std::vector<std::string> plant_args = {"--out", o.out_dir, "--csv-every", std::to_string(o.csv_every),
                                          "--late-policy", o.late_policy};
-  if (o.duration_s) {
-    plant_args.push_back("--duration");
-    plant_args.push_back(std::to_string(*o.duration_s));
-  }
-  if (o.command_deadline_fraction) {
-    plant_args.push_back("--command-deadline");
-    plant_args.push_back(std::to_string(*o.command_deadline_fraction));
-  }
   std::vector<std::string> agent_extra;
-  if (o.neighbour_wait_s) {
-    agent_extra.push_back("--neighbour-wait");
-    agent_extra.push_back(std::to_string(*o.neighbour_wait_s));
+  if (o.rt_priority >= 0) {
+    for (auto* args : {&plant_args, &agent_extra}) args->insert(args->end(), {"--rt-priority", std::to_string(o.rt_priority)});
   }
+  // Numbers pass in their shortest exact form ("5e-07", not to_string's "0.000000").
+  if (o.duration_s) plant_args.insert(plant_args.end(), {"--duration", fmt::format("{}", *o.duration_s)});
+  if (o.command_deadline_fraction) {
+    plant_args.insert(plant_args.end(), {"--command-deadline", fmt::format("{}", *o.command_deadline_fraction)});
+  }
+  if (o.neighbour_wait_s) agent_extra.insert(agent_extra.end(), {"--neighbour-wait", fmt::format("{}", *o.neighbour_wait_s)});
   supervisor.spawn("plant", bin + "/armada-plant", with(plant_args), logs + "/plant.log", env["plant"]);
   for (const core::ArmSpec& arm : scenario.spec.arms) {
     supervisor.spawn("agent " + std::to_string(arm.id), bin + "/armada-agent",
