@@ -37,7 +37,9 @@
 #include "armada/core/agent_core.hpp"
 #include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
+#include "armada/runtime/adapters.hpp"
 #include "armada/runtime/node.hpp"
+#include "armada/runtime/plant_presence.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/rejections.hpp"
 
@@ -67,7 +69,7 @@ std::string stats_path_for(const std::string& pattern, std::uint32_t id) {
 struct NeighbourLink {
   std::unique_ptr<dds::Topic<armada_wire_EePosition>> topic;
   std::unique_ptr<dds::Reader<armada_wire_EePosition>> reader;
-  std::optional<armada_wire_EePosition> latest;
+  std::int64_t latest_step = -1;  // of the newest position taken
 };
 
 // What one pass of the step logic decided to send; written once the lock is released.
@@ -239,25 +241,23 @@ class Agent {
 
   void take_state() {
     (void)state_reader_.take_with([&](const armada_wire_JointState& s) {
-      // Formatted only for a rejection: valid samples, every step, cost no string.
-      auto what = [&] { return fmt::format("joint state step {}", s.step); };
-      if (s.arm_id != options_.arm_id) {
-        rejections_.count(runtime::kWrongId, what() + fmt::format(" claiming arm {}", s.arm_id), *log_);
+      const auto step = static_cast<std::int64_t>(s.step);
+      if (const char* reason = runtime::check(s, options_.arm_id)) {
+        rejections_.count(reason, fmt::format("joint state step {} of arm {}", s.step, s.arm_id), *log_);
         return;
       }
-      if (!runtime::all_finite(s.q_rad, 2) || !runtime::all_finite(s.q_dot_rad_s, 2) || !std::isfinite(s.t_s)) {
-        rejections_.count(runtime::kNonFinite, what(), *log_);
-        return;
+      switch (runtime::step_order(step, last_received_step_)) {
+        case runtime::StepOrder::kRepeat:
+          return;
+        case runtime::StepOrder::kBackwards:
+          rejections_.count(runtime::kStepBackwards,
+                            fmt::format("joint state step {} after step {}", s.step, last_received_step_), *log_);
+          return;
+        case runtime::StepOrder::kNew:
+          break;
       }
-      if (static_cast<std::int64_t>(s.step) == last_received_step_) return;  // a repeat
-      if (static_cast<std::int64_t>(s.step) < last_received_step_) {
-        rejections_.count(runtime::kStepBackwards, what() + fmt::format(" after step {}", last_received_step_), *log_);
-        return;
-      }
-      last_received_step_ = static_cast<std::int64_t>(s.step);
-      core_->receive_state(last_received_step_,
-                           core::ArmState{core::Vec2(s.q_rad[0], s.q_rad[1]), core::Vec2(s.q_dot_rad_s[0], s.q_dot_rad_s[1])},
-                           runtime::steady_now_ns());
+      last_received_step_ = step;
+      core_->receive_state(step, runtime::from_wire(s), runtime::steady_now_ns());
       if (realtime_) {
         received_[s.step] = s;  // answered once its emulated delay has passed
         return;
@@ -269,24 +269,23 @@ class Agent {
   void take_neighbour(std::uint32_t id) {
     NeighbourLink& link = links_.at(id);
     (void)link.reader->take_with([&](const armada_wire_EePosition& p) {
-      // Formatted only for a rejection: valid samples, every step, cost no string.
-      auto what = [&] { return fmt::format("position of arm {} step {}", id, p.step); };
-      if (p.arm_id != id) {
-        rejections_.count(runtime::kWrongId, what() + fmt::format(" claiming arm {}", p.arm_id), *log_);
+      const auto step = static_cast<std::int64_t>(p.step);
+      if (const char* reason = runtime::check(p, id)) {
+        rejections_.count(reason, fmt::format("position of arm {} step {} claiming arm {}", id, p.step, p.arm_id), *log_);
         return;
       }
-      if (!runtime::all_finite(p.p_world_m, 2)) {
-        rejections_.count(runtime::kNonFinite, what(), *log_);
-        return;
+      switch (runtime::step_order(step, link.latest_step)) {
+        case runtime::StepOrder::kRepeat:
+          return;
+        case runtime::StepOrder::kBackwards:
+          rejections_.count(runtime::kStepBackwards,
+                            fmt::format("position of arm {} step {} after step {}", id, p.step, link.latest_step), *log_);
+          return;
+        case runtime::StepOrder::kNew:
+          break;
       }
-      if (link.latest && p.step == link.latest->step) return;  // a repeat, nothing new
-      if (link.latest && p.step < link.latest->step) {
-        rejections_.count(runtime::kStepBackwards, what() + fmt::format(" after step {}", link.latest->step), *log_);
-        return;
-      }
-      link.latest = p;
-      core_->receive_neighbour(id, static_cast<std::int64_t>(p.step), core::Vec2(p.p_world_m[0], p.p_world_m[1]),
-                               runtime::steady_now_ns());
+      link.latest_step = step;
+      core_->receive_neighbour(id, step, runtime::position_from_wire(p), runtime::steady_now_ns());
     });
   }
 
@@ -316,8 +315,7 @@ class Agent {
     for (const runtime::WireEdge& e : revision.edges) {
       if (e.tail != options_.arm_id && e.head != options_.arm_id) continue;
       const std::uint32_t neighbour = e.tail == options_.arm_id ? e.head : e.tail;
-      const NeighbourLink& link = links_.at(neighbour);
-      if (!link.latest || link.latest->step < state_->step) return false;
+      if (links_.at(neighbour).latest_step < static_cast<std::int64_t>(state_->step)) return false;
     }
     return true;
   }
@@ -343,35 +341,17 @@ class Agent {
     if (!pending_ || plant_lost_) return;
     answered_any_ = true;
     last_progress_ = SteadyClock::now();
+    const auto k = static_cast<std::int64_t>(state_->step);
     if (!ee_published_) {
-      const core::Vec2 p = core_->position(static_cast<std::int64_t>(state_->step), runtime::steady_now_ns());
-      armada_wire_EePosition ee{};
-      ee.arm_id = options_.arm_id;
-      ee.step = state_->step;
-      ee.p_world_m[0] = p[0];
-      ee.p_world_m[1] = p[1];
-      ee.stamp_ns = dds::now_realtime_ns();
-      out.ee = ee;
-      if (static_cast<std::int64_t>(state_->step) % watch_every_ == 0) out.watch = ee;
+      out.ee = runtime::to_wire(options_.arm_id, k, core_->position(k, runtime::steady_now_ns()), dds::now_realtime_ns());
+      if (k % watch_every_ == 0) out.watch = out.ee;
       ee_published_ = true;
     }
     const runtime::WireRevision* revision = book_.at(state_->t_s);
     if (revision == nullptr || !neighbours_ready(*revision)) return;
-    edges_.clear();
-    for (const runtime::WireEdge& e : revision->edges) {
-      if (e.tail == options_.arm_id) edges_.push_back({e.head, e.distance_m});
-      if (e.head == options_.arm_id) edges_.push_back({e.tail, e.distance_m});
-    }
-    const core::Vec2 tau = core_->command(static_cast<std::int64_t>(state_->step), edges_, runtime::steady_now_ns());
-    armada_wire_TorqueCommand cmd{};
-    cmd.arm_id = options_.arm_id;
-    cmd.step = state_->step;
-    cmd.tau_nm[0] = tau[0];
-    cmd.tau_nm[1] = tau[1];
-    cmd.formation_revision = revision->revision;
-    cmd.state_stamp_ns = state_->stamp_ns;
-    cmd.stamp_ns = dds::now_realtime_ns();
-    out.command = cmd;
+    runtime::incident_edges(*revision, options_.arm_id, edges_);
+    const core::Vec2 tau = core_->command(k, edges_, runtime::steady_now_ns());
+    out.command = runtime::to_wire(options_.arm_id, k, tau, revision->revision, state_->stamp_ns, dds::now_realtime_ns());
     if (fault_ && !degraded_logged_ && state_->t_s >= fault_->t_s + fault_->detection_delay_s) {
       degraded_logged_ = true;
       log_->warn("joint 1 actuator failed at t = {:g} s (scenario fault): running the passive-active law from t = {:.3f} s",
@@ -405,7 +385,7 @@ class Agent {
       report.set_edge_terms_dropped(core_->terms_dropped());
     }
     rejections_.add_to(report.mutable_rejections());
-    report.set_plant_lost(plant_lost_count_);
+    report.set_plant_lost(presence_.times_lost());
     try {
       io::write_text_file(stats_path_for(options_.stats_file, options_.arm_id), io::to_json(report));
     } catch (const std::exception& e) {
@@ -471,38 +451,41 @@ class Agent {
     return kExitOk;
   }
 
-  // Whether the plant this agent serves is still there. Lost: no heartbeat for 1.5 s (the status
-  // board), or its joint-state writer's liveliness gone (a SIGKILLed plant's writer drops within
-  // the 1 s lease, sooner than the heartbeat tells). Back: a heartbeat heard after the loss — the
-  // plant's own word; the writer's liveliness is then trusted again only once it is seen alive
-  // (it may lag the heartbeat). Returns an exit code once gone for --plant-lost-timeout.
+  // Whether the plant this agent serves is still there (runtime::PlantPresence); returns an
+  // exit code once it has been gone for --plant-lost-timeout.
   std::optional<int> watch_plant(const runtime::PeerStatus* plant) {
     const auto now = SteadyClock::now();
-    writer_alive_ = state_reader_.alive_writers() > 0;
-    if (writer_alive_) writer_seen_ = watching_ = true;
-    if (!plant_nonce_ || !watching_) return std::nullopt;  // not met yet: the start-up gate's job
-    const bool heartbeat_present = plant != nullptr;
-    const bool present = heartbeat_present && (writer_alive_ || !writer_seen_);
-    const std::lock_guard lock(mutex_);
-    if (!present && !plant_lost_) {
-      plant_lost_ = true;
-      plant_lost_since_ = now;
-      ++plant_lost_count_;
-      log_->error("lost the plant ({}): stopped commanding; waiting {} s for it to return",
-                  writer_alive_ ? "no heartbeat for 1.5 s" : "its joint-state writer is no longer alive",
-                  options_.plant_lost_timeout_s);
-      node_.status.note("plant lost; not commanding");
-    } else if (plant_lost_ && heartbeat_present && plant->heard > plant_lost_since_) {
-      plant_lost_ = false;
-      writer_seen_ = writer_alive_;
-      log_->warn("the plant is back after {:.2f} s; commanding again",
-                 std::chrono::duration<double>(now - plant_lost_since_).count());
-      node_.status.note("");
-      timer_.notify_one();  // answer the pending state at once
-    }
-    if (plant_lost_ && now - plant_lost_since_ > std::chrono::duration<double>(options_.plant_lost_timeout_s)) {
-      log_->error("lost the plant: gone for {} s; stopping", options_.plant_lost_timeout_s);
-      return kExitRuntime;
+    if (!plant_nonce_) return std::nullopt;  // not met yet: the start-up gate's job
+    const auto event = presence_.update(now, plant ? std::optional(plant->heard) : std::nullopt,
+                                        state_reader_.alive_writers() > 0);
+    switch (event) {
+      case runtime::PlantPresence::Event::kLost: {
+        {
+          const std::lock_guard lock(mutex_);
+          plant_lost_ = true;
+        }
+        log_->error("lost the plant ({}): stopped commanding; waiting {} s for it to return",
+                    presence_.lost_by_liveliness() ? "its joint-state writer is no longer alive" : "no heartbeat for 1.5 s",
+                    options_.plant_lost_timeout_s);
+        node_.status.note("plant lost; not commanding");
+        break;
+      }
+      case runtime::PlantPresence::Event::kBack: {
+        {
+          const std::lock_guard lock(mutex_);
+          plant_lost_ = false;
+        }
+        log_->warn("the plant is back after {:.2f} s; commanding again",
+                   std::chrono::duration<double>(now - presence_.lost_since()).count());
+        node_.status.note("");
+        timer_.notify_one();  // answer the pending state at once
+        break;
+      }
+      case runtime::PlantPresence::Event::kGone:
+        log_->error("lost the plant: gone for {} s; stopping", options_.plant_lost_timeout_s);
+        return kExitRuntime;
+      case runtime::PlantPresence::Event::kNone:
+        break;
     }
     return std::nullopt;
   }
@@ -537,15 +520,11 @@ class Agent {
   std::uint32_t revision_ = 0;
   std::uint64_t steps_ = 0;
   bool degraded_logged_ = false;
-  bool plant_lost_ = false;
-  std::uint64_t plant_lost_count_ = 0;
-  SteadyClock::time_point plant_lost_since_{};
+  bool plant_lost_ = false;  // presence_'s verdict, read by the step
   // This thread only.
   dds::ShutdownSignal& shutdown_;
   std::optional<std::uint64_t> plant_nonce_;  // the plant of this run, from its first heartbeat
-  bool writer_alive_ = false;
-  bool writer_seen_ = false;  // its liveliness counts: seen alive (since the plant last came back)
-  bool watching_ = false;     // the plant's writer was seen alive once: from then on it is watched
+  runtime::PlantPresence presence_{std::chrono::duration<double>(options_.plant_lost_timeout_s)};
   runtime::Node node_;
   dds::Topic<armada_wire_JointState> state_topic_;
   dds::Topic<armada_wire_TorqueCommand> command_topic_;

@@ -222,14 +222,17 @@ def generated(build, arms, pa, work):
     return path
 
 
-def measure(build, args, work, domain, primary):
+def measure(build, args, shared_work, domain, primary):
     quick = args.quick
+    # Each build its own outputs: a sweep resumes what it finds, so a shared one would be skipped.
+    work = os.path.join(shared_work, f"build{len(os.listdir(shared_work))}")
+    os.makedirs(work)
     scen = os.path.join(ROOT, "scenarios")
     case1 = os.path.join(scen, "paper-case1.txtpb")
     r = {"build": build}
     log(f"[{build}] lockstep")
     sizes = [(4, case1), (6, os.path.join(scen, "hexa6-mixed.txtpb"))]
-    sizes += [(n, generated(primary, n, 0, work)) for n in (8, 16, 32)]
+    sizes += [(n, generated(primary, n, 0, shared_work)) for n in (8, 16, 32)]
     r["lockstep"] = {}
     for n, path in sizes:
         steps = (300 if quick else 10000) if n <= 8 else (200 if quick else 3000)
@@ -339,6 +342,23 @@ def main():
         json.dump(result, f, indent=2)
     print_table(result)
     print(f"wrote {args.json}")
+    failed = list(errors(result))
+    for where, what in failed:
+        print(f"bench: error: {where}: {what}", file=sys.stderr)
+    if failed:
+        sys.exit(1)
+
+
+def errors(node, where="bench"):
+    """Every measurement that could not be made (the smoke test fails on any)."""
+    if isinstance(node, dict):
+        if "error" in node:
+            yield where, node["error"]
+        for key, value in node.items():
+            yield from errors(value, f"{where}.{key}")
+    elif isinstance(node, list):
+        for i, value in enumerate(node):
+            yield from errors(value, f"{where}[{i}]")
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libcli11-dev
   procps iproute2 openssl
+  python3
 )
 
 sudo_cmd=()

@@ -25,6 +25,7 @@
 #include "armada/core/plant_core.hpp"
 #include "armada/core/sample_summary.hpp"
 #include "armada/io/record.hpp"
+#include "armada/runtime/adapters.hpp"
 #include "armada/runtime/node.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/rejections.hpp"
@@ -121,13 +122,13 @@ class Plant {
       const std::lock_guard lock(mutex_);
       if (!listening_) return;  // before the run: left in the reader for the first step
       (void)links_[i].command_reader->take_with([&](const armada_wire_TorqueCommand& c) {
-        if (c.arm_id != ids_[i]) {
-          rejections_.count(runtime::kWrongId,
-                            fmt::format("command for arm {} step {} claiming arm {}", ids_[i], c.step, c.arm_id), log());
+        if (const char* reason = runtime::check(c, ids_[i])) {
+          rejections_.count(reason, fmt::format("command for arm {} step {} claiming arm {}", ids_[i], c.step, c.arm_id),
+                            log());
           return;
         }
-        const core::CommandOutcome outcome = core_.receive_command(
-            i, static_cast<std::int64_t>(c.step), core::Vec2(c.tau_nm[0], c.tau_nm[1]), runtime::steady_now_ns());
+        const core::CommandOutcome outcome = core_.receive_command(i, static_cast<std::int64_t>(c.step),
+                                                                   runtime::torque_from_wire(c), runtime::steady_now_ns());
         if (core::used(outcome)) {
           // Late answers count in the latency too: leaving them out would flatter the tail.
           stats_.round_trip_us.add(static_cast<double>(dds::now_realtime_ns() - c.state_stamp_ns) * 1e-3);
@@ -240,15 +241,7 @@ class Plant {
     const double t = spec_.time_of_step(k);
     const std::vector<core::ArmState>& states = core_.states();  // written by this thread only
     for (std::size_t i = 0; i < links_.size(); ++i) {
-      armada_wire_JointState s{};
-      s.arm_id = ids_[i];
-      s.step = static_cast<std::uint64_t>(k);
-      s.t_s = t;
-      s.q_rad[0] = states[i].q[0];
-      s.q_rad[1] = states[i].q[1];
-      s.q_dot_rad_s[0] = states[i].q_dot[0];
-      s.q_dot_rad_s[1] = states[i].q_dot[1];
-      s.stamp_ns = dds::now_realtime_ns();
+      const armada_wire_JointState s = runtime::to_wire(ids_[i], k, t, states[i], dds::now_realtime_ns());
       if (links_[i].state_writer->try_write(s) < 0) spdlog::warn("state write failed for arm {}", ids_[i]);
     }
     // Commands that came in before the run began (the listener left them) are taken now.

@@ -1,13 +1,17 @@
 // runtime/ pieces that need no other process: real-time scheduling requests, CPU lists, the
 // DDS profile overlay, and readers whose listeners deliver on Cyclone's thread.
 #include <atomic>
+#include <limits>
 #include <chrono>
 #include <thread>
 
 #include <gtest/gtest.h>
 #include <sched.h>
 
+#include "armada/runtime/adapters.hpp"
 #include "armada/runtime/domain_lease.hpp"
+#include "armada/runtime/plant_presence.hpp"
+#include "armada/runtime/rejections.hpp"
 #include "armada/runtime/realtime.hpp"
 #include "armada/runtime/wire.hpp"
 
@@ -116,6 +120,73 @@ TEST(Listener, DeliversEverySampleAndNoneAfterClose) {
   writer.write(p);
   std::this_thread::sleep_for(std::chrono::milliseconds(50));
   EXPECT_EQ(received.load(), after_close);  // closed: no callback any more
+}
+
+constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
+
+TEST(Adapters, JointStateRoundTripsAndIsCheckedForIdAndFiniteness) {
+  const core::ArmState state{core::Vec2(0.1, -0.2), core::Vec2(1.5, -2.5)};
+  armada_wire_JointState s = to_wire(3, 42, 0.042, state, 7);
+  EXPECT_EQ(s.arm_id, 3u);
+  EXPECT_EQ(s.step, 42u);
+  EXPECT_EQ(from_wire(s).q, state.q);
+  EXPECT_EQ(from_wire(s).q_dot, state.q_dot);
+  EXPECT_EQ(check(s, 3), nullptr);
+  EXPECT_STREQ(check(s, 4), kWrongId);
+  s.q_dot_rad_s[1] = kNan;
+  EXPECT_STREQ(check(s, 3), kNonFinite);
+  s.q_dot_rad_s[1] = 0;
+  s.t_s = std::numeric_limits<double>::infinity();
+  EXPECT_STREQ(check(s, 3), kNonFinite);
+}
+
+TEST(Adapters, CommandAndPositionRoundTripAndAreChecked) {
+  const armada_wire_TorqueCommand c = to_wire(2, 9, core::Vec2(-3, 4), 1, 100, 200);
+  EXPECT_EQ(torque_from_wire(c), core::Vec2(-3, 4));
+  EXPECT_EQ(c.state_stamp_ns, 100);
+  EXPECT_EQ(check(c, 2), nullptr);
+  EXPECT_STREQ(check(c, 1), kWrongId);
+  armada_wire_EePosition p = to_wire(5, 9, core::Vec2(1.25, -0.5), 0);
+  EXPECT_EQ(position_from_wire(p), core::Vec2(1.25, -0.5));
+  EXPECT_EQ(check(p, 5), nullptr);
+  EXPECT_STREQ(check(p, 6), kWrongId);
+  p.p_world_m[0] = kNan;
+  EXPECT_STREQ(check(p, 5), kNonFinite);
+}
+
+TEST(Adapters, StepOrderAndIncidentEdges) {
+  EXPECT_EQ(step_order(0, -1), StepOrder::kNew);
+  EXPECT_EQ(step_order(5, 5), StepOrder::kRepeat);
+  EXPECT_EQ(step_order(4, 5), StepOrder::kBackwards);
+  const WireRevision r{.revision = 1, .t_effective_s = 0, .revisions_scheduled = 1,
+                       .edges = {{1, 2, 0.4}, {2, 3, 0.5}, {3, 1, 0.6}}};
+  std::vector<core::IncidentEdge> edges{{9, 9.0}};
+  incident_edges(r, 1, edges);
+  ASSERT_EQ(edges.size(), 2u);  // cleared first
+  EXPECT_EQ(edges[0].neighbour, 2u);
+  EXPECT_EQ(edges[1].neighbour, 3u);
+  EXPECT_EQ(edges[1].distance_m, 0.6);
+}
+
+TEST(PlantPresence, LostByLivelinessBackByHeartbeatGoneAfterTheTimeout) {
+  using namespace std::chrono_literals;
+  PlantPresence p(5s);
+  const SteadyClock::time_point t0{};
+  EXPECT_EQ(p.update(t0, t0, false), PlantPresence::Event::kNone);  // writer not yet seen: not judged
+  EXPECT_EQ(p.update(t0 + 1s, t0 + 1s, true), PlantPresence::Event::kNone);
+  EXPECT_EQ(p.update(t0 + 2s, t0 + 1s, false), PlantPresence::Event::kLost);  // its writer died
+  EXPECT_TRUE(p.lost());
+  EXPECT_TRUE(p.lost_by_liveliness());
+  EXPECT_EQ(p.update(t0 + 3s, t0 + 1s, false), PlantPresence::Event::kNone);  // an old heartbeat: not back
+  EXPECT_EQ(p.update(t0 + 4s, t0 + 4s, false), PlantPresence::Event::kBack);  // its own word, writer lagging
+  EXPECT_FALSE(p.lost());
+  EXPECT_EQ(p.update(t0 + 5s, t0 + 5s, false), PlantPresence::Event::kNone);  // liveliness not trusted yet
+  EXPECT_EQ(p.update(t0 + 5500ms, t0 + 5500ms, true), PlantPresence::Event::kNone);  // seen alive again
+  EXPECT_EQ(p.update(t0 + 6s, std::nullopt, true), PlantPresence::Event::kLost);  // heartbeats stopped
+  EXPECT_FALSE(p.lost_by_liveliness());
+  EXPECT_EQ(p.update(t0 + 11s, std::nullopt, false), PlantPresence::Event::kNone);  // 5 s: not yet over
+  EXPECT_EQ(p.update(t0 + 11s + 1ms, std::nullopt, false), PlantPresence::Event::kGone);
+  EXPECT_EQ(p.times_lost(), 2u);
 }
 
 }  // namespace
