@@ -114,10 +114,12 @@ class Plant {
  private:
   static spdlog::logger& log() { return *spdlog::default_logger_raw(); }
 
-  // Cyclone's receive thread: takes arm i's commands into the core, and wakes the step thread
-  // once the step has what it waits for.
+  // Cyclone's receive thread: takes arm i's commands into the core. Lockstep: the last command
+  // of a step runs the step right here (the next states go out from this thread; no hand-off
+  // to the step thread per step). Real time: wakes the step thread once the tick has what it
+  // waits for.
   void on_commands(std::size_t i) {
-    bool wake = false;
+    bool wake = false, step_here = false;
     {
       const std::lock_guard lock(mutex_);
       if (!listening_) return;  // before the run: left in the reader for the first step
@@ -138,9 +140,37 @@ class Plant {
       });
       // Real time with emulated link delays: a new arrival may fall due before the step
       // thread's current wake-up, so it recomputes that.
-      wake = realtime_ ? (core_.all_fresh() || core_.next_arrival().has_value()) : core_.all_arrived();
+      wake = realtime_ ? (core_.all_arrived() || core_.all_fresh() || core_.next_arrival().has_value())
+                       : core_.all_arrived();
+      step_here = !realtime_ && lockstep_.running && !lockstep_.stepping && core_.all_arrived();
+      if (step_here) lockstep_.stepping = true;
     }
-    if (wake) step_ready_.notify_one();
+    if (step_here) {
+      continue_lockstep();
+    } else if (wake) {
+      step_ready_.notify_one();
+    }
+  }
+
+  // Lockstep, once the current step has every command: finishes it and starts the next (or
+  // ends the run), for as long as the next one is complete too when its states are out.
+  void continue_lockstep() {
+    bool done = false;
+    for (;;) {
+      const std::int64_t k = core_.step();
+      finish_step(k, k < lockstep_.last_step);
+      if (k < lockstep_.last_step) start_step(k + 1);
+      const std::lock_guard lock(mutex_);
+      if (k >= lockstep_.last_step) lockstep_.done = true;
+      // Commands another thread took while this one was busy found the step claimed: if they
+      // completed it, it is taken up here.
+      if (lockstep_.done || !lockstep_.running || !core_.all_arrived()) {
+        lockstep_.stepping = false;
+        done = lockstep_.done;
+        break;
+      }
+    }
+    if (done) step_ready_.notify_one();
   }
 
   void reject(core::CommandOutcome outcome, const armada_wire_TorqueCommand& c) {
@@ -244,19 +274,13 @@ class Plant {
       const armada_wire_JointState s = runtime::to_wire(ids_[i], k, t, states[i], dds::now_realtime_ns());
       if (links_[i].state_writer->try_write(s) < 0) spdlog::warn("state write failed for arm {}", ids_[i]);
     }
-    // Commands that came in before the run began (the listener left them) are taken now.
-    if (k == 0) {
-      for (std::size_t i = 0; i < links_.size(); ++i) on_commands(i);
-    }
   }
 
   // Decides and records step k's torques, then integrates unless it is the last step.
   void finish_step(std::int64_t k, bool integrate_after) {
+    const std::lock_guard lock(mutex_);  // the step thread's housekeeping reads the formation
     events_.clear();
-    {
-      const std::lock_guard lock(mutex_);
-      core_.apply(runtime::steady_now_ns(), &events_);
-    }
+    core_.apply(runtime::steady_now_ns(), &events_);
     const double t = spec_.time_of_step(k);
     log_events(t);
     const Eigen::VectorXd p = core_.p_world();
@@ -264,10 +288,7 @@ class Plant {
     node_.status.progress(static_cast<std::uint64_t>(k), formation.revision);
     monitor_->observe(k, t, core_.states(), core_.tau_applied(), p, formation);
     trajectory_->write(k, t, core_.states(), core_.tau_applied(), p, formation);
-    if (integrate_after) {
-      const std::lock_guard lock(mutex_);
-      core_.advance();
-    }
+    if (integrate_after) core_.advance();
     ++stats_.ticks;
   }
 
@@ -299,8 +320,8 @@ class Plant {
     trajectory_ = std::make_unique<io::TrajectoryWriter>(options_.out_dir + "/trajectory.csv", spec_, options_.csv_every);
   }
 
-  // Waits until every agent's command of step k has come over DDS (whatever the emulated link
-  // then does with it); an error names the silent agents.
+  // Real time, step 0: waits until every agent's command has come over DDS (whatever the
+  // emulated link then does with it); an error names the silent agents.
   std::optional<std::string> collect_all_commands(std::int64_t k) {
     const auto started = SteadyClock::now();
     const auto step_timeout = std::chrono::duration<double>(options_.step_timeout_s);
@@ -312,36 +333,65 @@ class Plant {
         node_.status.heartbeat();
         lock.lock();
       }
-      if (!core_.all_arrived() && SteadyClock::now() - started > step_timeout) {
-        std::string missing;
-        for (std::size_t i = 0; i < ids_.size(); ++i) {
-          if (!core_.arrived(i)) missing += (missing.empty() ? "" : ", ") + std::to_string(ids_[i]);
-        }
-        std::string invalid;
-        if (const std::uint64_t n = rejections_.total()) invalid = " (" + std::to_string(n) + " samples rejected so far)";
-        return "no command for step " + std::to_string(k) + " from agent(s) " + missing + " within " +
-               fmt::format("{:g}", options_.step_timeout_s) + " s" + invalid;
-      }
+      if (!core_.all_arrived() && SteadyClock::now() - started > step_timeout) return missing_commands_message(k);
     }
     return std::nullopt;
   }
 
   void housekeeping() {
+    const std::lock_guard lock(mutex_);
     node_.board.poll();
     take_formation();
     node_.status.heartbeat();  // rate-limited to one per 200 ms: at any control period
   }
 
+  // The steps run on the receive thread (continue_lockstep); this thread starts step 0, then
+  // looks after status and the formation, and fails the run when a step's commands do not come.
   std::optional<std::string> run_lockstep() {
     prepare_outputs();
-    const std::int64_t steps = spec_.step_count();
-    for (std::int64_t k = 0; k <= steps; ++k) {
-      start_step(k);
-      if (auto failure = collect_all_commands(k)) return failure;
-      finish_step(k, k < steps);
-      if ((k & 0xff) == 0) housekeeping();
+    {
+      const std::lock_guard lock(mutex_);
+      lockstep_.last_step = spec_.step_count();
+      lockstep_.running = true;
+    }
+    start_step(0);
+    for (std::size_t i = 0; i < links_.size(); ++i) on_commands(i);  // all of step 0 may be in already
+    const auto step_timeout = std::chrono::duration<double>(options_.step_timeout_s);
+    std::int64_t watched_step = -1;
+    auto watched_since = SteadyClock::now();
+    std::unique_lock lock(mutex_);
+    while (!lockstep_.done) {
+      if (shutdown_.requested()) return stop_lockstep("stopped by signal at step " + std::to_string(core_.step()));
+      (void)step_ready_.wait_for(lock, kHousekeepingPeriod);
+      if (lockstep_.done) break;
+      lock.unlock();
+      housekeeping();
+      lock.lock();
+      if (core_.step() != watched_step) {
+        watched_step = core_.step();
+        watched_since = SteadyClock::now();
+      } else if (!core_.all_arrived() && SteadyClock::now() - watched_since > step_timeout) {
+        return stop_lockstep(missing_commands_message(watched_step));
+      }
     }
     return std::nullopt;
+  }
+
+  // Under the lock: no step runs after this.
+  std::string stop_lockstep(std::string why) {
+    lockstep_.running = false;
+    return why;
+  }
+
+  std::string missing_commands_message(std::int64_t k) const {
+    std::string missing;
+    for (std::size_t i = 0; i < ids_.size(); ++i) {
+      if (!core_.arrived(i)) missing += (missing.empty() ? "" : ", ") + std::to_string(ids_[i]);
+    }
+    std::string invalid;
+    if (const std::uint64_t n = rejections_.total()) invalid = " (" + std::to_string(n) + " samples rejected so far)";
+    return "no command for step " + std::to_string(k) + " from agent(s) " + missing + " within " +
+           fmt::format("{:g}", options_.step_timeout_s) + " s" + invalid;
   }
 
   std::optional<std::string> run_realtime() {
@@ -352,6 +402,7 @@ class Plant {
     // Step 0 waits for every agent, so first-call costs (page faults, first allocations) do not
     // count as late commands; the clock starts when the last one is in.
     start_step(0);
+    for (std::size_t i = 0; i < links_.size(); ++i) on_commands(i);  // what came before the run began
     if (auto failure = collect_all_commands(0)) return failure;
     auto t0 = SteadyClock::now();
     finish_step(0, steps > 0);
@@ -430,6 +481,12 @@ class Plant {
   std::mutex mutex_;
   std::condition_variable step_ready_;
   bool listening_ = false;
+  struct {
+    std::int64_t last_step = 0;
+    bool running = false;   // steps run on the receive thread
+    bool stepping = false;  // one is running now
+    bool done = false;      // the last step is finished
+  } lockstep_;
   core::PlantCore core_;
   runtime::Rejections rejections_{"plant"};
   Stats stats_;
