@@ -97,6 +97,7 @@ class Plant {
   }
 
   int run() {
+    refuse_if_another_plant();
     node_.status.publish(armada_wire_STATE_STARTING, 0, 0);
     wait_for_peers();
     node_.status.publish(armada_wire_STATE_RUNNING, 0, 1);
@@ -187,6 +188,22 @@ class Plant {
       default:
         rejections_.count(runtime::kStepBackwards, what, log());
         break;
+    }
+  }
+
+  // Another run's plant on this domain: its agents would take this one for a new run and stop.
+  // Decided before this plant announces itself (its status would be enough to do that harm), after
+  // a second of listening, long enough for discovery and the other's heartbeats on loopback.
+  void refuse_if_another_plant() {
+    const auto until = SteadyClock::now() + std::chrono::milliseconds(1000);
+    while (SteadyClock::now() < until && !shutdown_.requested()) {
+      (void)node_.waitset.wait(DDS_MSECS(50));
+      node_.board.poll();
+    }
+    if (const runtime::PeerStatus* other = node_.board.other_plant(node_.status.identity())) {
+      throw runtime::StartRefused(fmt::format(
+          "DDS domain {} already has a running plant (pid {} on {}): another run is using it; choose another --domain",
+          common_.domain_id, other->status.pid, other->status.host));
     }
   }
 

@@ -182,6 +182,33 @@ TEST_F(Distributed, InterruptStopsEveryProcess) {
   EXPECT_TRUE(processes_on_domain(domain()).empty());
 }
 
+// A second run on a domain in use is refused at once — through armada run (the domain's lease)
+// and by hand (the plant sees the other run's plant) — and the first run finishes untouched.
+TEST_F(Distributed, ASecondRunOnAHeldDomainIsRefusedAndTheFirstFinishesUntouched) {
+  const std::string dir = fresh_dir("held-domain");
+  const Process first = spawn(binary("armada"), {"run", scenario_file("paper-case1"), "--out", dir + "/first",
+                                                  "--domain", domain_arg(), "--csv-every", "100"},
+                              dir + "/first.log");
+  std::this_thread::sleep_for(seconds(3));  // the first run's processes are up and running
+  const Process second = spawn(binary("armada"), {"run", scenario_file("paper-case1"), "--out", dir + "/second",
+                                                   "--domain", domain_arg()},
+                               dir + "/second.log");
+  // The test holds the domain's lease for its runs; the first run holds the run lock inside it.
+  EXPECT_EQ(exit_code(wait_for(second, seconds(10))), 2) << slurp(dir + "/second.log");
+  EXPECT_NE(slurp(dir + "/second.log").find("is in use by another armada run"), std::string::npos)
+      << slurp(dir + "/second.log");
+  const Process plant = spawn(binary("armada-plant"), {scenario_file("paper-case1"), "--domain", domain_arg(),
+                                                        "--out", dir + "/by-hand"},
+                              dir + "/plant.log");
+  EXPECT_EQ(exit_code(wait_for(plant, seconds(10))), 2) << slurp(dir + "/plant.log");
+  EXPECT_NE(slurp(dir + "/plant.log").find("already has a running plant"), std::string::npos) << slurp(dir + "/plant.log");
+  EXPECT_FALSE(std::filesystem::exists(dir + "/by-hand/summary.json"));
+  ASSERT_EQ(exit_code(wait_for(first, seconds(60))), 0) << slurp(dir + "/first.log");
+  const record::RunSummary s = read_summary(dir + "/first");
+  EXPECT_TRUE(s.converged());
+  EXPECT_EQ(s.timing().ticks(), 20001u);
+}
+
 // A rogue participant writes malformed samples on the plant's, agent 1's and agent 2's topics and
 // the formation topic for 3 s of the run: each is rejected and counted by reason, and none is
 // used — the run still equals armada sim bit for bit.

@@ -191,3 +191,26 @@ TEST(PlantPresence, LostByLivelinessBackByHeartbeatGoneAfterTheTimeout) {
 
 }  // namespace
 }  // namespace armada::runtime
+
+namespace armada::runtime {
+namespace {
+
+TEST(DomainLease, AnExplicitDomainHeldElsewhereIsRefusedNamingTheHolder) {
+  const DomainLease first(1 + static_cast<int>(::getpid() % 200));
+  // A second lease of the same id (another open file: flock conflicts even within a process).
+  try {
+    const DomainLease second(first.domain_id(), DomainLease::Exactly{});
+    FAIL() << "domain " << first.domain_id() << " leased twice";
+  } catch (const DomainInUse& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("is in use by another armada run"), std::string::npos) << what;
+    EXPECT_NE(what.find("pid " + std::to_string(::getpid())), std::string::npos) << what;
+  }
+  EXPECT_THROW(DomainLease(231, DomainLease::Exactly{}), DomainInUse);
+  // An automatic lease skips it.
+  const DomainLease other(first.domain_id());
+  EXPECT_NE(other.domain_id(), first.domain_id());
+}
+
+}  // namespace
+}  // namespace armada::runtime

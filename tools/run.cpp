@@ -392,8 +392,18 @@ int run_distributed(const RunOptions& o) {
   }
   for (const std::string& w : scenario.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   std::optional<runtime::DomainLease> lease;
-  if (o.domain_id < 0) lease.emplace(1 + static_cast<int>(::getpid() % 200));
-  const int domain = lease ? lease->domain_id() : o.domain_id;
+  // An explicit domain is leased too: a second run on it is refused at once, not let in to
+  // destroy the first (and automatic choices skip it).
+  try {
+    if (o.domain_id < 0) {
+      lease.emplace(1 + static_cast<int>(::getpid() % 200));
+    } else {
+      lease.emplace(o.domain_id, runtime::DomainLease::Exactly{});
+    }
+  } catch (const runtime::DomainInUse& e) {
+    throw io::ScenarioError(e.what());  // bad input: exit 2
+  }
+  const int domain = lease->domain_id();
   const std::string bin = executable_dir();
   const std::string logs = o.out_dir + "/logs";
   const std::string links = o.out_dir + "/links";

@@ -1,5 +1,6 @@
 #include "armada/runtime/domain_lease.hpp"
 
+#include <fstream>
 #include <stdexcept>
 #include <string>
 
@@ -12,21 +13,74 @@ namespace armada::runtime {
 namespace {
 constexpr int kFirstDomain = 1;
 constexpr int kLastDomain = 230;  // Cyclone's port mapping allows ids up to about 232
+
+// The domain's lock; ".run": the one a run takes inside a lease its parent holds (so that of
+// two runs a test starts on its own leased domain, the second is refused too).
+std::string lock_path(int id, const char* kind = "") {
+  return "/tmp/armada-domain-" + std::to_string(id) + kind + ".lock";
+}
+
+// Locks the file without waiting and writes this process's pid into it; -1 if held.
+int try_lock(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0666);
+  if (fd < 0) return -1;
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    ::close(fd);
+    return -1;
+  }
+  const std::string pid = std::to_string(::getpid()) + "\n";
+  if (::ftruncate(fd, 0) == 0) (void)!::pwrite(fd, pid.data(), pid.size(), 0);
+  return fd;
+}
+
+long holder_pid(const std::string& path) {
+  std::ifstream in(path);
+  long pid = 0;
+  return in >> pid ? pid : 0;
+}
+
+// "pid 1234 (armada run …)" from the lock file and /proc, as far as they tell.
+std::string holder(const std::string& path) {
+  const long pid = holder_pid(path);
+  if (pid <= 0) return "another process";
+  std::ifstream cmdline("/proc/" + std::to_string(pid) + "/cmdline");
+  std::string command;
+  for (std::string part; std::getline(cmdline, part, '\0') && command.size() < 80;) {
+    const auto slash = command.empty() ? part.rfind('/') : std::string::npos;
+    command += (command.empty() ? "" : " ") + (slash == std::string::npos ? part : part.substr(slash + 1));
+  }
+  return "pid " + std::to_string(pid) + (command.empty() ? "" : " (" + command + ")");
+}
 }  // namespace
+
+DomainLease::DomainLease(int domain_id, Exactly) {
+  if (domain_id < 0 || domain_id > kLastDomain) {
+    throw DomainInUse("DDS domain " + std::to_string(domain_id) + " is outside 0.." + std::to_string(kLastDomain));
+  }
+  std::string path = lock_path(domain_id);
+  fd_ = try_lock(path);
+  // Held by the process that started this one (a test, a script): it leased the domain for this
+  // run, which still takes the run lock inside it.
+  if (fd_ < 0 && holder_pid(path) == static_cast<long>(::getppid())) {
+    path = lock_path(domain_id, ".run");
+    fd_ = try_lock(path);
+  }
+  if (fd_ < 0) {
+    throw DomainInUse("DDS domain " + std::to_string(domain_id) + " is in use by another armada run on this host, " +
+                      holder(path) + ": choose another --domain, or leave it out to get a free one");
+  }
+  domain_id_ = domain_id;
+}
 
 DomainLease::DomainLease(int first) {
   const int span = kLastDomain - kFirstDomain + 1;
   for (int i = 0; i < span; ++i) {
     const int id = kFirstDomain + ((first - kFirstDomain + i) % span + span) % span;
-    const std::string path = "/tmp/armada-domain-" + std::to_string(id) + ".lock";
-    const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0666);
-    if (fd < 0) continue;
-    if (::flock(fd, LOCK_EX | LOCK_NB) == 0) {
+    if (const int fd = try_lock(lock_path(id)); fd >= 0) {
       domain_id_ = id;
       fd_ = fd;
       return;
     }
-    ::close(fd);
   }
   throw std::runtime_error("every DDS domain id 1..230 is in use by another armada run on this host");
 }

@@ -140,6 +140,18 @@ const PeerStatus* StatusBoard::older_agent_with_same_id(const Identity& self) co
   return nullptr;
 }
 
+const PeerStatus* StatusBoard::other_plant(const Identity& self) const {
+  const auto now = SteadyClock::now();
+  for (const auto& [key, p] : peers_) {
+    const armada_wire_Status& s = p.status;
+    if (s.role != armada_wire_ROLE_PLANT || s.nonce == self.nonce || now - p.heard >= kPresenceTimeout) continue;
+    if (s.state == armada_wire_STATE_DONE || s.state == armada_wire_STATE_FAILED) continue;
+    if (now - p.heard > 2 * kHeartbeatPeriod && local_process_gone(s)) continue;  // as for agents
+    return &p;
+  }
+  return nullptr;
+}
+
 const PeerStatus* StatusBoard::plant() const {
   const PeerStatus* latest = nullptr;
   const auto now = SteadyClock::now();

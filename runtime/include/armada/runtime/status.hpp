@@ -79,6 +79,8 @@ class StatusBoard {
   [[nodiscard]] std::vector<std::uint32_t> agents_not_ready(const std::vector<std::uint32_t>& ids) const;
   // Another live agent serving `self.arm_id` that started before `self` (the older one keeps it).
   [[nodiscard]] const PeerStatus* older_agent_with_same_id(const Identity& self) const;
+  // A live plant other than `self` (another run's, on this domain), if one is present.
+  [[nodiscard]] const PeerStatus* other_plant(const Identity& self) const;
   // The plant's latest state, if a plant is present.
   [[nodiscard]] const PeerStatus* plant() const;
   [[nodiscard]] bool coordinator_ready() const;
