@@ -594,14 +594,14 @@ int main(int argc, char** argv) {
                  "same tick before using their latest ones; 0 (default) never waits: the formation "
                  "loop is slow, a tick-old neighbour costs little, a late command costs much")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(armada::runtime::number_at_least(0));
   app.add_option("--idle-timeout", options.idle_timeout_s, "Stop when no joint state arrives for this long (s)")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(armada::runtime::number_above(0));
   app.add_option("--plant-lost-timeout", options.plant_lost_timeout_s,
                  "Stop (exit 3) when the plant has been gone this long (s); until then wait for it, not commanding")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(armada::runtime::number_above(0));
   app.add_option("--stats-file", options.stats_file,
                  "Write the agent's link records and rejected-sample counts here at the end (JSON); "
                  "{id} in the path becomes the arm id (required with several ids)");

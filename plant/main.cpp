@@ -531,22 +531,23 @@ int main(int argc, char** argv) {
   armada::runtime::add_common_options(app, common);
   app.add_option("--out", options.out_dir, "Directory for summary.json and trajectory.csv")->capture_default_str();
   app.add_option("--csv-every", options.csv_every, "Write every Nth step to trajectory.csv")
-      ->capture_default_str()->check(CLI::PositiveNumber);
+      ->capture_default_str()->check(armada::runtime::number_above(0));
   app.add_option("--duration", options.duration_s, "Simulated time in s (default: the scenario's)")
-      ->check(CLI::PositiveNumber);
+      ->check(armada::runtime::number_above(0));
   app.add_option("--command-deadline", options.command_deadline_fraction,
                  "realtime: fraction of a tick to wait for commands before holding the last ones")
-      ->capture_default_str()->check(CLI::Range(0.05, 0.95));
+      ->capture_default_str()->check(armada::runtime::number_in(0.05, 0.95));
   app.add_option("--late-policy", options.late_policy,
                  "realtime: torque for an arm whose command is late: hold (the last one) or zero (coast)")
       ->capture_default_str()->check(CLI::IsMember({"hold", "zero"}));
   app.add_option("--step-timeout", options.step_timeout_s, "lockstep: fail when a step's commands take longer (s)")
-      ->capture_default_str()->check(CLI::PositiveNumber);
+      ->capture_default_str()->check(armada::runtime::number_above(0));
   return armada::runtime::run_process(app, argc, argv, "armada-plant", [&] {
     armada::runtime::setup_logging("plant", common.log_level);
     armada::runtime::apply_scheduling(common);
     armada::io::LoadedScenario scenario = armada::io::load_scenario(common.scenario_path);
     if (options.duration_s) scenario.spec.duration_s = *options.duration_s;
+    armada::io::check_run_length(scenario.spec, options.csv_every);
     armada::Plant plant(common, options, scenario, shutdown);
     return plant.run();
   });

@@ -183,3 +183,67 @@ TEST(Cli, HelpOnEveryCommand) {
 }
 
 }  // namespace
+
+namespace {
+
+// The first line names the problem (CLI11 may add "Run with --help ..."), exit 2, nothing written.
+void expect_refused(const std::string& args, const std::string& message, const std::string& out_dir = "") {
+  const Result r = run(args);
+  EXPECT_EQ(r.exit_code, 2) << args << "\n" << r.output;
+  const std::string first_line = r.output.substr(0, r.output.find('\n'));
+  EXPECT_NE(first_line.find(message), std::string::npos) << args << "\n" << r.output;
+  if (!out_dir.empty()) {
+    EXPECT_FALSE(std::filesystem::exists(out_dir)) << args;
+  }
+}
+
+TEST(Cli, NonFiniteNumbersAreRefusedForEveryOption) {
+  const std::string out = temp_dir("nonfinite");
+  for (const char* value : {"nan", "inf", "-inf", "1e400"}) {
+    expect_refused("sim " + scenario("paper-case1") + " --out " + out + " --duration " + value,
+                   "--duration " + std::string(value) + ": not a finite number", out);
+    expect_refused("sim " + scenario("paper-case1") + " --out " + out + " --neighbour-delay " + value,
+                   std::string(value) + " is not a finite number", out);
+    expect_refused("run " + scenario("paper-case1") + " --out " + out + " --command-deadline " + value,
+                   std::string(value) + " is not a finite number", out);
+  }
+  // Bounds read as written, not as CLI11's 309-digit ranges.
+  expect_refused("sim " + scenario("paper-case1") + " --out " + out + " --neighbour-delay -1", "-1 is not >= 0", out);
+  expect_refused("run " + scenario("paper-case1") + " --out " + out + " --command-deadline 2", "2 is not in [0.05, 0.95]",
+                 out);
+}
+
+TEST(Cli, RunawayRunsAndFilesAreRefused) {
+  const std::string out = temp_dir("runaway");
+  expect_refused("sim " + scenario("paper-case1") + " --out " + out + " --duration 1e12", "more than the limit of 1e+08",
+                 out);
+  expect_refused("run " + scenario("paper-case1") + " --out " + out + " --duration 1e12", "more than the limit of 1e+08",
+                 out);
+  expect_refused("sim " + scenario("paper-case1") + " --out " + out + " --duration 100000",
+                 "write every Nth step with --csv-every N (N >= 20)", out);
+  expect_refused("sim /dev/zero --out " + out, "/dev/zero: larger than 16 MiB, not a scenario file", out);
+  expect_refused("sim " + std::string(ARMADA_SOURCE_DIR) + "/scenarios --out " + out, "is a directory, not a scenario file",
+                 out);
+  const std::string work = temp_dir("tiny-period");
+  std::filesystem::create_directories(work);
+  const std::string tiny = work + "/tiny.txtpb";
+  std::string text = slurp(scenario("paper-case1"));
+  text.replace(text.find("control_period_s: 0.001"), 23, "control_period_s: 1e-12");
+  std::ofstream(tiny) << text;
+  expect_refused("sim " + tiny + " --out " + out, "is 2e+13 steps, more than the limit", out);
+  text = slurp(scenario("paper-case1"));
+  text.replace(text.find("substeps: 4"), 11, "substeps: 4000000000");
+  std::ofstream(tiny) << text;
+  expect_refused("sim " + tiny + " --out " + out, "timing.substeps is 4000000000: must be in [1, 10000]", out);
+}
+
+TEST(Cli, ScenarioWritesAStripThatLoads) {
+  const std::string out = temp_dir("strip");
+  std::filesystem::create_directories(out);
+  const Result r = run("scenario --arms 5 --pa 2 --out " + out + "/s.txtpb");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(run("analyze " + out + "/s.txtpb").exit_code, 0);
+  expect_refused("scenario --arms 2", "--arms 2: must be in [3, 1000]");
+}
+
+}  // namespace

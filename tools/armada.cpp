@@ -35,10 +35,8 @@ int run_sim(const std::string& scenario_path, std::optional<double> duration,
                                                : " (with these link impairments a restarted agent loses what was in "
                                                  "flight to it, so armada run will differ from this)");
   }
-  if (duration) {
-    if (*duration <= 0.0) throw armada::io::ScenarioError("--duration must be > 0");
-    scenario.spec.duration_s = *duration;
-  }
+  if (duration) scenario.spec.duration_s = *duration;
+  armada::io::check_run_length(scenario.spec, csv_every);
   armada::io::ensure_directory(out_dir);
   armada::io::TrajectoryWriter trajectory(out_dir + "/trajectory.csv", scenario.spec, csv_every);
   const armada::core::RunStats stats =
@@ -77,17 +75,17 @@ namespace armada::tools {
 void add_network_options(CLI::App& command, io::NetworkOverrides& o) {
   const char* group = "Network (emulated, seeded; replace the scenario's link defaults)";
   command.add_option("--neighbour-delay", o.neighbour_delay_s, "Delay on every agent -> agent link, s")
-      ->group(group)->check(CLI::NonNegativeNumber);
+      ->group(group)->check(armada::runtime::number_at_least(0));
   command.add_option("--neighbour-loss", o.neighbour_loss, "Drop probability on every agent -> agent link")
-      ->group(group)->check(CLI::Range(0.0, 1.0));
+      ->group(group)->check(armada::runtime::number_in(0.0, 1.0));
   command.add_option("--state-delay", o.state_delay_s, "Delay on every plant -> agent link, s")
-      ->group(group)->check(CLI::NonNegativeNumber);
+      ->group(group)->check(armada::runtime::number_at_least(0));
   command.add_option("--state-loss", o.state_loss, "Drop probability on every plant -> agent link")
-      ->group(group)->check(CLI::Range(0.0, 1.0));
+      ->group(group)->check(armada::runtime::number_in(0.0, 1.0));
   command.add_option("--command-delay", o.command_delay_s, "Delay on every agent -> plant link, s")
-      ->group(group)->check(CLI::NonNegativeNumber);
+      ->group(group)->check(armada::runtime::number_at_least(0));
   command.add_option("--command-loss", o.command_loss, "Drop probability on every agent -> plant link")
-      ->group(group)->check(CLI::Range(0.0, 1.0));
+      ->group(group)->check(armada::runtime::number_in(0.0, 1.0));
   command.add_option("--network-seed", o.seed, "Seed of the link decisions")->group(group);
 }
 
@@ -129,7 +127,7 @@ int main(int argc, char** argv) {
   sim->add_option("--duration", duration, "Simulated time in s (default: the scenario's)");
   sim->add_option("--out", out_dir, "Directory for summary.json and trajectory.csv")->capture_default_str();
   sim->add_option("--csv-every", csv_every, "Write every Nth control step to trajectory.csv")
-      ->capture_default_str()->check(CLI::PositiveNumber);
+      ->capture_default_str()->check(armada::runtime::number_above(0));
   sim->add_flag("--quiet", quiet, "Print nothing; rely on the exit code and the files");
   armada::io::NetworkOverrides sim_network;
   armada::tools::add_network_options(*sim, sim_network);
@@ -144,7 +142,7 @@ int main(int argc, char** argv) {
                     "period, plant<->agent delay and neighbour-link delay, with the critical values");
   analyze->add_option("--max-neighbour-delay", delay.max_neighbour_delay_steps,
                       "Neighbour-delay search limit, steps (cost grows with its cube)")
-      ->capture_default_str()->check(CLI::Range(1, 1000));
+      ->capture_default_str()->check(armada::runtime::number_in(1, 1000));
 
   armada::io::StripOptions strip;
   std::string scenario_out;

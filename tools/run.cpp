@@ -251,23 +251,23 @@ CLI::App* add_run_command(CLI::App& app, RunOptions& o) {
   run->add_option("--mode", o.mode, "lockstep (deterministic, equals armada sim) or realtime (wall-clock ticks)")
       ->capture_default_str()
       ->check(CLI::IsMember({"lockstep", "realtime"}));
-  run->add_option("--duration", o.duration_s, "Simulated time in s (default: the scenario's)")->check(CLI::PositiveNumber);
+  run->add_option("--duration", o.duration_s, "Simulated time in s (default: the scenario's)")->check(armada::runtime::number_above(0));
   run->add_option("--out", o.out_dir, "Directory for summary.json, trajectory.csv and logs/")->capture_default_str();
   run->add_option("--csv-every", o.csv_every, "Write every Nth control step to trajectory.csv")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(armada::runtime::number_above(0));
   run->add_option("--domain", o.domain_id, "DDS domain id (default: one no other armada run on this host is using)")
-      ->check(CLI::Range(0, 230));
+      ->check(armada::runtime::number_in(0, 230));
   run->add_option("--start-timeout", o.start_timeout_s, "Seconds the processes wait for each other at start")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(armada::runtime::number_above(0));
   run->add_option("--neighbour-wait", o.neighbour_wait_s,
                   "realtime: how long an agent waits for its neighbours' positions of this tick before "
                   "using their latest (s; default 0: never wait)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(armada::runtime::number_at_least(0));
   run->add_option("--command-deadline", o.command_deadline_fraction,
                   "realtime: fraction of a tick the plant waits for commands before holding the last ones")
-      ->check(CLI::Range(0.05, 0.95));
+      ->check(armada::runtime::number_in(0.05, 0.95));
   run->add_option("--late-policy", o.late_policy,
                   "realtime: torque for an arm whose command is late: hold (the last one) or zero (coast)")
       ->capture_default_str()
@@ -275,7 +275,7 @@ CLI::App* add_run_command(CLI::App& app, RunOptions& o) {
   run->add_option("--rt-priority", o.rt_priority,
                   "SCHED_FIFO priority of the plant's and agents' step and DDS threads, memory locked; 0 = normal "
                   "scheduling; default 50 in realtime (where permitted), 0 in lockstep")
-      ->check(CLI::Range(0, 98));
+      ->check(armada::runtime::number_in(0, 98));
   run->add_option("--cpu-affinity", o.cpu_affinity, "CPUs every process may run on, e.g. 1 or 0-1 (default: any)");
   run->add_flag("--quiet", o.quiet, "Print only errors");
   run->add_option("--security", o.security_dir,
@@ -392,6 +392,11 @@ int run_distributed(const RunOptions& o) {
   }
   for (const std::string& w : scenario.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   std::optional<runtime::DomainLease> lease;
+  {
+    core::SystemSpec with_duration = scenario.spec;
+    if (o.duration_s) with_duration.duration_s = *o.duration_s;
+    io::check_run_length(with_duration, o.csv_every);  // refused here, not by the plant later
+  }
   // An explicit domain is leased too: a second run on it is refused at once, not let in to
   // destroy the first (and automatic choices skip it).
   try {

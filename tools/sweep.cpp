@@ -23,6 +23,7 @@
 #include "armada/core/format.hpp"
 #include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
+#include "armada/runtime/process.hpp"
 #include "sweep.pb.h"
 #include "tools/commands.hpp"
 
@@ -172,7 +173,7 @@ CLI::App* add_sweep_command(CLI::App& app, SweepOptions& o) {
   sweep->add_option("--out", o.out_dir, "Directory for results.csv, results.json, heatmap.svg and runs/")
       ->capture_default_str();
   sweep->add_option("--jobs", o.jobs, "Parallel runs (default: the sweep file's, else the core count)")
-      ->check(CLI::PositiveNumber);
+      ->check(armada::runtime::number_above(0));
   sweep->add_flag("--quiet", o.quiet, "No progress bar (the closing line is still printed)");
   return sweep;
 }
@@ -207,7 +208,15 @@ int run_sweep(const SweepOptions& o) {
   const std::uint32_t seeds = spec.has_seeds() ? std::max(1u, spec.seeds()) : 1;
   const int jobs = o.jobs > 0 ? o.jobs : (spec.has_jobs() ? static_cast<int>(spec.jobs()) : static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
   std::optional<double> duration;
-  if (spec.has_duration_s()) duration = spec.duration_s();
+  if (spec.has_duration_s()) {
+    duration = spec.duration_s();
+    // An invalid sweep-wide duration is the sweep file's error, not every point's.
+    core::SystemSpec with_duration = scenario.spec;
+    with_duration.duration_s = *duration;
+    if (const auto problem = io::run_length_problem(with_duration, 0)) {
+      throw io::ScenarioError(o.sweep_path + ": duration_s: " + *problem);
+    }
+  }
 
   // The grid, row-major over the axes, seeds innermost.
   std::vector<Run> runs;

@@ -1,6 +1,7 @@
 #include "armada/io/scenario.hpp"
 
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <set>
@@ -120,10 +121,14 @@ class Builder {
     const auto& t = proto_.timing();
     spec.control_period_s = t.has_control_period_s() ? t.control_period_s() : 1e-3;
     if (spec.control_period_s <= 0.0) fail("timing.control_period_s must be > 0");
-    spec.substeps = t.has_substeps() ? static_cast<int>(t.substeps()) : 4;
-    if (spec.substeps < 1) fail("timing.substeps must be >= 1");
+    const std::uint32_t substeps = t.has_substeps() ? t.substeps() : 4;
+    if (substeps < 1 || substeps > kMaxSubsteps) {
+      fail("timing.substeps is " + std::to_string(substeps) + ": must be in [1, " + std::to_string(kMaxSubsteps) + "]");
+    }
+    spec.substeps = static_cast<int>(substeps);
     spec.duration_s = t.has_duration_s() ? t.duration_s() : 20.0;
     if (spec.duration_s <= 0.0) fail("timing.duration_s must be > 0");
+    if (const auto problem = run_length_problem(spec, 0)) fail(*problem);
     spec.integrator = t.integrator() == armada::scenario::SEMI_IMPLICIT_EULER
                           ? core::Integrator::kSemiImplicitEuler
                           : core::Integrator::kRk4;
@@ -494,12 +499,48 @@ LoadedScenario with_overrides(const LoadedScenario& scenario, const NetworkOverr
   return parse_scenario(printed, scenario.path + " (with command-line network options)");
 }
 
+std::optional<std::string> run_length_problem(const core::SystemSpec& spec, int csv_every) {
+  if (!std::isfinite(spec.duration_s) || spec.duration_s <= 0.0) {
+    return "the duration " + core::format_number(spec.duration_s) + " s is not a finite time > 0";
+  }
+  const double steps = spec.duration_s / spec.control_period_s;
+  if (!(steps <= kMaxSteps)) {
+    return "duration " + core::format_number(spec.duration_s) + " s at a control period of " +
+           core::format_number(spec.control_period_s) + " s is " + core::format_number(steps) +
+           " steps, more than the limit of " + core::format_number(kMaxSteps) +
+           " (27.8 h at 1 kHz): shorten the run or lengthen the period";
+  }
+  if (csv_every > 0) {
+    const double arm_rows = (steps / csv_every + 1) * spec.arm_count();
+    if (arm_rows > kMaxTrajectoryArmRows) {
+      return "trajectory.csv would hold " + core::format_number(steps / csv_every + 1) + " rows of " +
+             std::to_string(spec.arm_count()) + " arms (about " + core::format_number(arm_rows * 100 / 1e9) +
+             " GB), more than the limit of " + core::format_number(kMaxTrajectoryArmRows) +
+             " arm-rows: write every Nth step with --csv-every N (N >= " +
+             std::to_string(static_cast<long long>(std::ceil(steps * spec.arm_count() / kMaxTrajectoryArmRows))) + ")";
+    }
+  }
+  return std::nullopt;
+}
+
+void check_run_length(const core::SystemSpec& spec, int csv_every) {
+  if (const auto problem = run_length_problem(spec, csv_every)) throw ScenarioError(*problem);
+}
+
 LoadedScenario load_scenario(const std::string& path, const LoadOptions& options) {
-  std::ifstream in(path);
+  std::error_code error;
+  if (std::filesystem::is_directory(path, error)) throw ScenarioError(path + ": is a directory, not a scenario file");
+  std::ifstream in(path, std::ios::binary);
   if (!in) throw ScenarioError(path + ": cannot open scenario file");
-  std::ostringstream text;
-  text << in.rdbuf();
-  return parse_scenario(text.str(), path, options);
+  // Read at most one byte past the limit: /dev/zero or a log given by mistake is refused, not
+  // read until memory runs out.
+  std::string text(kMaxScenarioBytes + 1, '\0');
+  in.read(text.data(), static_cast<std::streamsize>(text.size()));
+  text.resize(static_cast<std::size_t>(in.gcount()));
+  if (text.size() > kMaxScenarioBytes) {
+    throw ScenarioError(path + ": larger than " + std::to_string(kMaxScenarioBytes >> 20) + " MiB, not a scenario file");
+  }
+  return parse_scenario(text, path, options);
 }
 
 }  // namespace armada::io

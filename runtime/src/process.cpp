@@ -1,8 +1,12 @@
 #include "armada/runtime/process.hpp"
 
+#include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <optional>
 
 #include <spdlog/sinks/stdout_color_sinks.h>
+#include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include "armada/dds/dds.hpp"
@@ -15,17 +19,17 @@ void add_common_options(CLI::App& app, CommonOptions& options) {
   app.add_option("scenario", options.scenario_path, "Scenario file (protobuf text format)")->required();
   app.add_option("--domain", options.domain_id, "DDS domain id; runs on different ids never mix")
       ->capture_default_str()
-      ->check(CLI::Range(0, 230));
+      ->check(number_in(0, 230));
   app.add_option("--mode", options.mode_name, "lockstep (deterministic) or realtime (wall-clock ticks)")
       ->capture_default_str()
       ->check(CLI::IsMember({"lockstep", "realtime"}));
   app.add_option("--start-timeout", options.start_timeout_s, "Seconds to wait for peers before giving up")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(number_above(0));
   app.add_option("--rt-priority", options.rt_priority,
                  "SCHED_FIFO priority for the step thread and DDS threads, with memory locked; 0 = normal "
                  "scheduling; default 50 in realtime mode (where permitted), 0 in lockstep")
-      ->check(CLI::Range(0, 98));
+      ->check(number_in(0, 98));
   app.add_option("--cpu-affinity", options.cpu_affinity, "CPUs this process may run on, e.g. 1 or 0-1 (default: any)")
       ->check([](const std::string& text) {
         try {
@@ -65,6 +69,60 @@ void setup_logging(const std::string& name, const std::string& level) {
   spdlog::set_default_logger(logger);
 }
 
+namespace {
+
+// The value as a finite double, or the reason it is not one.
+std::optional<std::string> not_finite(const std::string& value, double* out) {
+  char* end = nullptr;
+  *out = std::strtod(value.c_str(), &end);
+  if (end == value.c_str() || *end != '\0') return value + " is not a number";
+  if (!std::isfinite(*out)) return value + " is not a finite number";
+  return std::nullopt;
+}
+
+CLI::Validator bounded(const std::string& description, std::function<bool(double)> ok, std::string bound) {
+  return CLI::Validator(
+      [ok = std::move(ok), bound = std::move(bound)](std::string& value) -> std::string {
+        double x = 0.0;
+        if (auto problem = not_finite(value, &x)) return *problem;
+        return ok(x) ? std::string() : value + " is not " + bound;
+      },
+      description);
+}
+
+}  // namespace
+
+CLI::Validator number_at_least(double low) {
+  return bounded(fmt::format("NUMBER >= {:g}", low), [low](double x) { return x >= low; }, fmt::format(">= {:g}", low));
+}
+
+CLI::Validator number_above(double low) {
+  return bounded(fmt::format("NUMBER > {:g}", low), [low](double x) { return x > low; }, fmt::format("> {:g}", low));
+}
+
+CLI::Validator number_in(double low, double high) {
+  return bounded(fmt::format("NUMBER in [{:g}, {:g}]", low, high), [low, high](double x) { return x >= low && x <= high; },
+                 fmt::format("in [{:g}, {:g}]", low, high));
+}
+
+std::optional<std::string> non_finite_option(const CLI::App& app) {
+  for (const CLI::Option* option : app.get_options()) {
+    for (const std::string& value : option->results()) {
+      // What CLI11 would turn into a double: "nan", "inf", "-infinity", "1e400" (overflows).
+      char* end = nullptr;
+      const double x = std::strtod(value.c_str(), &end);
+      const bool numeric = end != value.c_str() && *end == '\0';
+      if (numeric && !std::isfinite(x)) {
+        return option->get_name() + " " + value + ": not a finite number";
+      }
+    }
+  }
+  for (const CLI::App* sub : app.get_subcommands()) {
+    if (auto problem = non_finite_option(*sub)) return problem;
+  }
+  return std::nullopt;
+}
+
 int run_process(CLI::App& app, int argc, char** argv, const std::string& name_for_errors,
                 const std::function<int()>& body) {
   try {
@@ -72,6 +130,12 @@ int run_process(CLI::App& app, int argc, char** argv, const std::string& name_fo
   } catch (const CLI::ParseError& e) {
     const int code = app.exit(e);
     return code == 0 ? kExitOk : kExitBadInput;
+  }
+  // Ranges and "positive" checks let NaN through (every comparison with it is false), and an
+  // infinite duration or delay would run forever or mean "never": refused for every option.
+  if (const auto problem = non_finite_option(app)) {
+    std::fprintf(stderr, "%s: error: %s\n", name_for_errors.c_str(), problem->c_str());
+    return kExitBadInput;
   }
   try {
     return body();

@@ -44,6 +44,19 @@ struct NetworkOverrides {
 [[nodiscard]] LoadedScenario with_overrides(const LoadedScenario& scenario, const NetworkOverrides& overrides,
                                             std::string* text = nullptr);
 
+// Limits on what a scenario may ask for, so a typo cannot fill the disk or the memory.
+inline constexpr std::size_t kMaxScenarioBytes = 16u << 20;  // a 1000-arm scenario is ~150 kB
+inline constexpr double kMaxSteps = 1e8;                     // 27.8 h at 1 kHz
+inline constexpr double kMaxTrajectoryArmRows = 2e7;         // ≈ 2 GB of trajectory.csv
+inline constexpr std::uint32_t kMaxSubsteps = 10000;
+
+// Why a run of this length (after a --duration) cannot be meant, or nothing: a duration that is
+// not finite and > 0, more than kMaxSteps steps, or (csv_every > 0) a trajectory.csv of more than
+// kMaxTrajectoryArmRows arm-rows.
+[[nodiscard]] std::optional<std::string> run_length_problem(const core::SystemSpec& spec, int csv_every);
+// The same as a ScenarioError (exit 2).
+void check_run_length(const core::SystemSpec& spec, int csv_every);
+
 [[nodiscard]] LoadedScenario load_scenario(const std::string& path, const LoadOptions& options = {});
 // Same, from text already in memory (`origin` names it in messages).
 [[nodiscard]] LoadedScenario parse_scenario(const std::string& text, const std::string& origin,

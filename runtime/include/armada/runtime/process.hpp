@@ -3,6 +3,7 @@
 #pragma once
 
 #include <functional>
+#include <optional>
 #include <string>
 
 #include <CLI/CLI.hpp>
@@ -39,7 +40,17 @@ void apply_scheduling(const CommonOptions& options);
 // stderr logger named after the process ("agent 3"); level one of trace..off.
 void setup_logging(const std::string& name, const std::string& level);
 
-// Parses, then runs body; a refused start or bad input gives exit 2, a failure while running 3.
+// CLI11 checks with messages a person reads: finite numbers only, bounds as written
+// ("--neighbour-delay: -1 is not >= 0"), not CLI11's ranges printed to 309 digits.
+[[nodiscard]] CLI::Validator number_at_least(double low);
+[[nodiscard]] CLI::Validator number_above(double low);
+[[nodiscard]] CLI::Validator number_in(double low, double high);
+
+// The first option (of `app` or a parsed subcommand) given a non-finite number, as
+// "--duration nan: not a finite number"; nothing if there is none.
+[[nodiscard]] std::optional<std::string> non_finite_option(const CLI::App& app);
+
+// Parses (refusing non-finite numbers), then runs body; a refused start or bad input gives exit 2, a failure while running 3.
 int run_process(CLI::App& app, int argc, char** argv, const std::string& name_for_errors,
                 const std::function<int()>& body);
 
