@@ -21,6 +21,10 @@ namespace {
 using runtime::SteadyClock;
 
 
+// A plant heard of once and then silent this long is gone (its heartbeat comes every 200 ms and
+// counts as lost after 1.5 s; the agents give a lost plant 5 s to come back, so do we).
+constexpr std::chrono::seconds kPlantGoneAfter{5};
+
 struct Watch {
   std::unique_ptr<dds::Topic<armada_wire_EePosition>> topic;
   std::unique_ptr<dds::Reader<armada_wire_EePosition>> reader;
@@ -113,6 +117,7 @@ class Coordinator {
     const auto no_plant_limit = std::chrono::duration<double>(common_.start_timeout_s);
     const auto started = SteadyClock::now();
     bool plant_seen = false;
+    auto plant_last_seen = started;
     while (!shutdown_.requested()) {
       (void)node_.waitset.wait(DDS_MSECS(100));
       for (std::size_t i = 0; i < watches_.size(); ++i) {
@@ -135,6 +140,7 @@ class Coordinator {
       node_.status.heartbeat();
       if (const runtime::PeerStatus* plant = node_.board.plant()) {
         plant_seen = true;
+        plant_last_seen = SteadyClock::now();
         if (plant->status.state == armada_wire_STATE_DONE) return kExitOk;
         if (plant->status.state == armada_wire_STATE_FAILED) {
           spdlog::error("the plant failed: {}", plant->status.text);
@@ -142,6 +148,10 @@ class Coordinator {
         }
       } else if (!plant_seen && SteadyClock::now() - started > no_plant_limit) {
         spdlog::error("no plant appeared within {} s", common_.start_timeout_s);
+        return kExitRuntime;
+      } else if (plant_seen && SteadyClock::now() - plant_last_seen > kPlantGoneAfter) {
+        // It ended without a word (killed, or failed before it could say so): the run is over.
+        spdlog::error("the plant has been silent for {} s: the run is over", kPlantGoneAfter.count());
         return kExitRuntime;
       }
     }

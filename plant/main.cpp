@@ -99,7 +99,12 @@ class Plant {
   int run() {
     refuse_if_another_plant();
     node_.status.publish(armada_wire_STATE_STARTING, 0, 0);
-    wait_for_peers();
+    try {
+      wait_for_peers();
+    } catch (const std::exception& e) {
+      node_.status.publish(armada_wire_STATE_FAILED, 0, 0, e.what());  // the others end with it
+      throw;
+    }
     node_.status.publish(armada_wire_STATE_RUNNING, 0, 1);
     const auto wall_start = SteadyClock::now();
     const std::optional<std::string> failure = realtime_ ? run_realtime() : run_lockstep();

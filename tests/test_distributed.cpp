@@ -9,6 +9,7 @@
 
 #include <google/protobuf/util/json_util.h>
 #include <google/protobuf/util/message_differencer.h>
+
 #include <gtest/gtest.h>
 
 #include "armada/runtime/domain_lease.hpp"
@@ -207,6 +208,47 @@ TEST_F(Distributed, ASecondRunOnAHeldDomainIsRefusedAndTheFirstFinishesUntouched
   const record::RunSummary s = read_summary(dir + "/first");
   EXPECT_TRUE(s.converged());
   EXPECT_EQ(s.timing().ticks(), 20001u);
+}
+
+// The coordinator is not in the loop: killed without a schedule, the run goes on to its end
+// (every process already holds the formation), and armada run says what happened.
+TEST_F(Distributed, AnUnscheduledCoordinatorKillDoesNotStopTheRun) {
+  const std::string dir = fresh_dir("coordinator-kill");
+  const Process run = spawn(binary("armada"), {"run", scenario_file("paper-case1"), "--out", dir, "--domain",
+                                                domain_arg(), "--csv-every", "100"},
+                            dir + "/run.log");
+  const auto until = std::chrono::steady_clock::now() + seconds(30);
+  while (!std::filesystem::exists(dir + "/trajectory.csv") && std::chrono::steady_clock::now() < until) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  bool killed = false;
+  for (const pid_t pid : processes_on_domain(domain())) {
+    if (slurp("/proc/" + std::to_string(pid) + "/cmdline").find("armada-coordinator") != std::string::npos) {
+      killed = ::kill(pid, SIGKILL) == 0;
+    }
+  }
+  EXPECT_TRUE(killed);
+  ASSERT_EQ(exit_code(wait_for(run, seconds(60))), 0) << slurp(dir + "/run.log");
+  EXPECT_NE(slurp(dir + "/run.log").find("coordinator (pid"), std::string::npos) << slurp(dir + "/run.log");
+  EXPECT_NE(slurp(dir + "/run.log").find("the run goes on without it"), std::string::npos);
+  EXPECT_TRUE(read_summary(dir).converged());
+}
+
+// A coordinator ends with its run: here the plant fails at start-up (no agents came) and says so.
+TEST_F(Distributed, TheCoordinatorEndsWhenThePlantFailsAtStartUp) {
+  const std::string dir = fresh_dir("coordinator-ends");
+  const Process coordinator = spawn(binary("armada-coordinator"), {scenario_file("paper-case1"), "--domain",
+                                                                    domain_arg()},
+                                    dir + "/coordinator.log");
+  const Process plant = spawn(binary("armada-plant"), {scenario_file("paper-case1"), "--domain", domain_arg(), "--out",
+                                                        dir + "/out", "--start-timeout", "2"},
+                              dir + "/plant.log");
+  EXPECT_EQ(exit_code(wait_for(plant, seconds(20))), 3) << slurp(dir + "/plant.log");
+  // The plant's FAILED reaches it within a heartbeat; 10 s covers the silence rule too.
+  EXPECT_EQ(exit_code(wait_for(coordinator, seconds(10))), 3) << slurp(dir + "/coordinator.log");
+  EXPECT_NE(slurp(dir + "/coordinator.log").find("did not report ready"), std::string::npos)
+      << slurp(dir + "/coordinator.log");
 }
 
 // A rogue participant writes malformed samples on the plant's, agent 1's and agent 2's topics and

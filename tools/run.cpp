@@ -498,7 +498,7 @@ int run_distributed(const RunOptions& o) {
   }
 
   int plant_code = -1;
-  std::string failure;
+  std::vector<Child*> failures;  // in the order they ended
   while (supervisor.any_running()) {
     if (const int sig = supervisor.wait_event(std::chrono::milliseconds(faults ? 50 : 200)); sig != 0) {
       std::fprintf(stderr, "armada run: %s: stopping every process\n", strsignal(sig));
@@ -511,20 +511,45 @@ int run_distributed(const RunOptions& o) {
       // already failed on its own before the kill is reported as such).
       if (c->killed_by_fault && WIFSIGNALED(c->status) && WTERMSIG(c->status) == SIGKILL) continue;
       c->killed_by_fault = false;
+      const bool clean = WIFEXITED(c->status) && WEXITSTATUS(c->status) == kExitOk;
       if (c->name == "plant") {
         if (WIFEXITED(c->status) && (WEXITSTATUS(c->status) == kExitOk || WEXITSTATUS(c->status) == kExitNotConverged)) {
           plant_code = WEXITSTATUS(c->status);
         } else {
-          failure = "plant (pid " + std::to_string(c->pid) + ") " + describe_exit(c->status) + "\n" + last_lines(c->log_path, 3);
+          failures.push_back(c);
         }
-      } else if (plant_code < 0 && !(WIFEXITED(c->status) && WEXITSTATUS(c->status) == kExitOk)) {
-        // Before the plant finished nobody may fail; exit 0 means it saw the plant's DONE.
-        failure = c->name + " (pid " + std::to_string(c->pid) + ") " + describe_exit(c->status) + "\n" +
-                  last_lines(c->log_path, 3);
+      } else if (c->name == "coordinator" && !clean && plant_code < 0) {
+        // Not in the loop: every process already holds the formation (durable), so the run goes
+        // on without it (docs/operations.md), as it does after a scheduled kill.
+        std::fprintf(stderr, "armada run: warning: coordinator (pid %d) %s; the run goes on without it\n", c->pid,
+                     describe_exit(c->status).c_str());
+      } else if (plant_code < 0 && !clean) {
+        failures.push_back(c);  // before the plant finished nobody may fail; 0 means it saw DONE
       }
     }
-    if (!failure.empty()) {
-      std::fprintf(stderr, "armada run: error: %s", failure.c_str());
+    if (!failures.empty()) {
+      // One failure usually brings others (agents stop when the plant fails, the plant when an
+      // agent is silent): wait a moment for them, then name the plant's if it failed, since the
+      // others follow from it, else the first.
+      const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(1500);
+      const auto plant_failed = [&] {
+        return std::any_of(failures.begin(), failures.end(), [](const Child* c) { return c->name == "plant"; });
+      };
+      while (!plant_failed() && supervisor.any_running() && std::chrono::steady_clock::now() < until) {
+        (void)supervisor.wait_event(std::chrono::milliseconds(50));
+        for (Child* c : supervisor.reap()) {
+          if (c->name == "plant" || !(WIFEXITED(c->status) && WEXITSTATUS(c->status) == kExitOk)) failures.push_back(c);
+        }
+      }
+      const auto cause = std::find_if(failures.begin(), failures.end(), [](const Child* c) { return c->name == "plant"; });
+      const Child* first = cause != failures.end() ? *cause : failures.front();
+      std::string others;
+      for (const Child* c : failures) {
+        if (c != first) others += (others.empty() ? "" : ", ") + c->name;
+      }
+      std::fprintf(stderr, "armada run: error: %s (pid %d) %s\n%s", first->name.c_str(), first->pid,
+                   describe_exit(first->status).c_str(), last_lines(first->log_path, 3).c_str());
+      if (!others.empty()) std::fprintf(stderr, "armada run: then also ended: %s\n", others.c_str());
       supervisor.stop_all(std::chrono::seconds(5));
       std::fprintf(stderr, "armada run: stopped every process; logs in %s\n", logs.c_str());
       return kExitRuntime;
