@@ -14,6 +14,7 @@
 // the timing statistics.
 #include <algorithm>
 #include <condition_variable>
+#include <filesystem>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -107,7 +108,12 @@ class Plant {
     }
     node_.status.publish(armada_wire_STATE_RUNNING, 0, 1);
     const auto wall_start = SteadyClock::now();
-    const std::optional<std::string> failure = realtime_ ? run_realtime() : run_lockstep();
+    std::optional<std::string> failure;
+    try {
+      failure = realtime_ ? run_realtime() : run_lockstep();
+    } catch (const std::exception& e) {
+      failure = e.what();  // e.g. trajectory.csv could not be written
+    }
     wall_time_s_ = std::chrono::duration<double>(SteadyClock::now() - wall_start).count();
     if (failure) {
       node_.status.publish(armada_wire_STATE_FAILED, step_, 0, *failure);
@@ -164,7 +170,16 @@ class Plant {
     bool done = false;
     for (;;) {
       const std::int64_t k = core_.step();
-      finish_step(k, k < lockstep_.last_step);
+      try {
+        finish_step(k, k < lockstep_.last_step);
+      } catch (const std::exception& e) {
+        // Not out of Cyclone's thread: the step thread reports it and ends the run.
+        const std::lock_guard lock(mutex_);
+        lockstep_.failure = e.what();
+        lockstep_.running = lockstep_.stepping = false;
+        step_ready_.notify_one();
+        return;
+      }
       if (k < lockstep_.last_step) start_step(k + 1);
       const std::lock_guard lock(mutex_);
       if (k >= lockstep_.last_step) lockstep_.done = true;
@@ -338,6 +353,7 @@ class Plant {
 
   void prepare_outputs() {
     io::ensure_directory(options_.out_dir);
+    std::filesystem::remove(options_.out_dir + "/summary.json");  // not an earlier run's beside this trajectory
     monitor_ = std::make_unique<core::RunMonitor>(spec_);
     trajectory_ = std::make_unique<io::TrajectoryWriter>(options_.out_dir + "/trajectory.csv", spec_, options_.csv_every);
   }
@@ -383,8 +399,10 @@ class Plant {
     auto watched_since = SteadyClock::now();
     std::unique_lock lock(mutex_);
     while (!lockstep_.done) {
+      if (lockstep_.failure) return *lockstep_.failure;
       if (shutdown_.requested()) return stop_lockstep("stopped by signal at step " + std::to_string(core_.step()));
       (void)step_ready_.wait_for(lock, kHousekeepingPeriod);
+      if (lockstep_.failure) return *lockstep_.failure;
       if (lockstep_.done) break;
       lock.unlock();
       housekeeping();
@@ -466,6 +484,7 @@ class Plant {
     const std::lock_guard lock(mutex_);
     listening_ = false;
     const core::RunStats stats = monitor_->finish();
+    trajectory_->finish();
     trajectory_.reset();
     core::RunStats with_links = stats;
     with_links.links = core_.link_stats();  // the agents' links are merged in by armada run
@@ -508,6 +527,7 @@ class Plant {
     bool running = false;   // steps run on the receive thread
     bool stepping = false;  // one is running now
     bool done = false;      // the last step is finished
+    std::optional<std::string> failure;  // why the steps stopped early
   } lockstep_;
   core::PlantCore core_;
   runtime::Rejections rejections_{"plant"};

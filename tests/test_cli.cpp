@@ -247,3 +247,40 @@ TEST(Cli, ScenarioWritesAStripThatLoads) {
 }
 
 }  // namespace
+
+namespace {
+
+TEST(Cli, AFailedWriteIsAnErrorNamingTheFileNeverWritten) {
+  for (const char* command : {"sim", "run"}) {
+    const std::string out = temp_dir(std::string("full-") + command);
+    std::filesystem::create_directories(out);
+    std::filesystem::create_symlink("/dev/full", out + "/trajectory.csv");
+    const Result r = run(std::string(command) + " " + scenario("paper-case1") + " --out " + out + " --duration 1");
+    EXPECT_EQ(r.exit_code, 3) << command << "\n" << r.output;
+    EXPECT_NE(r.output.find(out + "/trajectory.csv: write failed: No space left on device"), std::string::npos)
+        << command << "\n" << r.output;
+    EXPECT_EQ(r.output.find("wrote"), std::string::npos) << command << "\n" << r.output;
+    EXPECT_FALSE(std::filesystem::exists(out + "/summary.json")) << command;
+  }
+}
+
+TEST(Cli, AnOutputDirectoryThatCannotBeMadeIsBadInput) {
+  const std::string file = temp_dir("not-a-dir");
+  std::ofstream(file) << "a file";
+  for (const char* command : {"sim", "run"}) {
+    expect_refused(std::string(command) + " " + scenario("paper-case1") + " --out " + file + "/out",
+                   file + "/out: cannot create directory: Not a directory");
+  }
+  std::filesystem::remove(file);
+}
+
+TEST(Cli, StaleOutputsOfAnEarlierRunAreNotLeftBesideNewOnes) {
+  const std::string out = temp_dir("stale");
+  std::filesystem::create_directories(out);
+  std::ofstream(out + "/summary.json") << "{\"scenario\": \"an earlier run\"}";
+  std::filesystem::create_symlink("/dev/full", out + "/trajectory.csv");
+  EXPECT_EQ(run("sim " + scenario("paper-case1") + " --out " + out + " --duration 1").exit_code, 3);
+  EXPECT_FALSE(std::filesystem::exists(out + "/summary.json"));  // the failed run leaves no summary at all
+}
+
+}  // namespace

@@ -3,6 +3,7 @@
 // Exit codes: 0 success (sim: converged), 1 ran but did not converge / analysis found problems,
 // 2 bad input (scenario, arguments), 3 runtime failure.
 #include <cstdio>
+#include <filesystem>
 #include <optional>
 #include <string>
 
@@ -38,12 +39,14 @@ int run_sim(const std::string& scenario_path, std::optional<double> duration,
   if (duration) scenario.spec.duration_s = *duration;
   armada::io::check_run_length(scenario.spec, csv_every);
   armada::io::ensure_directory(out_dir);
+  std::filesystem::remove(out_dir + "/summary.json");  // never left from an earlier run beside a new trajectory
   armada::io::TrajectoryWriter trajectory(out_dir + "/trajectory.csv", scenario.spec, csv_every);
   const armada::core::RunStats stats =
       armada::core::simulate(scenario.spec, [&](const armada::core::ClosedLoop& loop) {
         trajectory.write(loop.step(), loop.time_s(), loop.states(), loop.tau_applied(),
                          loop.p_world_true(), loop.formation());
       });
+  trajectory.finish();
   const armada::record::RunSummary summary = armada::io::make_summary(scenario, stats, "sim");
   armada::io::write_text_file(out_dir + "/summary.json", armada::io::to_json(summary));
   if (!quiet) {

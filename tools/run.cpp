@@ -18,6 +18,7 @@
 #include <csignal>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <sstream>
@@ -414,7 +415,11 @@ int run_distributed(const RunOptions& o) {
   const std::string links = o.out_dir + "/links";
   io::ensure_directory(logs);
   io::ensure_directory(links);
+  // Nothing of an earlier run in the same --out may pass for this one's.
   std::remove((o.out_dir + "/summary.json").c_str());
+  for (const auto& entry : std::filesystem::directory_iterator(links)) {
+    if (entry.path().extension() == ".json") std::filesystem::remove(entry.path());
+  }
 
   sigset_t blocked;
   sigemptyset(&blocked);
@@ -499,6 +504,8 @@ int run_distributed(const RunOptions& o) {
 
   int plant_code = -1;
   std::vector<Child*> failures;  // in the order they ended
+  Child* coordinator_down = nullptr;  // ended on its own, not yet reported
+  auto coordinator_down_at = std::chrono::steady_clock::now();
   while (supervisor.any_running()) {
     if (const int sig = supervisor.wait_event(std::chrono::milliseconds(faults ? 50 : 200)); sig != 0) {
       std::fprintf(stderr, "armada run: %s: stopping every process\n", strsignal(sig));
@@ -520,14 +527,22 @@ int run_distributed(const RunOptions& o) {
         }
       } else if (c->name == "coordinator" && !clean && plant_code < 0) {
         // Not in the loop: every process already holds the formation (durable), so the run goes
-        // on without it (docs/operations.md), as it does after a scheduled kill.
-        std::fprintf(stderr, "armada run: warning: coordinator (pid %d) %s; the run goes on without it\n", c->pid,
-                     describe_exit(c->status).c_str());
+        // on without it (docs/operations.md), as after a scheduled kill — said once the plant is
+        // seen to go on (a coordinator also ends, with 3, when the plant fails).
+        coordinator_down = c;
+        coordinator_down_at = std::chrono::steady_clock::now();
       } else if (plant_code < 0 && !clean) {
         failures.push_back(c);  // before the plant finished nobody may fail; 0 means it saw DONE
       }
     }
+    if (coordinator_down != nullptr && failures.empty() &&
+        std::chrono::steady_clock::now() - coordinator_down_at > std::chrono::milliseconds(500)) {
+      std::fprintf(stderr, "armada run: warning: coordinator (pid %d) %s; the run goes on without it\n",
+                   coordinator_down->pid, describe_exit(coordinator_down->status).c_str());
+      coordinator_down = nullptr;
+    }
     if (!failures.empty()) {
+      if (coordinator_down != nullptr) failures.push_back(coordinator_down);
       // One failure usually brings others (agents stop when the plant fails, the plant when an
       // agent is silent): wait a moment for them, then name the plant's if it failed, since the
       // others follow from it, else the first.

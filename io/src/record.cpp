@@ -1,5 +1,8 @@
 #include "armada/io/record.hpp"
 
+
+
+
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
@@ -7,6 +10,10 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <utility>
+
+#include <fcntl.h>
+#include <unistd.h>
 
 #include <google/protobuf/util/json_util.h>
 
@@ -123,23 +130,35 @@ std::string to_json(const google::protobuf::Message& message) {
 }
 
 void ensure_directory(const std::string& dir) {
+  // An output directory that cannot be made or written is the caller's input to fix (exit 2),
+  // found before the run, not a failure of the run.
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
-  if (ec) throw std::runtime_error(dir + ": cannot create directory: " + ec.message());
+  if (ec) throw ScenarioError(dir + ": cannot create directory: " + ec.message());
+  if (::access(dir.c_str(), W_OK | X_OK) != 0) {
+    throw ScenarioError(dir + ": directory not writable: " + std::strerror(errno));
+  }
 }
 
 void write_text_file(const std::string& path, const std::string& text) {
-  std::ofstream out(path, std::ios::trunc);
+  std::ofstream out(path, std::ios::trunc | std::ios::binary);
   if (!out) throw std::runtime_error(path + ": cannot write: " + std::strerror(errno));
   out << text;
-  if (!out) throw std::runtime_error(path + ": write failed");
+  out.flush();  // a full disk shows at the flush, not at <<
+  if (!out) throw std::runtime_error(path + ": write failed: " + std::strerror(errno));
+  out.close();
+  if (!out) throw std::runtime_error(path + ": write failed on close: " + std::strerror(errno));
 }
 
-TrajectoryWriter::TrajectoryWriter(const std::string& path, const core::SystemSpec& spec,
-                                   int every_n_steps)
-    : every_n_steps_(every_n_steps < 1 ? 1 : every_n_steps), arm_count_(spec.arm_count()) {
-  file_ = std::fopen(path.c_str(), "w");
-  if (file_ == nullptr) throw std::runtime_error(path + ": cannot write: " + std::strerror(errno));
+namespace {
+constexpr std::size_t kRowBufferBytes = 64 * 1024;
+}  // namespace
+
+TrajectoryWriter::TrajectoryWriter(const std::string& path, const core::SystemSpec& spec, int every_n_steps)
+    : path_(path), every_n_steps_(every_n_steps < 1 ? 1 : every_n_steps), arm_count_(spec.arm_count()) {
+  fd_ = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd_ < 0) throw std::runtime_error(path + ": cannot write: " + std::strerror(errno));
+  rows_.reserve(kRowBufferBytes + 4096);
   std::string header = "t_s,revision";
   for (const core::ArmSpec& arm : spec.arms) {
     const std::string p = "arm" + std::to_string(arm.id) + "_";
@@ -152,35 +171,72 @@ TrajectoryWriter::TrajectoryWriter(const std::string& path, const core::SystemSp
   // Edge k of the revision in force (the edge set can change with the schedule; summary.json
   // names them): ‖z_k‖ − d_k.
   for (std::size_t k = 0; k < max_edges_; ++k) header += ",edge" + std::to_string(k + 1) + "_err_m";
-  std::fprintf(file_, "%s\n", header.c_str());
+  rows_ = header + "\n";
+  flush_rows();  // a file that cannot be written fails now, before the run
 }
 
 TrajectoryWriter::~TrajectoryWriter() {
-  if (file_ != nullptr) std::fclose(file_);
+  if (fd_ < 0) return;
+  try {
+    flush_rows();
+  } catch (const std::exception&) {
+    // Unwinding or abandoned: finish() is where a failure is reported.
+  }
+  ::close(fd_);
+}
+
+void TrajectoryWriter::flush_rows() {
+  std::size_t done = 0;
+  while (done < rows_.size()) {
+    const ssize_t n = ::write(fd_, rows_.data() + done, rows_.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      const std::string why = n < 0 ? std::strerror(errno) : "nothing written";
+      rows_.clear();
+      throw std::runtime_error(path_ + ": write failed: " + why);
+    }
+    done += static_cast<std::size_t>(n);
+  }
+  rows_.clear();
+}
+
+void TrajectoryWriter::finish() {
+  if (fd_ < 0) return;
+  flush_rows();
+  const int fd = std::exchange(fd_, -1);
+  if (::close(fd) != 0) throw std::runtime_error(path_ + ": write failed on close: " + std::strerror(errno));
 }
 
 void TrajectoryWriter::write(std::int64_t step, double t_s, std::span<const core::ArmState> states,
                              std::span<const core::Vec2> tau_applied,
                              const Eigen::VectorXd& p_world_ee,
                              const core::FormationRevision& formation) {
-  if (step % every_n_steps_ != 0) return;
-  std::fprintf(file_, "%.6f,%u", t_s, formation.revision);
+  if (step % every_n_steps_ != 0 || fd_ < 0) return;
+  char cell[64];
+  auto put = [&](const char* format, auto value) {
+    const int n = std::snprintf(cell, sizeof cell, format, value);
+    rows_.append(cell, static_cast<std::size_t>(std::clamp(n, 0, static_cast<int>(sizeof cell) - 1)));
+  };
+  put("%.6f", t_s);
+  put(",%u", formation.revision);
   for (int i = 0; i < arm_count_; ++i) {
     const auto& s = states[static_cast<std::size_t>(i)];
     const auto& tau = tau_applied[static_cast<std::size_t>(i)];
-    std::fprintf(file_, ",%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g", s.q[0], s.q[1], s.q_dot[0],
-                 s.q_dot[1], tau[0], tau[1], p_world_ee[2 * i], p_world_ee[2 * i + 1]);
+    for (const double v : {s.q[0], s.q[1], s.q_dot[0], s.q_dot[1], tau[0], tau[1], p_world_ee[2 * i], p_world_ee[2 * i + 1]}) {
+      put(",%.9g", v);
+    }
   }
   const core::Formation graph(arm_count_, formation.edges);
   const Eigen::VectorXd err = graph.distance_errors(p_world_ee);
   for (std::size_t k = 0; k < max_edges_; ++k) {
     if (k < formation.edges.size()) {
-      std::fprintf(file_, ",%.9g", err[static_cast<Eigen::Index>(k)]);
+      put(",%.9g", err[static_cast<Eigen::Index>(k)]);
     } else {
-      std::fprintf(file_, ",");
+      rows_ += ',';
     }
   }
-  std::fputc('\n', file_);
+  rows_ += '\n';
+  if (rows_.size() >= kRowBufferBytes) flush_rows();
 }
 
 armada::record::Analysis analyze(const LoadedScenario& scenario, const DelayOptions& delay) {
