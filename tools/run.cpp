@@ -413,6 +413,7 @@ int run_distributed(const RunOptions& o) {
   const std::string bin = executable_dir();
   const std::string logs = o.out_dir + "/logs";
   const std::string links = o.out_dir + "/links";
+  io::ensure_directory(o.out_dir);  // named as given when it cannot be made
   io::ensure_directory(logs);
   io::ensure_directory(links);
   // Nothing of an earlier run in the same --out may pass for this one's.
