@@ -237,6 +237,18 @@ TEST(Cli, RunawayRunsAndFilesAreRefused) {
   expect_refused("sim " + tiny + " --out " + out, "timing.substeps is 4000000000: must be in [1, 10000]", out);
 }
 
+TEST(Cli, NumbersThatWouldOverflowAreRefused) {
+  const std::string out = temp_dir("overflow");
+  expect_refused("sim " + scenario("paper-case1") + " --out " + out + " --neighbour-delay 1e16",
+                 "delay_s must be in [0, 1e6] s", out);
+  const std::string work = temp_dir("overflow-files");
+  std::filesystem::create_directories(work);
+  std::string text = slurp(scenario("paper-case1"));
+  text.replace(text.find("kp: 800"), 7, "kp: 1e300");
+  std::ofstream(work + "/kp.txtpb") << text;
+  expect_refused("sim " + work + "/kp.txtpb --out " + out, "gain kp must be in (0, 1e9]", out);
+}
+
 TEST(Cli, ScenarioWritesAStripThatLoads) {
   const std::string out = temp_dir("strip");
   std::filesystem::create_directories(out);

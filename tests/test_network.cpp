@@ -164,3 +164,36 @@ TEST(SampleSummary, ExactWhileSmallBoundedAndUnbiasedWhenLarge) {
 
 }  // namespace
 }  // namespace armada::core
+
+namespace armada::core {
+namespace {
+
+// A delay far beyond the run saturates to "never" instead of overflowing into "no delay", and a
+// message still due when the run ends is counted in flight, not delivered.
+TEST(LinkChannel, HugeDelaysSaturateAndWhatIsDueAfterTheRunIsNotDelivered) {
+  LinkImpairment slow;
+  slow.delay_s = 1e16;  // 1e19 steps at 1 ms: more than an int64 holds
+  LinkChannel channel({LinkKind::kNeighbour, 1, 2}, slow, 7, 1e-3);
+  const Fate fate = channel.decide(5);
+  EXPECT_FALSE(fate.dropped);
+  EXPECT_EQ(fate.delay_steps, kNeverSteps);
+  EXPECT_GT(arrival_key(LinkClock::kSteps, fate, 5, 0), 5);  // later, not wrapped into the past
+  EXPECT_GT(arrival_key(LinkClock::kWallClock, fate, 5, 1'000), 1'000);
+
+  SystemSpec spec = test::paper_case(0, 1e-3, 0.1);
+  spec.network.neighbour.delay_s = 0.05;  // 50 steps of a 100-step run
+  AgentCore agent(spec.arms[0], spec.network, spec.control_period_s, {2});
+  for (std::int64_t k = 0; k <= 100; ++k) {
+    agent.receive_state(k, spec.arms[0].initial);
+    agent.receive_neighbour(2, k, Vec2(1, 1));
+    (void)agent.command(k, std::vector<IncidentEdge>{{2, 0.4}});
+  }
+  const LinkStats neighbour = agent.link_stats()[1];
+  EXPECT_EQ(neighbour.sent, 101u);
+  EXPECT_EQ(neighbour.in_flight_at_end, 50u);  // sent at steps 51..100, due at 101..150
+  EXPECT_EQ(neighbour.delivered, 51u);
+  EXPECT_EQ(neighbour.sent, neighbour.delivered + neighbour.dropped + neighbour.in_flight_at_end);
+}
+
+}  // namespace
+}  // namespace armada::core

@@ -100,10 +100,14 @@ TEST(ScenarioValidation, DuplicateArmId) {
 
 TEST(ScenarioValidation, NonPositiveMassAndLength) {
   expect_rejected(case1_with("default_link1 { mass_kg: 1.2", "default_link1 { mass_kg: 0"),
-                  "link1 mass_kg must be > 0");
+                  "link1 mass_kg must be in (0, 1e6]");
   expect_rejected(case1_with("length_m: 1.5 com_distance_m: 0.75 }\ngains",
                              "length_m: -1.5 com_distance_m: 0.75 }\ngains"),
-                  "link2 length_m must be > 0");
+                  "link2 length_m must be in (0, 1000]");
+  // Finite but absurd: the dynamics would overflow into NaN instead of failing visibly.
+  expect_rejected(case1_with("default_link1 { mass_kg: 1.2", "default_link1 { mass_kg: 1e300"),
+                  "link1 mass_kg must be in (0, 1e6]");
+  expect_rejected(case1_with("gains { kp: 800", "gains { kp: 1e300"), "gain kp must be in (0, 1e9]");
 }
 
 TEST(ScenarioValidation, NonRigidGraph) {
@@ -157,7 +161,8 @@ TEST(ScenarioValidation, BadTimingAndSchedule) {
 TEST(ScenarioValidation, BadNetwork) {
   expect_rejected(case1_text() + "\nnetwork { neighbour { loss: 1.5 } }\n", "network.neighbour loss must be in [0, 1]");
   expect_rejected(case1_text() + "\nnetwork { plant_to_agent { delay_s: -0.001 } }\n",
-                  "network.plant_to_agent delay_s must be >= 0");
+                  "network.plant_to_agent delay_s must be in [0, 1e6] s");
+  expect_rejected(case1_text() + "\nnetwork { neighbour { delay_s: 1e16 } }\n", "network.neighbour delay_s must be in [0, 1e6] s");
   expect_rejected(case1_text() + "\nnetwork { neighbour { jitter_s: 0.001 } }\n", "no jitter distribution");
   expect_rejected(case1_text() + "\nnetwork { links { kind: NEIGHBOUR from: 1 to: 9 } }\n",
                   "network.links[0] must join two different known arms");

@@ -76,9 +76,20 @@ Vec2 AgentCore::command(std::int64_t step, std::span<const IncidentEdge> edges, 
   return (degraded ? *degraded_ : controller_).torque(state.q, state.q_dot, terms_);
 }
 
+namespace {
+// What is still in an inbox at the end was due after the run: sent and not lost, but never
+// delivered within it.
+template <typename Payload>
+LinkStats at_end(LinkStats stats, const Inbox<Payload>& inbox) {
+  stats.in_flight_at_end = inbox.in_flight();
+  stats.delivered -= std::min<std::uint64_t>(stats.delivered, stats.in_flight_at_end);
+  return stats;
+}
+}  // namespace
+
 std::vector<LinkStats> AgentCore::link_stats() const {
-  std::vector<LinkStats> out{state_channel_.stats()};
-  for (const auto& [id, link] : neighbours_) out.push_back(link.channel.stats());
+  std::vector<LinkStats> out{at_end(state_channel_.stats(), state_inbox_)};
+  for (const auto& [id, link] : neighbours_) out.push_back(at_end(link.channel.stats(), link.inbox));
   return out;
 }
 
@@ -122,7 +133,7 @@ Vec2 CommandInbox::current(std::size_t arm, std::int64_t step, std::int64_t now_
 
 std::vector<LinkStats> CommandInbox::link_stats() const {
   std::vector<LinkStats> out;
-  for (const Link& l : links_) out.push_back(l.channel.stats());
+  for (const Link& l : links_) out.push_back(at_end(l.channel.stats(), l.inbox));
   return out;
 }
 

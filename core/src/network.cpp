@@ -82,7 +82,8 @@ Fate LinkChannel::decide(std::int64_t step) {
   fate.delay_s = delay;
   // Delivered at the first step whose time is at or after arrival; the 1e-9 keeps an exact
   // multiple of the period (0.002 s at 1 ms) from rounding up to the next step.
-  fate.delay_steps = static_cast<std::int64_t>(std::ceil(delay / period_s_ - 1e-9));
+  const double steps = std::ceil(delay / period_s_ - 1e-9);
+  fate.delay_steps = steps < static_cast<double>(kNeverSteps) ? static_cast<std::int64_t>(steps) : kNeverSteps;
   ++stats_.delivered;
   stats_.delays_s.add(delay);
   return fate;
@@ -90,7 +91,8 @@ Fate LinkChannel::decide(std::int64_t step) {
 
 std::int64_t arrival_key(LinkClock clock, const Fate& fate, std::int64_t step, std::int64_t now_ns) {
   if (clock == LinkClock::kSteps) return step + fate.delay_steps;
-  return now_ns + static_cast<std::int64_t>(std::llround(fate.delay_s * 1e9));
+  constexpr double kNeverNs = 1e18;  // 31 years: saturated, where ns since boot would overflow
+  return now_ns + static_cast<std::int64_t>(std::llround(std::min(fate.delay_s * 1e9, kNeverNs)));
 }
 
 void LinkChannel::record_use(std::int64_t age_steps) {

@@ -108,6 +108,7 @@ armada::record::LinkSummary summarize_link(const core::LinkStats& stats, double 
   out.set_sent(stats.sent);
   out.set_delivered(stats.delivered);
   out.set_dropped(stats.dropped);
+  out.set_in_flight_at_end(stats.in_flight_at_end);
   if (stats.delays_s.count() > 0) {
     out.set_delay_mean_s(stats.delays_s.mean());
     out.set_delay_p50_s(stats.delays_s.percentile(0.5));

@@ -86,14 +86,22 @@ core::LinkParams merge_link(const armada::scenario::Link& own, const armada::sce
   };
 }
 
+// Physical parameters far outside any manipulator make the dynamics overflow into NaN rather
+// than fail visibly; these bounds are generous (a 1000 t link, 1 km long) and refuse the rest.
+constexpr double kMaxMassKg = 1e6, kMaxLengthM = 1e3, kMaxInertiaKgM2 = 1e9, kMaxGain = 1e9;
+
 void check_link(const core::LinkParams& link, const std::string& what, const std::string& origin) {
-  if (link.mass_kg <= 0.0) throw ScenarioError(origin + ": " + what + " mass_kg must be > 0");
-  if (link.length_m <= 0.0) throw ScenarioError(origin + ": " + what + " length_m must be > 0");
-  if (link.com_distance_m <= 0.0) {
-    throw ScenarioError(origin + ": " + what + " com_distance_m must be > 0");
+  if (!(link.mass_kg > 0.0 && link.mass_kg <= kMaxMassKg)) {
+    throw ScenarioError(origin + ": " + what + " mass_kg must be in (0, 1e6]");
   }
-  if (link.inertia_kg_m2 < 0.0) {
-    throw ScenarioError(origin + ": " + what + " inertia_kg_m2 must be >= 0");
+  if (!(link.length_m > 0.0 && link.length_m <= kMaxLengthM)) {
+    throw ScenarioError(origin + ": " + what + " length_m must be in (0, 1000]");
+  }
+  if (!(link.com_distance_m > 0.0 && link.com_distance_m <= kMaxLengthM)) {
+    throw ScenarioError(origin + ": " + what + " com_distance_m must be in (0, 1000]");
+  }
+  if (!(link.inertia_kg_m2 >= 0.0 && link.inertia_kg_m2 <= kMaxInertiaKgM2)) {
+    throw ScenarioError(origin + ": " + what + " inertia_kg_m2 must be in [0, 1e9]");
   }
 }
 
@@ -171,8 +179,8 @@ class Builder {
       arm.gains = default_gains;
       if (a.gains().has_kp()) arm.gains.kp = a.gains().kp();
       if (a.gains().has_kd()) arm.gains.kd = a.gains().kd();
-      if (arm.gains.kp <= 0.0) fail(name + ": gain kp must be > 0");
-      if (arm.gains.kd <= 0.0) fail(name + ": gain kd must be > 0");
+      if (!(arm.gains.kp > 0.0 && arm.gains.kp <= kMaxGain)) fail(name + ": gain kp must be in (0, 1e9]");
+      if (!(arm.gains.kd > 0.0 && arm.gains.kd <= kMaxGain)) fail(name + ": gain kd must be in (0, 1e9]");
       arm.joint1_encoder = a.has_joint1_encoder() ? a.joint1_encoder() : true;
       if (!arm.joint1_encoder && arm.actuation != core::Actuation::kPassiveActive) {
         fail(name + ": joint1_encoder: false only makes sense for a PASSIVE_ACTIVE arm");
@@ -280,8 +288,9 @@ class Builder {
                  : l.jitter() == armada::scenario::LinkImpairment::EXPONENTIAL ? core::JitterKind::kExponential
                                                                                : core::JitterKind::kNone;
     out.loss = l.loss();
-    if (out.delay_s < 0.0) fail(what + " delay_s must be >= 0");
-    if (out.jitter_s < 0.0) fail(what + " jitter_s must be >= 0");
+    // 1e6 s (11.6 days) is longer than any run may be; beyond it a delay only overflows.
+    if (!(out.delay_s >= 0.0 && out.delay_s <= 1e6)) fail(what + " delay_s must be in [0, 1e6] s");
+    if (!(out.jitter_s >= 0.0 && out.jitter_s <= 1e6)) fail(what + " jitter_s must be in [0, 1e6] s");
     if (out.jitter_s > 0.0 && out.jitter == core::JitterKind::kNone) {
       fail(what + " has jitter_s but no jitter distribution (UNIFORM or EXPONENTIAL)");
     }

@@ -49,17 +49,21 @@ struct LinkId {
   [[nodiscard]] std::uint64_t key() const;
 };
 
+// A delay this many steps or longer is "never" (it saturates here rather than overflow).
+inline constexpr std::int64_t kNeverSteps = std::int64_t{1} << 50;
+
 struct Fate {
   bool dropped = false;
-  std::int64_t delay_steps = 0;  // delivered at step sent + delay_steps
+  std::int64_t delay_steps = 0;  // delivered at step sent + delay_steps (≤ kNeverSteps)
   double delay_s = 0.0;          // the delay drawn, before rounding up to steps
 };
 
 struct LinkStats {
   LinkId link;
   std::uint64_t sent = 0;
-  std::uint64_t delivered = 0;
+  std::uint64_t delivered = 0;         // arrived within the run
   std::uint64_t dropped = 0;
+  std::uint64_t in_flight_at_end = 0;  // not lost, but due after the run ended: not delivered
   SampleSummary delays_s;          // applied to each delivered message
   std::int64_t max_age_steps = 0;  // oldest data the receiver used (steps since it was sent)
 };
@@ -121,6 +125,8 @@ class Inbox {
     }
     return newest_ ? &*newest_ : nullptr;
   }
+
+  [[nodiscard]] std::size_t in_flight() const { return in_flight_.size(); }
 
   // The earliest arrival key still in flight, to wake up for it.
   [[nodiscard]] std::optional<std::int64_t> next_arrival() const {
