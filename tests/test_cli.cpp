@@ -249,6 +249,36 @@ TEST(Cli, NumbersThatWouldOverflowAreRefused) {
   expect_refused("sim " + work + "/kp.txtpb --out " + out, "gain kp must be in (0, 1e9]", out);
 }
 
+// What the analysis finds degenerate or unstable is a problem (exit 1), said in words.
+TEST(Cli, AnalysisCallsDegenerateAndUnstableScenariosProblems) {
+  const std::string work = temp_dir("analysis");
+  std::filesystem::create_directories(work);
+  std::string text = slurp(scenario("triangle3"));
+  text.replace(text.find("p { x: 0.5 y: 0.8660254037844386 }"), 34, "p { x: 0.5 y: 0 }");  // collinear
+  std::ofstream(work + "/collinear.txtpb") << text;
+  Result r = run("analyze " + work + "/collinear.txtpb");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("the formation is degenerate where it is reached"), std::string::npos) << r.output;
+  expect_refused("sim " + work + "/collinear.txtpb --out " + work + "/out", "a degenerate shape, e.g. collinear points");
+
+  text = slurp(scenario("paper-case1"));
+  text.replace(text.find("control_period_s: 0.001"), 23, "control_period_s: 0.002");  // above the critical 1.2 ms
+  std::ofstream(work + "/slow.txtpb") << text;
+  r = run("analyze " + work + "/slow.txtpb --delay --max-neighbour-delay 4");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("unstable at the scenario's control period 2 ms"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("shorten the period below the critical 1.1"), std::string::npos) << r.output;
+}
+
+// Unstable where the search happened to land, stable where runs settle: a warning, not a
+// problem (triangle3 converges in 3.9 s).
+TEST(Cli, AnalysisWarnsButPassesWhereTheRunSettlesStably) {
+  const Result r = run("analyze " + scenario("triangle3") + " --delay --max-neighbour-delay 4");
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("warning: the sampled-data loop linearised"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("where a run from q(0) settles it is stable"), std::string::npos) << r.output;
+}
+
 TEST(Cli, ScenarioWritesAStripThatLoads) {
   const std::string out = temp_dir("strip");
   std::filesystem::create_directories(out);

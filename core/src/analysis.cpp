@@ -211,6 +211,7 @@ ReachResult find_reachable_configuration(const SystemSpec& spec, const std::vect
   for (int i = 0; i < n; ++i) result.q_solution.push_back(joints_of(best, i));
   result.p_world_solution = positions_of(best);
   result.rigid_at_solution = graph.infinitesimally_rigid(result.p_world_solution);
+  result.rigidity_margin = graph.rigidity_margin(result.p_world_solution);
   // Reachable when the distances are met well inside the run's convergence tolerance.
   result.reachable = result.residual_max_m < 0.1 * tolerance_m;
   if (!result.reachable) {

@@ -119,6 +119,15 @@ int Formation::rigidity_rank(const Eigen::VectorXd& x) const {
   return rank;
 }
 
+double Formation::rigidity_margin(const Eigen::VectorXd& x) const {
+  if (edges_.empty() || arm_count_ < 2) return 0.0;
+  const Eigen::Index needed = arm_count_ == 2 ? 1 : 2 * arm_count_ - 3;
+  Eigen::JacobiSVD<Eigen::MatrixXd> svd(rigidity_matrix(x));
+  const Eigen::VectorXd& sigma = svd.singularValues();
+  if (sigma.size() < needed || sigma[0] == 0.0) return 0.0;
+  return sigma[needed - 1] / sigma[0];
+}
+
 bool Formation::infinitesimally_rigid(const Eigen::VectorXd& x) const {
   if (arm_count_ < 2) return false;
   if (arm_count_ == 2) return rigidity_rank(x) == 1;

@@ -18,11 +18,15 @@
 #include <google/protobuf/util/json_util.h>
 
 #include "armada/core/analysis.hpp"
+#include "armada/core/closed_loop.hpp"
 #include "armada/core/delay_analysis.hpp"
+#include "armada/core/format.hpp"
 
 namespace armada::io {
 
 namespace {
+
+using core::kMinRigidityMargin;
 
 template <typename Repeated>
 void put2(Repeated* field, const core::Vec2& v) {
@@ -263,7 +267,14 @@ armada::record::Analysis analyze(const LoadedScenario& scenario, const DelayOpti
   a.set_reach_reason(reach.reason);
   a.set_reach_residual_m(reach.residual_max_m);
   a.set_infinitesimally_rigid_target(reach.rigid_at_solution);
+  a.set_rigidity_margin_target(reach.rigidity_margin);
   bool ok = a.generically_rigid() && reach.reachable && reach.rigid_at_solution;
+  if (reach.reachable && reach.rigidity_margin < kMinRigidityMargin) {
+    ok = false;
+    a.add_problems("the formation is degenerate where it is reached (rigidity margin " +
+                   core::format_number(reach.rigidity_margin) + " < " + core::format_number(kMinRigidityMargin) +
+                   ", e.g. a triangle close to collinear): not infinitesimally rigid in practice, the law cannot hold it");
+  }
   if (!a.minimally_rigid()) a.add_problems("graph is not minimally rigid");
   if (!reach.reachable) a.add_problems("unreachable: " + reach.reason);
   for (int i = 0; i < spec.arm_count(); ++i) {
@@ -315,6 +326,37 @@ armada::record::Analysis analyze(const LoadedScenario& scenario, const DelayOpti
       const int shown = std::min(nb, delay.max_neighbour_delay_steps);
       rate->set_critical_neighbour_delay_steps(static_cast<std::uint32_t>(shown));
       rate->set_critical_neighbour_delay_s(shown * period);
+    }
+    // Unstable at its own period at the configuration the search found. That is one point of
+    // the formation's equilibrium set; what counts is where a run really settles, so the loop
+    // is linearised again there (a run at a tenth of the period, which the continuous-time law
+    // approaches). Unstable there too: a run cannot settle, a problem. Stable there: a warning.
+    const double radius = report->rates(0).spectral_radius();
+    if (radius > 1.0 + 1e-9) {
+      core::SystemSpec fine = spec;
+      fine.control_period_s = spec.control_period_s / 10;
+      const core::RunStats run = core::simulate(fine);
+      std::vector<core::Vec2> q_settled;
+      for (const core::ArmStats& arm : run.arms) q_settled.push_back(arm.final_state.q);
+      const core::DelayAnalysis settled(spec, q_settled);
+      const double settled_radius = settled.evaluate(spec.control_period_s, 0, 0).spectral_radius;
+      report->set_settled_spectral_radius(settled_radius);
+      report->set_settled_critical_period_s(settled.critical_period(16.0 * spec.control_period_s));
+      const std::string at_found = "the sampled-data loop linearised at the formation the reachability search found is "
+                                   "unstable at the scenario's control period " +
+                                   core::format_number(spec.control_period_s * 1e3) + " ms (spectral radius " +
+                                   core::format_number(radius) + ")";
+      if (!run.converged || settled_radius > 1.0 + 1e-9) {
+        ok = false;
+        a.add_problems(at_found + ", and so it is where a run from q(0) settles (spectral radius " +
+                       core::format_number(settled_radius) + "): shorten the period below the critical " +
+                       core::format_number(report->settled_critical_period_s() * 1e3) + " ms");
+      } else {
+        a.add_warnings(at_found + "; where a run from q(0) settles it is stable (spectral radius " +
+                       core::format_number(settled_radius) + ", critical period " +
+                       core::format_number(report->settled_critical_period_s() * 1e3) +
+                       " ms): other starts may settle where it is not");
+      }
     }
   }
   a.set_ok(ok);
@@ -455,6 +497,7 @@ std::string describe(const armada::record::Analysis& a) {
       }
     }
   }
+  for (const auto& w : a.warnings()) out << "  warning: " << w << "\n";
   for (const auto& p : a.problems()) out << "  problem: " << p << "\n";
   out << (a.ok() ? "OK" : "PROBLEMS FOUND") << "\n";
   return out.str();

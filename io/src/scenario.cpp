@@ -442,9 +442,10 @@ class Builder {
       const core::ReachResult reach = core::find_reachable_configuration(
           spec, revision.edges, spec.tolerance_m, static_cast<unsigned>(seed));
       if (!reach.reachable) fail(what + " is unreachable: " + reach.reason);
-      if (!reach.rigid_at_solution) {
+      if (!reach.rigid_at_solution || reach.rigidity_margin < core::kMinRigidityMargin) {
         fail(what + " is not infinitesimally rigid at the reachable configuration found "
-                    "(a degenerate shape, e.g. collinear points)");
+                    "(a degenerate shape, e.g. collinear points: rigidity margin " +
+             core::format_number(reach.rigidity_margin) + ")");
       }
     }
   }

@@ -18,6 +18,12 @@ namespace armada::core {
 // A2 margin: |J̄1 J̄2| / ‖J̄‖² = |sin 2φ|/2 for J̄ at angle φ; 0 at a singular point.
 [[nodiscard]] double pa_singularity_margin(const ArmModel& arm, const Vec2& q);
 
+// Below this rigidity margin (Formation::rigidity_margin) a target counts as degenerate:
+// exactly degenerate shapes (a collinear triangle) reached within the search's tolerance come out
+// near 1e-7; every shipped scenario and generated strip up to 32 arms is at 0.016 or more (a
+// long chain is less stiff, so its margin falls with N: that is why the bound sits far below).
+inline constexpr double kMinRigidityMargin = 1e-4;
+
 struct ReachResult {
   bool reachable = false;
   // Why not, when it is not: the first edge that no pair of workspace points can realise, or
@@ -27,6 +33,7 @@ struct ReachResult {
   std::vector<Vec2> q_solution;       // per arm; PA arms on their lemma curve
   Eigen::VectorXd p_world_solution;   // stacked end-effector positions there
   bool rigid_at_solution = false;     // infinitesimal rigidity at that configuration
+  double rigidity_margin = 0.0;       // Formation::rigidity_margin there
 };
 
 // Searches joint space (FA: q1, q2; PA: q2 with q1 = f(q2)) for a configuration that realises

@@ -53,6 +53,10 @@ class Formation {
   [[nodiscard]] int rigidity_rank(const Eigen::VectorXd& x) const;
   // rank R(x) = 2N − 3 (planar).
   [[nodiscard]] bool infinitesimally_rigid(const Eigen::VectorXd& x) const;
+  // How far x is from losing infinitesimal rigidity: the (2N−3)-th singular value of the
+  // rigidity matrix over the largest, in [0, 1]. Near 0 the configuration is nearly degenerate
+  // (e.g. a triangle close to collinear): rank tests pass, but the law can barely hold it.
+  [[nodiscard]] double rigidity_margin(const Eigen::VectorXd& x) const;
   // Rigid at a generic (seeded random) placement: a property of the graph alone.
   [[nodiscard]] bool generically_rigid(unsigned seed = 1) const;
   // Generically rigid and |E| = 2N − 3.
