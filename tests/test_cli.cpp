@@ -326,3 +326,42 @@ TEST(Cli, StaleOutputsOfAnEarlierRunAreNotLeftBesideNewOnes) {
 }
 
 }  // namespace
+
+namespace {
+
+TEST(Cli, SweepsResumeWhatTheyCannotReadAndRefuseBadFiles) {
+  const std::string work = temp_dir("sweep-resume");
+  std::filesystem::create_directories(work);
+  std::ofstream(work + "/s.txtpb") << "scenario: \"" << scenario("paper-case1")
+                                   << "\"\naxes { parameter: \"neighbour_delay_s\" values: [0, 0.001] }\nduration_s: 1\n";
+  ASSERT_EQ(run("sweep " + work + "/s.txtpb --out " + work + "/out --quiet").exit_code, 0);  // a sweep that ran
+  std::ofstream(work + "/out/runs/0001/summary.json") << "{ torn";
+  const Result again = run("sweep " + work + "/s.txtpb --out " + work + "/out --quiet");
+  EXPECT_NE(again.output.find("2 runs (1 resumed)"), std::string::npos) << again.output;  // the torn one ran again
+  const std::string csv = slurp(work + "/out/results.csv");
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 3) << csv;  // header and both rows
+
+  std::ofstream(work + "/dup.txtpb") << "scenario: \"x\"\naxes { parameter: \"kp\" values: [1] }\n"
+                                        "axes { parameter: \"kp\" values: [2] }\n";
+  expect_refused("sweep " + work + "/dup.txtpb", "axis kp appears twice");
+  std::ofstream(work + "/none.txtpb") << "axes { parameter: \"kp\" values: [1] }\n";
+  expect_refused("sweep " + work + "/none.txtpb", "no scenario (scenario: \"FILE\"");
+  std::ofstream(work + "/long.txtpb") << "scenario: \"" << scenario("paper-case1")
+                                      << "\"\naxes { parameter: \"kp\" values: [800] }\nduration_s: -1\n";
+  expect_refused("sweep " + work + "/long.txtpb", "duration_s: the duration -1 s is not a finite time > 0");
+}
+
+TEST(Cli, MisleadingInputsGetMessagesThatSayWhatTheyAre) {
+  const std::string work = temp_dir("messages");
+  std::filesystem::create_directories(work);
+  std::ofstream(work + "/empty.txtpb") << "";
+  expect_refused("sim " + work + "/empty.txtpb", "defines no arms: not a scenario file (it is empty)");
+  std::ofstream(work + "/bom.txtpb") << "\xEF\xBB\xBF" << slurp(scenario("paper-case1"));
+  EXPECT_EQ(run("analyze " + work + "/bom.txtpb").exit_code, 0);  // a byte-order mark is not the text
+  std::string text = slurp(scenario("paper-case1"));
+  text.replace(text.find("name: \"paper-case1\""), 19, "name: \"paper\\000case1\"");
+  std::ofstream(work + "/nul.txtpb") << text;
+  expect_refused("sim " + work + "/nul.txtpb", "name contains a control character");
+}
+
+}  // namespace

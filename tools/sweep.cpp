@@ -178,6 +178,11 @@ CLI::App* add_sweep_command(CLI::App& app, SweepOptions& o) {
   return sweep;
 }
 
+bool readable_summary(const std::string& dir) {
+  record::RunSummary summary;
+  return pb::util::JsonStringToMessage(slurp(dir + "/summary.json"), &summary).ok();
+}
+
 int run_sweep(const SweepOptions& o) {
   sweep::Sweep spec;
   {
@@ -187,6 +192,9 @@ int run_sweep(const SweepOptions& o) {
     }
     if (!pb::TextFormat::ParseFromString(text, &spec)) throw io::ScenarioError(o.sweep_path + ": not a valid sweep file");
   }
+  if (spec.scenario().empty()) {
+    throw io::ScenarioError(o.sweep_path + ": no scenario (scenario: \"FILE\", relative to the sweep file)");
+  }
   if (spec.axes_size() == 0) throw io::ScenarioError(o.sweep_path + ": no axes");
   std::vector<std::string> params;
   std::vector<std::vector<double>> axis_values;
@@ -195,6 +203,9 @@ int run_sweep(const SweepOptions& o) {
       throw io::ScenarioError(o.sweep_path + ": unknown parameter '" + axis.parameter() + "'");
     }
     if (axis.values_size() == 0) throw io::ScenarioError(o.sweep_path + ": axis " + axis.parameter() + " has no values");
+    if (std::count(params.begin(), params.end(), axis.parameter()) > 0) {
+      throw io::ScenarioError(o.sweep_path + ": axis " + axis.parameter() + " appears twice (one axis per parameter)");
+    }
     params.push_back(axis.parameter());
     axis_values.emplace_back(axis.values().begin(), axis.values().end());
   }
@@ -254,7 +265,8 @@ int run_sweep(const SweepOptions& o) {
     if (!r.invalid.empty()) {
       r.done = true;
       ++finished;
-    } else if (slurp(r.dir + "/scenario.txtpb") == r.scenario_text && std::filesystem::exists(r.dir + "/summary.json")) {
+    } else if (slurp(r.dir + "/scenario.txtpb") == r.scenario_text && readable_summary(r.dir)) {
+      // Done before, with a summary that reads back (a torn or corrupt one is run again).
       r.done = true;
       ++finished;
       ++resumed;
@@ -331,7 +343,16 @@ int run_sweep(const SweepOptions& o) {
       row->set_error(r.invalid);
     } else {
       record::RunSummary summary;
-      if (!pb::util::JsonStringToMessage(slurp(r.dir + "/summary.json"), &summary).ok()) continue;
+      if (!pb::util::JsonStringToMessage(slurp(r.dir + "/summary.json"), &summary).ok()) {
+        row->set_status("failed");  // the row stays, saying so: a sweep never loses a point
+        row->set_error("no readable summary: see " + r.dir + "/sim.log");
+        row->set_max_distance_error_m(1e300);
+        csv << row->index();
+        for (double v : row->values()) csv << "," << core::format_number(v);
+        csv << "," << row->seed() << ",failed,," << core::format_number(row->max_distance_error_m()) << ",0,\""
+            << row->error() << "\"\n";
+        continue;
+      }
       const double err = summary.max_distance_error_m();
       const bool diverged = !std::isfinite(err);
       row->set_status(summary.converged() ? "converged" : (diverged ? "diverged" : "not-converged"));

@@ -1,11 +1,13 @@
 #include "armada/io/scenario.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <set>
 #include <sstream>
+#include <string_view>
 
 #include <google/protobuf/descriptor.h>
 #include <google/protobuf/io/tokenizer.h>
@@ -475,11 +477,24 @@ LoadedScenario parse_scenario(const std::string& text, const std::string& origin
                               const LoadOptions& options) {
   LoadedScenario out;
   out.path = origin;
+  // Editors on some systems start a UTF-8 file with a byte-order mark; it is not the text.
+  const std::string_view body = std::string_view(text).starts_with("\xEF\xBB\xBF") ? std::string_view(text).substr(3)
+                                                                                   : std::string_view(text);
   pb::TextFormat::Parser parser;
   FirstErrorCollector errors;
   parser.RecordErrorsTo(&errors);
-  if (!parser.ParseFromString(text, &out.proto)) {
+  if (!parser.ParseFromString(std::string(body), &out.proto)) {
     throw ScenarioError(origin + ": " + (errors.first().empty() ? "cannot parse" : errors.first()));
+  }
+  if (out.proto.arms_size() == 0) {
+    throw ScenarioError(origin + ": defines no arms: not a scenario file" +
+                        std::string(body.find_first_not_of(" \t\r\n") == std::string_view::npos ? " (it is empty)" : ""));
+  }
+  for (const auto& [field, value] : {std::pair{"name", &out.proto.name()}, {"description", &out.proto.description()}}) {
+    // Printed in summaries and logs: a NUL would cut them short, a control character garble them.
+    if (std::any_of(value->begin(), value->end(), [](char c) { return static_cast<unsigned char>(c) < 0x20 && c != '\t'; })) {
+      throw ScenarioError(origin + ": " + field + " contains a control character (NUL, newline, ...)");
+    }
   }
   require_finite(out.proto, "", origin);
   Builder builder(out.proto, origin);
