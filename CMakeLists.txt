@@ -48,7 +48,8 @@ add_library(armada_core STATIC
   core/src/delay_analysis.cpp
   core/src/sample_summary.cpp
   core/src/faults.cpp
-  core/src/plant_core.cpp)
+  core/src/plant_core.cpp
+  core/src/digest.cpp)
 target_include_directories(armada_core PUBLIC core/include)
 target_link_libraries(armada_core PUBLIC Eigen3::Eigen)
 target_compile_options(armada_core PRIVATE ${ARMADA_WARNINGS})
@@ -69,7 +70,8 @@ target_compile_options(armada_io PRIVATE ${ARMADA_WARNINGS})
 add_subdirectory(dds)
 add_library(armada_runtime STATIC runtime/src/wire.cpp runtime/src/status.cpp runtime/src/process.cpp
             runtime/src/domain_lease.cpp runtime/src/node.cpp runtime/src/rejections.cpp
-            runtime/src/realtime.cpp runtime/src/adapters.cpp runtime/src/plant_presence.cpp)
+            runtime/src/realtime.cpp runtime/src/adapters.cpp runtime/src/plant_presence.cpp
+            runtime/src/scenario_check.cpp)
 target_include_directories(armada_runtime PUBLIC runtime/include)
 target_link_libraries(armada_runtime PUBLIC armada_io armada_dds CLI11::CLI11 spdlog::spdlog)
 target_compile_options(armada_runtime PRIVATE ${ARMADA_WARNINGS})

@@ -35,6 +35,7 @@
 #include <spdlog/spdlog.h>
 
 #include "armada/core/agent_core.hpp"
+#include "armada/core/digest.hpp"
 #include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
 #include "armada/runtime/adapters.hpp"
@@ -111,6 +112,9 @@ class Agent {
         formation_reader_(node_.participant, node_.formation_topic) {
     formation_reader_.set_status_mask(DDS_DATA_AVAILABLE_STATUS);
     node_.waitset.attach(formation_reader_.handle(), 0);
+    // What this agent depends on of the scenario: the plant refuses to run with another file's.
+    const core::ArmDigests digests = core::arm_digests(spec, static_cast<std::size_t>(spec.index_of_id(arm.id)));
+    node_.status.set_digests(digests.data(), digests.size());
   }
 
   ~Agent() { close_readers(); }

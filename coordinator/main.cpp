@@ -14,6 +14,7 @@
 #include "armada/io/scenario.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/node.hpp"
+#include "armada/runtime/scenario_check.hpp"
 
 namespace armada {
 namespace {
@@ -53,6 +54,8 @@ class Coordinator {
       watches_.push_back(std::move(w));
     }
     progress_.resize(spec_.formations.size());
+    const std::uint64_t digest = core::formation_digest(spec_);  // the plant checks it against its own
+    node_.status.set_digests(&digest, 1, runtime::kFormationDigestSlot);
   }
 
   int run() {

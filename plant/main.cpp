@@ -30,6 +30,7 @@
 #include "armada/runtime/node.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/rejections.hpp"
+#include "armada/runtime/scenario_check.hpp"
 
 namespace armada {
 namespace {
@@ -271,6 +272,7 @@ class Plant {
       node_.board.poll();
       node_.status.heartbeat();
       take_formation();
+      refuse_other_scenarios();
       const std::vector<std::uint32_t> missing = node_.board.agents_not_ready(ids_);
       bool matched = true;
       for (const ArmLink& link : links_) {
@@ -295,6 +297,18 @@ class Plant {
     }
     const std::lock_guard lock(mutex_);
     listening_ = true;
+  }
+
+  // Processes started with another scenario file would run another system silently.
+  void refuse_other_scenarios() const {
+    for (std::size_t i = 0; i < ids_.size(); ++i) {
+      if (const runtime::PeerStatus* agent = node_.board.agent(ids_[i])) {
+        if (auto why = runtime::agent_mismatch(spec_, i, agent->status)) throw runtime::StartRefused(*why);
+      }
+    }
+    if (const runtime::PeerStatus* coordinator = node_.board.coordinator()) {
+      if (auto why = runtime::coordinator_mismatch(spec_, coordinator->status)) throw runtime::StartRefused(*why);
+    }
   }
 
   // Begins step k (under the lock, so no command of it can be counted against step k − 1), then

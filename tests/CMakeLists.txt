@@ -56,4 +56,5 @@ armada_process_tests(armada_realtime_tests test_realtime.cpp TIMEOUT 300 RUN_SER
 add_executable(armada_runtime_tests test_runtime.cpp)
 target_link_libraries(armada_runtime_tests PRIVATE armada_runtime GTest::gtest_main)
 target_compile_options(armada_runtime_tests PRIVATE ${ARMADA_WARNINGS})
+target_compile_definitions(armada_runtime_tests PRIVATE ARMADA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(armada_runtime_tests DISCOVERY_TIMEOUT 30)

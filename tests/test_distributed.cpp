@@ -251,6 +251,31 @@ TEST_F(Distributed, TheCoordinatorEndsWhenThePlantFailsAtStartUp) {
       << slurp(dir + "/coordinator.log");
 }
 
+// Processes started by hand with different scenario files: the plant refuses to start (exit 2),
+// naming the process and the part that differs, and the others end with it.
+TEST_F(Distributed, APlantRefusesAgentsStartedWithAnotherScenario) {
+  const std::string dir = fresh_dir("other-scenario");
+  std::string text = slurp(scenario_file("paper-case1"));
+  const std::string pa = "arms { id: 4 actuation: PASSIVE_ACTIVE";
+  text.replace(text.find(pa), pa.size(), "arms { id: 4 actuation: FULLY_ACTUATED");
+  std::ofstream(dir + "/other.txtpb") << text;
+  std::vector<Process> others;
+  others.push_back(spawn(binary("armada-coordinator"), {scenario_file("paper-case1"), "--domain", domain_arg()},
+                         dir + "/coordinator.log"));
+  for (int id = 1; id <= 4; ++id) {
+    others.push_back(spawn(binary("armada-agent"), {id == 4 ? dir + "/other.txtpb" : scenario_file("paper-case1"),
+                                                    "--domain", domain_arg(), "--id", std::to_string(id)},
+                           dir + "/agent-" + std::to_string(id) + ".log"));
+  }
+  const Process plant = spawn(binary("armada-plant"), {scenario_file("paper-case1"), "--domain", domain_arg(), "--out",
+                                                        dir + "/out"},
+                              dir + "/plant.log");
+  EXPECT_EQ(exit_code(wait_for(plant, seconds(30))), 2) << slurp(dir + "/plant.log");
+  EXPECT_NE(slurp(dir + "/plant.log").find("agent 4 (pid"), std::string::npos) << slurp(dir + "/plant.log");
+  EXPECT_NE(slurp(dir + "/plant.log").find("its arm's actuation (FA/PA, joint-1 encoder) differ"), std::string::npos);
+  for (const Process& p : others) EXPECT_NE(exit_code(wait_for(p, seconds(15))), 0);  // they end with the run
+}
+
 // A rogue participant writes malformed samples on the plant's, agent 1's and agent 2's topics and
 // the formation topic for 3 s of the run: each is rejected and counted by reason, and none is
 // used — the run still equals armada sim bit for bit.

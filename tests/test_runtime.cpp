@@ -1,6 +1,9 @@
 // runtime/ pieces that need no other process: real-time scheduling requests, CPU lists, the
 // DDS profile overlay, and readers whose listeners deliver on Cyclone's thread.
+#include <algorithm>
 #include <atomic>
+#include <fstream>
+#include <sstream>
 #include <limits>
 #include <chrono>
 #include <thread>
@@ -8,10 +11,12 @@
 #include <gtest/gtest.h>
 #include <sched.h>
 
+#include "armada/io/scenario.hpp"
 #include "armada/runtime/adapters.hpp"
 #include "armada/runtime/domain_lease.hpp"
 #include "armada/runtime/plant_presence.hpp"
 #include "armada/runtime/rejections.hpp"
+#include "armada/runtime/scenario_check.hpp"
 #include "armada/runtime/realtime.hpp"
 #include "armada/runtime/wire.hpp"
 
@@ -210,6 +215,57 @@ TEST(DomainLease, AnExplicitDomainHeldElsewhereIsRefusedNamingTheHolder) {
   // An automatic lease skips it.
   const DomainLease other(first.domain_id());
   EXPECT_NE(other.domain_id(), first.domain_id());
+}
+
+}  // namespace
+}  // namespace armada::runtime
+
+
+namespace armada::runtime {
+namespace {
+
+io::LoadedScenario case1(const std::string& from = "", const std::string& to = "") {
+  std::ifstream in(std::string(ARMADA_SOURCE_DIR) + "/scenarios/paper-case1.txtpb");
+  std::stringstream text;
+  text << in.rdbuf();
+  std::string s = text.str();
+  if (!from.empty()) s.replace(s.find(from), from.size(), to);
+  return io::parse_scenario(s, "case1");
+}
+
+armada_wire_Status announced_by(const core::SystemSpec& spec, std::size_t arm) {
+  armada_wire_Status s{};
+  const core::ArmDigests d = core::arm_digests(spec, arm);
+  std::copy(d.begin(), d.end(), s.scenario_digest);
+  s.scenario_digest[kFormationDigestSlot] = core::formation_digest(spec);
+  return s;
+}
+
+TEST(ScenarioCheck, TheSameFileAgreesAndEachChangedPartIsNamed) {
+  const core::SystemSpec plant = case1().spec;
+  for (std::size_t i = 0; i < 4; ++i) EXPECT_FALSE(agent_mismatch(plant, i, announced_by(plant, i))) << i;
+  EXPECT_FALSE(coordinator_mismatch(plant, announced_by(plant, 0)));
+  const struct {
+    std::string from, to, part;
+  } changes[] = {
+      {"gains { kp: 800 kd: 600 }", "gains { kp: 801 kd: 600 }", "gains"},
+      {"base { x: 5 y: 0 }", "base { x: 5.001 y: 0 }", "base"},
+      {"arms { id: 2 actuation: FULLY_ACTUATED", "arms { id: 2 actuation: PASSIVE_ACTIVE", "actuation"},
+      {"control_period_s: 0.001", "control_period_s: 0.0005", "control period"},
+      {"seed: 1", "seed: 2", "network section"},
+  };
+  for (const auto& c : changes) {
+    const core::SystemSpec other = case1(c.from, c.to).spec;
+    const auto why = agent_mismatch(plant, 1, announced_by(other, 1));
+    ASSERT_TRUE(why.has_value()) << c.part;
+    EXPECT_NE(why->find("agent 2"), std::string::npos) << *why;
+    EXPECT_NE(why->find(c.part), std::string::npos) << *why;
+  }
+  const core::SystemSpec resized = case1("tail: 1 head: 2 distance_m: 0.4", "tail: 1 head: 2 distance_m: 0.41").spec;
+  const auto why = coordinator_mismatch(plant, announced_by(resized, 0));
+  ASSERT_TRUE(why.has_value());
+  EXPECT_NE(why->find("formation schedule differs"), std::string::npos) << *why;
+  EXPECT_FALSE(agent_mismatch(plant, 0, armada_wire_Status{}));  // announced none: not judged
 }
 
 }  // namespace

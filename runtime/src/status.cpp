@@ -69,6 +69,12 @@ bool StatusPublisher::publish(std::uint32_t state, std::uint64_t step, std::uint
   return writer_.try_write(last_) >= 0;
 }
 
+void StatusPublisher::set_digests(const std::uint64_t* digests, std::size_t count, std::size_t first) {
+  for (std::size_t i = 0; i < count && first + i < std::size(last_.scenario_digest); ++i) {
+    last_.scenario_digest[first + i] = digests[i];
+  }
+}
+
 void StatusPublisher::note(const std::string& text) {
   copy_string(last_.text, text);
   last_sent_ = {};  // goes out with the next heartbeat() call
@@ -161,6 +167,23 @@ const PeerStatus* StatusBoard::plant() const {
   }
   return latest;
 }
+
+namespace {
+const PeerStatus* newest_present(const std::map<std::tuple<std::uint32_t, std::uint32_t, std::uint64_t>, PeerStatus>& peers,
+                                 std::uint32_t role, std::uint32_t arm_id) {
+  const PeerStatus* newest = nullptr;
+  const auto now = SteadyClock::now();
+  for (const auto& [key, p] : peers) {
+    if (p.status.role != role || p.status.arm_id != arm_id || now - p.heard >= kPresenceTimeout) continue;
+    if (newest == nullptr || p.status.started_ns > newest->status.started_ns) newest = &p;
+  }
+  return newest;
+}
+}  // namespace
+
+const PeerStatus* StatusBoard::agent(std::uint32_t id) const { return newest_present(peers_, armada_wire_ROLE_AGENT, id); }
+
+const PeerStatus* StatusBoard::coordinator() const { return newest_present(peers_, armada_wire_ROLE_COORDINATOR, 0); }
 
 bool StatusBoard::coordinator_ready() const {
   const std::vector<PeerStatus> live = present();

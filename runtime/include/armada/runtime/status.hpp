@@ -51,6 +51,8 @@ class StatusPublisher {
     last_.step = step;
     last_.formation_revision = revision;
   }
+  // The scenario digests every later status carries (see Status.scenario_digest).
+  void set_digests(const std::uint64_t* digests, std::size_t count, std::size_t first = 0);
   // Sets the text the next heartbeat carries (e.g. "plant lost"), without a state change.
   void note(const std::string& text);
   [[nodiscard]] const Identity& identity() const { return identity_; }
@@ -84,6 +86,9 @@ class StatusBoard {
   // The plant's latest state, if a plant is present.
   [[nodiscard]] const PeerStatus* plant() const;
   [[nodiscard]] bool coordinator_ready() const;
+  // The newest present agent of arm `id`, and the newest present coordinator.
+  [[nodiscard]] const PeerStatus* agent(std::uint32_t id) const;
+  [[nodiscard]] const PeerStatus* coordinator() const;
   // Wakes `waitset` when status samples arrive.
   void attach_to(dds::WaitSet& waitset, dds_attach_t tag);
 
