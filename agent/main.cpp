@@ -39,6 +39,7 @@
 #include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
 #include "armada/runtime/adapters.hpp"
+#include "armada/runtime/agent_step.hpp"
 #include "armada/runtime/node.hpp"
 #include "armada/runtime/plant_presence.hpp"
 #include "armada/runtime/process.hpp"
@@ -73,11 +74,7 @@ struct NeighbourLink {
   std::int64_t latest_step = -1;  // of the newest position taken
 };
 
-// What one pass of the step logic decided to send; written once the lock is released.
-struct Outbox {
-  std::optional<armada_wire_EePosition> ee, watch;
-  std::optional<armada_wire_TorqueCommand> command;
-};
+using Outbox = runtime::AgentOutbox;
 
 class Agent {
  public:
@@ -129,10 +126,11 @@ class Agent {
     start_listening();
     const int code = control_loop();
     close_readers();  // no step runs from here on
-    log_->info("done: {} steps, {} rejected samples, {} edge terms dropped", steps_, rejections_.total(),
-               core_ ? core_->terms_dropped() : 0);
+    log_->info("done: {} steps, {} rejected samples, {} edge terms dropped", step_ ? step_->steps() : 0,
+               rejections_.total(), step_ ? step_->core().terms_dropped() : 0);
     write_link_stats();
-    node_.status.publish(code == kExitOk ? armada_wire_STATE_DONE : armada_wire_STATE_FAILED, last_step_, revision_);
+    node_.status.publish(code == kExitOk ? armada_wire_STATE_DONE : armada_wire_STATE_FAILED,
+                         step_ ? step_->last_step() : 0, step_ ? step_->revision() : 0);
     return code;
   }
 
@@ -209,8 +207,10 @@ class Agent {
     }
     std::vector<std::uint32_t> neighbours;
     for (const auto& [id, link] : links_) neighbours.push_back(id);
-    core_.emplace(arm_, network_, period_s_, neighbours, realtime_ ? core::LinkClock::kWallClock : core::LinkClock::kSteps);
-    if (fault_) core_->set_actuator_fault(*fault_);
+    step_.emplace(arm_, network_, period_s_, neighbours, fault_,
+                  runtime::AgentStepConfig{.mode = common_.mode(),
+                                           .neighbour_wait = std::chrono::duration_cast<std::chrono::nanoseconds>(neighbour_wait_),
+                                           .watch_every = watch_every_});
   }
 
   // From here on the listeners run the step; what arrived before is taken now.
@@ -219,7 +219,7 @@ class Agent {
     {
       const std::lock_guard lock(mutex_);
       listening_ = true;
-      last_progress_ = SteadyClock::now();  // the idle timeout runs from here
+      step_->mark_progress(runtime::steady_now_ns());  // the idle timeout runs from here
       take_state();
       for (const auto& [id, link] : links_) take_neighbour(id);
       step(out);
@@ -237,7 +237,7 @@ class Agent {
       if (!listening_) return;  // before the run: left in the reader for start_listening()
       take();
       step(out);
-      timed = next_deadline_ns().has_value();
+      timed = step_->next_deadline_ns().has_value();
     }
     send(out);
     if (timed) timer_.notify_one();  // a delay or a neighbour wait now falls due: see control_loop
@@ -245,127 +245,26 @@ class Agent {
 
   void take_state() {
     (void)state_reader_.take_with([&](const armada_wire_JointState& s) {
-      const auto step = static_cast<std::int64_t>(s.step);
       if (const char* reason = runtime::check(s, options_.arm_id)) {
         rejections_.count(reason, fmt::format("joint state step {} of arm {}", s.step, s.arm_id), *log_);
-        return;
+      } else if (step_->take_state(s, runtime::steady_now_ns()) == runtime::StepOrder::kBackwards) {
+        rejections_.count(runtime::kStepBackwards, fmt::format("joint state step {} going backwards", s.step), *log_);
       }
-      switch (runtime::step_order(step, last_received_step_)) {
-        case runtime::StepOrder::kRepeat:
-          return;
-        case runtime::StepOrder::kBackwards:
-          rejections_.count(runtime::kStepBackwards,
-                            fmt::format("joint state step {} after step {}", s.step, last_received_step_), *log_);
-          return;
-        case runtime::StepOrder::kNew:
-          break;
-      }
-      last_received_step_ = step;
-      core_->receive_state(step, runtime::from_wire(s), runtime::steady_now_ns());
-      if (realtime_) {
-        received_[s.step] = s;  // answered once its emulated delay has passed
-        return;
-      }
-      answer(s);
     });
   }
 
   void take_neighbour(std::uint32_t id) {
-    NeighbourLink& link = links_.at(id);
-    (void)link.reader->take_with([&](const armada_wire_EePosition& p) {
-      const auto step = static_cast<std::int64_t>(p.step);
+    (void)links_.at(id).reader->take_with([&](const armada_wire_EePosition& p) {
       if (const char* reason = runtime::check(p, id)) {
         rejections_.count(reason, fmt::format("position of arm {} step {} claiming arm {}", id, p.step, p.arm_id), *log_);
-        return;
+      } else if (step_->take_neighbour(id, p, runtime::steady_now_ns()) == runtime::StepOrder::kBackwards) {
+        rejections_.count(runtime::kStepBackwards, fmt::format("position of arm {} step {} going backwards", id, p.step),
+                          *log_);
       }
-      switch (runtime::step_order(step, link.latest_step)) {
-        case runtime::StepOrder::kRepeat:
-          return;
-        case runtime::StepOrder::kBackwards:
-          rejections_.count(runtime::kStepBackwards,
-                            fmt::format("position of arm {} step {} after step {}", id, p.step, link.latest_step), *log_);
-          return;
-        case runtime::StepOrder::kNew:
-          break;
-      }
-      link.latest_step = step;
-      core_->receive_neighbour(id, step, runtime::position_from_wire(p), runtime::steady_now_ns());
     });
   }
 
-  void answer(const armada_wire_JointState& s) {
-    state_ = s;
-    state_received_ = SteadyClock::now();
-    pending_ = true;
-    ee_published_ = false;
-  }
-
-  // Real time: answer the newest joint state whose emulated delay has passed.
-  void answer_delivered_state() {
-    if (!realtime_ || received_.empty()) return;
-    const std::int64_t delivered = core_->delivered_state_step(runtime::steady_now_ns());
-    if (delivered < 0 || (state_ && delivered <= static_cast<std::int64_t>(state_->step))) return;
-    const auto it = received_.find(static_cast<std::uint64_t>(delivered));
-    if (it == received_.end()) return;
-    answer(it->second);
-    received_.erase(received_.begin(), std::next(it));  // older ones can no longer be answered
-  }
-
-  // Whether the neighbours' positions of this step are in, or need not be waited for: lockstep
-  // waits for every incident neighbour (each sends every step; the emulated link then decides
-  // what is delivered); realtime waits at most --neighbour-wait.
-  [[nodiscard]] bool neighbours_ready(const runtime::WireRevision& revision) const {
-    if (realtime_ && SteadyClock::now() - state_received_ >= neighbour_wait_) return true;
-    for (const runtime::WireEdge& e : revision.edges) {
-      if (e.tail != options_.arm_id && e.head != options_.arm_id) continue;
-      const std::uint32_t neighbour = e.tail == options_.arm_id ? e.head : e.tail;
-      if (links_.at(neighbour).latest_step < static_cast<std::int64_t>(state_->step)) return false;
-    }
-    return true;
-  }
-
-  // Real time: when the step next has something to do without a sample arriving.
-  [[nodiscard]] std::optional<std::int64_t> next_deadline_ns() const {
-    if (!realtime_) return std::nullopt;  // lockstep's link delays count in steps, not time
-    std::optional<std::int64_t> next = core_->next_state_arrival();
-    if (pending_ && !plant_lost_ && neighbour_wait_ > SteadyClock::duration::zero()) {
-      const std::int64_t wait_end = std::chrono::duration_cast<std::chrono::nanoseconds>(
-                                        (state_received_ + neighbour_wait_).time_since_epoch()).count();
-      next = next ? std::min(*next, wait_end) : wait_end;
-    }
-    return next;
-  }
-
-  // The step: the newest delivered state is answered with the end-effector position at once,
-  // and with the command once the neighbours' positions are in (or not waited for). While the
-  // plant counts as lost the state stays pending, unanswered: if it was a false alarm (a starved
-  // host, a healed partition), lockstep's plant still waits for exactly it.
-  void step(Outbox& out) {
-    answer_delivered_state();
-    if (!pending_ || plant_lost_) return;
-    answered_any_ = true;
-    last_progress_ = SteadyClock::now();
-    const auto k = static_cast<std::int64_t>(state_->step);
-    if (!ee_published_) {
-      out.ee = runtime::to_wire(options_.arm_id, k, core_->position(k, runtime::steady_now_ns()), dds::now_realtime_ns());
-      if (k % watch_every_ == 0) out.watch = out.ee;
-      ee_published_ = true;
-    }
-    const runtime::WireRevision* revision = book_.at(state_->t_s);
-    if (revision == nullptr || !neighbours_ready(*revision)) return;
-    runtime::incident_edges(*revision, options_.arm_id, edges_);
-    const core::Vec2 tau = core_->command(k, edges_, runtime::steady_now_ns());
-    out.command = runtime::to_wire(options_.arm_id, k, tau, revision->revision, state_->stamp_ns, dds::now_realtime_ns());
-    if (fault_ && !degraded_logged_ && state_->t_s >= fault_->t_s + fault_->detection_delay_s) {
-      degraded_logged_ = true;
-      log_->warn("joint 1 actuator failed at t = {:g} s (scenario fault): running the passive-active law from t = {:.3f} s",
-                 fault_->t_s, state_->t_s);
-    }
-    pending_ = false;
-    last_step_ = state_->step;
-    revision_ = revision->revision;
-    ++steps_;
-  }
+  void step(Outbox& out) { step_->step(book_, runtime::steady_now_ns(), dds::now_realtime_ns(), out); }
 
   // Lockstep: the position first, which the neighbours wait for. Real time: the command first,
   // which the plant's deadline waits for; the neighbours use the position a tick later anyway.
@@ -379,14 +278,18 @@ class Agent {
     }
     if (realtime_) send_ee();
     if (out.watch) (void)watch_writer_.try_write(*out.watch);  // best effort, for observers
+    if (out.degraded_now) {
+      log_->warn("joint 1 actuator failed at t = {:g} s (scenario fault): running the passive-active law from step {}",
+                 fault_->t_s, out.command->step);
+    }
   }
 
   void write_link_stats() const {
     if (options_.stats_file.empty()) return;
     record::LinkReport report;
-    if (core_) {
-      for (const core::LinkStats& l : core_->link_stats()) *report.add_links() = io::summarize_link(l, period_s_);
-      report.set_edge_terms_dropped(core_->terms_dropped());
+    if (step_) {
+      for (const core::LinkStats& l : step_->core().link_stats()) *report.add_links() = io::summarize_link(l, period_s_);
+      report.set_edge_terms_dropped(step_->core().terms_dropped());
     }
     rejections_.add_to(report.mutable_rejections());
     report.set_plant_lost(presence_.times_lost());
@@ -403,22 +306,26 @@ class Agent {
     while (!shutdown_.requested()) {
       Outbox out;
       bool answered = false;
-      SteadyClock::time_point last_progress;
+      std::int64_t last_progress_ns = 0;
+      std::uint64_t last_step = 0;
+      std::uint32_t revision = 0;
       {
         std::unique_lock lock(mutex_);
         auto wake = SteadyClock::now() + kHousekeepingPeriod;
-        if (const auto next = next_deadline_ns()) {
+        if (const auto next = step_->next_deadline_ns()) {
           wake = std::min(wake, SteadyClock::time_point(std::chrono::nanoseconds(*next)));
         }
         timer_.wait_until(lock, wake);
         take_formation();
         step(out);  // a delay or a neighbour wait that fell due, or the plant back
-        answered = answered_any_;
-        last_progress = last_progress_;
+        answered = step_->answered_any();
+        last_progress_ns = step_->last_progress_ns();
+        last_step = step_->last_step();
+        revision = step_->revision();
       }
       send(out);
       if (answered && !running) {
-        node_.status.publish(armada_wire_STATE_RUNNING, last_step_, revision_);
+        node_.status.publish(armada_wire_STATE_RUNNING, last_step, revision);
         running = true;
       }
       node_.pump_status();
@@ -442,11 +349,8 @@ class Agent {
         log_->error("another agent for arm {} is running; stopping", options_.arm_id);
         return kExitRuntime;
       }
-      const bool lost = [&] {
-        const std::lock_guard lock(mutex_);
-        return plant_lost_;
-      }();
-      if (!lost && SteadyClock::now() - last_progress > idle_limit) {
+      if (!presence_.lost() &&
+          std::chrono::nanoseconds(runtime::steady_now_ns() - last_progress_ns) > idle_limit) {
         log_->error("no joint state from the plant for {} s; stopping", options_.idle_timeout_s);
         return kExitRuntime;
       }
@@ -466,7 +370,7 @@ class Agent {
       case runtime::PlantPresence::Event::kLost: {
         {
           const std::lock_guard lock(mutex_);
-          plant_lost_ = true;
+          step_->set_plant_lost(true);
         }
         log_->error("lost the plant ({}): stopped commanding; waiting {} s for it to return",
                     presence_.lost_by_liveliness() ? "its joint-state writer is no longer alive" : "no heartbeat for 1.5 s",
@@ -477,7 +381,7 @@ class Agent {
       case runtime::PlantPresence::Event::kBack: {
         {
           const std::lock_guard lock(mutex_);
-          plant_lost_ = false;
+          step_->set_plant_lost(false);
         }
         log_->warn("the plant is back after {:.2f} s; commanding again",
                    std::chrono::duration<double>(now - presence_.lost_since()).count());
@@ -508,23 +412,9 @@ class Agent {
   std::condition_variable timer_;  // wakes control_loop() for a new deadline or a returned plant
   bool listening_ = false;
   runtime::Rejections rejections_;
-  std::optional<core::AgentCore> core_;
+  std::optional<runtime::AgentStep> step_;  // from when the formation is complete
   SteadyClock::duration neighbour_wait_;
   runtime::FormationBook book_;
-  std::optional<armada_wire_JointState> state_;               // the state being answered
-  std::map<std::uint64_t, armada_wire_JointState> received_;  // real time: in emulated flight
-  std::int64_t last_received_step_ = -1;
-  SteadyClock::time_point state_received_{};
-  bool pending_ = false;
-  bool ee_published_ = false;
-  bool answered_any_ = false;
-  SteadyClock::time_point last_progress_{};
-  std::vector<core::IncidentEdge> edges_;
-  std::uint64_t last_step_ = 0;
-  std::uint32_t revision_ = 0;
-  std::uint64_t steps_ = 0;
-  bool degraded_logged_ = false;
-  bool plant_lost_ = false;  // presence_'s verdict, read by the step
   // This thread only.
   dds::ShutdownSignal& shutdown_;
   std::optional<std::uint64_t> plant_nonce_;  // the plant of this run, from its first heartbeat

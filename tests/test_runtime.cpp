@@ -8,7 +8,11 @@
 #include <chrono>
 #include <thread>
 
+#include <cmath>
+
 #include <gtest/gtest.h>
+#include <spdlog/sinks/ostream_sink.h>
+#include <spdlog/spdlog.h>
 #include <sched.h>
 
 #include "armada/io/scenario.hpp"
@@ -266,6 +270,185 @@ TEST(ScenarioCheck, TheSameFileAgreesAndEachChangedPartIsNamed) {
   ASSERT_TRUE(why.has_value());
   EXPECT_NE(why->find("formation schedule differs"), std::string::npos) << *why;
   EXPECT_FALSE(agent_mismatch(plant, 0, armada_wire_Status{}));  // announced none: not judged
+}
+
+}  // namespace
+}  // namespace armada::runtime
+
+#include "armada/runtime/agent_step.hpp"
+
+namespace armada::runtime {
+namespace {
+
+// Arm 1 of Case 1 with neighbours 2, 3 and 4 (the square and its diagonal).
+struct AgentStepFixture {
+  io::LoadedScenario scenario = case1();
+  FormationBook book;
+  AgentStepFixture() {
+    WireRevision r{.revision = 1, .t_effective_s = 0, .revisions_scheduled = 1, .edges = {}};
+    for (const core::Edge& e : scenario.spec.formations.front().edges) {
+      r.edges.push_back({scenario.spec.arms[static_cast<std::size_t>(e.tail)].id,
+                         scenario.spec.arms[static_cast<std::size_t>(e.head)].id, e.distance_m});
+    }
+    std::string why;
+    EXPECT_TRUE(book.offer(r, &why)) << why;
+  }
+  AgentStep make(Mode mode, std::chrono::nanoseconds wait = std::chrono::nanoseconds(0)) const {
+    return AgentStep(scenario.spec.arms[0], scenario.spec.network, 1e-3, {2, 3, 4}, std::nullopt,
+                     AgentStepConfig{.mode = mode, .neighbour_wait = wait, .watch_every = 20});
+  }
+  armada_wire_JointState state(std::int64_t k) const {
+    return to_wire(1, k, 1e-3 * static_cast<double>(k), scenario.spec.arms[0].initial, 0);
+  }
+  static armada_wire_EePosition position(std::uint32_t id, std::int64_t k) { return to_wire(id, k, core::Vec2(1, 1), 0); }
+};
+
+TEST(AgentStep, LockstepSendsThePositionAtOnceAndTheCommandWhenEveryNeighbourIsIn) {
+  const AgentStepFixture f;
+  AgentStep agent = f.make(Mode::kLockstep);
+  AgentOutbox out;
+  EXPECT_EQ(agent.take_state(f.state(0), 0), StepOrder::kNew);
+  agent.step(f.book, 0, 0, out);
+  ASSERT_TRUE(out.ee.has_value());
+  EXPECT_TRUE(out.watch.has_value());  // step 0 is a watch step
+  EXPECT_FALSE(out.command.has_value());
+  for (std::uint32_t n : {2u, 3u}) {
+    (void)agent.take_neighbour(n, f.position(n, 0), 0);
+    AgentOutbox more;
+    agent.step(f.book, 0, 0, more);
+    EXPECT_FALSE(more.ee.has_value());  // once per state
+    EXPECT_FALSE(more.command.has_value()) << "after neighbour " << n;
+  }
+  (void)agent.take_neighbour(4, f.position(4, 0), 0);
+  AgentOutbox last;
+  agent.step(f.book, 0, 0, last);
+  ASSERT_TRUE(last.command.has_value());
+  EXPECT_EQ(last.command->step, 0u);
+  EXPECT_EQ(agent.take_state(f.state(0), 0), StepOrder::kRepeat);
+  EXPECT_EQ(agent.take_neighbour(4, f.position(4, 0), 0), StepOrder::kRepeat);
+  (void)agent.take_state(f.state(3), 0);
+  EXPECT_EQ(agent.take_state(f.state(2), 0), StepOrder::kBackwards);
+}
+
+TEST(AgentStep, RealTimeNeighbourWaitEndsAtItsDeadline) {
+  const AgentStepFixture f;
+  AgentStep agent = f.make(Mode::kRealtime, std::chrono::microseconds(300));
+  (void)agent.take_state(f.state(5), 1'000'000);
+  AgentOutbox out;
+  agent.step(f.book, 1'000'000, 0, out);
+  EXPECT_TRUE(out.ee.has_value());
+  EXPECT_FALSE(out.command.has_value());  // waiting for the neighbours' step-5 positions
+  ASSERT_TRUE(agent.next_deadline_ns().has_value());
+  EXPECT_EQ(*agent.next_deadline_ns(), 1'300'000);
+  AgentOutbox early;
+  agent.step(f.book, 1'299'999, 0, early);
+  EXPECT_FALSE(early.command.has_value());
+  AgentOutbox due;
+  agent.step(f.book, 1'300'000, 0, due);
+  ASSERT_TRUE(due.command.has_value());  // with the neighbours' latest (none yet: edges left out)
+  EXPECT_FALSE(agent.next_deadline_ns().has_value());
+
+  AgentStep eager = f.make(Mode::kRealtime);  // --neighbour-wait 0: the command at once
+  (void)eager.take_state(f.state(5), 1'000'000);
+  AgentOutbox now;
+  eager.step(f.book, 1'000'000, 0, now);
+  EXPECT_TRUE(now.command.has_value());
+}
+
+TEST(AgentStep, RealTimeAnswersAStateOnlyOnceItsEmulatedDelayHasPassed) {
+  AgentStepFixture f;
+  f.scenario.spec.network.plant_to_agent.delay_s = 0.0005;  // 500 µs on the plant → agent link
+  AgentStep agent = f.make(Mode::kRealtime);
+  (void)agent.take_state(f.state(7), 2'000'000);
+  AgentOutbox before;
+  agent.step(f.book, 2'400'000, 0, before);
+  EXPECT_FALSE(before.ee.has_value());
+  ASSERT_TRUE(agent.next_deadline_ns().has_value());
+  EXPECT_EQ(*agent.next_deadline_ns(), 2'500'000);
+  AgentOutbox after;
+  agent.step(f.book, 2'500'000, 0, after);
+  ASSERT_TRUE(after.command.has_value());
+  EXPECT_EQ(after.command->step, 7u);
+}
+
+TEST(AgentStep, WhileThePlantIsLostTheStateStaysPendingAndIsAnsweredWhenItIsBack) {
+  const AgentStepFixture f;
+  AgentStep agent = f.make(Mode::kLockstep);
+  agent.set_plant_lost(true);
+  (void)agent.take_state(f.state(0), 0);
+  AgentOutbox lost;
+  agent.step(f.book, 0, 0, lost);
+  EXPECT_FALSE(lost.ee.has_value());
+  agent.set_plant_lost(false);
+  AgentOutbox back;
+  agent.step(f.book, 0, 0, back);
+  EXPECT_TRUE(back.ee.has_value());
+}
+
+}  // namespace
+}  // namespace armada::runtime
+
+namespace armada::runtime {
+namespace {
+
+WireRevision square(std::uint32_t number, double t_s, double side, std::uint32_t scheduled = 2) {
+  return WireRevision{.revision = number, .t_effective_s = t_s, .revisions_scheduled = scheduled,
+                      .edges = {{1, 2, side}, {2, 3, side}, {3, 4, side}, {4, 1, side}, {1, 3, side * std::sqrt(2.0)}}};
+}
+
+TEST(FormationBook, TakesRepeatsRefusesRewritesAndKnowsWhenItIsComplete) {
+  FormationBook book;
+  std::string why;
+  EXPECT_TRUE(book.offer(square(2, 10.0, 0.5), &why)) << why;
+  EXPECT_FALSE(book.complete());  // revision 1 is missing
+  EXPECT_EQ(book.at(5.0), nullptr);
+  EXPECT_TRUE(book.offer(square(1, 0.0, 0.4), &why)) << why;
+  EXPECT_TRUE(book.complete());
+  EXPECT_EQ(book.at(9.999)->revision, 1u);
+  EXPECT_EQ(book.at(10.0)->revision, 2u);
+  EXPECT_TRUE(book.offer(square(1, 0.0, 0.4), &why));  // a restarted coordinator's repeat
+  EXPECT_FALSE(book.offer(square(1, 0.0, 0.41), &why));  // a rewrite
+  EXPECT_NE(why.find("revisions are never rewritten"), std::string::npos) << why;
+  EXPECT_EQ(book.at(0.0)->edges.front().distance_m, 0.4);  // the book is as it was
+}
+
+TEST(FormationBook, InvalidRevisionsAreRefusedWithTheReason) {
+  std::string why;
+  FormationBook book;
+  WireRevision r = square(1, 0.0, 0.4, 1);
+  r.edges.pop_back();  // a square without its diagonal bends
+  EXPECT_FALSE(book.offer(r, &why));
+  EXPECT_NE(why.find("not rigid"), std::string::npos) << why;
+  r = square(1, 0.0, 0.4, 1);
+  r.edges[0].distance_m = -1;
+  EXPECT_FALSE(book.offer(r, &why));
+  EXPECT_NE(why.find("edge (1, 2) has distance -1"), std::string::npos) << why;
+  r = square(1, 0.0, 0.4, 1);
+  r.edges.push_back({2, 1, 0.4});
+  EXPECT_FALSE(book.offer(r, &why));
+  EXPECT_NE(why.find("twice"), std::string::npos) << why;
+  r = square(0, 0.0, 0.4, 1);
+  EXPECT_FALSE(book.offer(r, &why));
+  EXPECT_NE(why.find("start at 1"), std::string::npos) << why;
+}
+
+TEST(Rejections, CountByReasonAndLogOnlyTheFirstFew) {
+  std::ostringstream sink_text;
+  auto sink = std::make_shared<spdlog::sinks::ostream_sink_mt>(sink_text);
+  spdlog::logger log("test", sink);
+  Rejections r("agent 1");
+  for (int i = 0; i < 12; ++i) r.count(kNonFinite, "sample " + std::to_string(i), log);
+  r.count(kWrongId, "other", log);
+  EXPECT_EQ(r.total(), 13u);
+  EXPECT_EQ(r.of(kNonFinite), 12u);
+  EXPECT_EQ(r.of(kStepAhead), 0u);
+  const std::string text = sink_text.str();
+  EXPECT_NE(text.find("sample 4"), std::string::npos);
+  EXPECT_EQ(text.find("sample 5"), std::string::npos) << text;  // a flood does not flood the log
+  google::protobuf::RepeatedPtrField<record::Rejection> out;
+  r.add_to(&out);
+  ASSERT_EQ(out.size(), 2);
+  EXPECT_EQ(out[0].process(), "agent 1");
 }
 
 }  // namespace

@@ -1,0 +1,92 @@
+// An agent's step as a state machine with time passed in, around core::AgentCore: which joint
+// state it answers, when its neighbours' positions are in (or need not be waited for), and
+// what it sends. armada-agent feeds it checked samples from DDS and sends what it returns;
+// a test feeds it by hand, without DDS or waiting.
+//
+//   lockstep:  a joint state is answered at once with the end-effector position; the command
+//              follows once every incident neighbour's position of that step is in.
+//   real time: a joint state is answered once its emulated delay has passed (the newest such);
+//              the command goes out when the neighbours' positions of the step are in, or
+//              `neighbour_wait` after the state at the latest (0: at once, with their latest).
+// While the plant counts as lost the state stays pending, unanswered: if it was a false alarm,
+// lockstep's plant still waits for exactly it. All times are steady-clock ns.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <map>
+#include <optional>
+#include <vector>
+
+#include "armada/core/agent_core.hpp"
+#include "armada/runtime/adapters.hpp"
+#include "armada/runtime/wire.hpp"
+
+namespace armada::runtime {
+
+// What one pass of the step decided to send.
+struct AgentOutbox {
+  std::optional<armada_wire_EePosition> ee;     // to the neighbours
+  std::optional<armada_wire_EePosition> watch;  // to observers, every watch_every steps
+  std::optional<armada_wire_TorqueCommand> command;
+  bool degraded_now = false;  // the actuator fault's PA law took over with this command
+};
+
+struct AgentStepConfig {
+  Mode mode = Mode::kLockstep;
+  std::chrono::nanoseconds neighbour_wait{0};  // real time only
+  std::int64_t watch_every = 20;               // steps between watch samples
+};
+
+class AgentStep {
+ public:
+  AgentStep(const core::ArmSpec& arm, const core::NetworkSpec& network, double period_s,
+            const std::vector<std::uint32_t>& neighbours, std::optional<core::ActuatorFault> fault,
+            const AgentStepConfig& config);
+
+  // A checked joint state (runtime::check passed); kRepeat and kBackwards are not taken.
+  StepOrder take_state(const armada_wire_JointState& s, std::int64_t now_ns);
+  // A checked position of `neighbour`; likewise.
+  StepOrder take_neighbour(std::uint32_t neighbour, const armada_wire_EePosition& p, std::int64_t now_ns);
+  // Does what can be done now; `stamp_ns` stamps what it sends (CLOCK_REALTIME).
+  void step(const FormationBook& book, std::int64_t now_ns, std::int64_t stamp_ns, AgentOutbox& out);
+  // Real time: when step() next has something to do without a sample arriving.
+  [[nodiscard]] std::optional<std::int64_t> next_deadline_ns() const;
+
+  void set_plant_lost(bool lost) { plant_lost_ = lost; }
+  [[nodiscard]] bool answered_any() const { return answered_any_; }
+  [[nodiscard]] std::int64_t last_progress_ns() const { return last_progress_ns_; }
+  void mark_progress(std::int64_t now_ns) { last_progress_ns_ = now_ns; }
+  [[nodiscard]] std::uint64_t steps() const { return steps_; }
+  [[nodiscard]] std::uint64_t last_step() const { return last_step_; }
+  [[nodiscard]] std::uint32_t revision() const { return revision_; }
+  [[nodiscard]] const core::AgentCore& core() const { return core_; }
+
+ private:
+  void answer(const armada_wire_JointState& s, std::int64_t now_ns);
+  void answer_delivered_state(std::int64_t now_ns);
+  [[nodiscard]] bool neighbours_ready(const WireRevision& revision, std::int64_t now_ns) const;
+  [[nodiscard]] bool realtime() const { return config_.mode == Mode::kRealtime; }
+
+  std::uint32_t id_;
+  AgentStepConfig config_;
+  std::optional<core::ActuatorFault> fault_;
+  core::AgentCore core_;
+  std::map<std::uint32_t, std::int64_t> neighbour_step_;         // newest position taken, per neighbour
+  std::optional<armada_wire_JointState> state_;                  // the state being answered
+  std::map<std::uint64_t, armada_wire_JointState> in_flight_;    // real time: in emulated flight
+  std::int64_t last_received_step_ = -1;
+  std::int64_t state_received_ns_ = 0;
+  bool pending_ = false;
+  bool ee_published_ = false;
+  bool answered_any_ = false;
+  bool plant_lost_ = false;
+  bool degraded_logged_ = false;
+  std::int64_t last_progress_ns_ = 0;
+  std::vector<core::IncidentEdge> edges_;
+  std::uint64_t last_step_ = 0;
+  std::uint32_t revision_ = 0;
+  std::uint64_t steps_ = 0;
+};
+
+}  // namespace armada::runtime
