@@ -124,11 +124,11 @@ class Agent {
     log_->info("ready: {} arm, neighbours over {} formation revision(s)",
                arm_.actuation == core::Actuation::kPassiveActive ? "PA" : "FA", book_.revisions().size());
     start_listening();
-    const int code = control_loop();
+    int code = control_loop();
     close_readers();  // no step runs from here on
     log_->info("done: {} steps, {} rejected samples, {} edge terms dropped", step_ ? step_->steps() : 0,
                rejections_.total(), step_ ? step_->core().terms_dropped() : 0);
-    write_link_stats();
+    if (!write_link_stats() && code == kExitOk) code = kExitRuntime;
     node_.status.publish(code == kExitOk ? armada_wire_STATE_DONE : armada_wire_STATE_FAILED,
                          step_ ? step_->last_step() : 0, step_ ? step_->revision() : 0);
     return code;
@@ -284,8 +284,10 @@ class Agent {
     }
   }
 
-  void write_link_stats() const {
-    if (options_.stats_file.empty()) return;
+  // Returns false (having said why) when the file could not be written: the run's records would
+  // be incomplete, so the agent then exits 3.
+  bool write_link_stats() const {
+    if (options_.stats_file.empty()) return true;
     record::LinkReport report;
     if (step_) {
       for (const core::LinkStats& l : step_->core().link_stats()) *report.add_links() = io::summarize_link(l, period_s_);
@@ -295,8 +297,10 @@ class Agent {
     report.set_plant_lost(presence_.times_lost());
     try {
       io::write_text_file(stats_path_for(options_.stats_file, options_.arm_id), io::to_json(report));
+      return true;
     } catch (const std::exception& e) {
       log_->error("{}", e.what());
+      return false;
     }
   }
 

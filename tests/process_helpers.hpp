@@ -16,6 +16,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "armada/runtime/child_process.hpp"
 #include "record.pb.h"
 
 namespace armada::test {
@@ -37,20 +38,11 @@ inline std::string scenario_file(const std::string& name) {
   return std::string(ARMADA_SOURCE_DIR) + "/scenarios/" + name + ".txtpb";
 }
 
+// The launcher's own way to start a child (runtime/child_process.hpp): it also dies with the test.
 inline Process spawn(const std::string& program, std::vector<std::string> args, const std::string& log_path) {
-  args.insert(args.begin(), program);
-  std::vector<char*> argv;
-  for (std::string& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  const pid_t pid = ::fork();
-  if (pid == 0) {
-    const int fd = ::open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    ::dup2(fd, STDOUT_FILENO);
-    ::dup2(fd, STDERR_FILENO);
-    ::execv(program.c_str(), argv.data());
-    ::_exit(127);
-  }
-  return Process{pid, log_path};
+  return Process{runtime::start_child({.binary = program, .args = std::move(args), .env = {}, .log_path = log_path,
+                                       .append_log = false}),
+                 log_path};
 }
 
 // The raw wait status, or -1 after killing the process when it outlived `limit`.

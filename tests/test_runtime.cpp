@@ -453,3 +453,48 @@ TEST(Rejections, CountByReasonAndLogOnlyTheFirstFew) {
 
 }  // namespace
 }  // namespace armada::runtime
+
+#include "armada/runtime/status.hpp"
+
+namespace armada::runtime {
+namespace {
+
+// The status board, fed by publishers on one in-process domain: who is present and ready, the
+// older of two agents for one arm, another run's plant.
+TEST(StatusBoard, TellsReadinessDuplicatesAndAnotherPlant) {
+  const DomainLease lease(1 + static_cast<int>(::getpid() % 200));
+  dds::Participant participant(lease.domain_id());
+  dds::Topic<armada_wire_Status> topic(participant, armada_wire_Status_desc, kStatusTopic, status_writer_qos());
+  StatusBoard board(participant, topic);
+  StatusPublisher first_agent(participant, topic, make_identity(armada_wire_ROLE_AGENT, 1));
+  std::this_thread::sleep_for(std::chrono::milliseconds(2));  // a later start time
+  StatusPublisher second_agent(participant, topic, make_identity(armada_wire_ROLE_AGENT, 1));
+  StatusPublisher plant(participant, topic, make_identity(armada_wire_ROLE_PLANT, 0));
+  StatusPublisher other_plant(participant, topic, make_identity(armada_wire_ROLE_PLANT, 0));
+  ASSERT_TRUE(first_agent.publish(armada_wire_STATE_READY, 0, 0));
+  ASSERT_TRUE(second_agent.publish(armada_wire_STATE_STARTING, 0, 0));
+  ASSERT_TRUE(plant.publish(armada_wire_STATE_RUNNING, 0, 0));
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  while (board.present().size() < 3 && std::chrono::steady_clock::now() < until) {
+    board.poll();
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_EQ(board.present().size(), 3u);
+  EXPECT_EQ(board.agents_not_ready({1, 2}), std::vector<std::uint32_t>{2});
+  EXPECT_EQ(board.older_agent_with_same_id(first_agent.identity()), nullptr);  // it is the older
+  ASSERT_NE(board.older_agent_with_same_id(second_agent.identity()), nullptr);
+  EXPECT_EQ(board.older_agent_with_same_id(second_agent.identity())->status.nonce, first_agent.identity().nonce);
+  EXPECT_EQ(board.other_plant(plant.identity()), nullptr);
+  ASSERT_NE(board.other_plant(other_plant.identity()), nullptr);  // the other run's, RUNNING
+  ASSERT_TRUE(plant.publish(armada_wire_STATE_DONE, 0, 0));
+  const auto done_until = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  while (board.other_plant(other_plant.identity()) != nullptr && std::chrono::steady_clock::now() < done_until) {
+    board.poll();
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_EQ(board.other_plant(other_plant.identity()), nullptr);  // a finished run is no obstacle
+  EXPECT_FALSE(board.coordinator_ready());
+}
+
+}  // namespace
+}  // namespace armada::runtime

@@ -35,13 +35,12 @@
 
 #include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
+#include "armada/runtime/child_process.hpp"
 #include "armada/runtime/domain_lease.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/realtime.hpp"
 #include "armada/runtime/status.hpp"
 #include "tools/commands.hpp"
-
-extern char** environ;  // POSIX: the process environment, copied for each child
 
 namespace armada::tools {
 
@@ -68,13 +67,7 @@ std::string executable_dir() {
   return path.substr(0, path.rfind('/'));
 }
 
-std::string describe_exit(int status) {
-  if (WIFEXITED(status)) return "exited with code " + std::to_string(WEXITSTATUS(status));
-  if (WIFSIGNALED(status)) {
-    return std::string("killed by signal ") + std::to_string(WTERMSIG(status)) + " (" + strsignal(WTERMSIG(status)) + ")";
-  }
-  return "ended with status " + std::to_string(status);
-}
+using runtime::describe_exit;
 
 std::string last_lines(const std::string& path, int count) {
   std::ifstream in(path);
@@ -106,50 +99,8 @@ class Supervisor {
   }
 
   void start(Child& child, bool append_log) {
-    std::vector<std::string> args = child.args;
-    args.insert(args.begin(), child.binary);
-    std::vector<char*> argv;
-    for (std::string& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    // The environment and the message for a failed exec are made before fork: between fork and
-    // exec only async-signal-safe calls are allowed (Cyclone's threads may hold locks).
-    std::vector<std::string> env_strings;
-    for (char** e = environ; *e != nullptr; ++e) {
-      const std::string entry(*e);
-      const std::string name = entry.substr(0, entry.find('='));
-      const bool replaced = std::any_of(child.env.begin(), child.env.end(), [&](const std::string& x) {
-        return x.compare(0, name.size() + 1, name + "=") == 0;
-      });
-      if (!replaced) env_strings.push_back(entry);
-    }
-    env_strings.insert(env_strings.end(), child.env.begin(), child.env.end());
-    std::vector<char*> envp;
-    for (std::string& e : env_strings) envp.push_back(e.data());
-    envp.push_back(nullptr);
-    const std::string exec_failed = "cannot start " + child.binary + "\n";
-    const std::string& binary = child.binary;
-    const std::string& log_path = child.log_path;
-    const pid_t parent = ::getpid();
-    const pid_t pid = ::fork();
-    if (pid < 0) throw std::runtime_error("fork failed: " + std::string(std::strerror(errno)));
-    if (pid == 0) {
-      // Die with the launcher, whatever kills it.
-      ::prctl(PR_SET_PDEATHSIG, SIGTERM);
-      if (::getppid() != parent) ::_exit(127);
-      sigset_t none;
-      sigemptyset(&none);
-      ::sigprocmask(SIG_SETMASK, &none, nullptr);
-      const int fd = ::open(log_path.c_str(), O_WRONLY | O_CREAT | (append_log ? O_APPEND : O_TRUNC), 0644);
-      if (fd >= 0) {
-        ::dup2(fd, STDOUT_FILENO);
-        ::dup2(fd, STDERR_FILENO);
-        ::close(fd);
-      }
-      ::execve(binary.c_str(), argv.data(), envp.data());
-      (void)!::write(STDERR_FILENO, exec_failed.data(), exec_failed.size());
-      ::_exit(127);
-    }
-    child.pid = pid;
+    child.pid = runtime::start_child(
+        {.binary = child.binary, .args = child.args, .env = child.env, .log_path = child.log_path, .append_log = append_log});
     child.running = true;
   }
 
@@ -158,11 +109,9 @@ class Supervisor {
     std::vector<Child*> ended;
     for (Child& c : children_) {
       if (!c.running) continue;
-      int status = 0;
-      const pid_t r = ::waitpid(c.pid, &status, WNOHANG);
-      if (r == c.pid) {
+      if (const std::optional<int> status = runtime::reap_child(c.pid)) {
         c.running = false;
-        c.status = status;
+        c.status = *status;
         ended.push_back(&c);
       }
     }

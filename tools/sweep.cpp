@@ -23,6 +23,7 @@
 #include "armada/core/format.hpp"
 #include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
+#include "armada/runtime/child_process.hpp"
 #include "armada/runtime/process.hpp"
 #include "sweep.pb.h"
 #include "tools/commands.hpp"
@@ -293,16 +294,11 @@ int run_sweep(const SweepOptions& o) {
       io::ensure_directory(r.dir);
       std::filesystem::remove(r.dir + "/summary.json");
       io::write_text_file(r.dir + "/scenario.txtpb", r.scenario_text);
-      r.pid = ::fork();
-      if (r.pid == 0) {
-        const std::string file = r.dir + "/scenario.txtpb";
-        const std::string log = r.dir + "/sim.log";
-        std::freopen(log.c_str(), "w", stdout);
-        std::freopen(log.c_str(), "a", stderr);
-        ::execl(armada.c_str(), armada.c_str(), "sim", file.c_str(), "--out", r.dir.c_str(), "--quiet",
-                "--csv-every", "100", static_cast<char*>(nullptr));
-        ::_exit(127);
-      }
+      r.pid = runtime::start_child({.binary = armada,
+                                    .args = {"sim", r.dir + "/scenario.txtpb", "--out", r.dir, "--quiet", "--csv-every", "100"},
+                                    .env = {},
+                                    .log_path = r.dir + "/sim.log",
+                                    .append_log = false});
       ++running;
     }
     progress();
