@@ -29,7 +29,6 @@
 #include "armada/runtime/adapters.hpp"
 #include "armada/runtime/node.hpp"
 #include "armada/runtime/process.hpp"
-#include "armada/runtime/realtime.hpp"
 #include "armada/runtime/rejections.hpp"
 #include "armada/runtime/scenario_check.hpp"
 
@@ -451,8 +450,6 @@ class Plant {
 
   std::optional<std::string> run_realtime() {
     prepare_outputs();
-    // Cyclone's threads were made at the process's priority; the tick thread goes one above.
-    if (const int p = runtime::effective_rt_priority(common_); p > 0) (void)runtime::raise_thread_priority(p + 1);
     const std::int64_t steps = spec_.step_count();
     const auto period = std::chrono::duration_cast<SteadyClock::duration>(std::chrono::duration<double>(spec_.control_period_s));
     const auto deadline = std::chrono::duration_cast<SteadyClock::duration>(period * options_.command_deadline_fraction);

@@ -1,6 +1,5 @@
 #include "armada/runtime/realtime.hpp"
 
-#include <algorithm>
 #include <cerrno>
 #include <cstring>
 #include <fstream>
@@ -75,14 +74,6 @@ std::string thread_scheduling_xml(int priority) {
   }
   return "<CycloneDDS xmlns=\"https://cdds.io/config\"><Domain id=\"any\"><Threads>" + threads +
          "</Threads></Domain></CycloneDDS>";
-}
-
-bool raise_thread_priority(int priority) {
-  int policy = 0;
-  sched_param param{};
-  if (pthread_getschedparam(pthread_self(), &policy, &param) != 0 || policy != SCHED_FIFO) return false;
-  param.sched_priority = std::min(priority, sched_get_priority_max(SCHED_FIFO));
-  return pthread_setschedparam(pthread_self(), SCHED_FIFO, &param) == 0;
 }
 
 std::vector<int> parse_cpu_list(const std::string& text) {

@@ -38,11 +38,6 @@ struct SchedulingResult {
 // sets the DDS profile overlay for Cyclone's threads. Never throws for a refusal.
 SchedulingResult apply_scheduling(const SchedulingRequest& request);
 
-// Raises the calling thread (only) to SCHED_FIFO `priority` if it already runs at SCHED_FIFO:
-// the plant's tick thread sits one above the receive threads it shares the CPUs with, so the
-// clock of the whole system is never queued behind a control-law callback. False if refused.
-bool raise_thread_priority(int priority);
-
 // "0,1" or "0-3" → CPU numbers; throws std::invalid_argument naming the bad part.
 [[nodiscard]] std::vector<int> parse_cpu_list(const std::string& text);
 
