@@ -276,6 +276,25 @@ TEST_F(Distributed, APlantRefusesAgentsStartedWithAnotherScenario) {
   for (const Process& p : others) EXPECT_NE(exit_code(wait_for(p, seconds(15))), 0);  // they end with the run
 }
 
+// Case 1 with every mass, inertia and gain scaled by 10⁴: the same motion, torques up to
+// 1.4·10⁶ N m. The plant applies what the law computes (no size limit), so lockstep still
+// equals sim (before, a 10⁶ N m plausibility limit rejected the genuine commands).
+TEST_F(Distributed, LargeTorquesOfTheLawAreAppliedAndTheRunEqualsSim) {
+  const std::string dir = fresh_dir("heavy-scenario");  // not the run's own: it makes that afresh
+  std::string text = slurp(scenario_file("paper-case1"));
+  for (const auto& [from, to] : std::vector<std::pair<std::string, std::string>>{
+           {"mass_kg: 1.2 inertia_kg_m2: 0.2250", "mass_kg: 12000 inertia_kg_m2: 2250"},
+           {"mass_kg: 1.0 inertia_kg_m2: 0.1875", "mass_kg: 10000 inertia_kg_m2: 1875"},
+           {"gains { kp: 800 kd: 600 }", "gains { kp: 8000000 kd: 6000000 }"}}) {
+    text.replace(text.find(from), from.size(), to);
+  }
+  std::ofstream(dir + "/heavy.txtpb") << text;
+  record::RunSummary s;
+  expect_run_equals_sim(dir + "/heavy.txtpb", seconds(120), &s);
+  EXPECT_TRUE(s.converged());
+  EXPECT_EQ(s.timing().rejected_samples(), 0u);
+}
+
 // A rogue participant writes malformed samples on the plant's, agent 1's and agent 2's topics and
 // the formation topic for 3 s of the run: each is rejected and counted by reason, and none is
 // used — the run still equals armada sim bit for bit.
