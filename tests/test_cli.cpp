@@ -296,11 +296,13 @@ TEST(Cli, AFailedWriteIsAnErrorNamingTheFileNeverWritten) {
   for (const char* command : {"sim", "run"}) {
     const std::string out = temp_dir(std::string("full-") + command);
     std::filesystem::create_directories(out);
-    std::filesystem::create_symlink("/dev/full", out + "/trajectory.csv");
+    // The file the run writes (trajectory.csv.partial until it is complete) on a full disk.
+    std::filesystem::create_symlink("/dev/full", out + "/trajectory.csv.partial");
     const Result r = run(std::string(command) + " " + scenario("paper-case1") + " --out " + out + " --duration 1");
     EXPECT_EQ(r.exit_code, 3) << command << "\n" << r.output;
-    EXPECT_NE(r.output.find(out + "/trajectory.csv: write failed: No space left on device"), std::string::npos)
+    EXPECT_NE(r.output.find(out + "/trajectory.csv.partial: write failed: No space left on device"), std::string::npos)
         << command << "\n" << r.output;
+    EXPECT_FALSE(std::filesystem::exists(out + "/trajectory.csv")) << command;  // never given the final name
     EXPECT_EQ(r.output.find("wrote"), std::string::npos) << command << "\n" << r.output;
     EXPECT_FALSE(std::filesystem::exists(out + "/summary.json")) << command;
   }
@@ -320,9 +322,11 @@ TEST(Cli, StaleOutputsOfAnEarlierRunAreNotLeftBesideNewOnes) {
   const std::string out = temp_dir("stale");
   std::filesystem::create_directories(out);
   std::ofstream(out + "/summary.json") << "{\"scenario\": \"an earlier run\"}";
-  std::filesystem::create_symlink("/dev/full", out + "/trajectory.csv");
+  std::ofstream(out + "/trajectory.csv") << "t_s\n0.000000\n";
+  std::filesystem::create_symlink("/dev/full", out + "/trajectory.csv.partial");
   EXPECT_EQ(run("sim " + scenario("paper-case1") + " --out " + out + " --duration 1").exit_code, 3);
   EXPECT_FALSE(std::filesystem::exists(out + "/summary.json"));  // the failed run leaves no summary at all
+  EXPECT_FALSE(std::filesystem::exists(out + "/trajectory.csv"));  // nor the earlier run's trajectory
 }
 
 }  // namespace

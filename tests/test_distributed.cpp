@@ -151,7 +151,7 @@ TEST_F(Distributed, KilledAgentIsReportedAndNothingIsLeftBehind) {
                             dir + "/run.log");
   // Wait until the run is under way (the plant writes its trajectory once it runs).
   const auto until = std::chrono::steady_clock::now() + seconds(30);
-  while (!std::filesystem::exists(dir + "/trajectory.csv") && std::chrono::steady_clock::now() < until) {
+  while (!std::filesystem::exists(dir + "/trajectory.csv.partial") && std::chrono::steady_clock::now() < until) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
@@ -175,7 +175,7 @@ TEST_F(Distributed, InterruptStopsEveryProcess) {
   const Process run = spawn(binary("armada"), {"run", scenario_file("paper-case1"), "--out", dir, "--domain", domain_arg()},
                             dir + "/run.log");
   const auto until = std::chrono::steady_clock::now() + seconds(30);
-  while (!std::filesystem::exists(dir + "/trajectory.csv") && std::chrono::steady_clock::now() < until) {
+  while (!std::filesystem::exists(dir + "/trajectory.csv.partial") && std::chrono::steady_clock::now() < until) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   ::kill(run.pid, SIGINT);
@@ -218,7 +218,7 @@ TEST_F(Distributed, AnUnscheduledCoordinatorKillDoesNotStopTheRun) {
                                                 domain_arg(), "--csv-every", "100"},
                             dir + "/run.log");
   const auto until = std::chrono::steady_clock::now() + seconds(30);
-  while (!std::filesystem::exists(dir + "/trajectory.csv") && std::chrono::steady_clock::now() < until) {
+  while (!std::filesystem::exists(dir + "/trajectory.csv.partial") && std::chrono::steady_clock::now() < until) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
@@ -410,7 +410,7 @@ TEST_F(Distributed, AgentsResumeWhenTheSamePlantReturns) {
   const Process plant = spawn(binary("armada-plant"), concat(common, {"--out", dir + "/run", "--duration", "4"}),
                               dir + "/plant.log");
   const auto until = std::chrono::steady_clock::now() + seconds(30);
-  while (!std::filesystem::exists(dir + "/run/trajectory.csv") && std::chrono::steady_clock::now() < until) {
+  while (!std::filesystem::exists(dir + "/run/trajectory.csv.partial") && std::chrono::steady_clock::now() < until) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
@@ -442,7 +442,7 @@ TEST_F(Distributed, AgentsDetectALostPlantStopCommandingAndSaySo) {
   }
   const Process plant = spawn(binary("armada-plant"), concat(common, {"--out", dir}), dir + "/plant.log");
   const auto until = std::chrono::steady_clock::now() + seconds(30);
-  while (!std::filesystem::exists(dir + "/trajectory.csv") && std::chrono::steady_clock::now() < until) {
+  while (!std::filesystem::exists(dir + "/trajectory.csv.partial") && std::chrono::steady_clock::now() < until) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(1000));

@@ -7,6 +7,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstring>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -160,9 +161,14 @@ constexpr std::size_t kRowBufferBytes = 64 * 1024;
 }  // namespace
 
 TrajectoryWriter::TrajectoryWriter(const std::string& path, const core::SystemSpec& spec, int every_n_steps)
-    : path_(path), every_n_steps_(every_n_steps < 1 ? 1 : every_n_steps), arm_count_(spec.arm_count()) {
-  fd_ = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd_ < 0) throw std::runtime_error(path + ": cannot write: " + std::strerror(errno));
+    : path_(path),
+      partial_(path + ".partial"),
+      every_n_steps_(every_n_steps < 1 ? 1 : every_n_steps),
+      arm_count_(spec.arm_count()) {
+  std::error_code ignored;
+  std::filesystem::remove(path_, ignored);  // an earlier run's, which this one does not describe
+  fd_ = ::open(partial_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd_ < 0) throw std::runtime_error(partial_ + ": cannot write: " + std::strerror(errno));
   rows_.reserve(kRowBufferBytes + 4096);
   std::string header = "t_s,revision";
   for (const core::ArmSpec& arm : spec.arms) {
@@ -198,7 +204,7 @@ void TrajectoryWriter::flush_rows() {
     if (n <= 0) {
       const std::string why = n < 0 ? std::strerror(errno) : "nothing written";
       rows_.clear();
-      throw std::runtime_error(path_ + ": write failed: " + why);
+      throw std::runtime_error(partial_ + ": write failed: " + why);
     }
     done += static_cast<std::size_t>(n);
   }
@@ -209,7 +215,10 @@ void TrajectoryWriter::finish() {
   if (fd_ < 0) return;
   flush_rows();
   const int fd = std::exchange(fd_, -1);
-  if (::close(fd) != 0) throw std::runtime_error(path_ + ": write failed on close: " + std::strerror(errno));
+  if (::close(fd) != 0) throw std::runtime_error(partial_ + ": write failed on close: " + std::strerror(errno));
+  if (std::rename(partial_.c_str(), path_.c_str()) != 0) {
+    throw std::runtime_error(path_ + ": cannot rename " + partial_ + " to it: " + std::strerror(errno));
+  }
 }
 
 void TrajectoryWriter::write(std::int64_t step, double t_s, std::span<const core::ArmState> states,
