@@ -2,12 +2,14 @@
 // scenario against the paper's assumptions; `run` (the distributed system) is in run.cpp.
 // Exit codes: 0 success (sim: converged), 1 ran but did not converge / analysis found problems,
 // 2 bad input (scenario, arguments), 3 runtime failure.
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <optional>
 #include <string>
 
 #include <CLI/CLI.hpp>
+#include <unistd.h>
 
 #include "armada/core/closed_loop.hpp"
 #include "armada/io/generate.hpp"
@@ -41,11 +43,28 @@ int run_sim(const std::string& scenario_path, std::optional<double> duration,
   armada::io::ensure_directory(out_dir);
   std::filesystem::remove(out_dir + "/summary.json");  // never left from an earlier run beside a new trajectory
   armada::io::TrajectoryWriter trajectory(out_dir + "/trajectory.csv", scenario.spec, csv_every);
+  // Progress on a terminal only (a pipe or a log gets none): simulated and wall time, ETA and the
+  // largest distance error now, at most 5 times a second.
+  const bool show_progress = !quiet && ::isatty(STDERR_FILENO) == 1;
+  const auto started = std::chrono::steady_clock::now();
+  auto shown = started;
+  const std::int64_t steps = scenario.spec.step_count();
   const armada::core::RunStats stats =
       armada::core::simulate(scenario.spec, [&](const armada::core::ClosedLoop& loop) {
-        trajectory.write(loop.step(), loop.time_s(), loop.states(), loop.tau_applied(),
-                         loop.p_world_true(), loop.formation());
+        const Eigen::VectorXd p = loop.p_world_true();
+        trajectory.write(loop.step(), loop.time_s(), loop.states(), loop.tau_applied(), p, loop.formation());
+        if (!show_progress || (loop.step() & 0x3ff) != 0) return;
+        const auto now = std::chrono::steady_clock::now();
+        if (now - shown < std::chrono::milliseconds(200)) return;
+        shown = now;
+        const double wall = std::chrono::duration<double>(now - started).count();
+        const double done = static_cast<double>(loop.step()) / static_cast<double>(std::max<std::int64_t>(1, steps));
+        const armada::core::Formation graph(scenario.spec.arm_count(), loop.formation().edges);
+        std::fprintf(stderr, "\r  t = %.1f / %.1f s simulated, %.1f s wall, ETA %.1f s, max |distance error| %.3g m   ",
+                     loop.time_s(), scenario.spec.duration_s, wall, done > 0 ? wall * (1 - done) / done : 0.0,
+                     graph.distance_errors(p).cwiseAbs().maxCoeff());
       });
+  if (show_progress) std::fprintf(stderr, "\r%80s\r", "");
   trajectory.finish();
   const armada::record::RunSummary summary = armada::io::make_summary(scenario, stats, "sim");
   armada::io::write_text_file(out_dir + "/summary.json", armada::io::to_json(summary));

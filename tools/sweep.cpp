@@ -273,8 +273,9 @@ int run_sweep(const SweepOptions& o) {
       ++resumed;
     }
   }
+  const bool terminal = ::isatty(STDERR_FILENO) == 1;  // a pipe or a log gets no progress bar
   auto progress = [&] {
-    if (o.quiet) return;
+    if (o.quiet || !terminal) return;
     const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
     const std::size_t fresh_done = finished - resumed;
     const std::size_t left = runs.size() - finished;
@@ -320,7 +321,7 @@ int run_sweep(const SweepOptions& o) {
     }
   }
   progress();
-  if (!o.quiet) std::fprintf(stderr, "\n");
+  if (!o.quiet && terminal) std::fprintf(stderr, "\n");
 
   sweep::SweepResults results;
   results.set_sweep(o.sweep_path);
