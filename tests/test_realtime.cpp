@@ -35,8 +35,8 @@ TEST(Realtime, Case1ConvergesWithSaneTiming) {
   EXPECT_LE(rtt.p50_us(), rtt.p99_us());
   EXPECT_LE(rtt.p99_us(), rtt.max_us());
   // Measured on this 2-core machine kind (docs/performance.md): at SCHED_FIFO, where permitted,
-  // 0-0.05 % of commands miss the 0.6 ms deadline, alone or beside two busy loops; at normal
-  // priority ≈ 1 % alone. The bounds leave a factor of 10-20 for a shared CI host.
+  // 0.01-0.06 % of commands miss the 0.6 ms deadline, alone or beside two busy loops; at normal
+  // priority 0.02 % alone, 5.7 % beside two busy loops. The bounds leave room for a shared host.
   const bool fifo = slurp(dir + "/logs/plant.log").find("SCHED_FIFO") != std::string::npos;
   const double missed = static_cast<double>(t.missing_commands_held()) / (4.0 * 20001.0);
   EXPECT_LT(missed, fifo ? 0.01 : 0.2) << (fifo ? "at SCHED_FIFO" : "at normal priority");
