@@ -195,16 +195,17 @@ TEST_F(Distributed, ASecondRunOnAHeldDomainIsRefusedAndTheFirstFinishesUntouched
                                                    "--domain", domain_arg()},
                                dir + "/second.log");
   // The test holds the domain's lease for its runs; the first run holds the run lock inside it.
-  EXPECT_EQ(exit_code(wait_for(second, seconds(10))), 2) << slurp(dir + "/second.log");
+  // Refused at once (about 1 s); the limits leave room for a sanitizer build's slow exit.
+  EXPECT_EQ(exit_code(wait_for(second, seconds(30))), 2) << slurp(dir + "/second.log");
   EXPECT_NE(slurp(dir + "/second.log").find("is in use by another armada run"), std::string::npos)
       << slurp(dir + "/second.log");
   const Process plant = spawn(binary("armada-plant"), {scenario_file("paper-case1"), "--domain", domain_arg(),
                                                         "--out", dir + "/by-hand"},
                               dir + "/plant.log");
-  EXPECT_EQ(exit_code(wait_for(plant, seconds(10))), 2) << slurp(dir + "/plant.log");
+  EXPECT_EQ(exit_code(wait_for(plant, seconds(30))), 2) << slurp(dir + "/plant.log");
   EXPECT_NE(slurp(dir + "/plant.log").find("already has a running plant"), std::string::npos) << slurp(dir + "/plant.log");
   EXPECT_FALSE(std::filesystem::exists(dir + "/by-hand/summary.json"));
-  ASSERT_EQ(exit_code(wait_for(first, seconds(60))), 0) << slurp(dir + "/first.log");
+  ASSERT_EQ(exit_code(wait_for(first, seconds(120))), 0) << slurp(dir + "/first.log");
   const record::RunSummary s = read_summary(dir + "/first");
   EXPECT_TRUE(s.converged());
   EXPECT_EQ(s.timing().ticks(), 20001u);
@@ -245,8 +246,9 @@ TEST_F(Distributed, TheCoordinatorEndsWhenThePlantFailsAtStartUp) {
                                                         dir + "/out", "--start-timeout", "2"},
                               dir + "/plant.log");
   EXPECT_EQ(exit_code(wait_for(plant, seconds(20))), 3) << slurp(dir + "/plant.log");
-  // The plant's FAILED reaches it within a heartbeat; 10 s covers the silence rule too.
-  EXPECT_EQ(exit_code(wait_for(coordinator, seconds(10))), 3) << slurp(dir + "/coordinator.log");
+  // The plant's FAILED reaches it within a heartbeat; 20 s also covers the 5 s silence rule
+  // and a sanitizer build's slow exit.
+  EXPECT_EQ(exit_code(wait_for(coordinator, seconds(20))), 3) << slurp(dir + "/coordinator.log");
   EXPECT_NE(slurp(dir + "/coordinator.log").find("did not report ready"), std::string::npos)
       << slurp(dir + "/coordinator.log");
 }
@@ -273,7 +275,7 @@ TEST_F(Distributed, APlantRefusesAgentsStartedWithAnotherScenario) {
   EXPECT_EQ(exit_code(wait_for(plant, seconds(30))), 2) << slurp(dir + "/plant.log");
   EXPECT_NE(slurp(dir + "/plant.log").find("agent 4 (pid"), std::string::npos) << slurp(dir + "/plant.log");
   EXPECT_NE(slurp(dir + "/plant.log").find("its arm's actuation (FA/PA, joint-1 encoder) differ"), std::string::npos);
-  for (const Process& p : others) EXPECT_NE(exit_code(wait_for(p, seconds(15))), 0);  // they end with the run
+  for (const Process& p : others) EXPECT_NE(exit_code(wait_for(p, seconds(30))), 0);  // they end with the run
 }
 
 // Case 1 with every mass, inertia and gain scaled by 10⁴: the same motion, torques up to
