@@ -31,6 +31,10 @@ find_package(fmt REQUIRED)
 find_package(CycloneDDS REQUIRED)
 find_package(GTest REQUIRED)
 find_package(Threads REQUIRED)
+find_package(ZLIB REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 
 # Math core: Eigen only. No DDS, protobuf or logging may reach it.
 add_library(armada_core STATIC
@@ -55,15 +59,17 @@ target_link_libraries(armada_core PUBLIC Eigen3::Eigen)
 target_compile_options(armada_core PRIVATE ${ARMADA_WARNINGS})
 
 # Scenario schema and run records (protobuf), scenario loading and validation, writers.
-add_library(armada_proto STATIC idl/scenario.proto idl/record.proto idl/sweep.proto)
+add_library(armada_proto STATIC idl/scenario.proto idl/record.proto idl/sweep.proto
+            idl/telemetry.proto)
 protobuf_generate(TARGET armada_proto IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}/idl
                   PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR}/proto)
 target_include_directories(armada_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR}/proto ${CMAKE_CURRENT_BINARY_DIR}/proto/idl)
 target_link_libraries(armada_proto PUBLIC protobuf::libprotobuf)
 
-add_library(armada_io STATIC io/src/scenario.cpp io/src/record.cpp io/src/generate.cpp)
+add_library(armada_io STATIC io/src/scenario.cpp io/src/record.cpp io/src/generate.cpp io/src/mcap.cpp
+            io/src/telemetry.cpp io/src/report.cpp)
 target_include_directories(armada_io PUBLIC io/include)
-target_link_libraries(armada_io PUBLIC armada_core armada_proto PRIVATE fmt::fmt)
+target_link_libraries(armada_io PUBLIC armada_core armada_proto PRIVATE fmt::fmt ZLIB::ZLIB nlohmann_json::nlohmann_json)
 target_compile_options(armada_io PRIVATE ${ARMADA_WARNINGS})
 
 # DDS: wire types, the RAII layer, and what the three processes share.
@@ -83,10 +89,12 @@ foreach(process plant agent coordinator)
   target_compile_options(armada-${process} PRIVATE ${ARMADA_WARNINGS})
 endforeach()
 
-add_executable(armada tools/armada.cpp tools/run.cpp tools/sweep.cpp)
+add_executable(armada tools/armada.cpp tools/run.cpp tools/sweep.cpp tools/report.cpp)
 target_include_directories(armada PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(armada PRIVATE armada_io armada_runtime CLI11::CLI11)
 target_compile_options(armada PRIVATE ${ARMADA_WARNINGS})
+# armada report runs its renderer from beside the binary.
+configure_file(tools/report/armada_report.py ${CMAKE_CURRENT_BINARY_DIR}/armada_report.py COPYONLY)
 # armada run starts these from its own directory.
 add_dependencies(armada armada-plant armada-agent armada-coordinator)
 

@@ -100,7 +100,7 @@ class Agent {
                        runtime::per_step_qos(common.mode())),
         ee_topic_(node_.participant, armada_wire_EePosition_desc, runtime::ee_topic(options.arm_id),
                   runtime::per_step_qos(common.mode())),
-        watch_topic_(node_.participant, armada_wire_EePosition_desc, runtime::watch_topic(options.arm_id), runtime::watch_qos()),
+        watch_topic_(node_.participant, armada_wire_ArmWatch_desc, runtime::watch_topic(options.arm_id), runtime::watch_qos()),
         state_reader_(node_.participant, state_topic_, runtime::per_step_reader_qos(common.mode()),
                       [this] { on_sample([this] { take_state(); }); }),
         command_writer_(node_.participant, command_topic_),
@@ -427,11 +427,11 @@ class Agent {
   dds::Topic<armada_wire_JointState> state_topic_;
   dds::Topic<armada_wire_TorqueCommand> command_topic_;
   dds::Topic<armada_wire_EePosition> ee_topic_;
-  dds::Topic<armada_wire_EePosition> watch_topic_;
+  dds::Topic<armada_wire_ArmWatch> watch_topic_;
   dds::Reader<armada_wire_JointState> state_reader_;
   dds::Writer<armada_wire_TorqueCommand> command_writer_;
   dds::Writer<armada_wire_EePosition> ee_writer_;
-  dds::Writer<armada_wire_EePosition> watch_writer_;
+  dds::Writer<armada_wire_ArmWatch> watch_writer_;
   dds::Reader<armada_wire_Formation> formation_reader_;
   std::map<std::uint32_t, NeighbourLink> links_;
 };

@@ -27,8 +27,8 @@ using runtime::SteadyClock;
 constexpr std::chrono::seconds kPlantGoneAfter{5};
 
 struct Watch {
-  std::unique_ptr<dds::Topic<armada_wire_EePosition>> topic;
-  std::unique_ptr<dds::Reader<armada_wire_EePosition>> reader;
+  std::unique_ptr<dds::Topic<armada_wire_ArmWatch>> topic;
+  std::unique_ptr<dds::Reader<armada_wire_ArmWatch>> reader;
 };
 
 struct RevisionProgress {
@@ -48,9 +48,9 @@ class Coordinator {
         latest_(spec_.arms.size()) {
     for (const core::ArmSpec& arm : spec_.arms) {
       Watch w;
-      w.topic = std::make_unique<dds::Topic<armada_wire_EePosition>>(
-          node_.participant, armada_wire_EePosition_desc, runtime::watch_topic(arm.id), runtime::watch_qos());
-      w.reader = std::make_unique<dds::Reader<armada_wire_EePosition>>(node_.participant, *w.topic, runtime::watch_qos());
+      w.topic = std::make_unique<dds::Topic<armada_wire_ArmWatch>>(
+          node_.participant, armada_wire_ArmWatch_desc, runtime::watch_topic(arm.id), runtime::watch_qos());
+      w.reader = std::make_unique<dds::Reader<armada_wire_ArmWatch>>(node_.participant, *w.topic, runtime::watch_qos());
       watches_.push_back(std::move(w));
     }
     progress_.resize(spec_.formations.size());
@@ -124,9 +124,16 @@ class Coordinator {
     while (!shutdown_.requested()) {
       (void)node_.waitset.wait(DDS_MSECS(100));
       for (std::size_t i = 0; i < watches_.size(); ++i) {
-        (void)watches_[i].reader->take_with([&](const armada_wire_EePosition& e) {
-          if (e.arm_id != spec_.arms[i].id || !runtime::all_finite(e.p_world_m, 2)) return;
-          if (!latest_[i] || e.step >= latest_[i]->step) latest_[i] = e;
+        (void)watches_[i].reader->take_with([&](const armada_wire_ArmWatch& w) {
+          if (w.arm_id != spec_.arms[i].id || !runtime::all_finite(w.p_world_m, 2)) return;
+          if (latest_[i] && w.step < latest_[i]->step) return;
+          armada_wire_EePosition e{};  // the position only: the sample's sequence is not kept
+          e.arm_id = w.arm_id;
+          e.step = w.step;
+          e.p_world_m[0] = w.p_world_m[0];
+          e.p_world_m[1] = w.p_world_m[1];
+          e.stamp_ns = w.stamp_ns;
+          latest_[i] = e;
         });
       }
       const bool all = std::all_of(latest_.begin(), latest_.end(), [](const auto& l) { return l.has_value(); });

@@ -10,9 +10,11 @@ packages=(
   libprotobuf-dev protobuf-compiler
   libspdlog-dev libfmt-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  libcli11-dev
+  libcli11-dev zlib1g-dev nlohmann-json3-dev libcpp-httplib-dev
   procps iproute2 openssl
   python3
+  python3-matplotlib python3-numpy  # armada report's figures (/usr/bin/python3)
+  chromium                          # the live view's browser test
 )
 
 sudo_cmd=()

@@ -15,6 +15,7 @@
 #include "armada/io/generate.hpp"
 #include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
+#include "armada/io/telemetry.hpp"
 #include "armada/runtime/process.hpp"
 #include "tools/commands.hpp"
 
@@ -25,7 +26,8 @@ using armada::tools::kExitNotConverged;
 using armada::tools::kExitOk;
 
 int run_sim(const std::string& scenario_path, std::optional<double> duration,
-            const std::string& out_dir, int csv_every, bool quiet, const armada::io::NetworkOverrides& network) {
+            const std::string& out_dir, int csv_every, bool quiet, bool record,
+            const armada::io::NetworkOverrides& network) {
   armada::io::LoadedScenario scenario = armada::io::load_scenario(scenario_path);
   if (network.any()) scenario = armada::io::with_overrides(scenario, network);
   for (const std::string& w : scenario.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
@@ -42,7 +44,14 @@ int run_sim(const std::string& scenario_path, std::optional<double> duration,
   armada::io::check_run_length(scenario.spec, csv_every);
   armada::io::ensure_directory(out_dir);
   std::filesystem::remove(out_dir + "/summary.json");  // never left from an earlier run beside a new trajectory
+  armada::io::write_text_file(out_dir + "/scenario.txtpb", armada::io::scenario_text(scenario));
   armada::io::TrajectoryWriter trajectory(out_dir + "/trajectory.csv", scenario.spec, csv_every);
+  std::optional<armada::io::SimRecorder> recorder;
+  if (record) {
+    recorder.emplace(out_dir + "/record.mcap", scenario.spec);
+  } else {
+    std::filesystem::remove(out_dir + "/record.mcap");  // never one of an earlier run
+  }
   // Progress on a terminal only (a pipe or a log gets none): simulated and wall time, ETA and the
   // largest distance error now, at most 5 times a second.
   const bool show_progress = !quiet && ::isatty(STDERR_FILENO) == 1;
@@ -53,6 +62,7 @@ int run_sim(const std::string& scenario_path, std::optional<double> duration,
       armada::core::simulate(scenario.spec, [&](const armada::core::ClosedLoop& loop) {
         const Eigen::VectorXd p = loop.p_world_true();
         trajectory.write(loop.step(), loop.time_s(), loop.states(), loop.tau_applied(), p, loop.formation());
+        if (recorder) recorder->observe(loop);
         if (!show_progress || (loop.step() & 0x3ff) != 0) return;
         const auto now = std::chrono::steady_clock::now();
         if (now - shown < std::chrono::milliseconds(200)) return;
@@ -66,11 +76,13 @@ int run_sim(const std::string& scenario_path, std::optional<double> duration,
       });
   if (show_progress) std::fprintf(stderr, "\r%80s\r", "");
   trajectory.finish();
+  if (recorder) recorder->finish(stats.duration_s);
   const armada::record::RunSummary summary = armada::io::make_summary(scenario, stats, "sim");
   armada::io::write_text_file(out_dir + "/summary.json", armada::io::to_json(summary));
   if (!quiet) {
     std::printf("%s", armada::io::describe(summary).c_str());
-    std::printf("  wrote %s/summary.json and %s/trajectory.csv\n", out_dir.c_str(), out_dir.c_str());
+    std::printf("  wrote %s/summary.json and %s/trajectory.csv%s\n", out_dir.c_str(), out_dir.c_str(),
+                record ? (" and " + out_dir + "/record.mcap").c_str() : "");
   }
   return summary.converged() ? kExitOk : kExitNotConverged;
 }
@@ -151,6 +163,10 @@ int main(int argc, char** argv) {
   sim->add_option("--csv-every", csv_every, "Write every Nth control step to trajectory.csv")
       ->capture_default_str()->check(armada::runtime::number_above(0));
   sim->add_flag("--quiet", quiet, "Print nothing; rely on the exit code and the files");
+  bool record = false;
+  sim->add_flag("--record", record,
+                "Also write record.mcap: states, commands, positions, formation, status and events "
+                "(protobuf channels; Foxglove and PlotJuggler open it)");
   armada::io::NetworkOverrides sim_network;
   armada::tools::add_network_options(*sim, sim_network);
 
@@ -182,13 +198,16 @@ int main(int argc, char** argv) {
   CLI::App* run = armada::tools::add_run_command(app, run_options);
   armada::tools::SweepOptions sweep_options;
   CLI::App* sweep = armada::tools::add_sweep_command(app, sweep_options);
+  armada::tools::ReportOptions report_options;
+  CLI::App* report = armada::tools::add_report_command(app, report_options);
 
   return armada::runtime::run_process(app, argc, argv, "armada", [&] {
-    if (sim->parsed()) return run_sim(scenario_path, duration, out_dir, csv_every, quiet, sim_network);
+    if (sim->parsed()) return run_sim(scenario_path, duration, out_dir, csv_every, quiet, record, sim_network);
     if (analyze->parsed()) return run_analyze(scenario_path, json, delay);
     if (run->parsed()) return armada::tools::run_distributed(run_options);
     if (generate->parsed()) return run_generate(strip, scenario_out);
     if (sweep->parsed()) return armada::tools::run_sweep(sweep_options);
+    if (report->parsed()) return armada::tools::render_report(report_options);
     return kExitBadInput;  // require_subcommand(1) makes this unreachable
   });
 }

@@ -43,6 +43,15 @@ struct SweepOptions {
   bool quiet = false;
 };
 
+struct ReportOptions {
+  std::string dir;
+  std::string out_dir;  // empty: DIR/report
+  bool quiet = false;
+};
+
+CLI::App* add_report_command(CLI::App& app, ReportOptions& options);
+int render_report(const ReportOptions& options);
+
 CLI::App* add_sweep_command(CLI::App& app, SweepOptions& options);
 int run_sweep(const SweepOptions& options);
 

@@ -58,15 +58,6 @@ struct Child {
   int status = 0;
 };
 
-std::string executable_dir() {
-  char buf[4096];
-  const ssize_t n = ::readlink("/proc/self/exe", buf, sizeof buf - 1);
-  if (n <= 0) throw std::runtime_error("cannot find the armada executable's directory");
-  buf[n] = '\0';
-  std::string path(buf);
-  return path.substr(0, path.rfind('/'));
-}
-
 using runtime::describe_exit;
 
 std::string last_lines(const std::string& path, int count) {
@@ -359,7 +350,7 @@ int run_distributed(const RunOptions& o) {
     throw io::ScenarioError(e.what());  // bad input: exit 2
   }
   const int domain = lease->domain_id();
-  const std::string bin = executable_dir();
+  const std::string bin = runtime::executable_dir();
   const std::string logs = o.out_dir + "/logs";
   const std::string links = o.out_dir + "/links";
   io::ensure_directory(o.out_dir);  // named as given when it cannot be made

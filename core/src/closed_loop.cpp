@@ -3,7 +3,10 @@
 namespace armada::core {
 
 ClosedLoop::ClosedLoop(const SystemSpec& spec)
-    : spec_(spec), plant_(spec), p_published_(Eigen::VectorXd::Zero(2 * spec.arm_count())) {
+    : spec_(spec),
+      plant_(spec),
+      p_published_(Eigen::VectorXd::Zero(2 * spec.arm_count())),
+      tau_commanded_(spec.arms.size(), Vec2::Zero()) {
   for (const ArmSpec& arm : spec.arms) {
     neighbours_.push_back(all_neighbours(spec, arm.id));
     agents_.emplace_back(arm, spec.network, spec.control_period_s, neighbours_.back());
@@ -30,7 +33,8 @@ void ClosedLoop::compute_commands() {
   const FormationRevision& revision = formation();
   for (std::size_t i = 0; i < n; ++i) {
     const std::vector<IncidentEdge> edges = incident_edges(spec_, revision, spec_.arms[i].id);
-    (void)plant_.receive_command(i, k, agents_[i].command(k, edges));
+    tau_commanded_[i] = agents_[i].command(k, edges);
+    (void)plant_.receive_command(i, k, tau_commanded_[i]);
   }
   plant_.apply();
 }

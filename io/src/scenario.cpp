@@ -524,6 +524,12 @@ LoadedScenario with_overrides(const LoadedScenario& scenario, const NetworkOverr
   return parse_scenario(printed, scenario.path + " (with command-line network options)");
 }
 
+std::string scenario_text(const LoadedScenario& scenario) {
+  std::string printed;
+  pb::TextFormat::PrintToString(scenario.proto, &printed);
+  return printed;
+}
+
 std::optional<std::string> run_length_problem(const core::SystemSpec& spec, int csv_every) {
   if (!std::isfinite(spec.duration_s) || spec.duration_s <= 0.0) {
     return "the duration " + core::format_number(spec.duration_s) + " s is not a finite time > 0";

@@ -66,6 +66,27 @@ bool AgentStep::neighbours_ready(const WireRevision& revision, std::int64_t now_
   return true;
 }
 
+void AgentStep::fill_watch(std::int64_t k, std::uint32_t revision, std::int64_t stamp_ns, AgentOutbox& out) const {
+  armada_wire_ArmWatch w{};
+  w.arm_id = id_;
+  w.step = static_cast<std::uint64_t>(k);
+  w.t_s = state_->t_s;
+  w.q_rad[0] = state_->q_rad[0];
+  w.q_rad[1] = state_->q_rad[1];
+  w.p_world_m[0] = position_sent_.x();
+  w.p_world_m[1] = position_sent_.y();
+  w.formation_revision = revision;
+  w.stamp_ns = stamp_ns;
+  out.watch_neighbours.clear();
+  for (const auto& [neighbour, step] : neighbour_step_) {
+    out.watch_neighbours.push_back({neighbour, step < 0 ? -1 : k - step});
+  }
+  w.neighbours._buffer = out.watch_neighbours.data();
+  w.neighbours._length = w.neighbours._maximum = static_cast<std::uint32_t>(out.watch_neighbours.size());
+  w.neighbours._release = false;
+  out.watch = w;
+}
+
 std::optional<std::int64_t> AgentStep::next_deadline_ns() const {
   if (!realtime()) return std::nullopt;  // lockstep's link delays count in steps, not time
   std::optional<std::int64_t> next = core_.next_state_arrival();
@@ -83,8 +104,8 @@ void AgentStep::step(const FormationBook& book, std::int64_t now_ns, std::int64_
   last_progress_ns_ = now_ns;
   const auto k = static_cast<std::int64_t>(state_->step);
   if (!ee_published_) {
-    out.ee = to_wire(id_, k, core_.position(k, now_ns), stamp_ns);
-    if (k % config_.watch_every == 0) out.watch = out.ee;
+    position_sent_ = core_.position(k, now_ns);
+    out.ee = to_wire(id_, k, position_sent_, stamp_ns);
     ee_published_ = true;
   }
   const WireRevision* revision = book.at(state_->t_s);
@@ -92,6 +113,7 @@ void AgentStep::step(const FormationBook& book, std::int64_t now_ns, std::int64_
   incident_edges(*revision, id_, edges_);
   const core::Vec2 tau = core_.command(k, edges_, now_ns);
   out.command = to_wire(id_, k, tau, revision->revision, state_->stamp_ns, stamp_ns);
+  if (k % config_.watch_every == 0) fill_watch(k, revision->revision, stamp_ns, out);
   if (fault_ && !degraded_logged_ && state_->t_s >= fault_->t_s + fault_->detection_delay_s) {
     degraded_logged_ = true;
     out.degraded_now = true;

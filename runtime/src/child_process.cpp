@@ -45,7 +45,7 @@ pid_t start_child(const ChildSpec& spec) {
     sigset_t none;
     sigemptyset(&none);
     ::sigprocmask(SIG_SETMASK, &none, nullptr);
-    const int fd = ::open(spec.log_path.c_str(), flags, 0644);
+    const int fd = spec.log_path.empty() ? -1 : ::open(spec.log_path.c_str(), flags, 0644);
     if (fd >= 0) {
       ::dup2(fd, STDOUT_FILENO);
       ::dup2(fd, STDERR_FILENO);
@@ -61,6 +61,25 @@ std::optional<int> reap_child(pid_t pid) {
   int status = 0;
   if (::waitpid(pid, &status, WNOHANG) == pid) return status;
   return std::nullopt;
+}
+
+std::string executable_dir() {
+  char buf[4096];
+  const ssize_t n = ::readlink("/proc/self/exe", buf, sizeof buf - 1);
+  if (n <= 0) throw std::runtime_error("cannot find the armada executable's directory");
+  buf[n] = '\0';
+  const std::string path(buf);
+  return path.substr(0, path.rfind('/'));
+}
+
+int run_child_to_end(const ChildSpec& spec) {
+  const pid_t pid = start_child(spec);
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0) {
+    if (errno != EINTR) throw std::runtime_error("waitpid failed: " + std::string(std::strerror(errno)));
+  }
+  if (WIFEXITED(status)) return WEXITSTATUS(status);
+  return 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
 }
 
 std::string describe_exit(int status) {

@@ -33,6 +33,8 @@ class ClosedLoop {
   [[nodiscard]] double time_s() const { return plant_.time_s(); }
   [[nodiscard]] const std::vector<ArmState>& states() const { return plant_.states(); }
   [[nodiscard]] const std::vector<Vec2>& tau_applied() const { return plant_.tau_applied(); }
+  // What each agent commanded this step (before the plant's watchdog and the passive joint).
+  [[nodiscard]] const std::vector<Vec2>& tau_commanded() const { return tau_commanded_; }
   // End-effector positions the agents published this step (stacked).
   [[nodiscard]] const Eigen::VectorXd& p_world_published() const { return p_published_; }
   // True end-effector positions from the plant's state (stacked).
@@ -49,6 +51,7 @@ class ClosedLoop {
   PlantCore plant_;  // the same step logic armada-plant runs
   std::vector<std::vector<std::uint32_t>> neighbours_;
   Eigen::VectorXd p_published_;
+  std::vector<Vec2> tau_commanded_;
   bool computed_ = false;  // compute_commands() ran for this step
 };
 

@@ -57,6 +57,10 @@ inline constexpr std::uint32_t kMaxSubsteps = 10000;
 // The same as a ScenarioError (exit 2).
 void check_run_length(const core::SystemSpec& spec, int csv_every);
 
+// The scenario as protobuf text, as a run directory keeps it (scenario.txtpb): what the run
+// used, command-line network options included, so `armada report` and reruns need nothing else.
+[[nodiscard]] std::string scenario_text(const LoadedScenario& scenario);
+
 [[nodiscard]] LoadedScenario load_scenario(const std::string& path, const LoadOptions& options = {});
 // Same, from text already in memory (`origin` names it in messages).
 [[nodiscard]] LoadedScenario parse_scenario(const std::string& text, const std::string& origin,

@@ -27,7 +27,10 @@ namespace armada::runtime {
 // What one pass of the step decided to send.
 struct AgentOutbox {
   std::optional<armada_wire_EePosition> ee;     // to the neighbours
-  std::optional<armada_wire_EePosition> watch;  // to observers, every watch_every steps
+  // To observers, every watch_every steps, with the command; its neighbours sequence points
+  // into watch_neighbours, so write it while this outbox lives.
+  std::optional<armada_wire_ArmWatch> watch;
+  std::vector<armada_wire_NeighbourAge> watch_neighbours;
   std::optional<armada_wire_TorqueCommand> command;
   bool degraded_now = false;  // the actuator fault's PA law took over with this command
 };
@@ -65,6 +68,7 @@ class AgentStep {
  private:
   void answer(const armada_wire_JointState& s, std::int64_t now_ns);
   void answer_delivered_state(std::int64_t now_ns);
+  void fill_watch(std::int64_t k, std::uint32_t revision, std::int64_t stamp_ns, AgentOutbox& out) const;
   [[nodiscard]] bool neighbours_ready(const WireRevision& revision, std::int64_t now_ns) const;
   [[nodiscard]] bool realtime() const { return config_.mode == Mode::kRealtime; }
 
@@ -79,6 +83,7 @@ class AgentStep {
   std::int64_t state_received_ns_ = 0;
   bool pending_ = false;
   bool ee_published_ = false;
+  core::Vec2 position_sent_ = core::Vec2::Zero();  // to the neighbours, for this state
   bool answered_any_ = false;
   bool plant_lost_ = false;
   bool degraded_logged_ = false;

@@ -26,6 +26,13 @@ struct ChildSpec {
 pid_t start_child(const ChildSpec& spec);
 // The child's wait status once it has ended (reaping it), nothing while it runs.
 [[nodiscard]] std::optional<int> reap_child(pid_t pid);
+// The directory this process's executable is in (where armada finds its processes and scripts).
+[[nodiscard]] std::string executable_dir();
+
+// Runs a child to its end and returns its exit code (128 + signal if killed); its output goes
+// to this process's stdout/stderr when log_path is empty.
+int run_child_to_end(const ChildSpec& spec);
+
 // "exited with code 3", "killed by signal 9 (Killed)".
 [[nodiscard]] std::string describe_exit(int status);
 

@@ -5,8 +5,8 @@
 //   armada_state_<id>    JointState     plant → agent id
 //   armada_command_<id>  TorqueCommand  agent id → plant
 //   armada_ee_<id>       EePosition     agent id → its neighbours, every step
-//   armada_watch_<id>    EePosition     agent id → observers (the coordinator), every
-//                                       kWatchPeriodS of simulated time
+//   armada_watch_<id>    ArmWatch       agent id → observers (the coordinator, armada view),
+//                                       every kWatchPeriodS of simulated time
 //   armada_formation     Formation      coordinator → all, one instance per revision
 //   armada_status        Status         everyone → everyone (life cycle, heartbeats)
 //
