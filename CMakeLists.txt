@@ -78,9 +78,10 @@ add_library(armada_runtime STATIC runtime/src/wire.cpp runtime/src/status.cpp ru
             runtime/src/domain_lease.cpp runtime/src/node.cpp runtime/src/rejections.cpp
             runtime/src/realtime.cpp runtime/src/adapters.cpp runtime/src/plant_presence.cpp
             runtime/src/scenario_check.cpp runtime/src/agent_step.cpp
-            runtime/src/child_process.cpp)
+            runtime/src/child_process.cpp runtime/src/view_state.cpp)
 target_include_directories(armada_runtime PUBLIC runtime/include)
-target_link_libraries(armada_runtime PUBLIC armada_io armada_dds CLI11::CLI11 spdlog::spdlog)
+target_link_libraries(armada_runtime PUBLIC armada_io armada_dds CLI11::CLI11 spdlog::spdlog
+                      PRIVATE nlohmann_json::nlohmann_json)
 target_compile_options(armada_runtime PRIVATE ${ARMADA_WARNINGS})
 
 foreach(process plant agent coordinator)
@@ -89,6 +90,23 @@ foreach(process plant agent coordinator)
   target_compile_options(armada-${process} PRIVATE ${ARMADA_WARNINGS})
 endforeach()
 
+# Observers: they subscribe only. The view serves view/web/index.html, embedded at configure time
+# (a raw string literal; the page never contains its delimiter).
+add_executable(armada-recorder recorder/main.cpp)
+target_link_libraries(armada-recorder PRIVATE armada_runtime)
+target_compile_options(armada-recorder PRIVATE ${ARMADA_WARNINGS})
+file(READ view/web/index.html ARMADA_VIEW_PAGE)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS view/web/index.html)
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/generated/view_page.hpp.new
+     "// Generated from view/web/index.html by CMakeLists.txt.\n#pragma once\n"
+     "inline constexpr const char* kViewPage = R\"armada_page(${ARMADA_VIEW_PAGE})armada_page\";\n")
+configure_file(${CMAKE_CURRENT_BINARY_DIR}/generated/view_page.hpp.new
+               ${CMAKE_CURRENT_BINARY_DIR}/generated/view_page.hpp COPYONLY)
+add_executable(armada-view view/main.cpp)
+target_include_directories(armada-view PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)
+target_link_libraries(armada-view PRIVATE armada_runtime PkgConfig::HTTPLIB)
+target_compile_options(armada-view PRIVATE ${ARMADA_WARNINGS})
+
 add_executable(armada tools/armada.cpp tools/run.cpp tools/sweep.cpp tools/report.cpp)
 target_include_directories(armada PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(armada PRIVATE armada_io armada_runtime CLI11::CLI11)
@@ -96,7 +114,7 @@ target_compile_options(armada PRIVATE ${ARMADA_WARNINGS})
 # armada report runs its renderer from beside the binary.
 configure_file(tools/report/armada_report.py ${CMAKE_CURRENT_BINARY_DIR}/armada_report.py COPYONLY)
 # armada run starts these from its own directory.
-add_dependencies(armada armada-plant armada-agent armada-coordinator)
+add_dependencies(armada armada-plant armada-agent armada-coordinator armada-recorder armada-view)
 
 # Speed is measured here (Google Benchmark), never asserted in tests.
 find_package(benchmark REQUIRED)

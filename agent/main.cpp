@@ -332,6 +332,7 @@ class Agent {
         node_.status.publish(armada_wire_STATE_RUNNING, last_step, revision);
         running = true;
       }
+      if (running) node_.status.progress(last_step, revision);  // heartbeats say how far it is
       node_.pump_status();
       const runtime::PeerStatus* plant = node_.board.plant();
       if (plant != nullptr) {

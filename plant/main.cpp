@@ -44,6 +44,7 @@ struct PlantOptions {
   double command_deadline_fraction = 0.6;  // realtime: wait for commands up to this part of a tick
   double step_timeout_s = 10.0;            // lockstep: a step with a command missing this long fails
   std::string late_policy = "zero";         // realtime: what a late command's arm gets
+  bool wait_for_recorder = false;           // start only once a recorder hears every writer
 };
 
 // How often the step thread looks up from waiting (shutdown, heartbeats, the step timeout).
@@ -275,9 +276,13 @@ class Plant {
       refuse_other_scenarios();
       const std::vector<std::uint32_t> missing = node_.board.agents_not_ready(ids_);
       bool matched = true;
+      // Recorded: each state writer also serves the recorder, which must hear step 0.
+      const std::uint32_t state_readers = options_.wait_for_recorder ? 2 : 1;
       for (const ArmLink& link : links_) {
-        matched = matched && link.state_writer->matched_readers() > 0 && link.command_reader->matched_writers() > 0;
+        matched = matched && link.state_writer->matched_readers() >= state_readers &&
+                  link.command_reader->matched_writers() > 0;
       }
+      matched = matched && (!options_.wait_for_recorder || node_.board.recorder_ready());
       const bool formation = book_.complete() && !revisions_.empty() && revisions_.size() == book_.revisions().size();
       if (missing.empty() && matched && formation && node_.board.coordinator_ready()) break;
       if (SteadyClock::now() > until) {
@@ -290,7 +295,9 @@ class Plant {
         } else if (!node_.board.coordinator_ready() || !formation) {
           what = "no coordinator / complete formation";
         } else {
-          what = "agents did not match the plant's topics";
+          what = options_.wait_for_recorder && !node_.board.recorder_ready()
+                     ? "the recorder did not report ready"
+                     : "agents (or the recorder) did not match the plant's topics";
         }
         throw std::runtime_error(what + " within " + fmt::format("{:g}", common_.start_timeout_s) + " s");
       }
@@ -581,6 +588,8 @@ int main(int argc, char** argv) {
       ->capture_default_str()->check(CLI::IsMember({"hold", "zero"}));
   app.add_option("--step-timeout", options.step_timeout_s, "lockstep: fail when a step's commands take longer (s)")
       ->capture_default_str()->check(armada::runtime::number_above(0));
+  app.add_flag("--wait-for-recorder", options.wait_for_recorder,
+               "Start stepping only once an armada-recorder on the domain hears every writer (armada run --record)");
   return armada::runtime::run_process(app, argc, argv, "armada-plant", [&] {
     armada::runtime::setup_logging("plant", common.log_level);
     armada::runtime::apply_scheduling(common);

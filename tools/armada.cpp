@@ -2,11 +2,14 @@
 // scenario against the paper's assumptions; `run` (the distributed system) is in run.cpp.
 // Exit codes: 0 success (sim: converged), 1 ran but did not converge / analysis found problems,
 // 2 bad input (scenario, arguments), 3 runtime failure.
+#include <cerrno>
 #include <chrono>
+#include <cstring>
 #include <cstdio>
 #include <filesystem>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 #include <unistd.h>
@@ -16,6 +19,7 @@
 #include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
 #include "armada/io/telemetry.hpp"
+#include "armada/runtime/child_process.hpp"
 #include "armada/runtime/process.hpp"
 #include "tools/commands.hpp"
 
@@ -144,7 +148,21 @@ int run_generate(const armada::io::StripOptions& options, const std::string& out
   return kExitOk;
 }
 
+// `armada view` and `armada record` are processes of their own (DDS participants with their own
+// signal handling): the subcommand becomes that program, with the same arguments.
+[[noreturn]] void become(const std::string& program, int argc, char** argv) {
+  const std::string path = armada::runtime::executable_dir() + "/" + program;
+  std::vector<char*> args = {const_cast<char*>(path.c_str())};
+  for (int i = 2; i < argc; ++i) args.push_back(argv[i]);
+  args.push_back(nullptr);
+  ::execv(path.c_str(), args.data());
+  std::fprintf(stderr, "armada: error: cannot start %s: %s\n", path.c_str(), std::strerror(errno));
+  std::exit(armada::tools::kExitRuntime);
+}
+
 int main(int argc, char** argv) {
+  if (argc >= 2 && std::strcmp(argv[1], "view") == 0) become("armada-view", argc, argv);
+  if (argc >= 2 && std::strcmp(argv[1], "record") == 0) become("armada-recorder", argc, argv);
   CLI::App app{
       "armada: distributed end-effector formation control of mixed fully-actuated and "
       "passive-active two-link manipulators.\nExit codes: 0 ok, 1 not converged / problems "
@@ -198,6 +216,9 @@ int main(int argc, char** argv) {
   CLI::App* run = armada::tools::add_run_command(app, run_options);
   armada::tools::SweepOptions sweep_options;
   CLI::App* sweep = armada::tools::add_sweep_command(app, sweep_options);
+  // Listed for --help; main() hands them to their programs before parsing.
+  app.add_subcommand("view", "Serve a live view of a run in the browser (armada view SCENARIO --domain D; --help for more)");
+  app.add_subcommand("record", "Record a run from DDS into an MCAP file (armada record SCENARIO --domain D --out F)");
   armada::tools::ReportOptions report_options;
   CLI::App* report = armada::tools::add_report_command(app, report_options);
 

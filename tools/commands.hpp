@@ -34,6 +34,9 @@ struct RunOptions {
   bool quiet = false;
   io::NetworkOverrides network;
   std::string security_dir;  // deploy/security-init.sh output: each child runs with its own identity
+  bool record = false;       // an armada-recorder writes OUT/record.mcap; the plant waits for it
+  bool view = false;         // an armada-view serves the live view on 127.0.0.1:view_port
+  int view_port = 8765;
 };
 
 struct SweepOptions {

@@ -222,6 +222,12 @@ CLI::App* add_run_command(CLI::App& app, RunOptions& o) {
   run->add_option("--security", o.security_dir,
                   "Run with DDS Security: the directory deploy/security-init.sh wrote (each process gets its own "
                   "identity and permissions)");
+  run->add_flag("--record", o.record,
+                "Also write OUT/record.mcap from what crosses DDS (a recorder process; Foxglove and PlotJuggler "
+                "open it)");
+  run->add_flag("--view", o.view, "Serve the live view beside the run (open the printed http://127.0.0.1 address)");
+  run->add_option("--view-port", o.view_port, "Port of the live view")->capture_default_str()
+      ->check(armada::runtime::number_in(1, 65535));
   add_network_options(*run, o.network);
   return run;
 }
@@ -331,6 +337,15 @@ int run_distributed(const RunOptions& o) {
     scenario_path = o.out_dir + "/scenario.txtpb";
     io::write_text_file(scenario_path, text);
   }
+  if (!o.network.any()) {
+    // The run directory keeps the scenario it ran (armada report reads it).
+    io::ensure_directory(o.out_dir);
+    const std::string kept = o.out_dir + "/scenario.txtpb";
+    std::error_code same_error;
+    if (!std::filesystem::exists(kept) || !std::filesystem::equivalent(kept, o.scenario_path, same_error)) {
+      io::write_text_file(kept, io::scenario_text(scenario));
+    }
+  }
   for (const std::string& w : scenario.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   std::optional<runtime::DomainLease> lease;
   {
@@ -358,6 +373,7 @@ int run_distributed(const RunOptions& o) {
   io::ensure_directory(links);
   // Nothing of an earlier run in the same --out may pass for this one's.
   std::remove((o.out_dir + "/summary.json").c_str());
+  std::remove((o.out_dir + "/record.mcap").c_str());
   for (const auto& entry : std::filesystem::directory_iterator(links)) {
     if (entry.path().extension() == ".json") std::filesystem::remove(entry.path());
   }
@@ -396,6 +412,10 @@ int run_distributed(const RunOptions& o) {
     throw io::ScenarioError("--security with process faults is not supported: the launcher follows the plant "
                             "over DDS and has no credentials of its own");
   }
+  if (!o.security_dir.empty() && (o.record || o.view)) {
+    throw io::ScenarioError("--security with --record or --view is not supported: the recorder and the view "
+                            "have no credentials of their own");
+  }
   std::string profile;
   if (!o.security_dir.empty()) {
     profile = absolute(o.out_dir) + "/cyclonedds-loopback.xml";
@@ -409,9 +429,18 @@ int run_distributed(const RunOptions& o) {
   for (const core::ArmSpec& arm : scenario.spec.arms) {
     env["agent-" + std::to_string(arm.id)] = security_env(security, profile, "agent-" + std::to_string(arm.id));
   }
+  // Observers first, so they hear the others from the start (the plant waits for the recorder).
+  if (o.record) {
+    supervisor.spawn("recorder", bin + "/armada-recorder", with({"--out", o.out_dir + "/record.mcap"}),
+                     logs + "/recorder.log");
+  }
+  if (o.view) {
+    supervisor.spawn("view", bin + "/armada-view", with({"--port", std::to_string(o.view_port)}), logs + "/view.log");
+  }
   supervisor.spawn("coordinator", bin + "/armada-coordinator", common, logs + "/coordinator.log", env["coordinator"]);
   std::vector<std::string> plant_args = {"--out", o.out_dir, "--csv-every", std::to_string(o.csv_every),
                                          "--late-policy", o.late_policy};
+  if (o.record) plant_args.push_back("--wait-for-recorder");
   std::vector<std::string> agent_extra;
   if (o.rt_priority >= 0) {
     for (auto* args : {&plant_args, &agent_extra}) args->insert(args->end(), {"--rt-priority", std::to_string(o.rt_priority)});
@@ -440,6 +469,7 @@ int run_distributed(const RunOptions& o) {
   if (!o.quiet) {
     std::printf("armada run: %s, %s mode, DDS domain %d (loopback), %zu agents; logs in %s\n",
                 scenario.proto.name().c_str(), o.mode.c_str(), domain, scenario.spec.arms.size(), logs.c_str());
+    if (o.view) std::printf("armada run: live view at http://127.0.0.1:%d/\n", o.view_port);
     std::fflush(stdout);
   }
 
@@ -511,6 +541,8 @@ int run_distributed(const RunOptions& o) {
       return kExitRuntime;
     }
     if (plant_code >= 0) {
+      // The view would serve on; everyone else (the recorder too) ends on the plant's DONE.
+      if (Child* view = supervisor.find("view"); view != nullptr && view->running) ::kill(view->pid, SIGTERM);
       // Agents and coordinator end themselves on the plant's DONE; give them a moment.
       const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(5);
       while (supervisor.any_running() && std::chrono::steady_clock::now() < until) {
@@ -540,7 +572,8 @@ int run_distributed(const RunOptions& o) {
   io::write_text_file(o.out_dir + "/summary.json", io::to_json(summary));
   if (!o.quiet) {
     std::printf("%s", io::describe(summary).c_str());
-    std::printf("  wrote %s/summary.json and %s/trajectory.csv\n", o.out_dir.c_str(), o.out_dir.c_str());
+    std::printf("  wrote %s/summary.json and %s/trajectory.csv%s\n", o.out_dir.c_str(), o.out_dir.c_str(),
+                o.record ? (" and " + o.out_dir + "/record.mcap").c_str() : "");
   }
   return plant_code;
 }

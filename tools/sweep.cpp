@@ -107,71 +107,12 @@ std::string format_eta(double seconds) {
   return buf;
 }
 
-// A grid of coloured cells: share of seeds that converged (red 0 → green 1), mean settle time
-// written in each; the first axis across, the second down (other axes pooled).
-std::string heatmap_svg(const sweep::SweepResults& results, const std::vector<std::vector<double>>& axis_values) {
-  const std::size_t nx = axis_values[0].size();
-  const std::size_t ny = axis_values.size() > 1 ? axis_values[1].size() : 1;
-  struct Cell {
-    int runs = 0, converged = 0;
-    double settle_sum = 0.0;
-  };
-  std::vector<Cell> cells(nx * ny);
-  for (const auto& row : results.rows()) {
-    if (row.status() == "invalid") continue;
-    const auto ix = static_cast<std::size_t>(std::find(axis_values[0].begin(), axis_values[0].end(), row.values(0)) - axis_values[0].begin());
-    std::size_t iy = 0;
-    if (ny > 1) iy = static_cast<std::size_t>(std::find(axis_values[1].begin(), axis_values[1].end(), row.values(1)) - axis_values[1].begin());
-    Cell& c = cells[iy * nx + ix];
-    ++c.runs;
-    if (row.status() == "converged") {
-      ++c.converged;
-      c.settle_sum += row.settle_time_s();
-    }
-  }
-  const int w = 90, h = 44, left = 120, top = 50;
-  std::ostringstream svg;
-  svg << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << left + w * nx + 30 << "\" height=\""
-      << top + h * ny + 70 << "\" font-family=\"sans-serif\" font-size=\"12\">\n";
-  svg << "<text x=\"10\" y=\"20\" font-size=\"14\">" << results.sweep()
-      << ": share converged (colour), mean settle time in s (text)</text>\n";
-  for (std::size_t iy = 0; iy < ny; ++iy) {
-    for (std::size_t ix = 0; ix < nx; ++ix) {
-      const Cell& c = cells[iy * nx + ix];
-      const double share = c.runs ? static_cast<double>(c.converged) / c.runs : 0.0;
-      const int red = static_cast<int>(std::lround(220 * (1.0 - share)));
-      const int green = static_cast<int>(std::lround(60 + 160 * share));
-      const auto x = left + w * static_cast<int>(ix), y = top + h * static_cast<int>(iy);
-      svg << "<rect x=\"" << x << "\" y=\"" << y << "\" width=\"" << w - 2 << "\" height=\"" << h - 2
-          << "\" fill=\"rgb(" << red << "," << green << ",80)\"/>\n";
-      svg << "<text x=\"" << x + w / 2 << "\" y=\"" << y + h / 2 + 4 << "\" text-anchor=\"middle\">"
-          << (c.converged ? core::format_number(std::round(c.settle_sum / c.converged * 100) / 100) : std::string("-"))
-          << " (" << c.converged << "/" << c.runs << ")</text>\n";
-    }
-  }
-  for (std::size_t ix = 0; ix < nx; ++ix) {
-    svg << "<text x=\"" << left + w * static_cast<int>(ix) + w / 2 << "\" y=\"" << top + h * ny + 18
-        << "\" text-anchor=\"middle\">" << core::format_number(axis_values[0][ix]) << "</text>\n";
-  }
-  svg << "<text x=\"" << left + w * static_cast<int>(nx) / 2 << "\" y=\"" << top + h * ny + 40
-      << "\" text-anchor=\"middle\">" << results.parameters(0) << "</text>\n";
-  if (ny > 1) {
-    for (std::size_t iy = 0; iy < ny; ++iy) {
-      svg << "<text x=\"" << left - 8 << "\" y=\"" << top + h * static_cast<int>(iy) + h / 2 + 4
-          << "\" text-anchor=\"end\">" << core::format_number(axis_values[1][iy]) << "</text>\n";
-    }
-    svg << "<text x=\"10\" y=\"" << top - 10 << "\">" << results.parameters(1) << " (rows)</text>\n";
-  }
-  svg << "</svg>\n";
-  return svg.str();
-}
-
 }  // namespace
 
 CLI::App* add_sweep_command(CLI::App& app, SweepOptions& o) {
   CLI::App* sweep = app.add_subcommand("sweep", "Run a grid of simulations (parameters x seeds) in parallel; resumable.");
   sweep->add_option("sweep_file", o.sweep_path, "Sweep file (protobuf text format, idl/sweep.proto)")->required();
-  sweep->add_option("--out", o.out_dir, "Directory for results.csv, results.json, heatmap.svg and runs/")
+  sweep->add_option("--out", o.out_dir, "Directory for results.csv, results.json, heatmap.png/.svg, sweep.html and runs/")
       ->capture_default_str();
   sweep->add_option("--jobs", o.jobs, "Parallel runs (default: the sweep file's, else the core count)")
       ->check(armada::runtime::number_above(0));
@@ -368,12 +309,14 @@ int run_sweep(const SweepOptions& o) {
   }
   io::write_text_file(o.out_dir + "/results.csv", csv.str());
   io::write_text_file(o.out_dir + "/results.json", io::to_json(results));
-  io::write_text_file(o.out_dir + "/heatmap.svg", heatmap_svg(results, axis_values));
+  // The heatmaps come from armada report's renderer (matplotlib), into this directory.
+  const bool drawn = render_report({.dir = o.out_dir, .out_dir = o.out_dir, .quiet = true}) == kExitOk;
   {
     int converged = 0;
     for (const auto& row : results.rows()) converged += row.status() == "converged";
-    std::printf("armada sweep: %d runs (%zu resumed), %d converged; wrote %s/results.csv, results.json, heatmap.svg\n",
-                results.rows_size(), resumed, converged, o.out_dir.c_str());
+    std::printf("armada sweep: %d runs (%zu resumed), %d converged; wrote %s/results.csv, results.json%s\n",
+                results.rows_size(), resumed, converged, o.out_dir.c_str(),
+                drawn ? ", heatmap.png/.svg and sweep.html" : " (no figures: see the error above)");
   }
   return any_failed ? kExitRuntime : kExitOk;
 }

@@ -1,5 +1,6 @@
 #include "armada/io/report.hpp"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdlib>
@@ -309,7 +310,11 @@ std::string prepare_run_report(const std::string& run_dir, const std::string& ou
                      {"delay_p99_s", l.value("delay_p99_s", 0.0)},
                      {"delay_max_s", l.value("delay_max_s", 0.0)}});
   }
-  data["links"] = links;
+  // Ideal links (nothing dropped, nothing delayed) have nothing to plot.
+  const bool impaired = std::any_of(links.begin(), links.end(), [](const json& l) {
+    return l["dropped"].get<double>() > 0 || l["delay_max_s"].get<double>() > 0;
+  });
+  data["links"] = impaired ? links : json::array();
   const std::string path = out_dir + "/report-data.json";
   write_text_file(path, data.dump(1) + "\n");
   return path;

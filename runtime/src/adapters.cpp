@@ -68,6 +68,15 @@ const char* check(const armada_wire_EePosition& p, std::uint32_t topic_arm_id) {
   return nullptr;
 }
 
+const char* check(const armada_wire_ArmWatch& w, std::uint32_t topic_arm_id) {
+  if (w.arm_id != topic_arm_id) return kWrongId;
+  if (!std::isfinite(w.t_s) || !all_finite(w.q_rad, 2) || !all_finite(w.p_world_m, 2)) return kNonFinite;
+  if (w.neighbours._length > 1024 || (w.neighbours._length > 0 && w.neighbours._buffer == nullptr)) {
+    return "malformed neighbour list";
+  }
+  return nullptr;
+}
+
 void incident_edges(const WireRevision& revision, std::uint32_t self, std::vector<core::IncidentEdge>& out) {
   out.clear();
   for (const WireEdge& e : revision.edges) {

@@ -40,6 +40,7 @@ std::string role_name(std::uint32_t role, std::uint32_t arm_id) {
   switch (role) {
     case armada_wire_ROLE_PLANT: return "plant";
     case armada_wire_ROLE_COORDINATOR: return "coordinator";
+    case armada_wire_ROLE_RECORDER: return "recorder";
     case armada_wire_ROLE_AGENT: return "agent " + std::to_string(arm_id);
     default: return "unknown role " + std::to_string(role);
   }
@@ -184,6 +185,14 @@ const PeerStatus* newest_present(const std::map<std::tuple<std::uint32_t, std::u
 const PeerStatus* StatusBoard::agent(std::uint32_t id) const { return newest_present(peers_, armada_wire_ROLE_AGENT, id); }
 
 const PeerStatus* StatusBoard::coordinator() const { return newest_present(peers_, armada_wire_ROLE_COORDINATOR, 0); }
+
+bool StatusBoard::recorder_ready() const {
+  const std::vector<PeerStatus> live = present();
+  return std::any_of(live.begin(), live.end(), [](const PeerStatus& p) {
+    return p.status.role == armada_wire_ROLE_RECORDER &&
+           (p.status.state == armada_wire_STATE_READY || p.status.state == armada_wire_STATE_RUNNING);
+  });
+}
 
 bool StatusBoard::coordinator_ready() const {
   const std::vector<PeerStatus> live = present();

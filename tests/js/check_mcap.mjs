@@ -5,7 +5,8 @@
 //   node check_mcap.mjs FILE.mcap --expect EXPECT.json
 //
 // EXPECT.json: {"channels": {"/arm1/joint_state": {"schema": "armada.telemetry.JointState",
-// "messages": 20001}, ...}, "exact": true}; with "exact" the file has these channels and no others.
+// "messages": 20001}, ...}, "exact": true}; with "exact" the file has these channels and no others;
+// "min_messages" instead of "messages" sets a floor.
 // Prints {"<topic>": {"schema": ..., "messages": ...}, ...} on one line; exits 1 with
 // `check_mcap: <what failed>` otherwise.
 import { open, readFile } from 'node:fs/promises';
@@ -207,6 +208,10 @@ async function check(args) {
     }
     if (want.messages !== undefined && got.messages !== want.messages) {
       fail(`${topic}: ${got.messages} messages, expected ${want.messages}`);
+    }
+    // Channels whose count depends on timing (status changes of a distributed run) give a floor.
+    if (want.min_messages !== undefined && got.messages < want.min_messages) {
+      fail(`${topic}: ${got.messages} messages, expected at least ${want.min_messages}`);
     }
   }
   if (expect.exact) {

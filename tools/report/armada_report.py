@@ -19,11 +19,11 @@ import os
 import sys
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")  # headless: report runs on build machines and over ssh
 
 import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
-import numpy as np  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.transforms import blended_transform_factory  # noqa: E402
 
@@ -78,6 +78,17 @@ def field(obj, name, where, default=_REQUIRED):
     return default
 
 
+def listing(obj, name, where, default=_REQUIRED):
+    value = field(obj, name, where, default)
+    if not isinstance(value, list):
+        raise InputError(f'{where}: "{name}" should be a list')
+    return value
+
+
+def optional(obj, name, where="DATA_JSON summary"):
+    return field(obj, name, where, None)
+
+
 def number(value, where):
     """A JSON number, or a string holding one (protobuf JSON prints 64-bit integers as strings)."""
     try:
@@ -112,9 +123,9 @@ def resolve(path, base_dir, where):
 
 def parse_arms(data):
     arms = []
-    for n, a in enumerate(field(data, "arms", "DATA_JSON")):
+    for n, a in enumerate(listing(data, "arms", "DATA_JSON")):
         where = f"DATA_JSON arms[{n}]"
-        curve = field(a, "reachable_curve_m", where, [])
+        curve = listing(a, "reachable_curve_m", where, [])
         arms.append({
             "id": int(number(field(a, "id", where), where)),
             "pa": field(a, "actuation", where) == "PA",
@@ -129,11 +140,11 @@ def parse_arms(data):
 
 def parse_revisions(data):
     revisions = []
-    for n, r in enumerate(field(data, "revisions", "DATA_JSON")):
+    for n, r in enumerate(listing(data, "revisions", "DATA_JSON")):
         where = f"DATA_JSON revisions[{n}]"
         settle = field(r, "settle_time_s", where, None)
         edges = [(int(number(field(e, "tail", where), where)), int(number(field(e, "head", where), where)),
-                  number(field(e, "distance_m", where), where)) for e in field(r, "edges", where)]
+                  number(field(e, "distance_m", where), where)) for e in listing(r, "edges", where)]
         revisions.append({"number": int(number(field(r, "revision", where), where)),
                           "t_start": number(field(r, "t_start_s", where, 0.0), where),
                           "settle": None if settle is None else number(settle, where),
@@ -146,7 +157,7 @@ def parse_revisions(data):
 
 def parse_events(data):
     events = []
-    for n, e in enumerate(field(data, "events", "DATA_JSON", [])):
+    for n, e in enumerate(listing(data, "events", "DATA_JSON", [])):
         where = f"DATA_JSON events[{n}]"
         label = str(field(e, "label", where))
         short = str(field(e, "short_label", where, label))
@@ -203,6 +214,8 @@ def load_run_series(data, arms, revisions, base_dir):
     if len(series[1]) != len(traj[1]):
         raise InputError(f"series.csv has {len(series[1])} rows, trajectory.csv {len(traj[1])}: not the same run")
     s = {"t": column(traj, "t_s", "trajectory.csv"), "revision": column(traj, "revision", "trajectory.csv")}
+    if not np.isfinite(s["revision"]).all() or not np.isfinite(s["t"]).all():
+        raise InputError(f"trajectory.csv {traj_path}: a row without t_s or revision")
     for a in arms:
         p = f"arm{a['id']}_"
         for key in ("q1_rad", "q2_rad", "q1_dot_rad_s", "q2_dot_rad_s", "x_m", "y_m"):
@@ -220,7 +233,7 @@ def edge_errors(traj, revision_column, revisions):
     width = max(len(r["edges"]) for r in revisions)
     errors = np.stack([column(traj, f"edge{k + 1}_err_m", "trajectory.csv") for k in range(width)], axis=1)
     by_number = {r["number"]: r for r in revisions}
-    for number_ in np.unique(revision_column[np.isfinite(revision_column)]):
+    for number_ in np.unique(revision_column):
         if int(number_) not in by_number:
             raise InputError(f"trajectory.csv: rows of revision {int(number_)}, which DATA_JSON revisions lacks")
         # Older writers put 0 rather than nothing beyond a revision's edges.
@@ -314,7 +327,7 @@ def desired_edges(data, revisions):
 def plot_trajectories(data, arms, revisions, s, rows, out_dir, written):
     colours = arm_colours(arms)
     desired = np.array([number_list(p, 2, "DATA_JSON desired_final_m")
-                        for p in field(data, "desired_final_m", "DATA_JSON")]).reshape(-1, 2)
+                        for p in listing(data, "desired_final_m", "DATA_JSON")]).reshape(-1, 2)
     if len(desired) != len(arms):
         raise InputError(f"DATA_JSON desired_final_m: {len(desired)} points for {len(arms)} arms")
     index_of = {a["id"]: k for k, a in enumerate(arms)}
@@ -452,34 +465,38 @@ def plot_joints(data, arms, events, s, rows, out_dir, written):
 
 
 def plot_lemma(data, arms, events, s, rows, out_dir, written):
+    """One panel per PA arm (q1 and f(q2) on its own scale: arms sit radians apart) above one
+    panel of |q1 − f(q2)| for all of them."""
     pa_arms = [a for a in arms if a["pa"]]
     colours, t, floors = arm_colours(arms), s["t"], []
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
-    for a in pa_arms:
+    fig, axes = plt.subplots(len(pa_arms) + 1, 1, sharex=True, figsize=(10, 2.0 * len(pa_arms) + 3.6),
+                             gridspec_kw={"height_ratios": [1] * len(pa_arms) + [1.6]})
+    deviation = axes[-1]
+    for ax, a in zip(axes, pa_arms):
         p, c = f"arm{a['id']}_", colours[a["id"]]
         q1, f = s[p + "q1_rad"], s[p + "f_q2_rad"]
-        top.plot(t[rows], q1[rows], color=c, lw=3.5, alpha=0.35, label=f"arm {a['id']}: q1")
-        top.plot(t[rows], f[rows], color=c, lw=1.2, ls="--", label=f"arm {a['id']}: f(q2)")
+        ax.plot(t[rows], q1[rows], color=c, lw=3.5, alpha=0.35, label="q1")
+        ax.plot(t[rows], f[rows], color="k", lw=1.0, ls="--", label="f(q2)")
+        ax.set_ylabel(f"arm {a['id']} [rad]")
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
         # Dots, not a line: rounding makes the difference jump between 0 and a few digits' worth.
-        bottom.plot(t[rows], np.clip(np.abs(q1 - f)[rows], LOG_FLOOR, None), ".", ms=2, color=c,
-                    label=f"arm {a['id']}")
+        deviation.plot(t[rows], np.clip(np.abs(q1 - f)[rows], LOG_FLOOR, None), ".", ms=2, color=c,
+                       label=f"arm {a['id']}")
         floors.append(np.nanmax(np.abs(q1)) * CSV_RELATIVE_RESOLUTION)
         exact = field(summary_arm(data, a["id"]), "lemma_deviation_max_rad", "DATA_JSON summary arms", None)
         if exact is not None:
-            bottom.axhline(max(number(exact, "lemma_deviation_max_rad"), LOG_FLOOR), color=c, ls="--", lw=1.2,
-                           label=f"arm {a['id']}: run max (summary)")
-    bottom.axhspan(LOG_FLOOR, max(floors), color="0.6", alpha=0.25, lw=0, label="below trajectory.csv resolution")
-    top.set_ylabel("q1 and f(q2) [rad]")
-    top.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
-    bottom.set_yscale("log")
+            deviation.axhline(max(number(exact, "lemma_deviation_max_rad"), LOG_FLOOR), color=c, ls="--",
+                              lw=1.2, label=f"arm {a['id']}: run max (summary)")
     # Both come from CSV text, so their difference is only good to the digits written there; the
     # run's own figure (computed in double) is the summary's lemma_deviation_max_rad.
-    bottom.set_ylabel("|q1 − f(q2)| [rad] (log scale)")
-    bottom.set_xlabel("t [s]")
-    bottom.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
-    mark_events((top, bottom), events, (t[0], t[-1]))
-    top.set_xlim(t[0], t[-1])
-    top.set_title(f"{data.get('scenario', '')}: Lemma 2.1 on the PA arms, q1 = f(q2)")
+    deviation.axhspan(LOG_FLOOR, max(floors), color="0.6", alpha=0.25, lw=0, label="below trajectory.csv resolution")
+    deviation.set_yscale("log")
+    deviation.set_ylabel("|q1 − f(q2)| [rad] (log scale)")
+    deviation.set_xlabel("t [s]")
+    deviation.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
+    mark_events(axes, events, (t[0], t[-1]))
+    axes[0].set_xlim(t[0], t[-1])
+    axes[0].set_title(f"{data.get('scenario', '')}: Lemma 2.1 on the PA arms, q1 = f(q2)")
     fig.tight_layout()
     save(fig, out_dir, "lemma", "Lemma 2.1: q1 against f(q2)", written)
 
@@ -506,16 +523,16 @@ def plot_energy(data, events, s, rows, out_dir, written):
 
 
 def plot_links(data, links, out_dir, written):
-    names = [l["name"] for l in links]
+    names = [link["name"] for link in links]
     y = np.arange(len(links))
     fig, (share, delay) = plt.subplots(1, 2, figsize=(11, 1.4 + 0.26 * len(links)), sharey=True)
-    dropped = [100.0 * l["dropped"] / l["sent"] if l["sent"] > 0 else 0.0 for l in links]
+    dropped = [100.0 * link["dropped"] / link["sent"] if link["sent"] > 0 else 0.0 for link in links]
     share.barh(y, dropped, color="tab:red", height=0.7)
     share.set_xlabel("dropped [% of sent]")
     share.set_yticks(y, names)
     share.invert_yaxis()
-    delay.barh(y - 0.2, [1e3 * l["delay_mean_s"] for l in links], height=0.4, color="tab:blue", label="mean")
-    delay.barh(y + 0.2, [1e3 * l["delay_p99_s"] for l in links], height=0.4, color="tab:orange", label="p99")
+    delay.barh(y - 0.2, [1e3 * link["delay_mean_s"] for link in links], height=0.4, color="tab:blue", label="mean")
+    delay.barh(y + 0.2, [1e3 * link["delay_p99_s"] for link in links], height=0.4, color="tab:orange", label="p99")
     delay.set_xlabel("delay of delivered messages [ms]")
     delay.legend(loc="lower right")
     for ax in (share, delay):
@@ -529,10 +546,10 @@ def plot_links(data, links, out_dir, written):
 
 def parse_links(data):
     links = []
-    for n, l in enumerate(field(data, "links", "DATA_JSON", [])):
+    for n, link in enumerate(listing(data, "links", "DATA_JSON", [])):
         where = f"DATA_JSON links[{n}]"
-        links.append({"name": str(field(l, "name", where)),
-                      **{k: number(field(l, k, where, 0), where) for k in
+        links.append({"name": str(field(link, "name", where)),
+                      **{k: number(field(link, k, where, 0), where) for k in
                          ("sent", "delivered", "dropped", "delay_mean_s", "delay_p99_s", "delay_max_s")}})
     return links
 
@@ -593,8 +610,7 @@ def run_summary_rows(data, summary):
     def get(name, default=None):
         return field(summary, name, "DATA_JSON summary", default)
 
-    converged = get("converged", False)
-    rows = [("converged", converged), ("settle time [s]", get("settle_time_s")),
+    rows = [("converged", get("converged", False)), ("settle time [s]", get("settle_time_s")),
             ("max distance error, final [m]", get("max_distance_error_m")),
             ("tolerance [m]", field(data, "tolerance_m", "DATA_JSON")),
             ("V initial [m⁴]", get("potential_initial")), ("V final [m⁴]", get("potential_final")),
@@ -606,23 +622,22 @@ def run_summary_rows(data, summary):
         rows.append(("U non-increasing", get("lyapunov_monotone")))
     timing = get("timing", None)
     if isinstance(timing, dict):
-        t = lambda name: field(timing, name, "DATA_JSON summary timing", None)  # noqa: E731
-        trip = t("command_round_trip") or {}
-        rt = lambda name: field(trip, name, "DATA_JSON summary timing", None)  # noqa: E731
-        rows += [("timing mode", t("mode")), ("ticks", t("ticks")), ("tick overruns", t("tick_overruns") or 0),
-                 ("late commands", t("late_commands") or 0), ("missing commands held", t("missing_commands_held") or 0),
-                 ("rejected samples", t("rejected_samples") or 0), ("command round trip p50 [µs]", rt("p50_us")),
-                 ("command round trip p99 [µs]", rt("p99_us")), ("command round trip max [µs]", rt("max_us")),
-                 ("wall time [s]", t("wall_time_s"))]
+        trip = optional(timing, "command_round_trip") or {}
+        # protobuf JSON leaves out zero counts: absent means none
+        rows += [("timing mode", optional(timing, "mode")), ("ticks", optional(timing, "ticks") or 0)]
+        rows += [(label, optional(timing, key) or 0) for label, key in
+                 (("tick overruns", "tick_overruns"), ("late commands", "late_commands"),
+                  ("missing commands held", "missing_commands_held"), ("rejected samples", "rejected_samples"))]
+        rows += [(f"command round trip {q} [µs]", optional(trip, f"{q}_us")) for q in ("p50", "p99", "max")]
+        rows.append(("wall time [s]", optional(timing, "wall_time_s")))
     return rows
 
 
 def run_html(data, revisions, events, links, out_dir, written):
     summary = field(data, "summary", "DATA_JSON")
     name, source = str(data.get("scenario", "")), str(data.get("source", ""))
-    arms = field(summary, "arms", "DATA_JSON summary", [])
-    edges = field(summary, "edges", "DATA_JSON summary", [])
-    get = lambda obj, key: field(obj, key, "DATA_JSON summary", None)  # noqa: E731
+    arms = listing(summary, "arms", "DATA_JSON summary", [])
+    edges = listing(summary, "edges", "DATA_JSON summary", [])
     parts = [f"<h1>armada report: {html.escape(name)}</h1>",
              f"<p>source: <b>{html.escape(source)}</b>, run directory <code>{html.escape(str(data.get('run_dir', '')))}"
              "</code></p>", "<h2>Summary</h2>",
@@ -633,23 +648,23 @@ def run_html(data, revisions, events, links, out_dir, written):
              "<h2>Arms</h2>",
              table(["id", "actuation", "q final [rad]", "max |q1 − f(q2)| [rad]", "joint 1 failed at [s]",
                     "watchdog engagements"],
-                   [(get(a, "id"), get(a, "actuation"), ", ".join(fmt(q) for q in get(a, "q_final_rad") or []),
-                     get(a, "lemma_deviation_max_rad"), get(a, "joint1_failed_at_s"),
-                     get(a, "watchdog_engagements") or 0) for a in arms]),
+                   [(optional(a, "id"), optional(a, "actuation"), ", ".join(fmt(q) for q in optional(a, "q_final_rad") or []),
+                     optional(a, "lemma_deviation_max_rad"), optional(a, "joint1_failed_at_s"),
+                     optional(a, "watchdog_engagements") or 0) for a in arms]),
              "<h2>Edges (final revision)</h2>",
              table(["tail", "head", "desired [m]", "final [m]", "error [m]"],
-                   [(get(e, "tail"), get(e, "head"), get(e, "distance_desired_m"), get(e, "distance_final_m"),
-                     get(e, "error_final_m") or 0.0) for e in edges])]
+                   [(optional(e, "tail"), optional(e, "head"), optional(e, "distance_desired_m"), optional(e, "distance_final_m"),
+                     optional(e, "error_final_m") or 0.0) for e in edges])]
     if events:
         parts += ["<h2>Events</h2>", table(["t [s]", "event"], [(e["t"], e["label"]) for e in events])]
-    rejections = field(summary, "rejections", "DATA_JSON summary", [])
+    rejections = listing(summary, "rejections", "DATA_JSON summary", [])
     if rejections:
         parts += ["<h2>Rejected samples</h2>", table(["process", "reason", "count"],
-                  [(get(r, "process"), get(r, "reason"), get(r, "count")) for r in rejections])]
+                  [(optional(r, "process"), optional(r, "reason"), optional(r, "count")) for r in rejections])]
     if links:
         parts += ["<h2>Links</h2>", table(["link", "sent", "delivered", "dropped", "delay mean [s]", "p99 [s]", "max [s]"],
-                  [(l["name"], l["sent"], l["delivered"], l["dropped"], l["delay_mean_s"], l["delay_p99_s"],
-                    l["delay_max_s"]) for l in links])]
+                  [(link["name"], link["sent"], link["delivered"], link["dropped"], link["delay_mean_s"],
+                    link["delay_p99_s"], link["delay_max_s"]) for link in links])]
     parts += ["<h2>Figures</h2>", figures_html(out_dir, written), "<h2>Scenario</h2>",
               f"<pre>{html.escape(str(data.get('scenario_text', '')))}</pre>"]
     return page(f"armada report: {name}", "\n".join(parts))
@@ -677,7 +692,7 @@ def render_run(data, base_dir, out_dir):
 
 def parse_sweep_rows(results, parameters):
     rows = []
-    for n, r in enumerate(field(results, "rows", "DATA_JSON results", [])):
+    for n, r in enumerate(listing(results, "rows", "DATA_JSON results", [])):
         where = f"DATA_JSON results rows[{n}]"
         settle = field(r, "settle_time_s", where, None)
         rows.append({"index": int(number(field(r, "index", where, 0), where)),
@@ -764,7 +779,7 @@ def plot_settle_time(title, parameter, rows, out_dir, written):
 
 def render_sweep(data, out_dir):
     results = field(data, "results", "DATA_JSON")
-    parameters = [str(p) for p in field(results, "parameters", "DATA_JSON results")]
+    parameters = [str(p) for p in listing(results, "parameters", "DATA_JSON results")]
     if not parameters:
         raise InputError("DATA_JSON results: no parameters")
     rows = parse_sweep_rows(results, parameters)

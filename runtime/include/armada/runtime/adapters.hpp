@@ -35,6 +35,9 @@ namespace armada::runtime {
 // Another arm's id, or a non-finite position.
 [[nodiscard]] const char* check(const armada_wire_EePosition& p, std::uint32_t topic_arm_id);
 
+// Another arm's id, a non-finite time, angle or position, or more neighbours than an arm can have.
+[[nodiscard]] const char* check(const armada_wire_ArmWatch& w, std::uint32_t topic_arm_id);
+
 // Where a step stands against the newest one taken (−1: none yet).
 enum class StepOrder { kNew, kRepeat, kBackwards };
 [[nodiscard]] constexpr StepOrder step_order(std::int64_t step, std::int64_t newest_taken) {

@@ -86,6 +86,8 @@ class StatusBoard {
   // The plant's latest state, if a plant is present.
   [[nodiscard]] const PeerStatus* plant() const;
   [[nodiscard]] bool coordinator_ready() const;
+  // A recorder that hears every writer it records (armada run --record waits for it).
+  [[nodiscard]] bool recorder_ready() const;
   // The newest present agent of arm `id`, and the newest present coordinator.
   [[nodiscard]] const PeerStatus* agent(std::uint32_t id) const;
   [[nodiscard]] const PeerStatus* coordinator() const;

@@ -1,0 +1,276 @@
+// armada-recorder SCENARIO --domain D --out FILE: writes record.mcap of a distributed run from
+// what crosses DDS. It subscribes like any other participant — to every arm's joint states,
+// commands and end-effector positions, the formation and the status topic — so it records a
+// run on this host or across hosts; it publishes nothing. It ends when the plant reports DONE
+// or FAILED (after a short drain of what is still in flight) or on SIGINT/SIGTERM, and then
+// finishes the file. `armada run --record` starts it beside a run; `armada record` runs it.
+#include <algorithm>
+#include <chrono>
+#include <map>
+#include <memory>
+#include <optional>
+#include <set>
+#include <thread>
+#include <tuple>
+
+#include <CLI/CLI.hpp>
+#include <spdlog/spdlog.h>
+
+#include "armada/io/scenario.hpp"
+#include "armada/io/telemetry.hpp"
+#include "armada/runtime/adapters.hpp"
+#include "armada/runtime/process.hpp"
+#include "armada/runtime/status.hpp"
+#include "armada/runtime/wire.hpp"
+
+namespace armada {
+namespace {
+
+namespace tm = armada::telemetry;
+using runtime::SteadyClock;
+
+// How often the recorder takes what arrived; the readers keep every sample in between.
+constexpr std::chrono::milliseconds kPollPeriod{5};
+// After the plant's DONE, what is still in flight arrives within this.
+constexpr std::chrono::milliseconds kDrain{500};
+
+std::int64_t wall_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
+const char* state_name(std::uint32_t state) {
+  switch (state) {
+    case armada_wire_STATE_STARTING: return "STARTING";
+    case armada_wire_STATE_READY: return "READY";
+    case armada_wire_STATE_RUNNING: return "RUNNING";
+    case armada_wire_STATE_DONE: return "DONE";
+    case armada_wire_STATE_FAILED: return "FAILED";
+    default: return "UNKNOWN";
+  }
+}
+
+template <typename T>
+struct Subscription {
+  std::unique_ptr<dds::Topic<T>> topic;
+  std::unique_ptr<dds::Reader<T>> reader;
+};
+
+template <typename T>
+Subscription<T> subscribe(const dds::Participant& p, const dds_topic_descriptor_t& desc, const std::string& name,
+                          runtime::Mode mode) {
+  Subscription<T> s;
+  s.topic = std::make_unique<dds::Topic<T>>(p, desc, name, runtime::per_step_qos(mode));
+  s.reader = std::make_unique<dds::Reader<T>>(p, *s.topic, runtime::per_step_reader_qos(mode));
+  return s;
+}
+
+class Recorder {
+ public:
+  Recorder(const runtime::CommonOptions& common, const io::LoadedScenario& scenario, const std::string& out)
+      : spec_(scenario.spec),
+        record_(out, spec_, "run"),
+        scheduled_(io::scheduled_events(spec_)),
+        participant_(common.domain_id),
+        formation_topic_(participant_, armada_wire_Formation_desc, runtime::kFormationTopic, runtime::formation_qos()),
+        status_topic_(participant_, armada_wire_Status_desc, runtime::kStatusTopic, runtime::status_writer_qos()),
+        formation_reader_(participant_, formation_topic_),
+        status_reader_(participant_, status_topic_, runtime::status_reader_qos()),
+        status_(participant_, status_topic_, runtime::make_identity(armada_wire_ROLE_RECORDER, 0)) {
+    const runtime::Mode mode = common.mode();
+    for (const core::ArmSpec& arm : spec_.arms) {
+      Arm a;
+      a.id = arm.id;
+      a.state = subscribe<armada_wire_JointState>(participant_, armada_wire_JointState_desc, runtime::state_topic(arm.id), mode);
+      a.command = subscribe<armada_wire_TorqueCommand>(participant_, armada_wire_TorqueCommand_desc,
+                                                       runtime::command_topic(arm.id), mode);
+      a.ee = subscribe<armada_wire_EePosition>(participant_, armada_wire_EePosition_desc, runtime::ee_topic(arm.id), mode);
+      arms_.push_back(std::move(a));
+    }
+    (void)status_.publish(armada_wire_STATE_STARTING, 0, 0, "waiting for every writer");
+  }
+
+  // Records until the plant is done (or shutdown); returns the exit code.
+  int run(dds::ShutdownSignal& shutdown, double start_timeout_s) {
+    const auto started = SteadyClock::now();
+    std::optional<SteadyClock::time_point> plant_done;
+    while (!shutdown.requested()) {
+      poll();
+      if (!ready_ && hears_every_writer()) {
+        ready_ = true;
+        (void)status_.publish(armada_wire_STATE_READY, 0, 0, "recording");
+      }
+      status_.heartbeat();
+      if (plant_finished_ && !plant_done) plant_done = SteadyClock::now();
+      if (plant_done && SteadyClock::now() - *plant_done > kDrain) break;
+      if (!plant_seen_ && SteadyClock::now() - started > std::chrono::duration<double>(start_timeout_s)) {
+        spdlog::error("no plant on this domain within {} s: nothing to record", start_timeout_s);
+        record_.finish();
+        return kExitRuntime;
+      }
+      std::this_thread::sleep_for(kPollPeriod);
+    }
+    poll();
+    record_.finish();
+    (void)status_.publish(armada_wire_STATE_DONE, 0, 0, "wrote " + std::to_string(record_.message_count()) + " messages");
+    spdlog::info("wrote {} messages ({} rejected samples)", record_.message_count(), rejected_);
+    return kExitOk;
+  }
+
+ private:
+  struct Arm {
+    std::uint32_t id = 0;
+    Subscription<armada_wire_JointState> state;
+    Subscription<armada_wire_TorqueCommand> command;
+    Subscription<armada_wire_EePosition> ee;
+  };
+
+  // Every arm's joint-state, command and position writer is matched (the plant waits for this
+  // when the run is recorded, so step 0 is in the record).
+  [[nodiscard]] bool hears_every_writer() const {
+    return std::all_of(arms_.begin(), arms_.end(), [](const Arm& a) {
+      return a.state.reader->matched_writers() > 0 && a.command.reader->matched_writers() > 0 &&
+             a.ee.reader->matched_writers() > 0;
+    });
+  }
+
+  void poll() {
+    for (Arm& a : arms_) {
+      (void)a.state.reader->take_with([&](const armada_wire_JointState& s) {
+        if (runtime::check(s, a.id) != nullptr) return (void)++rejected_;
+        tm::JointState m;
+        m.set_arm_id(s.arm_id);
+        m.set_step(s.step);
+        m.set_t_s(s.t_s);
+        m.set_q1_rad(s.q_rad[0]);
+        m.set_q2_rad(s.q_rad[1]);
+        m.set_q1_dot_rad_s(s.q_dot_rad_s[0]);
+        m.set_q2_dot_rad_s(s.q_dot_rad_s[1]);
+        m.set_stamp_ns(s.stamp_ns);
+        record_.write(m);
+        plant_t_s_ = std::max(plant_t_s_, s.t_s);
+      });
+      (void)a.command.reader->take_with([&](const armada_wire_TorqueCommand& c) {
+        if (runtime::check(c, a.id) != nullptr) return (void)++rejected_;
+        tm::TorqueCommand m;
+        m.set_arm_id(c.arm_id);
+        m.set_step(c.step);
+        m.set_t_s(spec_.time_of_step(static_cast<std::int64_t>(c.step)));
+        m.set_tau1_nm(c.tau_nm[0]);
+        m.set_tau2_nm(c.tau_nm[1]);
+        m.set_formation_revision(c.formation_revision);
+        m.set_stamp_ns(c.stamp_ns);
+        record_.write(m);
+      });
+      (void)a.ee.reader->take_with([&](const armada_wire_EePosition& p) {
+        if (runtime::check(p, a.id) != nullptr) return (void)++rejected_;
+        tm::EePosition m;
+        m.set_arm_id(p.arm_id);
+        m.set_step(p.step);
+        m.set_t_s(spec_.time_of_step(static_cast<std::int64_t>(p.step)));
+        m.set_x_m(p.p_world_m[0]);
+        m.set_y_m(p.p_world_m[1]);
+        m.set_stamp_ns(p.stamp_ns);
+        record_.write(m);
+      });
+    }
+    (void)formation_reader_.take_with([&](const armada_wire_Formation& f) {
+      const runtime::WireRevision r = runtime::from_wire(f);
+      if (runtime::revision_problem(r) || !revisions_seen_.insert(r.revision).second) return;
+      tm::Formation m;
+      m.set_revision(r.revision);
+      m.set_t_effective_s(r.t_effective_s);
+      for (const runtime::WireEdge& e : r.edges) {
+        tm::FormationEdge* edge = m.add_edges();
+        edge->set_tail(e.tail);
+        edge->set_head(e.head);
+        edge->set_distance_m(e.distance_m);
+      }
+      m.set_t_s(plant_t_s_);
+      m.set_stamp_ns(f.stamp_ns);
+      record_.write(m);
+    });
+    (void)status_reader_.take_with([&](const armada_wire_Status& s) { take_status(s); });
+    while (next_event_ < scheduled_.size() && scheduled_[next_event_].t_s() <= plant_t_s_) {
+      tm::Event e = scheduled_[next_event_++];
+      e.set_stamp_ns(wall_ns());
+      record_.write(e);
+    }
+  }
+
+  // A status is recorded when it says something new (heartbeats repeat the last one).
+  void take_status(const armada_wire_Status& s) {
+    const std::string role = s.role == armada_wire_ROLE_PLANT         ? "plant"
+                             : s.role == armada_wire_ROLE_AGENT       ? "agent"
+                             : s.role == armada_wire_ROLE_COORDINATOR ? "coordinator"
+                                                                      : "recorder";
+    const std::string text(s.text, strnlen(s.text, sizeof s.text));
+    const auto key = std::make_tuple(s.role, s.arm_id, s.nonce);
+    const auto said = std::make_tuple(s.state, text);
+    if (const auto it = last_status_.find(key); it != last_status_.end() && it->second == said) return;
+    last_status_[key] = said;
+    if (s.role == armada_wire_ROLE_PLANT) {
+      plant_seen_ = true;
+      if (s.state == armada_wire_STATE_DONE || s.state == armada_wire_STATE_FAILED) plant_finished_ = true;
+    }
+    const double t = spec_.time_of_step(static_cast<std::int64_t>(s.step));
+    tm::Status m;
+    m.set_role(role);
+    m.set_arm_id(s.arm_id);
+    m.set_state(state_name(s.state));
+    m.set_step(s.step);
+    m.set_formation_revision(s.formation_revision);
+    m.set_text(text);
+    m.set_pid(s.pid);
+    m.set_host(std::string(s.host, strnlen(s.host, sizeof s.host)));
+    m.set_t_s(t);
+    m.set_stamp_ns(s.stamp_ns);
+    record_.write(m);
+    tm::Event e;
+    e.set_t_s(t);
+    e.set_kind("process");
+    e.set_subject(runtime::role_name(s.role, s.arm_id));
+    e.set_text(runtime::role_name(s.role, s.arm_id) + " " + state_name(s.state) + (text.empty() ? "" : ": " + text));
+    e.set_stamp_ns(s.stamp_ns);
+    record_.write(e);
+  }
+
+  const core::SystemSpec& spec_;
+  io::TelemetryRecord record_;
+  std::vector<tm::Event> scheduled_;
+  std::size_t next_event_ = 0;
+  dds::Participant participant_;
+  dds::Topic<armada_wire_Formation> formation_topic_;
+  dds::Topic<armada_wire_Status> status_topic_;
+  dds::Reader<armada_wire_Formation> formation_reader_;
+  dds::Reader<armada_wire_Status> status_reader_;
+  runtime::StatusPublisher status_;
+  bool ready_ = false;
+  std::vector<Arm> arms_;
+  std::set<std::uint32_t> revisions_seen_;
+  std::map<std::tuple<std::uint32_t, std::uint32_t, std::uint64_t>, std::tuple<std::uint32_t, std::string>> last_status_;
+  double plant_t_s_ = 0.0;
+  bool plant_seen_ = false;
+  bool plant_finished_ = false;
+  std::uint64_t rejected_ = 0;
+};
+
+}  // namespace
+}  // namespace armada
+
+int main(int argc, char** argv) {
+  armada::dds::ShutdownSignal shutdown;  // first: its signal mask must reach Cyclone's threads
+  CLI::App app{"armada record: writes record.mcap of a distributed run from what crosses DDS (subscribes only)."};
+  armada::runtime::CommonOptions common;
+  armada::runtime::add_common_options(app, common);
+  std::string out = "record.mcap";
+  app.add_option("--out", out, "MCAP file to write")->capture_default_str();
+  return armada::runtime::run_process(app, argc, argv, "armada record", [&] {
+    armada::runtime::setup_logging("recorder", common.log_level);
+    if (common.rt_priority < 0) common.rt_priority = 0;  // an observer: never above the loop
+    armada::runtime::apply_scheduling(common);
+    const armada::io::LoadedScenario scenario =
+        armada::io::load_scenario(common.scenario_path, {.check_reachability = false});
+    armada::Recorder recorder(common, scenario, out);
+    return recorder.run(shutdown, common.start_timeout_s);
+  });
+}

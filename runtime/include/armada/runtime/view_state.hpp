@@ -1,0 +1,79 @@
+// What `armada view` shows, kept apart from DDS and HTTP so a test drives it by hand: the arms'
+// newest watch samples, the formation in force, the processes' states and the links' health,
+// rendered as the page's /state.json (view/web/index.html reads it). Times are passed in.
+//
+// Link health, from the watch samples' neighbour ages (how many steps behind the agent's own
+// step the newest position of that neighbour was when it computed its command):
+//   ok    at most kLinkOkSteps behind (lockstep is 0; real time waits at most one tick);
+//   late  behind more, but within the plant's command watchdog (its timeout in steps);
+//   lost  further behind, no position yet, or the agent's sample older than kStaleAfter.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "armada/core/system.hpp"
+#include "armada/runtime/status.hpp"
+#include "armada/runtime/wire.hpp"
+
+namespace armada::runtime {
+
+inline constexpr std::int64_t kLinkOkSteps = 2;
+// An arm whose newest sample is older than this (wall time) shows as lost: 10 watch periods.
+inline constexpr std::chrono::milliseconds kStaleAfter{1000};
+
+class ViewState {
+ public:
+  ViewState(const core::SystemSpec& spec, std::string scenario_name, int domain_id);
+
+  // A watch sample that passed runtime::check; an older step than the arm's newest is ignored.
+  void take_watch(const armada_wire_ArmWatch& w, std::int64_t now_ns);
+  // An accepted formation revision (FormationBook::offer said yes).
+  void take_revision(const WireRevision& revision);
+  // The processes heard recently (StatusBoard::present()).
+  void take_processes(const std::vector<PeerStatus>& present, SteadyClock::time_point now);
+
+  // The page's state.json.
+  [[nodiscard]] std::string state_json(std::int64_t now_ns) const;
+  [[nodiscard]] std::uint64_t sequence() const { return sequence_; }
+
+ private:
+  struct Arm {
+    std::uint32_t id = 0;
+    bool passive_active = false;
+    core::Vec2 base = core::Vec2::Zero();
+    core::Vec2 lengths = core::Vec2::Zero();
+    std::int64_t step = -1;
+    double t_s = 0.0;
+    core::Vec2 q = core::Vec2::Zero();
+    core::Vec2 p = core::Vec2::Zero();
+    std::uint32_t revision = 0;
+    std::int64_t received_ns = 0;
+    std::map<std::uint32_t, std::int64_t> neighbour_steps_behind;
+  };
+  struct Process {
+    std::string role;
+    std::uint32_t id = 0;
+    std::string state;
+    std::uint64_t step = 0;
+    std::string text;
+    double age_s = 0.0;
+  };
+
+  std::string scenario_;
+  int domain_;
+  double period_s_;
+  double tolerance_m_;
+  std::int64_t watchdog_steps_;
+  std::vector<Arm> arms_;
+  std::map<std::uint32_t, std::size_t> index_;
+  FormationBook book_;
+  std::vector<Process> processes_;
+  std::uint64_t sequence_ = 0;
+};
+
+}  // namespace armada::runtime

@@ -1,0 +1,143 @@
+// armada-view SCENARIO --domain D [--port P]: the live view. It only subscribes — to the agents'
+// watch samples (50 Hz of simulated time each), the formation and the status topic — so it
+// watches a run on this host or on others without slowing it, and serves view/web/index.html
+// with the state as /state.json on 127.0.0.1 (runtime::ViewState builds it).
+// `armada view` runs this; `armada run --view` starts it beside a run.
+#include <chrono>
+#include <memory>
+#include <mutex>
+#include <thread>
+
+#include <CLI/CLI.hpp>
+#include <spdlog/spdlog.h>
+
+#include "armada/io/scenario.hpp"
+#include "armada/runtime/adapters.hpp"
+#include "armada/runtime/process.hpp"
+#include "armada/runtime/status.hpp"
+#include "armada/runtime/view_state.hpp"
+#include "armada/runtime/wire.hpp"
+#include "view_page.hpp"  // kViewPage: view/web/index.html, embedded by the build
+
+// Last: it includes <resolv.h>, whose `_res` macro would rewrite Eigen's parameters of that name.
+#include <httplib.h>
+
+namespace armada {
+namespace {
+
+// How often the view takes what arrived: twice the page's 25 Hz polls.
+constexpr std::chrono::milliseconds kPollPeriod{20};
+
+class Viewer {
+ public:
+  Viewer(const runtime::CommonOptions& common, const io::LoadedScenario& scenario)
+      : spec_(scenario.spec),
+        state_(spec_, scenario.proto.name(), common.domain_id),
+        participant_(common.domain_id),
+        formation_topic_(participant_, armada_wire_Formation_desc, runtime::kFormationTopic, runtime::formation_qos()),
+        status_topic_(participant_, armada_wire_Status_desc, runtime::kStatusTopic, runtime::status_writer_qos()),
+        formation_reader_(participant_, formation_topic_),
+        board_(participant_, status_topic_) {
+    for (const core::ArmSpec& arm : spec_.arms) {
+      Watch w;
+      w.id = arm.id;
+      w.topic = std::make_unique<dds::Topic<armada_wire_ArmWatch>>(
+          participant_, armada_wire_ArmWatch_desc, runtime::watch_topic(arm.id), runtime::watch_qos());
+      w.reader = std::make_unique<dds::Reader<armada_wire_ArmWatch>>(participant_, *w.topic, runtime::watch_qos());
+      watches_.push_back(std::move(w));
+    }
+  }
+
+  // Takes what arrived into the state (under the lock the server reads it with).
+  void poll() {
+    const std::int64_t now = runtime::steady_now_ns();
+    board_.poll();
+    std::lock_guard lock(mutex_);
+    for (Watch& w : watches_) {
+      (void)w.reader->take_with([&](const armada_wire_ArmWatch& sample) {
+        if (runtime::check(sample, w.id) == nullptr) state_.take_watch(sample, now);
+        else ++rejected_;
+      });
+    }
+    (void)formation_reader_.take_with([&](const armada_wire_Formation& f) { state_.take_revision(runtime::from_wire(f)); });
+    state_.take_processes(board_.present(), runtime::SteadyClock::now());
+  }
+
+  std::string state_json() {
+    std::lock_guard lock(mutex_);
+    return state_.state_json(runtime::steady_now_ns());
+  }
+
+  [[nodiscard]] std::uint64_t rejected() const { return rejected_; }
+
+ private:
+  struct Watch {
+    std::uint32_t id = 0;
+    std::unique_ptr<dds::Topic<armada_wire_ArmWatch>> topic;
+    std::unique_ptr<dds::Reader<armada_wire_ArmWatch>> reader;
+  };
+
+  const core::SystemSpec& spec_;
+  std::mutex mutex_;
+  runtime::ViewState state_;
+  dds::Participant participant_;
+  dds::Topic<armada_wire_Formation> formation_topic_;
+  dds::Topic<armada_wire_Status> status_topic_;
+  dds::Reader<armada_wire_Formation> formation_reader_;
+  runtime::StatusBoard board_;
+  std::vector<Watch> watches_;
+  std::uint64_t rejected_ = 0;
+};
+
+int run_view(const runtime::CommonOptions& common, const std::string& bind, int port, dds::ShutdownSignal& shutdown) {
+  const io::LoadedScenario scenario = io::load_scenario(common.scenario_path, {.check_reachability = false});
+  Viewer viewer(common, scenario);
+  httplib::Server server;
+  // Without it, Nagle's algorithm and the browser's delayed ACK hold each kept-alive answer for
+  // about 40 ms, which caps the page at about 20 updates a second.
+  server.set_tcp_nodelay(true);
+  server.Get("/", [](const httplib::Request&, httplib::Response& res) { res.set_content(kViewPage, "text/html; charset=utf-8"); });
+  server.Get("/state.json", [&](const httplib::Request&, httplib::Response& res) {
+    res.set_header("Cache-Control", "no-store");
+    res.set_content(viewer.state_json(), "application/json");
+  });
+  const int bound = port == 0 ? server.bind_to_any_port(bind) : (server.bind_to_port(bind, port) ? port : -1);
+  if (bound < 0) {
+    spdlog::error("cannot listen on {}:{} (in use? choose another with --port)", bind, port);
+    return kExitBadInput;
+  }
+  std::thread http([&] { server.listen_after_bind(); });
+  spdlog::info("live view of {} on domain {}: http://{}:{}/", scenario.proto.name(), common.domain_id, bind, bound);
+  std::printf("armada view: http://%s:%d/\n", bind.c_str(), bound);
+  std::fflush(stdout);
+  while (!shutdown.requested()) {
+    viewer.poll();
+    std::this_thread::sleep_for(kPollPeriod);
+  }
+  server.stop();
+  http.join();
+  if (viewer.rejected() > 0) spdlog::warn("{} malformed watch samples ignored", viewer.rejected());
+  return kExitOk;
+}
+
+}  // namespace
+}  // namespace armada
+
+int main(int argc, char** argv) {
+  armada::dds::ShutdownSignal shutdown;  // first: its signal mask must reach Cyclone's threads
+  CLI::App app{"armada view: a live view of a run in the browser; subscribes only, so it never slows the run."};
+  armada::runtime::CommonOptions common;
+  armada::runtime::add_common_options(app, common);
+  std::string bind = "127.0.0.1";
+  int port = 8765;
+  app.add_option("--port", port, "TCP port of the page (0: any free one, printed)")->capture_default_str()
+      ->check(armada::runtime::number_in(0, 65535));
+  app.add_option("--bind", bind, "Address to serve on; keep the default unless others must see the page")
+      ->capture_default_str();
+  return armada::runtime::run_process(app, argc, argv, "armada view", [&] {
+    armada::runtime::setup_logging("view", common.log_level);
+    if (common.rt_priority < 0) common.rt_priority = 0;  // an observer: never above the loop
+    armada::runtime::apply_scheduling(common);
+    return armada::run_view(common, bind, port, shutdown);
+  });
+}
