@@ -14,8 +14,8 @@ target_link_libraries(armada_core_tests PRIVATE armada_core GTest::gtest_main)
 target_compile_options(armada_core_tests PRIVATE ${ARMADA_WARNINGS})
 gtest_discover_tests(armada_core_tests DISCOVERY_TIMEOUT 30)
 
-add_executable(armada_io_tests test_scenario.cpp test_cli.cpp)
-target_link_libraries(armada_io_tests PRIVATE armada_io GTest::gtest_main)
+add_executable(armada_io_tests test_scenario.cpp test_cli.cpp test_records.cpp)
+target_link_libraries(armada_io_tests PRIVATE armada_io GTest::gtest_main ZLIB::ZLIB)
 target_compile_options(armada_io_tests PRIVATE ${ARMADA_WARNINGS})
 target_compile_definitions(armada_io_tests PRIVATE
   ARMADA_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
@@ -51,6 +51,10 @@ add_dependencies(armada_security_tests armada_inject)
 target_compile_definitions(armada_security_tests PRIVATE ARMADA_INJECT="$<TARGET_FILE:armada_inject>")
 # Real time is what these measure, so they run alone: a parallel test would take their cores.
 armada_process_tests(armada_realtime_tests test_realtime.cpp TIMEOUT 300 RUN_SERIAL TRUE)
+
+# Outputs for people and other tools: MCAP in an independent reader, report figures, the live
+# view in headless Chromium (tests/js). The view test runs real time, so alone.
+armada_process_tests(armada_output_tests test_outputs.cpp TIMEOUT 300 RUN_SERIAL TRUE)
 
 # runtime/ without other processes: scheduling, CPU lists, listeners (one in-process domain).
 add_executable(armada_runtime_tests test_runtime.cpp)

@@ -22,6 +22,7 @@
 #include "armada/runtime/rejections.hpp"
 #include "armada/runtime/scenario_check.hpp"
 #include "armada/runtime/realtime.hpp"
+#include "armada/runtime/view_state.hpp"
 #include "armada/runtime/wire.hpp"
 
 namespace armada::runtime {
@@ -310,7 +311,7 @@ TEST(AgentStep, LockstepSendsThePositionAtOnceAndTheCommandWhenEveryNeighbourIsI
   EXPECT_EQ(agent.take_state(f.state(0), 0), StepOrder::kNew);
   agent.step(f.book, 0, 0, out);
   ASSERT_TRUE(out.ee.has_value());
-  EXPECT_TRUE(out.watch.has_value());  // step 0 is a watch step
+  EXPECT_FALSE(out.watch.has_value());  // it goes with the command, which says how old its data was
   EXPECT_FALSE(out.command.has_value());
   for (std::uint32_t n : {2u, 3u}) {
     (void)agent.take_neighbour(n, f.position(n, 0), 0);
@@ -324,6 +325,15 @@ TEST(AgentStep, LockstepSendsThePositionAtOnceAndTheCommandWhenEveryNeighbourIsI
   agent.step(f.book, 0, 0, last);
   ASSERT_TRUE(last.command.has_value());
   EXPECT_EQ(last.command->step, 0u);
+  // Step 0 is a watch step: the state answered, the position sent, each neighbour's age.
+  ASSERT_TRUE(last.watch.has_value());
+  EXPECT_EQ(last.watch->step, 0u);
+  EXPECT_EQ(last.watch->p_world_m[0], out.ee->p_world_m[0]);
+  EXPECT_EQ(last.watch->q_rad[1], f.state(0).q_rad[1]);
+  ASSERT_EQ(last.watch->neighbours._length, 3u);
+  for (std::uint32_t i = 0; i < 3; ++i) EXPECT_EQ(last.watch->neighbours._buffer[i].steps_behind, 0) << i;
+  EXPECT_EQ(check(*last.watch, 1), nullptr);
+  EXPECT_NE(check(*last.watch, 2), nullptr);  // on another arm's topic
   EXPECT_EQ(agent.take_state(f.state(0), 0), StepOrder::kRepeat);
   EXPECT_EQ(agent.take_neighbour(4, f.position(4, 0), 0), StepOrder::kRepeat);
   (void)agent.take_state(f.state(3), 0);
@@ -394,6 +404,53 @@ namespace {
 WireRevision square(std::uint32_t number, double t_s, double side, std::uint32_t scheduled = 2) {
   return WireRevision{.revision = number, .t_effective_s = t_s, .revisions_scheduled = scheduled,
                       .edges = {{1, 2, side}, {2, 3, side}, {3, 4, side}, {4, 1, side}, {1, 3, side * std::sqrt(2.0)}}};
+}
+
+// The live view's state: nothing drawn before samples, edges measured once both ends are in,
+// links graded by how far behind the neighbour's data was.
+TEST(ViewState, ReportsArmsEdgesAndLinkHealthFromWatchSamples) {
+  const AgentStepFixture f;
+  ViewState view(f.scenario.spec, "paper-case1", 7);
+  for (const WireRevision& r : f.book.revisions()) view.take_revision(r);
+  const std::string empty = view.state_json(0);
+  EXPECT_NE(empty.find("\"p_world_m\":null"), std::string::npos) << empty;
+  EXPECT_NE(empty.find("\"max_error_m\":null"), std::string::npos) << empty;
+  EXPECT_NE(empty.find("\"scenario\":\"paper-case1\""), std::string::npos) << empty;
+
+  const auto watch = [](std::uint32_t id, std::uint64_t step, double x, double y,
+                        std::vector<armada_wire_NeighbourAge>& ages) {
+    armada_wire_ArmWatch w{};
+    w.arm_id = id;
+    w.step = step;
+    w.t_s = 1e-3 * static_cast<double>(step);
+    w.p_world_m[0] = x;
+    w.p_world_m[1] = y;
+    w.formation_revision = 1;
+    w.neighbours._buffer = ages.data();
+    w.neighbours._length = w.neighbours._maximum = static_cast<std::uint32_t>(ages.size());
+    return w;
+  };
+  // Arm 1 at the origin, arm 2 0.5 m away (edge 1-2 wants 0.4 m: error +0.1 m).
+  std::vector<armada_wire_NeighbourAge> ages1 = {{2, 0}, {3, 5}, {4, -1}};
+  std::vector<armada_wire_NeighbourAge> ages2 = {{1, 1000}};
+  const std::uint64_t before = view.sequence();
+  view.take_watch(watch(1, 100, 0.0, 0.0, ages1), 0);
+  view.take_watch(watch(2, 100, 0.5, 0.0, ages2), 0);
+  EXPECT_EQ(view.sequence(), before + 2);
+  const std::string json = view.state_json(1'000'000);  // 1 ms later
+  EXPECT_NE(json.find("\"head\":2,\"tail\":1"), std::string::npos) << json;
+  EXPECT_NE(json.find("\"error_m\":0.09999999999999998"), std::string::npos) << json;
+  EXPECT_NE(json.find("\"max_error_m\":0.09999999999999998"), std::string::npos) << json;
+  EXPECT_NE(json.find("{\"age_s\":0.0,\"from\":2,\"state\":\"ok\",\"to\":1}"), std::string::npos) << json;
+  EXPECT_NE(json.find("{\"age_s\":0.005,\"from\":3,\"state\":\"late\",\"to\":1}"), std::string::npos) << json;
+  EXPECT_NE(json.find("{\"age_s\":null,\"from\":4,\"state\":\"lost\",\"to\":1}"), std::string::npos) << json;
+  EXPECT_NE(json.find("{\"age_s\":1.0,\"from\":1,\"state\":\"lost\",\"to\":2}"), std::string::npos) << json;
+  // An older step than the newest is a late duplicate: ignored.
+  view.take_watch(watch(1, 99, 9.0, 9.0, ages1), 0);
+  EXPECT_EQ(view.state_json(0).find("9.0"), std::string::npos);
+  // Every link of an arm silent for longer than kStaleAfter is lost.
+  const std::string later = view.state_json(std::chrono::nanoseconds(kStaleAfter).count() + 1'000'000);
+  EXPECT_EQ(later.find("\"state\":\"ok\""), std::string::npos) << later;
 }
 
 TEST(FormationBook, TakesRepeatsRefusesRewritesAndKnowsWhenItIsComplete) {

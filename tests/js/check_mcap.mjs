@@ -2,7 +2,11 @@
 // through the summary and indexes (McapIndexedReader) and front to back (McapStreamReader), and
 // decodes every message with protobufjs from the schema the file itself carries.
 //
-//   node check_mcap.mjs FILE.mcap --expect EXPECT.json
+//   node check_mcap.mjs FILE.mcap --expect EXPECT.json [--same-as OTHER.mcap]
+//
+// With --same-as, every /arm<id>/joint_state, /command and /ee_position message of FILE must equal
+// OTHER's (a distributed lockstep run's record against armada sim's), field by field apart from
+// stamp_ns (wall clock), in step order.
 //
 // EXPECT.json: {"channels": {"/arm1/joint_state": {"schema": "armada.telemetry.JointState",
 // "messages": 20001}, ...}, "exact": true}; with "exact" the file has these channels and no others;
@@ -22,9 +26,10 @@ function fail(message) {
 }
 
 function parseArgs(argv) {
-  const args = { file: null, expect: null };
+  const args = { file: null, expect: null, sameAs: null };
   for (let i = 0; i < argv.length; i++) {
     if (argv[i] === '--expect') args.expect = argv[++i];
+    else if (argv[i] === '--same-as') args.sameAs = argv[++i];
     else if (!args.file && !argv[i].startsWith('--')) args.file = argv[i];
     else fail(`unknown argument ${argv[i]} (usage: check_mcap.mjs FILE.mcap --expect EXPECT.json)`);
   }
@@ -119,6 +124,42 @@ function loadType(id, schema) {
   } catch {
     fail(`schema ${id}: its FileDescriptorSet has no message type ${schema.name}`);
   }
+}
+
+// Per arm channel, its messages decoded (stamp_ns dropped) as JSON text, sorted by step.
+const ARM_CHANNEL = /^\/arm\d+\/(joint_state|command|ee_position)$/;
+async function armSamples(path) {
+  const types = new Map();
+  const samples = new Map();
+  await readStream(path, (message, channel, schemas) => {
+    if (!ARM_CHANNEL.test(channel.topic)) return;
+    if (!types.has(channel.schemaId)) types.set(channel.schemaId, loadType(channel.schemaId, schemas.get(channel.schemaId)));
+    const type = types.get(channel.schemaId);
+    const object = type.toObject(type.decode(message.data), { longs: String, defaults: true });
+    delete object.stamp_ns;
+    if (!samples.has(channel.topic)) samples.set(channel.topic, []);
+    samples.get(channel.topic).push(object);
+  });
+  for (const list of samples.values()) list.sort((a, b) => Number(BigInt(a.step) - BigInt(b.step)));
+  return samples;
+}
+
+async function compareArmSamples(file, other) {
+  const [mine, theirs] = [await armSamples(file), await armSamples(other)];
+  const topics = [...new Set([...mine.keys(), ...theirs.keys()])].sort();
+  let compared = 0;
+  for (const topic of topics) {
+    const a = mine.get(topic) ?? [];
+    const b = theirs.get(topic) ?? [];
+    if (a.length !== b.length) fail(`${topic}: ${a.length} messages here, ${b.length} in ${other}`);
+    for (let i = 0; i < a.length; i++) {
+      const [x, y] = [JSON.stringify(a[i]), JSON.stringify(b[i])];
+      if (x !== y) fail(`${topic}: message ${i} differs from ${other}: ${x} against ${y}`);
+    }
+    compared += a.length;
+  }
+  if (compared === 0) fail(`no arm channel messages to compare with ${other}`);
+  return compared;
 }
 
 async function check(args) {
@@ -222,7 +263,9 @@ async function check(args) {
 }
 
 try {
-  const summary = await check(parseArgs(process.argv.slice(2)));
+  const args = parseArgs(process.argv.slice(2));
+  const summary = await check(args);
+  if (args.sameAs) summary.same_as = { file: args.sameAs, messages: await compareArmSamples(args.file, args.sameAs) };
   process.stdout.write(`${JSON.stringify(summary)}\n`);
 } catch (error) {
   process.stderr.write(`check_mcap: ${error instanceof CheckError ? error.message : error.stack}\n`);

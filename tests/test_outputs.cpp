@@ -1,0 +1,254 @@
+// What runs leave for people and other tools: record.mcap read back by an independent reader
+// (@mcap/core and protobufjs, tests/js/check_mcap.mjs), `armada report`'s figures and the data
+// they are drawn from, and the live view in a real browser (headless Chromium driven by
+// playwright-core, tests/js/view_check.mjs). The JS tools come from tests/js/package-lock.json
+// (deploy/setup.sh runs npm ci there).
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <arpa/inet.h>
+#include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include "process_helpers.hpp"
+
+namespace {
+
+using armada::test::binary;
+using armada::test::fresh_dir;
+using armada::test::read_summary;
+using armada::test::scenario_file;
+using armada::test::slurp;
+
+struct Result {
+  int exit_code = -1;
+  std::string output;  // stdout and stderr
+};
+
+Result shell(const std::string& command) {
+  Result r;
+  FILE* pipe = popen((command + " 2>&1").c_str(), "r");
+  if (pipe == nullptr) return r;
+  std::array<char, 4096> buf{};
+  std::size_t n = 0;
+  while ((n = fread(buf.data(), 1, buf.size(), pipe)) > 0) r.output.append(buf.data(), n);
+  const int status = pclose(pipe);
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+Result armada(const std::string& args) { return shell(binary("armada") + " " + args); }
+
+std::string js(const std::string& script) { return std::string(ARMADA_SOURCE_DIR) + "/tests/js/" + script; }
+
+// The independent tools must be there: a missing one is a failure, not a skip (CI installs them).
+void require_js_tools() {
+  ASSERT_TRUE(std::filesystem::exists(js("node_modules/@mcap/core")) &&
+              std::filesystem::exists(js("node_modules/playwright-core")))
+      << "tests/js/node_modules is missing: run deploy/setup.sh (npm ci in tests/js)";
+}
+
+void write(const std::string& path, const std::string& text) { std::ofstream(path) << text; }
+
+// The expectation check_mcap.mjs compares with: every channel a record of this 4-arm scenario
+// has, with its schema and message count (per-arm channels carry one message per step).
+std::string case1_expectation(long steps, const std::string& status, const std::string& events) {
+  std::string channels;
+  for (int arm = 1; arm <= 4; ++arm) {
+    const std::string p = "/arm" + std::to_string(arm);
+    channels += "\"" + p + "/joint_state\": {\"schema\": \"armada.telemetry.JointState\", \"messages\": " +
+                std::to_string(steps) + "},";
+    channels += "\"" + p + "/command\": {\"schema\": \"armada.telemetry.TorqueCommand\", \"messages\": " +
+                std::to_string(steps) + "},";
+    channels += "\"" + p + "/ee_position\": {\"schema\": \"armada.telemetry.EePosition\", \"messages\": " +
+                std::to_string(steps) + "},";
+  }
+  channels += "\"/formation\": {\"schema\": \"armada.telemetry.Formation\", \"messages\": 1},";
+  channels += "\"/status\": {\"schema\": \"armada.telemetry.Status\", " + status + "},";
+  channels += "\"/events\": {\"schema\": \"armada.telemetry.Event\", " + events + "}";
+  return "{\"channels\": {" + channels + "}, \"exact\": true}";
+}
+
+TEST(Record, SimRecordReadsBackInAnIndependentReader) {
+  require_js_tools();
+  const std::string dir = fresh_dir("record-sim");
+  const Result sim = armada("sim " + scenario_file("paper-case1") + " --duration 2 --record --quiet --out " + dir);
+  ASSERT_EQ(sim.exit_code, 1) << sim.output;  // 2 s is too short to converge: exit 1, files written
+  write(dir + "/expect.json", case1_expectation(2001, "\"messages\": 2", "\"messages\": 0"));
+  const Result check = shell("node " + js("check_mcap.mjs") + " " + dir + "/record.mcap --expect " + dir + "/expect.json");
+  EXPECT_EQ(check.exit_code, 0) << check.output;
+
+  // The check can fail: one message fewer than written is caught.
+  write(dir + "/wrong.json", case1_expectation(2000, "\"messages\": 2", "\"messages\": 0"));
+  const Result wrong = shell("node " + js("check_mcap.mjs") + " " + dir + "/record.mcap --expect " + dir + "/wrong.json");
+  EXPECT_EQ(wrong.exit_code, 1) << wrong.output;
+  EXPECT_NE(wrong.output.find("2001 messages, expected 2000"), std::string::npos) << wrong.output;
+}
+
+TEST(Record, EventsAndRevisionsAreRecorded) {
+  require_js_tools();
+  const std::string dir = fresh_dir("record-events");
+  // Revision 2 takes effect at t = 20 s: its event is on /events, both revisions on /formation.
+  ASSERT_NE(armada("sim " + scenario_file("paper-case1-resize") + " --duration 21 --record --quiet --csv-every 100 --out " + dir)
+                .exit_code,
+            2);
+  write(dir + "/expect.json",
+        R"({"channels": {"/formation": {"messages": 2}, "/events": {"messages": 1}, "/arm1/joint_state": {"messages": 21001}}})");
+  const Result check = shell("node " + js("check_mcap.mjs") + " " + dir + "/record.mcap --expect " + dir + "/expect.json");
+  EXPECT_EQ(check.exit_code, 0) << check.output;
+  // An actuator fault at t = 0 is an event of the record.
+  const std::string fault = fresh_dir("record-fault");
+  ASSERT_NE(armada("sim " + scenario_file("faults/case1-actuator-at-rest") + " --duration 0.5 --record --quiet --out " + fault)
+                .exit_code,
+            2);
+  write(fault + "/expect.json", R"({"channels": {"/events": {"messages": 1}}})");
+  const Result faulted = shell("node " + js("check_mcap.mjs") + " " + fault + "/record.mcap --expect " + fault + "/expect.json");
+  EXPECT_EQ(faulted.exit_code, 0) << faulted.output;
+}
+
+// The distributed run's recorder hears every step of every arm over DDS, and in lockstep what
+// it heard is exactly what the simulator computed (the same channels, the same numbers).
+TEST(Record, LockstepRunRecordEqualsSimRecord) {
+  require_js_tools();
+  const std::string sim = fresh_dir("record-lockstep-sim");
+  const std::string run = fresh_dir("record-lockstep-run");
+  ASSERT_EQ(armada("sim " + scenario_file("paper-case1") + " --duration 2 --record --quiet --out " + sim).exit_code, 1);
+  const Result r = armada("run " + scenario_file("paper-case1") + " --duration 2 --record --quiet --out " + run);
+  ASSERT_EQ(r.exit_code, 1) << r.output << slurp(run + "/logs/recorder.log");
+  // Status and events count what the processes said (start-up, running, done): at least one
+  // change each of the six processes and the recorder.
+  write(run + "/expect.json", case1_expectation(2001, "\"min_messages\": 7", "\"min_messages\": 7"));
+  const Result check = shell("node " + js("check_mcap.mjs") + " " + run + "/record.mcap --expect " + run +
+                             "/expect.json --same-as " + sim + "/record.mcap");
+  EXPECT_EQ(check.exit_code, 0) << check.output;
+  EXPECT_NE(check.output.find("\"same_as\""), std::string::npos) << check.output;
+}
+
+// Reads series.csv (t, V, U, kinetic, f(q2) per PA arm) into columns.
+std::vector<std::vector<double>> read_series(const std::string& path, std::string* header) {
+  std::ifstream in(path);
+  std::getline(in, *header);
+  std::vector<std::vector<double>> rows;
+  for (std::string line; std::getline(in, line);) {
+    std::vector<double> row;
+    std::stringstream fields(line);
+    for (std::string f; std::getline(fields, f, ',');) row.push_back(f.empty() ? std::nan("") : std::stod(f));
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+TEST(Report, DrawsEveryFigureOfCase1FromItsRun) {
+  const std::string dir = fresh_dir("report-case1");
+  ASSERT_EQ(armada("sim " + scenario_file("paper-case1") + " --quiet --out " + dir).exit_code, 0);
+  const Result r = armada("report " + dir);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  for (const char* figure : {"trajectories", "distance_errors", "joints", "lemma", "energy"}) {
+    for (const char* ext : {".png", ".svg"}) {
+      const std::string path = dir + "/report/" + figure + ext;
+      ASSERT_TRUE(std::filesystem::exists(path)) << path;
+      EXPECT_GT(std::filesystem::file_size(path), 10000u) << path << " is too small to hold a figure";
+    }
+    EXPECT_EQ(slurp(dir + "/report/" + figure + ".png").substr(1, 3), "PNG") << figure;
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir + "/report/links.png")) << "ideal links have nothing to draw";
+  // One self-contained page: the figures inside it, nothing fetched from elsewhere.
+  const std::string html = slurp(dir + "/report/report.html");
+  EXPECT_NE(html.find("paper-case1"), std::string::npos);
+  EXPECT_NE(html.find("data:image/png;base64,"), std::string::npos);
+  EXPECT_EQ(html.find("src=\"http"), std::string::npos);
+  EXPECT_EQ(html.find("href=\"http"), std::string::npos);
+
+  // The energies drawn are the run's: V at the first and last rows is the summary's (to the
+  // 9 significant digits trajectory.csv keeps of q), U decreases overall.
+  const armada::record::RunSummary summary = read_summary(dir);
+  std::string header;
+  const auto rows = read_series(dir + "/report/series.csv", &header);
+  ASSERT_EQ(header, "t_s,potential_V,lyapunov_U,kinetic_J,arm4_f_q2_rad");
+  ASSERT_EQ(rows.size(), 20001u);
+  EXPECT_NEAR(rows.front()[1], summary.potential_initial(), 1e-6 * summary.potential_initial());
+  EXPECT_NEAR(rows.back()[1], summary.potential_final(), 1e-3 * summary.potential_final());
+  EXPECT_LT(rows.back()[2], 1e-3 * rows.front()[2]);
+  // The PA arm stays on its lemma curve: q1 = f(q2) to the CSV's resolution (9 digits of ~1.6 rad).
+  std::ifstream trajectory(dir + "/trajectory.csv");
+  std::string line;
+  std::getline(trajectory, line);
+  std::size_t q1_column = 0;
+  {
+    std::stringstream names(line);
+    std::string name;
+    for (std::size_t i = 0; std::getline(names, name, ','); ++i) {
+      if (name == "arm4_q1_rad") q1_column = i;
+    }
+  }
+  ASSERT_GT(q1_column, 0u);
+  for (std::size_t row = 0; std::getline(trajectory, line) && row < rows.size(); row += 1) {
+    std::stringstream fields(line);
+    std::string f;
+    for (std::size_t i = 0; i <= q1_column; ++i) std::getline(fields, f, ',');
+    ASSERT_NEAR(std::stod(f), rows[row][4], 1e-8) << "row " << row;
+  }
+}
+
+TEST(Report, RefusesADirectoryThatHoldsNoRun) {
+  const std::string dir = fresh_dir("report-empty");
+  const Result r = armada("report " + dir);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("summary.json"), std::string::npos) << r.output;
+  EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
+  const Result missing = armada("report " + dir + "/nothing-here");
+  EXPECT_EQ(missing.exit_code, 2) << missing.output;
+  EXPECT_NE(missing.output.find("not a directory"), std::string::npos) << missing.output;
+}
+
+// A TCP port on 127.0.0.1 that nothing listens on now (the kernel's choice).
+int free_port() {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t length = sizeof address;
+  if (::bind(fd, reinterpret_cast<sockaddr*>(&address), sizeof address) != 0 ||
+      ::getsockname(fd, reinterpret_cast<sockaddr*>(&address), &length) != 0) {
+    ::close(fd);
+    return -1;
+  }
+  ::close(fd);
+  return ntohs(address.sin_port);
+}
+
+// The page in a real browser while a real-time run goes on: it shows the four arms, keeps
+// updating, and what it drew is what the agents published (the run's own trajectory).
+TEST(View, BrowserFollowsARealTimeRun) {
+  require_js_tools();
+  const int port = free_port();
+  ASSERT_GT(port, 0);
+  const std::string dir = fresh_dir("view");
+  const armada::test::Process run = armada::test::spawn(
+      binary("armada"),
+      {"run", scenario_file("paper-case1"), "--mode", "realtime", "--duration", "12", "--view", "--view-port",
+       std::to_string(port), "--quiet", "--out", dir},
+      dir + "/run.log");
+  std::this_thread::sleep_for(std::chrono::seconds(3));  // processes start, discover, begin ticking
+  const std::string screenshot = dir + "/view.png";
+  const Result page = shell("node " + js("view_check.mjs") + " --url http://127.0.0.1:" + std::to_string(port) +
+                            "/ --arms 4 --seconds 3 --samples " + dir + "/samples.json --screenshot " + screenshot);
+  const int status = armada::test::wait_for(run, std::chrono::seconds(60));
+  ASSERT_EQ(page.exit_code, 0) << page.output << slurp(dir + "/logs/view.log");
+  EXPECT_TRUE(std::filesystem::exists(screenshot));
+  ASSERT_EQ(armada::test::exit_code(status), 1) << slurp(dir + "/run.log");  // 12 s: not yet settled
+  const Result compare = shell("node " + js("view_check.mjs") + " --compare " + dir + "/samples.json --trajectory " +
+                               dir + "/trajectory.csv --period 0.001");
+  EXPECT_EQ(compare.exit_code, 0) << compare.output;
+}
+
+}  // namespace

@@ -1,0 +1,114 @@
+// io/ writers for other tools: the MCAP layout the spec fixes (checked byte by byte here; an
+// independent reader checks it in test_outputs.cpp) and the report's model-side helpers.
+#include <cstdint>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include <gtest/gtest.h>
+#include <zlib.h>
+
+#include "armada/core/formation.hpp"
+#include "armada/io/mcap.hpp"
+#include "armada/io/report.hpp"
+#include "telemetry.pb.h"
+
+namespace armada::io {
+namespace {
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+template <typename T>
+T le(const std::string& bytes, std::size_t at) {
+  T v = 0;
+  for (std::size_t i = 0; i < sizeof(T); ++i) v |= static_cast<T>(static_cast<T>(static_cast<unsigned char>(bytes[at + i])) << (8 * i));
+  return v;
+}
+
+const std::string kMagic("\x89MCAP0\r\n", 8);
+
+TEST(Mcap, FileHasMagicFooterSummaryAndCrcsWhereTheSpecPutsThem) {
+  const std::string path = (std::filesystem::temp_directory_path() / ("armada-mcap-" + std::to_string(::getpid()) + ".mcap")).string();
+  {
+    McapWriter writer(path, 256);  // small chunks: several of them
+    const std::uint16_t schema = writer.add_schema(*armada::telemetry::JointState::descriptor());
+    EXPECT_EQ(writer.add_schema(*armada::telemetry::JointState::descriptor()), schema);  // once per type
+    const std::uint16_t channel = writer.add_channel(schema, "/arm1/joint_state");
+    for (int k = 0; k < 50; ++k) {
+      armada::telemetry::JointState m;
+      m.set_arm_id(1);
+      m.set_step(static_cast<std::uint64_t>(k));
+      writer.write(channel, static_cast<std::uint64_t>(k) * 1000000u, 0, m);
+    }
+    EXPECT_FALSE(std::filesystem::exists(path));  // .partial until finished
+    writer.finish();
+  }
+  const std::string bytes = slurp(path);
+  std::filesystem::remove(path);
+  ASSERT_GT(bytes.size(), 2 * kMagic.size() + 37);
+  EXPECT_EQ(bytes.substr(0, 8), kMagic);
+  EXPECT_EQ(bytes.substr(bytes.size() - 8), kMagic);
+  EXPECT_EQ(static_cast<unsigned char>(bytes[8]), 0x01u);  // Header first
+  // Footer: opcode 0x02, length 20, summary start, summary offset start, summary CRC.
+  const std::size_t footer = bytes.size() - 8 - 29;
+  ASSERT_EQ(static_cast<unsigned char>(bytes[footer]), 0x02u);
+  EXPECT_EQ(le<std::uint64_t>(bytes, footer + 1), 20u);
+  const auto summary_start = le<std::uint64_t>(bytes, footer + 9);
+  const auto offsets_start = le<std::uint64_t>(bytes, footer + 17);
+  const auto summary_crc = le<std::uint32_t>(bytes, footer + 25);
+  ASSERT_LT(summary_start, offsets_start);
+  ASSERT_LT(offsets_start, footer);
+  // Data End (13 bytes) ends where the summary starts, and carries the data section's CRC.
+  const std::size_t data_end = summary_start - 13;
+  ASSERT_EQ(static_cast<unsigned char>(bytes[data_end]), 0x0Fu);
+  const auto data_crc = le<std::uint32_t>(bytes, data_end + 9);
+  EXPECT_EQ(data_crc, static_cast<std::uint32_t>(::crc32(0, reinterpret_cast<const Bytef*>(bytes.data()), static_cast<uInt>(data_end))));
+  EXPECT_EQ(static_cast<unsigned char>(bytes[summary_start]), 0x03u);  // the summary opens with the schema
+  EXPECT_EQ(summary_crc, static_cast<std::uint32_t>(::crc32(0, reinterpret_cast<const Bytef*>(bytes.data() + summary_start),
+                                                           static_cast<uInt>(footer + 25 - summary_start))));
+  // Every record from the offsets to the footer is a Summary Offset (0x0E) of 17 bytes.
+  for (std::size_t at = offsets_start; at < footer; at += 26) {
+    EXPECT_EQ(static_cast<unsigned char>(bytes[at]), 0x0Eu) << at;
+    EXPECT_EQ(le<std::uint64_t>(bytes, at + 1), 17u) << at;
+  }
+  // The data section walks record by record from the header to Data End: several chunks.
+  int chunks = 0;
+  for (std::size_t at = 8; at < data_end;) {
+    if (static_cast<unsigned char>(bytes[at]) == 0x06) ++chunks;
+    at += 9 + le<std::uint64_t>(bytes, at + 1);
+    ASSERT_LE(at, data_end);
+  }
+  EXPECT_GT(chunks, 3);
+}
+
+TEST(Mcap, AnUnwritableFileIsNamedInTheError) {
+  try {
+    McapWriter writer("/nonexistent-dir/record.mcap");
+    FAIL() << "opened a file in a directory that does not exist";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent-dir/record.mcap.partial"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Report, TheDesiredFormationIsRealisedBesideTheArms) {
+  // A unit square with a diagonal, slightly wrong and shifted: the realisation has the exact
+  // distances and stays where the points were (no drift of the whole shape).
+  const core::Formation square(4, {{0, 1, 1.0}, {1, 2, 1.0}, {2, 3, 1.0}, {3, 0, 1.0}, {0, 2, std::sqrt(2.0)}});
+  Eigen::VectorXd x(8);
+  x << 10.0, 5.0, 11.05, 5.0, 11.0, 6.02, 9.98, 6.0;
+  const Eigen::VectorXd fitted = realise_formation(square, x);
+  EXPECT_LT(square.distance_errors(fitted).cwiseAbs().maxCoeff(), 1e-12);  // the solver's own tolerance
+  EXPECT_LT((fitted - x).cwiseAbs().maxCoeff(), 0.05);  // within the starting error of the points
+  // Already exact: returned unchanged.
+  EXPECT_EQ(realise_formation(square, fitted), fitted);
+}
+
+}  // namespace
+}  // namespace armada::io
