@@ -36,6 +36,7 @@
 #include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
 #include "armada/runtime/child_process.hpp"
+#include "armada/runtime/watcher.hpp"
 #include "armada/runtime/domain_lease.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/realtime.hpp"
@@ -337,15 +338,6 @@ int run_distributed(const RunOptions& o) {
     scenario_path = o.out_dir + "/scenario.txtpb";
     io::write_text_file(scenario_path, text);
   }
-  if (!o.network.any()) {
-    // The run directory keeps the scenario it ran (armada report reads it).
-    io::ensure_directory(o.out_dir);
-    const std::string kept = o.out_dir + "/scenario.txtpb";
-    std::error_code same_error;
-    if (!std::filesystem::exists(kept) || !std::filesystem::equivalent(kept, o.scenario_path, same_error)) {
-      io::write_text_file(kept, io::scenario_text(scenario));
-    }
-  }
   for (const std::string& w : scenario.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   std::optional<runtime::DomainLease> lease;
   {
@@ -369,6 +361,14 @@ int run_distributed(const RunOptions& o) {
   const std::string logs = o.out_dir + "/logs";
   const std::string links = o.out_dir + "/links";
   io::ensure_directory(o.out_dir);  // named as given when it cannot be made
+  if (!o.network.any()) {
+    // The run directory keeps the scenario it ran (armada report reads it).
+    const std::string kept = o.out_dir + "/scenario.txtpb";
+    std::error_code same_error;
+    if (!std::filesystem::exists(kept) || !std::filesystem::equivalent(kept, o.scenario_path, same_error)) {
+      io::write_text_file(kept, io::scenario_text(scenario));
+    }
+  }
   io::ensure_directory(logs);
   io::ensure_directory(links);
   // Nothing of an earlier run in the same --out may pass for this one's.
@@ -473,12 +473,45 @@ int run_distributed(const RunOptions& o) {
     std::fflush(stdout);
   }
 
+  // Progress on a terminal only (a pipe or a log gets none), from the agents' watch samples over
+  // DDS: simulated and wall time, ETA, the largest distance error now; 5 times a second.
+  std::optional<runtime::Watcher> progress;
+  if (!o.quiet && ::isatty(STDERR_FILENO) == 1) progress.emplace(scenario.spec, scenario.proto.name(), domain);
+  const double duration_s = o.duration_s.value_or(scenario.spec.duration_s);
+  const auto started = std::chrono::steady_clock::now();
+  auto shown = started;
+  bool progress_shown = false;
+  std::optional<std::pair<double, double>> first_seen;  // (wall s, simulated s) at the first step seen
+  const auto show_progress = [&] {
+    const auto now = std::chrono::steady_clock::now();
+    if (!progress || now - shown < std::chrono::milliseconds(200)) return;
+    shown = now;
+    progress->poll();
+    const double t = progress->t_s();
+    if (t <= 0.0) return;  // not stepping yet
+    const double wall = std::chrono::duration<double>(now - started).count();
+    // The rate since stepping began (start-up and discovery are not part of what is left).
+    if (!first_seen) first_seen = std::make_pair(wall, t);
+    const double rate = (t - first_seen->second) / std::max(1e-9, wall - first_seen->first);
+    const std::optional<double> error = progress->max_error_m();
+    std::fprintf(stderr, "\r  t = %.1f / %.1f s simulated, %.1f s wall, ETA %s, max |distance error| %s   ", t,
+                 duration_s, wall, rate > 0 ? fmt::format("{:.1f} s", std::max(0.0, duration_s - t) / rate).c_str() : "-",
+                 error ? fmt::format("{:.3g} m", *error).c_str() : "-");
+    progress_shown = true;
+  };
+  const auto clear_progress = [&] {
+    if (progress_shown) std::fprintf(stderr, "\r%100s\r", "");
+    progress_shown = false;
+  };
+
   int plant_code = -1;
   std::vector<Child*> failures;  // in the order they ended
   Child* coordinator_down = nullptr;  // ended on its own, not yet reported
   auto coordinator_down_at = std::chrono::steady_clock::now();
   while (supervisor.any_running()) {
-    if (const int sig = supervisor.wait_event(std::chrono::milliseconds(faults ? 50 : 200)); sig != 0) {
+    show_progress();
+    if (const int sig = supervisor.wait_event(std::chrono::milliseconds(faults || progress ? 50 : 200)); sig != 0) {
+      clear_progress();
       std::fprintf(stderr, "armada run: %s: stopping every process\n", strsignal(sig));
       supervisor.stop_all(std::chrono::seconds(5));
       return 128 + sig;
@@ -508,11 +541,13 @@ int run_distributed(const RunOptions& o) {
     }
     if (coordinator_down != nullptr && failures.empty() &&
         std::chrono::steady_clock::now() - coordinator_down_at > std::chrono::milliseconds(500)) {
+      clear_progress();
       std::fprintf(stderr, "armada run: warning: coordinator (pid %d) %s; the run goes on without it\n",
                    coordinator_down->pid, describe_exit(coordinator_down->status).c_str());
       coordinator_down = nullptr;
     }
     if (!failures.empty()) {
+      clear_progress();
       if (coordinator_down != nullptr) failures.push_back(coordinator_down);
       // One failure usually brings others (agents stop when the plant fails, the plant when an
       // agent is silent): wait a moment for them, then name the plant's if it failed, since the
@@ -541,6 +576,7 @@ int run_distributed(const RunOptions& o) {
       return kExitRuntime;
     }
     if (plant_code >= 0) {
+      clear_progress();
       // The view would serve on; everyone else (the recorder too) ends on the plant's DONE.
       if (Child* view = supervisor.find("view"); view != nullptr && view->running) ::kill(view->pid, SIGTERM);
       // Agents and coordinator end themselves on the plant's DONE; give them a moment.

@@ -1,22 +1,17 @@
 // armada-view SCENARIO --domain D [--port P]: the live view. It only subscribes — to the agents'
 // watch samples (50 Hz of simulated time each), the formation and the status topic — so it
 // watches a run on this host or on others without slowing it, and serves view/web/index.html
-// with the state as /state.json on 127.0.0.1 (runtime::ViewState builds it).
+// with the state as /state.json on 127.0.0.1 (runtime::Watcher and runtime::ViewState build it).
 // `armada view` runs this; `armada run --view` starts it beside a run.
 #include <chrono>
-#include <memory>
-#include <mutex>
 #include <thread>
 
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 
 #include "armada/io/scenario.hpp"
-#include "armada/runtime/adapters.hpp"
 #include "armada/runtime/process.hpp"
-#include "armada/runtime/status.hpp"
-#include "armada/runtime/view_state.hpp"
-#include "armada/runtime/wire.hpp"
+#include "armada/runtime/watcher.hpp"
 #include "view_page.hpp"  // kViewPage: view/web/index.html, embedded by the build
 
 // Last: it includes <resolv.h>, whose `_res` macro would rewrite Eigen's parameters of that name.
@@ -28,70 +23,9 @@ namespace {
 // How often the view takes what arrived: twice the page's 25 Hz polls.
 constexpr std::chrono::milliseconds kPollPeriod{20};
 
-class Viewer {
- public:
-  Viewer(const runtime::CommonOptions& common, const io::LoadedScenario& scenario)
-      : spec_(scenario.spec),
-        state_(spec_, scenario.proto.name(), common.domain_id),
-        participant_(common.domain_id),
-        formation_topic_(participant_, armada_wire_Formation_desc, runtime::kFormationTopic, runtime::formation_qos()),
-        status_topic_(participant_, armada_wire_Status_desc, runtime::kStatusTopic, runtime::status_writer_qos()),
-        formation_reader_(participant_, formation_topic_),
-        board_(participant_, status_topic_) {
-    for (const core::ArmSpec& arm : spec_.arms) {
-      Watch w;
-      w.id = arm.id;
-      w.topic = std::make_unique<dds::Topic<armada_wire_ArmWatch>>(
-          participant_, armada_wire_ArmWatch_desc, runtime::watch_topic(arm.id), runtime::watch_qos());
-      w.reader = std::make_unique<dds::Reader<armada_wire_ArmWatch>>(participant_, *w.topic, runtime::watch_qos());
-      watches_.push_back(std::move(w));
-    }
-  }
-
-  // Takes what arrived into the state (under the lock the server reads it with).
-  void poll() {
-    const std::int64_t now = runtime::steady_now_ns();
-    board_.poll();
-    std::lock_guard lock(mutex_);
-    for (Watch& w : watches_) {
-      (void)w.reader->take_with([&](const armada_wire_ArmWatch& sample) {
-        if (runtime::check(sample, w.id) == nullptr) state_.take_watch(sample, now);
-        else ++rejected_;
-      });
-    }
-    (void)formation_reader_.take_with([&](const armada_wire_Formation& f) { state_.take_revision(runtime::from_wire(f)); });
-    state_.take_processes(board_.present(), runtime::SteadyClock::now());
-  }
-
-  std::string state_json() {
-    std::lock_guard lock(mutex_);
-    return state_.state_json(runtime::steady_now_ns());
-  }
-
-  [[nodiscard]] std::uint64_t rejected() const { return rejected_; }
-
- private:
-  struct Watch {
-    std::uint32_t id = 0;
-    std::unique_ptr<dds::Topic<armada_wire_ArmWatch>> topic;
-    std::unique_ptr<dds::Reader<armada_wire_ArmWatch>> reader;
-  };
-
-  const core::SystemSpec& spec_;
-  std::mutex mutex_;
-  runtime::ViewState state_;
-  dds::Participant participant_;
-  dds::Topic<armada_wire_Formation> formation_topic_;
-  dds::Topic<armada_wire_Status> status_topic_;
-  dds::Reader<armada_wire_Formation> formation_reader_;
-  runtime::StatusBoard board_;
-  std::vector<Watch> watches_;
-  std::uint64_t rejected_ = 0;
-};
-
 int run_view(const runtime::CommonOptions& common, const std::string& bind, int port, dds::ShutdownSignal& shutdown) {
   const io::LoadedScenario scenario = io::load_scenario(common.scenario_path, {.check_reachability = false});
-  Viewer viewer(common, scenario);
+  runtime::Watcher viewer(scenario.spec, scenario.proto.name(), common.domain_id);
   httplib::Server server;
   // Without it, Nagle's algorithm and the browser's delayed ACK hold each kept-alive answer for
   // about 40 ms, which caps the page at about 20 updates a second.

@@ -101,13 +101,45 @@ void ViewState::take_processes(const std::vector<PeerStatus>& present, SteadyClo
   if (changed) ++sequence_;
 }
 
+double ViewState::t_s() const {
+  double t = 0.0;
+  for (const Arm& a : arms_) {
+    if (a.step >= 0) t = std::max(t, a.t_s);
+  }
+  return t;
+}
+
+std::vector<std::optional<double>> ViewState::edge_errors(const WireRevision& revision) const {
+  std::vector<std::optional<double>> out;
+  for (const WireEdge& e : revision.edges) {
+    const auto tail = index_.find(e.tail), head = index_.find(e.head);
+    if (tail == index_.end() || head == index_.end() || arms_[tail->second].step < 0 || arms_[head->second].step < 0) {
+      out.emplace_back();
+    } else {
+      out.emplace_back((arms_[tail->second].p - arms_[head->second].p).norm() - e.distance_m);
+    }
+  }
+  return out;
+}
+
+std::optional<double> ViewState::max_error_m() const {
+  const WireRevision* revision = book_.at(t_s());
+  if (revision == nullptr) return std::nullopt;
+  std::optional<double> worst;
+  for (const std::optional<double>& e : edge_errors(*revision)) {
+    if (!e) return std::nullopt;  // not known until every edge is
+    worst = std::max(worst.value_or(0.0), std::abs(*e));
+  }
+  return worst;
+}
+
 std::string ViewState::state_json(std::int64_t now_ns) const {
   json out;
   out["seq"] = sequence_;
   out["scenario"] = scenario_;
   out["domain"] = domain_;
   out["tolerance_m"] = tolerance_m_;
-  double t_s = 0.0;
+  double newest_t = 0.0;
   std::uint32_t revision = 0;
   json arms = json::array();
   for (const Arm& a : arms_) {
@@ -122,7 +154,7 @@ std::string ViewState::state_json(std::int64_t now_ns) const {
       arm["q_rad"] = pair(a.q);
       arm["p_world_m"] = pair(a.p);
       arm["age_s"] = static_cast<double>(now_ns - a.received_ns) * 1e-9;
-      t_s = std::max(t_s, a.t_s);
+      newest_t = std::max(newest_t, a.t_s);
       revision = std::max(revision, a.revision);
     } else {
       arm["t_s"] = nullptr;
@@ -133,27 +165,21 @@ std::string ViewState::state_json(std::int64_t now_ns) const {
     arms.push_back(arm);
   }
   out["arms"] = arms;
-  out["t_s"] = t_s;
+  out["t_s"] = newest_t;
   out["revision"] = revision;
   json edges = json::array();
-  std::optional<double> max_error;
-  if (const WireRevision* r = book_.at(t_s); r != nullptr) {
+  if (const WireRevision* r = book_.at(newest_t); r != nullptr) {
     out["revision"] = r->revision;
-    for (const WireEdge& e : r->edges) {
+    const std::vector<std::optional<double>> errors = edge_errors(*r);
+    for (std::size_t k = 0; k < r->edges.size(); ++k) {
+      const WireEdge& e = r->edges[k];
       json edge = {{"tail", e.tail}, {"head", e.head}, {"distance_m", e.distance_m}};
-      const auto tail = index_.find(e.tail), head = index_.find(e.head);
-      if (tail != index_.end() && head != index_.end() && arms_[tail->second].step >= 0 && arms_[head->second].step >= 0) {
-        const double distance = (arms_[tail->second].p - arms_[head->second].p).norm();
-        edge["distance_now_m"] = distance;
-        edge["error_m"] = distance - e.distance_m;
-        max_error = std::max(max_error.value_or(0.0), std::abs(distance - e.distance_m));
-      } else {
-        edge["distance_now_m"] = nullptr;
-        edge["error_m"] = nullptr;
-      }
+      edge["distance_now_m"] = errors[k] ? json(*errors[k] + e.distance_m) : json(nullptr);
+      edge["error_m"] = errors[k] ? json(*errors[k]) : json(nullptr);
       edges.push_back(edge);
     }
   }
+  const std::optional<double> max_error = max_error_m();
   out["edges"] = edges;
   out["max_error_m"] = max_error ? json(*max_error) : json(nullptr);
   json processes = json::array();

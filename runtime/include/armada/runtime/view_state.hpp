@@ -39,6 +39,10 @@ class ViewState {
 
   // The page's state.json.
   [[nodiscard]] std::string state_json(std::int64_t now_ns) const;
+  // The newest simulated time of any arm's sample (0 before the first).
+  [[nodiscard]] double t_s() const;
+  // The largest |‖z_k‖ − d_k| of the revision in force at t_s(), once every edge's ends are in.
+  [[nodiscard]] std::optional<double> max_error_m() const;
   [[nodiscard]] std::uint64_t sequence() const { return sequence_; }
 
  private:
@@ -55,6 +59,9 @@ class ViewState {
     std::int64_t received_ns = 0;
     std::map<std::uint32_t, std::int64_t> neighbour_steps_behind;
   };
+  // ‖z_k‖ − d_k per edge of the revision in force, nothing for an edge missing an end.
+  [[nodiscard]] std::vector<std::optional<double>> edge_errors(const WireRevision& revision) const;
+
   struct Process {
     std::string role;
     std::uint32_t id = 0;
