@@ -1,6 +1,7 @@
 // armada-recorder SCENARIO --domain D --out FILE: writes record.mcap of a distributed run from
 // what crosses DDS. It subscribes like any other participant — to every arm's joint states,
-// commands and end-effector positions, the formation and the status topic — so it records a
+// commands and end-effector positions, its watch samples (link health), the formation and the
+// status topic — so it records a
 // run on this host or across hosts; it publishes nothing. It ends when the plant reports DONE
 // or FAILED (after a short drain of what is still in flight) or on SIGINT/SIGTERM, and then
 // finishes the file. `armada run --record` starts it beside a run; `armada record` runs it.
@@ -84,6 +85,9 @@ class Recorder {
       a.command = subscribe<armada_wire_TorqueCommand>(participant_, armada_wire_TorqueCommand_desc,
                                                        runtime::command_topic(arm.id), mode);
       a.ee = subscribe<armada_wire_EePosition>(participant_, armada_wire_EePosition_desc, runtime::ee_topic(arm.id), mode);
+      a.watch_topic = std::make_unique<dds::Topic<armada_wire_ArmWatch>>(
+          participant_, armada_wire_ArmWatch_desc, runtime::watch_topic(arm.id), runtime::watch_qos());
+      a.watch = std::make_unique<dds::Reader<armada_wire_ArmWatch>>(participant_, *a.watch_topic, runtime::watch_qos());
       arms_.push_back(std::move(a));
     }
     (void)status_.publish(armada_wire_STATE_STARTING, 0, 0, "waiting for every writer");
@@ -122,6 +126,8 @@ class Recorder {
     Subscription<armada_wire_JointState> state;
     Subscription<armada_wire_TorqueCommand> command;
     Subscription<armada_wire_EePosition> ee;
+    std::unique_ptr<dds::Topic<armada_wire_ArmWatch>> watch_topic;
+    std::unique_ptr<dds::Reader<armada_wire_ArmWatch>> watch;
   };
 
   // Every arm's joint-state, command and position writer is matched (the plant waits for this
@@ -171,6 +177,18 @@ class Recorder {
         m.set_y_m(p.p_world_m[1]);
         m.set_stamp_ns(p.stamp_ns);
         record_.write(m);
+      });
+      // Link health from the watch samples (best effort: a lost sample only delays an event).
+      (void)a.watch->take_with([&](const armada_wire_ArmWatch& w) {
+        if (runtime::check(w, a.id) != nullptr) return (void)++rejected_;
+        std::map<std::uint32_t, std::int64_t> ages;
+        for (std::uint32_t i = 0; i < w.neighbours._length; ++i) ages[w.neighbours._buffer[i].arm_id] = w.neighbours._buffer[i].steps_behind;
+        std::vector<tm::Event> changes;
+        links_.observe(w.arm_id, static_cast<std::int64_t>(w.step), ages, changes);
+        for (tm::Event& e : changes) {
+          e.set_stamp_ns(w.stamp_ns);
+          record_.write(e);
+        }
       });
     }
     (void)formation_reader_.take_with([&](const armada_wire_Formation& f) {
@@ -247,6 +265,7 @@ class Recorder {
   bool ready_ = false;
   std::vector<Arm> arms_;
   std::set<std::uint32_t> revisions_seen_;
+  io::LinkEvents links_{spec_};
   std::map<std::tuple<std::uint32_t, std::uint32_t, std::uint64_t>, std::tuple<std::uint32_t, std::string>> last_status_;
   double plant_t_s_ = 0.0;
   bool plant_seen_ = false;

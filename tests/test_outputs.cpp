@@ -113,6 +113,16 @@ TEST(Record, EventsAndRevisionsAreRecorded) {
   write(fault + "/expect.json", R"({"channels": {"/events": {"messages": 1}}})");
   const Result faulted = shell("node " + js("check_mcap.mjs") + " " + fault + "/record.mcap --expect " + fault + "/expect.json");
   EXPECT_EQ(faulted.exit_code, 0) << faulted.output;
+  // Delayed, lossy neighbour links: agents start with no neighbour data (lost), then get it
+  // 4 steps old (late): link events. (The ideal run above has none.)
+  const std::string impaired = fresh_dir("record-links");
+  ASSERT_NE(armada("sim " + scenario_file("paper-case1") +
+                   " --duration 1 --record --quiet --neighbour-delay 0.004 --neighbour-loss 0.3 --out " + impaired)
+                .exit_code,
+            2);
+  write(impaired + "/expect.json", R"({"channels": {"/events": {"min_messages": 10}}})");
+  const Result links = shell("node " + js("check_mcap.mjs") + " " + impaired + "/record.mcap --expect " + impaired + "/expect.json");
+  EXPECT_EQ(links.exit_code, 0) << links.output;
 }
 
 // The distributed run's recorder hears every step of every arm over DDS, and in lockstep what

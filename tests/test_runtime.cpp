@@ -440,11 +440,18 @@ TEST(ViewState, ReportsArmsEdgesAndLinkHealthFromWatchSamples) {
   const std::string json = view.state_json(1'000'000);  // 1 ms later
   EXPECT_NE(json.find("\"head\":2,\"tail\":1"), std::string::npos) << json;
   EXPECT_NE(json.find("\"error_m\":0.09999999999999998"), std::string::npos) << json;
-  EXPECT_NE(json.find("\"max_error_m\":0.09999999999999998"), std::string::npos) << json;
+  EXPECT_NE(json.find("\"max_error_m\":null"), std::string::npos) << "not every edge's ends are in: " << json;
   EXPECT_NE(json.find("{\"age_s\":0.0,\"from\":2,\"state\":\"ok\",\"to\":1}"), std::string::npos) << json;
   EXPECT_NE(json.find("{\"age_s\":0.005,\"from\":3,\"state\":\"late\",\"to\":1}"), std::string::npos) << json;
   EXPECT_NE(json.find("{\"age_s\":null,\"from\":4,\"state\":\"lost\",\"to\":1}"), std::string::npos) << json;
   EXPECT_NE(json.find("{\"age_s\":1.0,\"from\":1,\"state\":\"lost\",\"to\":2}"), std::string::npos) << json;
+  // With all four in (a 0.5 × 0.4 rectangle), the largest error is known: 0.5 − 0.4 on 1-2 and 3-4.
+  std::vector<armada_wire_NeighbourAge> none;
+  view.take_watch(watch(3, 100, 0.5, 0.4, none), 0);
+  view.take_watch(watch(4, 100, 0.0, 0.4, none), 0);
+  ASSERT_TRUE(view.max_error_m().has_value());
+  EXPECT_DOUBLE_EQ(*view.max_error_m(), 0.5 - 0.4);
+  EXPECT_DOUBLE_EQ(view.t_s(), 0.1);
   // An older step than the newest is a late duplicate: ignored.
   view.take_watch(watch(1, 99, 9.0, 9.0, ages1), 0);
   EXPECT_EQ(view.state_json(0).find("9.0"), std::string::npos);

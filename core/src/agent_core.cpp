@@ -56,14 +56,17 @@ Vec2 AgentCore::command(std::int64_t step, std::span<const IncidentEdge> edges, 
   if (newest_state) state_channel_.record_use(step - newest_state->sent_step);
   const ArmState& state = newest_state ? newest_state->payload : initial_;
   terms_.clear();
+  ages_.clear();
   for (const IncidentEdge& e : edges) {
     const auto it = neighbours_.find(e.neighbour);
     const auto* newest = it == neighbours_.end() ? nullptr : it->second.inbox.at(key(step, now_ns));
     if (newest == nullptr) {
       ++terms_dropped_;
+      ages_[e.neighbour] = -1;
       continue;
     }
     const std::int64_t age = step - newest->sent_step;
+    ages_[e.neighbour] = age;
     if (stale_.kind == StalePolicy::Kind::kDropAfterTimeout && static_cast<double>(age) * period_s_ > stale_.timeout_s) {
       ++terms_dropped_;
       continue;

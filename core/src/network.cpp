@@ -116,4 +116,22 @@ bool NetworkSpec::ideal() const {
          std::all_of(overrides.begin(), overrides.end(), [](const Override& o) { return o.impairment.ideal(); });
 }
 
+LinkHealth link_health(std::int64_t steps_behind, std::int64_t lost_after_steps) {
+  if (steps_behind < 0 || steps_behind > std::max(lost_after_steps, kLinkOkSteps + 1)) return LinkHealth::kLost;
+  return steps_behind > kLinkOkSteps ? LinkHealth::kLate : LinkHealth::kOk;
+}
+
+const char* link_health_name(LinkHealth health) {
+  switch (health) {
+    case LinkHealth::kOk: return "ok";
+    case LinkHealth::kLate: return "late";
+    case LinkHealth::kLost: return "lost";
+  }
+  return "lost";
+}
+
+std::int64_t watch_every_steps(double control_period_s) {
+  return std::max<std::int64_t>(1, std::llround(kWatchPeriodS / control_period_s));
+}
+
 }  // namespace armada::core

@@ -107,8 +107,34 @@ std::int64_t wall_ns() {
 }
 }  // namespace
 
+LinkEvents::LinkEvents(const core::SystemSpec& spec)
+    : period_s_(spec.control_period_s),
+      lost_after_steps_(std::llround(spec.faults.watchdog.timeout_s / spec.control_period_s)) {}
+
+void LinkEvents::observe(std::uint32_t to, std::int64_t step, const std::map<std::uint32_t, std::int64_t>& ages,
+                         std::vector<armada::telemetry::Event>& out) {
+  for (const auto& [from, age] : ages) {
+    const core::LinkHealth now = core::link_health(age, lost_after_steps_);
+    const auto [it, inserted] = health_.try_emplace({from, to}, core::LinkHealth::kOk);
+    if (it->second == now) continue;
+    it->second = now;
+    armada::telemetry::Event& e = out.emplace_back();
+    e.set_t_s(static_cast<double>(step) * period_s_);
+    e.set_kind("link");
+    e.set_subject("agent " + std::to_string(from) + " -> agent " + std::to_string(to));
+    e.set_text(std::string(core::link_health_name(now)) + ": agent " + std::to_string(to) + " used agent " +
+               std::to_string(from) + "'s position " +
+               (age < 0 ? std::string("(none yet)") : std::to_string(age) + " steps old"));
+  }
+}
+
 SimRecorder::SimRecorder(const std::string& path, const core::SystemSpec& spec)
-    : spec_(spec), record_(path, spec, "sim"), scheduled_(scheduled_events(spec)), watchdog_engagements_(spec.arms.size(), 0) {}
+    : spec_(spec),
+      record_(path, spec, "sim"),
+      scheduled_(scheduled_events(spec)),
+      watchdog_engagements_(spec.arms.size(), 0),
+      watch_every_(core::watch_every_steps(spec.control_period_s)),
+      links_(spec) {}
 
 void SimRecorder::status(const std::string& state, double t_s, std::uint64_t step) {
   armada::telemetry::Status s;
@@ -184,6 +210,16 @@ void SimRecorder::observe(const core::ClosedLoop& loop) {
       record_.write(e);
     }
     watchdog_engagements_[i] = engagements;
+  }
+  if (static_cast<std::int64_t>(step) % watch_every_ == 0) {
+    std::vector<armada::telemetry::Event> changes;
+    for (std::size_t i = 0; i < spec_.arms.size(); ++i) {
+      links_.observe(spec_.arms[i].id, static_cast<std::int64_t>(step), loop.agent(i).neighbour_ages(), changes);
+    }
+    for (armada::telemetry::Event& e : changes) {
+      e.set_stamp_ns(stamp);
+      record_.write(e);
+    }
   }
 }
 

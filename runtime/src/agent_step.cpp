@@ -78,9 +78,8 @@ void AgentStep::fill_watch(std::int64_t k, std::uint32_t revision, std::int64_t 
   w.formation_revision = revision;
   w.stamp_ns = stamp_ns;
   out.watch_neighbours.clear();
-  for (const auto& [neighbour, step] : neighbour_step_) {
-    out.watch_neighbours.push_back({neighbour, step < 0 ? -1 : k - step});
-  }
+  // The ages of the data the command just computed used (after any emulated link delay).
+  for (const auto& [neighbour, age] : core_.neighbour_ages()) out.watch_neighbours.push_back({neighbour, age});
   w.neighbours._buffer = out.watch_neighbours.data();
   w.neighbours._length = w.neighbours._maximum = static_cast<std::uint32_t>(out.watch_neighbours.size());
   w.neighbours._release = false;

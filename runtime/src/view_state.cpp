@@ -41,8 +41,7 @@ ViewState::ViewState(const core::SystemSpec& spec, std::string scenario_name, in
       domain_(domain_id),
       period_s_(spec.control_period_s),
       tolerance_m_(spec.tolerance_m),
-      watchdog_steps_(std::max<std::int64_t>(
-          kLinkOkSteps + 1, std::llround(spec.faults.watchdog.timeout_s / spec.control_period_s))) {
+      watchdog_steps_(std::llround(spec.faults.watchdog.timeout_s / spec.control_period_s)) {
   for (const core::ArmSpec& a : spec.arms) {
     Arm arm;
     arm.id = a.id;
@@ -191,9 +190,7 @@ std::string ViewState::state_json(std::int64_t now_ns) const {
   for (const Arm& a : arms_) {
     const bool stale = a.step < 0 || now_ns - a.received_ns > std::chrono::nanoseconds(kStaleAfter).count();
     for (const auto& [from, behind] : a.neighbour_steps_behind) {
-      const char* state = "ok";
-      if (stale || behind < 0 || behind > watchdog_steps_) state = "lost";
-      else if (behind > kLinkOkSteps) state = "late";
+      const char* state = stale ? "lost" : core::link_health_name(core::link_health(behind, watchdog_steps_));
       links.push_back({{"from", from}, {"to", a.id}, {"age_s", behind < 0 ? json(nullptr) : json(static_cast<double>(behind) * period_s_)},
                        {"state", state}});
     }

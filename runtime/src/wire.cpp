@@ -16,10 +16,6 @@ std::string command_topic(std::uint32_t arm_id) { return "armada_command_" + std
 std::string ee_topic(std::uint32_t arm_id) { return "armada_ee_" + std::to_string(arm_id); }
 std::string watch_topic(std::uint32_t arm_id) { return "armada_watch_" + std::to_string(arm_id); }
 
-std::int64_t watch_every_steps(double control_period_s) {
-  return std::max<std::int64_t>(1, std::llround(kWatchPeriodS / control_period_s));
-}
-
 dds::Qos watch_qos() {
   dds::Qos q;
   q.best_effort().keep_last(1).volatile_();

@@ -25,15 +25,22 @@ matplotlib.use("Agg")  # headless: report runs on build machines and over ssh
 
 import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
 from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.transforms import blended_transform_factory  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
+from matplotlib.ticker import FixedLocator, MaxNLocator, NullFormatter  # noqa: E402
+from matplotlib.transforms import offset_copy  # noqa: E402
 
 EXIT_BAD_INPUT = 2
 DPI = 130
 MAX_POINTS = 4000  # per curve: beyond that a figure only grows, it shows nothing more
-LOG_FLOOR = 1e-16  # |q1 - f(q2)| is exactly 0 on many rows; log axes need a floor
-# trajectory.csv holds q with 9 significant digits (TrajectoryWriter's %.9g): differences of q1
-# and f(q2) smaller than that are rounding, not physics.
-CSV_RELATIVE_RESOLUTION = 1e-8
+LOG_FLOOR = 1e-16  # errors reach exactly 0 on some rows; log axes need a floor
+# trajectory.csv holds q with 9 significant digits (TrajectoryWriter's %.9g): q1 is off by at most
+# this times max(1, |q1|), so smaller differences of q1 and f(q2) are rounding, not physics.
+CSV_RESOLUTION_RAD = 5e-9
+MIN_ARROW_PATH_M = 1e-4  # a shorter end-effector path gets no direction arrowheads: it barely moved
+LONG_RUN_S = 60.0  # longer runs get a second column of panels on their first seconds
+JOINT_ZOOM_RUN_S = 10.0  # longer runs get a second velocity panel on their first seconds
+MIN_JOINT_SPAN_RAD = 0.01
+MAX_DECADE_LABELS = 8  # a log axis over more decades labels every 2nd (3rd, …) one
 EVENT_LABEL_CHARS = 34  # longer event texts are cut on figures (the HTML lists them whole)
 # Figures a run or sweep may write; ones not written this time are removed from OUT_DIR so it
 # never shows a figure of another run.
@@ -249,10 +256,39 @@ def segments(revision_column):
     return [(int(revision_column[a]), a, b) for a, b in zip(starts, ends)]
 
 
-def sample(n, keep=()):
-    """At most ~MAX_POINTS row indices, evenly spread, plus the rows in keep (revision edges)."""
-    picks = np.linspace(0, n - 1, min(n, MAX_POINTS)).round().astype(int)
-    return np.unique(np.concatenate([picks, np.asarray(keep, dtype=int)]))
+def sample(values, keep=()):
+    """Row indices to draw values from: at most ~MAX_POINTS, the rows in keep (revision edges) and
+    the ends. Min/max decimation: evenly spaced rows would skip a peak lasting a few milliseconds
+    (q̇ a step after t = 0), so every bucket gives the rows of its smallest and largest value, and
+    one non-finite row if it has any, so gaps stay gaps."""
+    values = np.asarray(values, dtype=float)
+    n = len(values)
+    keep = np.asarray(keep, dtype=int)
+    if n <= MAX_POINTS:
+        return np.arange(n)
+    buckets = MAX_POINTS // 2
+    size = -(-n // buckets)
+    padded = np.full(buckets * size, np.nan)
+    padded[:n] = values
+    grid = padded.reshape(buckets, size)
+    bad = ~np.isfinite(grid)
+    first = np.arange(buckets) * size
+    picks = [first + np.argmin(np.where(bad, np.inf, grid), axis=1),
+             first + np.argmax(np.where(bad, -np.inf, grid), axis=1),
+             (first + np.argmax(bad, axis=1))[bad.any(axis=1)], [0, n - 1], keep]
+    rows = np.unique(np.concatenate(picks).astype(int))
+    return rows[rows < n]  # the padding's rows
+
+
+def sample_all(columns, keep=()):
+    """sample() for curves drawn against the same rows (x and y of a path): the union of each's."""
+    return np.unique(np.concatenate([sample(c, keep) for c in columns]))
+
+
+def draw(ax, t, values, keep=(), *args, **kwargs):
+    """values against t through sample(): the curve's own extremes are the rows kept."""
+    rows = sample(values, keep)
+    return ax.plot(t[rows], values[rows], *args, **kwargs)
 
 
 # ---- figure helpers ----------------------------------------------------------------------------
@@ -276,14 +312,13 @@ def arm_label(arm):
 def mark_events(axes, events, t_range):
     """Dotted verticals on every time axis; the text only on the top one, to keep panels clear."""
     for n, ax in enumerate(axes):
-        where = blended_transform_factory(ax.transData, ax.transAxes)
         for e in events:
             if not t_range[0] <= e["t"] <= t_range[1]:
                 continue
             ax.axvline(e["t"], color="0.35", ls=":", lw=1.0, zorder=1)
             if n == 0:
-                ax.text(e["t"], 0.97, e["short"], transform=where, rotation=90, ha="right", va="top",
-                        fontsize=7, color="0.25", bbox={"fc": "white", "ec": "none", "alpha": 0.7, "pad": 1})
+                label_line(ax, e["t"], e["short"], fontsize=7, color="0.25",
+                           bbox={"fc": "white", "ec": "none", "alpha": 0.7, "pad": 1})
 
 
 def log_or_linear(ax, values, label):
@@ -324,7 +359,7 @@ def desired_edges(data, revisions):
     return next((r["edges"] for r in revisions if r["number"] == wanted), revisions[-1]["edges"])
 
 
-def plot_trajectories(data, arms, revisions, s, rows, out_dir, written):
+def plot_trajectories(data, arms, revisions, s, keep, out_dir, written):
     colours = arm_colours(arms)
     desired = np.array([number_list(p, 2, "DATA_JSON desired_final_m")
                         for p in listing(data, "desired_final_m", "DATA_JSON")]).reshape(-1, 2)
@@ -338,15 +373,17 @@ def plot_trajectories(data, arms, revisions, s, rows, out_dir, written):
             if tail in index_of and head in index_of:
                 pts = desired[[index_of[tail], index_of[head]]]
                 ax.plot(pts[:, 0], pts[:, 1], ls="--", color="0.45", lw=1.0, zorder=2)
-        ax.plot(desired[:, 0], desired[:, 1], "D", ms=5, mfc="none", mec="0.55", zorder=2)
+        # Small and above the end markers: a settled arm's ○ sits right on its desired point.
+        ax.plot(desired[:, 0], desired[:, 1], "D", ms=3.5, mfc="none", mec="0.15", mew=1.0, zorder=6)
         for a in arms:
             c, p = colours[a["id"]], f"arm{a['id']}_"
             x, y = s[p + "x_m"], s[p + "y_m"]
+            rows = sample_all((x, y), keep)
             ax.plot(x[rows], y[rows], color=c, lw=1.6, zorder=3)
             ax.plot(x[0], y[0], "x", color=c, ms=9, mew=2, zorder=4)
             ax.plot(x[-1], y[-1], "o", color=c, ms=8, mfc="none", mew=1.8, zorder=4)
             if len(a["curve"]):
-                ax.plot(a["curve"][:, 0], a["curve"][:, 1], ls="--", color=c, lw=1.1, alpha=0.8, zorder=2)
+                ax.plot(a["curve"][:, 0], a["curve"][:, 1], ls=":", color=c, lw=1.3, alpha=0.9, zorder=2)
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
     for a in arms:
@@ -359,20 +396,49 @@ def plot_trajectories(data, arms, revisions, s, rows, out_dir, written):
                 whole.plot([a["base"][0], elbows[0][k], s[p + "x_m"][ends[k]]],
                            [a["base"][1], elbows[1][k], s[p + "y_m"][ends[k]]], color=c, lw=2.2, alpha=alpha,
                            solid_capstyle="round", zorder=3)
+        direction_arrows(zoom, s[f"arm{a['id']}_x_m"], s[f"arm{a['id']}_y_m"], c)
     whole.set_aspect("equal", adjustable="datalim")
     whole.set_title("workspace: bases (■), arm poses at start (faint) and end")
     zoom_to_paths(zoom, arms, s, desired)
-    zoom.set_title("end-effector paths")
+    zoom.set_title("end-effector paths (arrowheads: direction of travel)")
     handles = [Line2D([], [], color=colours[a["id"]], lw=2, label=arm_label(a)) for a in arms]
     handles += [Line2D([], [], marker="x", color="k", ls="none", mew=2, label="start"),
                 Line2D([], [], marker="o", color="k", ls="none", mfc="none", label="end"),
-                Line2D([], [], marker="D", color="0.45", ls="--", mfc="none", label="desired formation (final)")]
+                Line2D([], [], marker=">", color="k", ls="-", lw=1.2, ms=6, label="direction of travel"),
+                Line2D([], [], marker="D", color="0.45", ls="--", ms=3.5, mfc="none", mec="0.15",
+                       label="desired formation (final)")]
     if any(a["pa"] for a in arms):
-        handles.append(Line2D([], [], color="0.3", ls="--", lw=1.1, label="PA reachable curve (Lemma 2.1)"))
+        handles.append(Line2D([], [], color="0.3", ls=":", lw=1.3, label="PA reachable curve (Lemma 2.1), arm colour"))
     fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 6), frameon=False)
     fig.suptitle(f"{data.get('scenario', '')}: end-effector trajectories")
     fig.tight_layout(rect=(0, 0.07 if len(handles) <= 6 else 0.1, 1, 0.97))
     save(fig, out_dir, "trajectories", "End-effector trajectories", written)
+
+
+def direction_arrows(ax, x, y, colour, fractions=(0.1, 0.3, 0.6)):
+    """Arrowheads at fractions of the path's arc length: a path that goes out and back along the
+    same curve otherwise reads as a one-way move whose start and end coincide. Each sits a few
+    points to the left of its direction of travel, so the way out and the way back show on
+    opposite sides of the line instead of on top of each other."""
+    finite = np.isfinite(x) & np.isfinite(y)
+    x, y = x[finite], y[finite]
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
+    if len(arc) < 2 or arc[-1] < MIN_ARROW_PATH_M:
+        return
+    for fraction in fractions:
+        head = min(int(np.searchsorted(arc, fraction * arc[-1])), len(arc) - 1)
+        # the direction over the last 1 % of arc before the head, not one step: steps of a
+        # settling arm are nanometres and their direction is noise
+        tail = min(int(np.searchsorted(arc, (fraction - 0.01) * arc[-1])), head - 1)
+        dx, dy = x[head] - x[tail], y[head] - y[tail]
+        norm = np.hypot(dx, dy)
+        if norm == 0:
+            continue
+        # the paths' axes keep x and y at one scale, so a data direction is a screen direction
+        lane = offset_copy(ax.transData, fig=ax.figure, x=-3.0 * dy / norm, y=3.0 * dx / norm, units="points")
+        ax.annotate("", xy=(x[head], y[head]), xytext=(x[tail], y[tail]), xycoords=lane, textcoords=lane,
+                    zorder=5, arrowprops={"arrowstyle": "-|>,head_length=0.7,head_width=0.35", "color": colour,
+                                          "lw": 0, "shrinkA": 0, "shrinkB": 0, "mutation_scale": 10})
 
 
 def zoom_to_paths(ax, arms, s, desired):
@@ -388,36 +454,79 @@ def zoom_to_paths(ax, arms, s, desired):
     ax.set_aspect("equal", adjustable="datalim")
 
 
-def plot_distance_errors(data, revisions, events, s, rows, out_dir, written):
+def early_window(t, share, floor_s):
+    """The first max(floor_s, share of the run) of t, as (t_end, one past its last row)."""
+    t_end = t[0] + max(floor_s, share * (t[-1] - t[0]))
+    return t_end, int(np.searchsorted(t, t_end, side="right"))
+
+
+def plot_distance_errors(data, revisions, events, s, out_dir, written):
     t, errors = s["t"], s["errors"]
     tolerance = number(field(data, "tolerance_m", "DATA_JSON"), "DATA_JSON tolerance_m")
+    long_run = t[-1] - t[0] > LONG_RUN_S
+    # In a long run the first seconds (the undershoot of some edges) are a few pixels wide: a
+    # second column shows them.
+    columns = 2 if long_run else 1
+    fig, axes = plt.subplots(2, columns, figsize=(13 if long_run else 10, 7), sharey="row", squeeze=False,
+                             gridspec_kw={"height_ratios": [3, 2], "width_ratios": [2.2, 1][:columns]})
+    windows = [(0, len(t))]
+    if long_run:
+        t_end, end_row = early_window(t, 0.05, 5.0)
+        windows.append((0, end_row))
+    ends = {number_: t[b - 1] for number_, _, b in segments(s["revision"])}
+    for (top, bottom), (first, end) in zip(axes.T, windows):
+        draw_distance_errors(top, bottom, revisions, s, tolerance, first, end)
+        t_range = (t[first], t[end - 1])
+        mark_revisions(top, bottom, revisions, events, t_range, ends)
+        mark_events((top, bottom), events, t_range)
+        for ax in (top, bottom):
+            ax.set_xlim(*t_range)
+        top.sharex(bottom)
+        top.tick_params(labelbottom=False)
+        bottom.set_xlabel("t [s]")
+    top, bottom = axes[:, 0]
+    top.set_ylabel("‖z_k‖ − d_k [m]")
+    handles, labels = top.get_legend_handles_labels()
+    top.legend(handles, labels, loc="upper right", ncol=max(1, (len(labels) + 1) // 6), title="edge (tail–head)")
+    bottom.set_ylabel("max |error| [m] (log scale)")
+    bottom.legend(loc="lower left")  # the error falls from the top left: this corner stays empty
+    title = f"{data.get('scenario', '')}: inter-agent distance errors"
+    if long_run:
+        axes[0, 0].set_title("whole run")
+        axes[0, 1].set_title(f"first {t_end - t[0]:.3g} s")
+        fig.suptitle(title)
+    else:
+        top.set_title(title)
+    fig.tight_layout()
+    save(fig, out_dir, "distance_errors", "Distance errors", written)
+
+
+def draw_distance_errors(top, bottom, revisions, s, tolerance, first, end):
+    """Rows first..end of the signed errors (top) and of the worst one (bottom, log)."""
+    t, errors = s["t"], s["errors"]
     by_number = {r["number"]: r for r in revisions}
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 7), sharex=True, gridspec_kw={"height_ratios": [3, 2]})
     top.axhspan(-tolerance, tolerance, color="tab:green", alpha=0.18, lw=0, label=f"±tolerance ({tolerance:g} m)")
     colour_of, cmap = {}, plt.get_cmap("tab10")
     for number_, a, b in segments(s["revision"]):
-        picked = rows[(rows >= a) & (rows < b)]  # lines break at revision changes: each is its own
+        a, b = max(a, first), min(b, end)
+        if a >= b:
+            continue
         for k, (tail, head, _) in enumerate(by_number[number_]["edges"]):
             label = f"{tail}–{head}"
-            first = label not in colour_of
+            fresh = label not in colour_of
             colour = colour_of.setdefault(label, cmap(len(colour_of) % cmap.N))
-            top.plot(t[picked], errors[picked, k], color=colour, lw=1.3, label=label if first else None)
-    top.set_ylabel("‖z_k‖ − d_k [m]")
-    top.legend(loc="upper right", ncol=max(1, (len(colour_of) + 1) // 5), title="edge (tail–head)")
-    worst = np.fmax.reduce(np.abs(errors), axis=1)
-    bottom.plot(t[rows], np.clip(worst[rows], LOG_FLOOR, None), color="k", lw=1.2, label="max_k |‖z_k‖ − d_k|")
+            # lines break at revision changes: each revision's edges are their own
+            draw(top, t[a:b], errors[a:b, k], (), color=colour, lw=1.3, label=label if fresh else None)
+    worst = np.clip(np.fmax.reduce(np.abs(errors[first:end]), axis=1), LOG_FLOOR, None)
+    draw(bottom, t[first:end], worst, (), color="k", lw=1.2, label="max_k |‖z_k‖ − d_k|")
     bottom.axhline(tolerance, color="tab:red", ls="--", lw=1.2, label="tolerance")
     bottom.set_yscale("log")
-    bottom.set_ylabel("max |error| [m] (log scale)")
-    bottom.set_xlabel("t [s]")
-    bottom.legend(loc="lower left")  # the error falls from the top left: this corner stays empty
-    ends = {number_: t[b - 1] for number_, _, b in segments(s["revision"])}
-    mark_revisions(top, bottom, revisions, events, (t[0], t[-1]), ends)
-    mark_events((top, bottom), events, (t[0], t[-1]))
-    top.set_xlim(t[0], t[-1])
-    top.set_title(f"{data.get('scenario', '')}: inter-agent distance errors")
-    fig.tight_layout()
-    save(fig, out_dir, "distance_errors", "Distance errors", written)
+
+
+def label_line(ax, x, text, **kwargs):
+    """Rotated text beside (not on) the vertical line at x, near the top of ax."""
+    ax.annotate(text, (x, 0.97), xycoords=ax.get_xaxis_transform(), xytext=(-3, 0), textcoords="offset points",
+                rotation=90, ha="right", va="top", **kwargs)
 
 
 def mark_revisions(top, bottom, revisions, events, t_range, ends):
@@ -425,75 +534,126 @@ def mark_revisions(top, bottom, revisions, events, t_range, ends):
     each revision that never settled (at the end of its time in force)."""
     several = len(revisions) > 1
     for r in revisions:
-        if not r["converged"] and r["number"] in ends:
+        if not r["converged"] and r["number"] in ends and t_range[0] <= ends[r["number"]] <= t_range[1]:
             bottom.text(ends[r["number"]], 0.96, (f"rev {r['number']} " if several else "") + "not settled ",
                         transform=bottom.get_xaxis_transform(), ha="right", va="top", fontsize=8, color="tab:red")
-        if r["t_start"] > t_range[0] and not any(abs(e["t"] - r["t_start"]) < 1e-9 for e in events):
+        if t_range[0] < r["t_start"] <= t_range[1] and not any(abs(e["t"] - r["t_start"]) < 1e-9 for e in events):
             for ax in (top, bottom):
                 ax.axvline(r["t_start"], color="0.35", ls="-.", lw=1.0)
-            top.text(r["t_start"], 0.97, f"revision {r['number']}", transform=top.get_xaxis_transform(),
-                     rotation=90, ha="right", va="top", fontsize=7)
+            label_line(top, r["t_start"], f"revision {r['number']}", fontsize=7)
         if r["settle"] is not None and t_range[0] <= r["settle"] <= t_range[1]:
             text = (f"rev {r['number']} " if several else "") + f"settled {r['settle']:.4g} s"
             for ax in (top, bottom):
                 ax.axvline(r["settle"], color="tab:green", ls="--", lw=1.2)
-            bottom.text(r["settle"], 0.96, text, transform=bottom.get_xaxis_transform(), rotation=90,
-                        ha="right", va="top", fontsize=7, color="darkgreen",
-                        bbox={"fc": "white", "ec": "none", "alpha": 0.7, "pad": 1})
+            label_line(bottom, r["settle"], text, fontsize=7, color="darkgreen",
+                       bbox={"fc": "white", "ec": "none", "alpha": 0.7, "pad": 1})
 
 
-def plot_joints(data, arms, events, s, rows, out_dir, written):
-    colours, t = arm_colours(arms), s["t"]
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
-    for a in arms:
+def plot_joints(data, arms, events, s, out_dir, written):
+    """A row per arm with q1 and q2 each on its own tight scale (the paper reads bands such as
+    0.950 < q2 < 1.050 off them), above the joint velocities: over the whole run and, when the
+    run is long, over its first seconds, where the motion is."""
+    colours, t, n = arm_colours(arms), s["t"], len(arms)
+    zoomed = t[-1] - t[0] > JOINT_ZOOM_RUN_S
+    height = 1.25 * n + 3.6
+    fig = plt.figure(figsize=(11, height))
+    grid = fig.add_gridspec(n + 1, 2, height_ratios=[1] * n + [2.4])
+    first = fig.add_subplot(grid[0, 0])
+    positions = [[first if k == 0 and j == 0 else fig.add_subplot(grid[k, j], sharex=first) for j in (0, 1)]
+                 for k in range(n)]
+    whole = fig.add_subplot(grid[n, 0] if zoomed else grid[n, :], sharex=first)
+    for (q1_ax, q2_ax), a in zip(positions, arms):
         p, c = f"arm{a['id']}_", colours[a["id"]]
-        top.plot(t[rows], s[p + "q1_rad"][rows], color=c, lw=1.3)
-        top.plot(t[rows], s[p + "q2_rad"][rows], color=c, lw=1.3, ls="--")
-        bottom.plot(t[rows], s[p + "q1_dot_rad_s"][rows], color=c, lw=1.3)
-        bottom.plot(t[rows], s[p + "q2_dot_rad_s"][rows], color=c, lw=1.3, ls="--")
-    top.set_ylabel("q [rad]")
-    bottom.set_ylabel("q̇ [rad/s]")
-    bottom.set_xlabel("t [s]")
+        for ax, key in ((q1_ax, "q1_rad"), (q2_ax, "q2_rad")):
+            draw(ax, t, s[p + key], (), color=c, lw=1.4)
+            tight_limits(ax, s[p + key])
+            ax.tick_params(labelbottom=False)
+        q1_ax.set_ylabel(arm_label(a), color=c)
+    positions[0][0].set_title("q1 [rad]")
+    positions[0][1].set_title("q2 [rad]")
+    velocity = [(whole, len(t))]
+    if zoomed:
+        velocity.append((fig.add_subplot(grid[n, 1], sharey=whole), early_window(t, 0.15, 3.0)[1]))
+    for ax, end in velocity:
+        for a in arms:
+            p, c = f"arm{a['id']}_", colours[a["id"]]
+            draw(ax, t[:end], s[p + "q1_dot_rad_s"][:end], (), color=c, lw=1.3)
+            draw(ax, t[:end], s[p + "q2_dot_rad_s"][:end], (), color=c, lw=1.3, ls="--")
+        ax.set_xlabel("t [s]")
+    whole.set_ylabel("q̇ [rad/s]")
+    if zoomed:
+        early, end = velocity[1]
+        early.set_xlim(t[0], t[end - 1])
+        early.set_title(f"q̇, first {t[end - 1] - t[0]:.3g} s", fontsize=9)
+        whole.set_title("q̇, whole run", fontsize=9)
+        mark_events((early,), events, (t[0], t[end - 1]))
+    # the event text on the velocity panel: the position rows are too short to hold it
+    mark_events([whole] + [ax for row in positions for ax in row], events, (t[0], t[-1]))
+    first.set_xlim(t[0], t[-1])
     handles = [Line2D([], [], color=colours[a["id"]], lw=2, label=arm_label(a)) for a in arms]
-    handles += [Line2D([], [], color="k", label="joint 1"), Line2D([], [], color="k", ls="--", label="joint 2")]
-    top.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
-    mark_events((top, bottom), events, (t[0], t[-1]))
-    top.set_xlim(t[0], t[-1])
-    top.set_title(f"{data.get('scenario', '')}: joint positions and velocities")
-    fig.tight_layout()
+    handles += [Line2D([], [], color="k", label="q̇1"), Line2D([], [], color="k", ls="--", label="q̇2")]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), frameon=False)
+    fig.suptitle(f"{data.get('scenario', '')}: joint positions and velocities")
+    fig.tight_layout(rect=(0, 0.4 / height, 1, 1))  # 0.4 in for the legend
     save(fig, out_dir, "joints", "Joint positions and velocities", written)
 
 
-def plot_lemma(data, arms, events, s, rows, out_dir, written):
+def tight_limits(ax, values):
+    """y limits hugging values, at least MIN_JOINT_SPAN_RAD wide (a held joint is a line, not noise
+    blown up to the panel's height), and ticks without an offset, so bands read off directly."""
+    finite = values[np.isfinite(values)]
+    if not finite.size:
+        return
+    lo, hi = float(finite.min()), float(finite.max())
+    middle, half = 0.5 * (lo + hi), 0.5 * max(hi - lo, MIN_JOINT_SPAN_RAD)
+    ax.set_ylim(middle - 1.08 * half, middle + 1.08 * half)
+    ax.yaxis.set_major_locator(MaxNLocator(nbins=4, steps=[1, 2, 2.5, 5, 10]))
+    ax.ticklabel_format(axis="y", useOffset=False)
+
+
+def plot_lemma(data, arms, events, s, out_dir, written):
     """One panel per PA arm (q1 and f(q2) on its own scale: arms sit radians apart) above one
-    panel of |q1 − f(q2)| for all of them."""
+    panel of q1 − f(q2) for all of them, drawn only where trajectory.csv's digits resolve it; the
+    headline is the run's own maximum, computed in double by the simulation."""
     pa_arms = [a for a in arms if a["pa"]]
-    colours, t, floors = arm_colours(arms), s["t"], []
+    colours, t = arm_colours(arms), s["t"]
     fig, axes = plt.subplots(len(pa_arms) + 1, 1, sharex=True, figsize=(10, 2.0 * len(pa_arms) + 3.6),
                              gridspec_kw={"height_ratios": [1] * len(pa_arms) + [1.6]})
-    deviation = axes[-1]
+    deviation, resolution, handles, resolved_any = axes[-1], 0.0, [], False
     for ax, a in zip(axes, pa_arms):
         p, c = f"arm{a['id']}_", colours[a["id"]]
         q1, f = s[p + "q1_rad"], s[p + "f_q2_rad"]
-        ax.plot(t[rows], q1[rows], color=c, lw=3.5, alpha=0.35, label="q1")
-        ax.plot(t[rows], f[rows], color="k", lw=1.0, ls="--", label="f(q2)")
+        draw(ax, t, q1, (), color=c, lw=3.5, alpha=0.35, label="q1")
+        draw(ax, t, f, (), color="k", lw=1.0, ls="--", label="f(q2)")
         ax.set_ylabel(f"arm {a['id']} [rad]")
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
-        # Dots, not a line: rounding makes the difference jump between 0 and a few digits' worth.
-        deviation.plot(t[rows], np.clip(np.abs(q1 - f)[rows], LOG_FLOOR, None), ".", ms=2, color=c,
-                       label=f"arm {a['id']}")
-        floors.append(np.nanmax(np.abs(q1)) * CSV_RELATIVE_RESOLUTION)
+        # trajectory.csv prints q1 with %.9g: rounding moves it by at most half a unit of the 9th
+        # digit, ≤ 5e-9·max(1, |q1|); series.csv prints f(q2) (from the unrounded q2) in full. A
+        # smaller difference is rounding, so it is not drawn.
+        bound = CSV_RESOLUTION_RAD * np.fmax(1.0, np.abs(q1))
+        difference = q1 - f
+        resolved = np.where(np.abs(difference) > bound, difference, np.nan)
+        resolution = max(resolution, float(np.nanmax(bound)))
         exact = field(summary_arm(data, a["id"]), "lemma_deviation_max_rad", "DATA_JSON summary arms", None)
-        if exact is not None:
-            deviation.axhline(max(number(exact, "lemma_deviation_max_rad"), LOG_FLOOR), color=c, ls="--",
-                              lw=1.2, label=f"arm {a['id']}: run max (summary)")
-    # Both come from CSV text, so their difference is only good to the digits written there; the
-    # run's own figure (computed in double) is the summary's lemma_deviation_max_rad.
-    deviation.axhspan(LOG_FLOOR, max(floors), color="0.6", alpha=0.25, lw=0, label="below trajectory.csv resolution")
-    deviation.set_yscale("log")
-    deviation.set_ylabel("|q1 − f(q2)| [rad] (log scale)")
+        label = f"arm {a['id']}: max |q1 − f(q2)| over the run (from the simulation, full precision): " + \
+            ("not in the summary" if exact is None else f"{number(exact, 'lemma_deviation_max_rad'):.2g} rad")
+        if np.isfinite(resolved).any():
+            resolved_any = True
+            draw(deviation, t, resolved, (), ".", ms=2.5, color=c)
+        else:
+            label += ";\nno sample of q1 − f(q2) exceeds it — below trajectory.csv's resolution"
+        handles.append(Line2D([], [], marker=".", ms=7, ls="none", color=c, label=label))
+    deviation.axhspan(-resolution, resolution, color="0.6", alpha=0.25, lw=0)
+    handles.append(Patch(color="0.6", alpha=0.25, label=f"trajectory.csv's resolution (≤ ±{resolution:.2g} rad): not drawn"))
+    if not resolved_any:
+        deviation.set_ylim(-4 * resolution, 4 * resolution)
+        deviation.text(0.5, 0.5, "below trajectory.csv's resolution: q1 and f(q2) agree in every digit written there",
+                       transform=deviation.transAxes, ha="center", va="center", fontsize=9, color="0.2",
+                       bbox={"fc": "white", "ec": "0.6", "pad": 4})
+    deviation.set_ylabel("q1 − f(q2) [rad]")
     deviation.set_xlabel("t [s]")
-    deviation.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
+    deviation.set_title("q1 − f(q2), only where trajectory.csv resolves it", fontsize=9)
+    deviation.legend(handles=handles, loc="upper left" if not resolved_any else "best")
     mark_events(axes, events, (t[0], t[-1]))
     axes[0].set_xlim(t[0], t[-1])
     axes[0].set_title(f"{data.get('scenario', '')}: Lemma 2.1 on the PA arms, q1 = f(q2)")
@@ -501,25 +661,40 @@ def plot_lemma(data, arms, events, s, rows, out_dir, written):
     save(fig, out_dir, "lemma", "Lemma 2.1: q1 against f(q2)", written)
 
 
-def plot_energy(data, events, s, rows, out_dir, written):
+def plot_energy(data, events, s, out_dir, written):
+    """V alone (m⁴) above the two energies in J: U = K_P·V + kinetic energy, and the kinetic energy."""
     t = s["t"]
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
-    potential, lyapunov = s["potential_V"][rows], s["lyapunov_U"][rows]
-    has_u = bool(np.isfinite(lyapunov).any())  # U is left empty when the arms' gains differ
-    both = np.concatenate([potential, lyapunov if has_u else []])
-    scaled = log_or_linear(top, both, "V [m⁴], U")
-    top.plot(t[rows], scaled[:len(rows)], color="tab:blue", lw=1.4, label="V (formation potential)")
-    if has_u:
-        top.plot(t[rows], scaled[len(rows):], color="tab:orange", lw=1.4, label="U (Lyapunov function)")
+    potential = log_or_linear(top, s["potential_V"], "V [m⁴]")
+    draw(top, t, potential, (), color="tab:blue", lw=1.4, label="V (formation potential)")
     top.legend(loc="upper right")
-    kinetic = log_or_linear(bottom, s["kinetic_J"][rows], "kinetic energy [J]")
-    bottom.plot(t[rows], kinetic, color="tab:purple", lw=1.3)
+    lyapunov, kinetic = s["lyapunov_U"], s["kinetic_J"]
+    has_u = bool(np.isfinite(lyapunov).any())  # U is left empty when the arms' gains differ
+    scaled = log_or_linear(bottom, np.concatenate([lyapunov, kinetic]) if has_u else kinetic, "energy [J]")
+    if has_u:
+        draw(bottom, t, scaled[:len(t)], (), color="tab:orange", lw=1.4, label="U = K_P·V + kinetic (Lyapunov function)")
+    draw(bottom, t, scaled[-len(t):], (), color="tab:purple", lw=1.3, label="kinetic energy")
+    bottom.legend(loc="upper right")
     bottom.set_xlabel("t [s]")
     mark_events((top, bottom), events, (t[0], t[-1]))
     top.set_xlim(t[0], t[-1])
+    decade_ticks((top, bottom))
     top.set_title(f"{data.get('scenario', '')}: potential, Lyapunov function and kinetic energy")
     fig.tight_layout()
     save(fig, out_dir, "energy", "Energy", written)
+
+
+def decade_ticks(axes):
+    """On the log y axes among axes, a label every stride-th decade and unlabelled minor ticks at
+    the rest, with one stride for all of them so the panels read alike."""
+    logs = [ax for ax in axes if ax.get_yscale() == "log"]
+    spans = [np.log10(ax.get_ylim()) for ax in logs]
+    stride = max([1] + [int(np.ceil((hi - lo) / MAX_DECADE_LABELS)) for lo, hi in spans])
+    for ax, (lo, hi) in zip(logs, spans):
+        decades = np.arange(np.floor(lo), np.ceil(hi) + 1)
+        ax.yaxis.set_major_locator(FixedLocator(10.0 ** decades[decades % stride == 0]))
+        ax.yaxis.set_minor_locator(FixedLocator(10.0 ** decades))
+        ax.yaxis.set_minor_formatter(NullFormatter())
 
 
 def plot_links(data, links, out_dir, written):
@@ -677,14 +852,13 @@ def render_run(data, base_dir, out_dir):
     links = parse_links(data)
     s = load_run_series(data, arms, revisions, base_dir)
     keep = [i for _, a, b in segments(s["revision"]) for i in (a, b - 1)]
-    rows = sample(len(s["t"]), keep)
     written = []
-    plot_trajectories(data, arms, revisions, s, rows, out_dir, written)
-    plot_distance_errors(data, revisions, events, s, rows, out_dir, written)
-    plot_joints(data, arms, events, s, rows, out_dir, written)
+    plot_trajectories(data, arms, revisions, s, keep, out_dir, written)
+    plot_distance_errors(data, revisions, events, s, out_dir, written)
+    plot_joints(data, arms, events, s, out_dir, written)
     if any(a["pa"] for a in arms):
-        plot_lemma(data, arms, events, s, rows, out_dir, written)
-    plot_energy(data, events, s, rows, out_dir, written)
+        plot_lemma(data, arms, events, s, out_dir, written)
+    plot_energy(data, events, s, out_dir, written)
     if links:
         plot_links(data, links, out_dir, written)
     return written, "report.html", run_html(data, revisions, events, links, out_dir, written)

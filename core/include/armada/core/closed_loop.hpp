@@ -43,6 +43,7 @@ class ClosedLoop {
   // Every emulated link's statistics (plant → agent, neighbour, agent → plant).
   [[nodiscard]] std::vector<LinkStats> link_stats() const;
   [[nodiscard]] std::uint64_t terms_dropped() const;
+  [[nodiscard]] const AgentCore& agent(std::size_t i) const { return agents_[i]; }
   [[nodiscard]] const std::vector<WatchdogStats>& watchdog_stats() const { return plant_.watchdog_stats(); }
 
  private:

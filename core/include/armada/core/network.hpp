@@ -142,6 +142,20 @@ class Inbox {
   std::optional<Item> newest_;
 };
 
+// How current the neighbour data an agent's command used was, for observers (the live view, the
+// records' link events): ok at most kLinkOkSteps behind its own step (lockstep is 0, real time
+// waits at most a tick); late beyond that but within `lost_after_steps` (the plant's command
+// watchdog, in steps); lost beyond, or no data yet (steps_behind < 0).
+enum class LinkHealth { kOk, kLate, kLost };
+inline constexpr std::int64_t kLinkOkSteps = 2;
+[[nodiscard]] LinkHealth link_health(std::int64_t steps_behind, std::int64_t lost_after_steps);
+[[nodiscard]] const char* link_health_name(LinkHealth health);  // "ok", "late", "lost"
+
+// Observers sample the formation every kWatchPeriodS of simulated time (50 Hz, as fast as a
+// person follows), at the same steps in every agent and in armada sim.
+inline constexpr double kWatchPeriodS = 0.02;
+[[nodiscard]] std::int64_t watch_every_steps(double control_period_s);
+
 // What an agent does with neighbour data that is old or missing.
 struct StalePolicy {
   enum class Kind {

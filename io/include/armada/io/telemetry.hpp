@@ -50,6 +50,23 @@ class TelemetryRecord {
   std::uint64_t unknown_arm_ = 0;
 };
 
+// Link health changes as /events records them: at each watch step (core::watch_every_steps), the
+// age of each neighbour's data an agent's command used, graded by core::link_health; an event
+// when a link's grade changes (every link starts ok, so ideal links give none). armada sim and
+// the recorder (from the watch samples) use the same bookkeeping.
+class LinkEvents {
+ public:
+  explicit LinkEvents(const core::SystemSpec& spec);
+  // The ages of `to`'s neighbours' data at step k; appends an Event per link whose grade changed.
+  void observe(std::uint32_t to, std::int64_t step, const std::map<std::uint32_t, std::int64_t>& ages,
+               std::vector<armada::telemetry::Event>& out);
+
+ private:
+  double period_s_;
+  std::int64_t lost_after_steps_;
+  std::map<std::pair<std::uint32_t, std::uint32_t>, core::LinkHealth> health_;  // (from, to)
+};
+
 // `armada sim --record`: what the simulator computed, step by step, on the same channels as
 // the distributed recorder. observe() after each step's commands (simulate's on_sample).
 class SimRecorder {
@@ -67,6 +84,8 @@ class SimRecorder {
   std::vector<armada::telemetry::Event> scheduled_;
   std::size_t next_event_ = 0;
   std::vector<std::uint64_t> watchdog_engagements_;
+  std::int64_t watch_every_;
+  LinkEvents links_;
   std::uint64_t last_step_ = 0;
 };
 

@@ -3,10 +3,9 @@
 // rendered as the page's /state.json (view/web/index.html reads it). Times are passed in.
 //
 // Link health, from the watch samples' neighbour ages (how many steps behind the agent's own
-// step the newest position of that neighbour was when it computed its command):
-//   ok    at most kLinkOkSteps behind (lockstep is 0; real time waits at most one tick);
-//   late  behind more, but within the plant's command watchdog (its timeout in steps);
-//   lost  further behind, no position yet, or the agent's sample older than kStaleAfter.
+// step the newest position of that neighbour was when it computed its command), graded by
+// core::link_health with the plant's command watchdog as the bound for lost; and lost whatever
+// the age when the agent's newest sample is older than kStaleAfter.
 #pragma once
 
 #include <chrono>
@@ -22,7 +21,6 @@
 
 namespace armada::runtime {
 
-inline constexpr std::int64_t kLinkOkSteps = 2;
 // An arm whose newest sample is older than this (wall time) shows as lost: 10 watch periods.
 inline constexpr std::chrono::milliseconds kStaleAfter{1000};
 

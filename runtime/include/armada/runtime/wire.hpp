@@ -35,6 +35,7 @@
 #include <vector>
 
 #include "armada.h"
+#include "armada/core/network.hpp"
 #include "armada/dds/dds.hpp"
 
 namespace armada::runtime {
@@ -43,10 +44,9 @@ namespace armada::runtime {
 [[nodiscard]] std::string command_topic(std::uint32_t arm_id);
 [[nodiscard]] std::string ee_topic(std::uint32_t arm_id);
 [[nodiscard]] std::string watch_topic(std::uint32_t arm_id);
-// Simulated time between two watch samples of an agent: 50 Hz, as fast as a person follows.
-inline constexpr double kWatchPeriodS = 0.02;
-// Steps between watch samples at this control period (≥ 1); every agent samples the same steps.
-[[nodiscard]] std::int64_t watch_every_steps(double control_period_s);
+// Watch samples: core::kWatchPeriodS of simulated time apart, core::watch_every_steps.
+using core::kWatchPeriodS;
+using core::watch_every_steps;
 [[nodiscard]] dds::Qos watch_qos();
 inline constexpr const char* kFormationTopic = "armada_formation";
 inline constexpr const char* kStatusTopic = "armada_status";
