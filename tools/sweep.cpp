@@ -270,7 +270,7 @@ int run_sweep(const SweepOptions& o) {
   std::ostringstream csv;
   csv << "index";
   for (const std::string& p : params) csv << "," << p;
-  csv << ",seed,status,settle_time_s,max_distance_error_m,messages_dropped,error\n";
+  csv << ",seed,status,settle_time_s,max_distance_error_m,messages_dropped,error,verdict\n";
   for (const Run& r : runs) {
     auto* row = results.add_rows();
     row->set_index(r.index);
@@ -288,12 +288,13 @@ int run_sweep(const SweepOptions& o) {
         csv << row->index();
         for (double v : row->values()) csv << "," << core::format_number(v);
         csv << "," << row->seed() << ",failed,," << core::format_number(row->max_distance_error_m()) << ",0,\""
-            << row->error() << "\"\n";
+            << row->error() << "\",\n";
         continue;
       }
       const double err = summary.max_distance_error_m();
       const bool diverged = !std::isfinite(err);
       row->set_status(summary.converged() ? "converged" : (diverged ? "diverged" : "not-converged"));
+      row->set_verdict(summary.verdict());
       if (summary.has_settle_time_s() && summary.converged()) row->set_settle_time_s(summary.settle_time_s());
       row->set_max_distance_error_m(diverged ? 1e300 : err);
       std::uint64_t dropped = 0;
@@ -305,7 +306,7 @@ int run_sweep(const SweepOptions& o) {
     csv << "," << row->seed() << "," << row->status() << ","
         << (row->has_settle_time_s() ? core::format_number(row->settle_time_s()) : "") << ","
         << core::format_number(row->max_distance_error_m()) << "," << row->messages_dropped() << ",\""
-        << row->error() << "\"\n";
+        << row->error() << "\"," << row->verdict() << "\n";
   }
   io::write_text_file(o.out_dir + "/results.csv", csv.str());
   io::write_text_file(o.out_dir + "/results.json", io::to_json(results));

@@ -1,11 +1,13 @@
 #include "armada/core/delay_analysis.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <complex>
 
 #include <Eigen/Eigenvalues>
 
 #include "armada/core/agent_core.hpp"
+#include "armada/core/closed_loop.hpp"
 
 namespace armada::core {
 
@@ -171,6 +173,21 @@ double DelayAnalysis::critical_period(double max_period_s) const {
     (evaluate(mid, 0, 0).stable() ? lo : hi) = mid;
   }
   return 0.5 * (lo + hi);
+}
+
+SettledStability settled_stability(const SystemSpec& spec) {
+  SystemSpec fine = spec;
+  fine.control_period_s = spec.control_period_s / 10;
+  // At most 10^6 fine steps (seconds of CPU): a run that has not settled by then says so.
+  fine.duration_s = std::min(spec.duration_s, 1e6 * fine.control_period_s);
+  const RunStats run = simulate(fine);
+  SettledStability out;
+  out.fine_run_converged = run.converged;
+  for (const ArmStats& arm : run.arms) out.q_settled.push_back(arm.final_state.q);
+  const DelayAnalysis settled(spec, out.q_settled);
+  out.spectral_radius = settled.evaluate(spec.control_period_s, 0, 0).spectral_radius;
+  out.critical_period_s = settled.critical_period(16.0 * spec.control_period_s);
+  return out;
 }
 
 }  // namespace armada::core

@@ -28,6 +28,11 @@ RunMonitor::RunMonitor(const SystemSpec& spec) : spec_(spec) {
     if (equal) common_kp_ = kp;
   }
   stats_.lyapunov_applicable = common_kp_.has_value();
+  for (const ArmSpec& arm : spec.arms) energy_kp_ += arm.gains.kp / static_cast<double>(spec.arms.size());
+  if (common_kp_) energy_kp_ = *common_kp_;
+  joint1_momentum_start_.assign(spec.arms.size(), 0.0);
+  joint1_free_.assign(spec.arms.size(), false);
+  trend_every_ = std::max<std::int64_t>(1, spec.step_count() / 100);
 }
 
 void RunMonitor::close_revision() {
@@ -82,6 +87,57 @@ void RunMonitor::observe(std::int64_t step, double t_s, std::span<const ArmState
     }
   }
   const double lyapunov = common_kp_ ? *common_kp_ * potential + kinetic : 0.0;
+
+  // The verdict's energy: its rise above the running minimum, within a revision.
+  const double energy = energy_kp_ * potential + kinetic;
+  if (new_revision || !have_previous_) {
+    revision_energy_start_ = energy;
+    energy_min_ = energy;
+    energy_min_t_ = t_s;
+    stats_.energy_initial = energy;
+  }
+  if (energy < energy_min_) {
+    energy_min_ = energy;
+    energy_min_t_ = t_s;
+  } else if (energy - energy_min_ > stats_.energy_rise) {
+    stats_.energy_rise = energy - energy_min_;
+    stats_.energy_rise_from_s = energy_min_t_;
+    stats_.energy_rise_to_s = t_s;
+    stats_.energy_rise_base = revision_energy_start_;
+  }
+  stats_.energy_final = energy;
+  stats_.kinetic_final_j = kinetic;
+  // Divergence and the conserved joint-1 momentum of arms whose joint 1 runs free.
+  for (std::size_t i = 0; i < states.size(); ++i) {
+    const ArmState& s = states[i];
+    const bool finite = s.q.allFinite() && s.q_dot.allFinite();
+    if (!stats_.diverged_at_s && !finite) stats_.diverged_at_s = t_s;
+    if (finite && s.q_dot.cwiseAbs().maxCoeff() > stats_.max_joint_speed_rad_s) {
+      stats_.max_joint_speed_rad_s = s.q_dot.cwiseAbs().maxCoeff();
+      stats_.max_joint_speed_at_s = t_s;
+    }
+    const ArmSpec& arm = spec_.arms[i];
+    const bool free = arm.actuation == Actuation::kPassiveActive || spec_.faults.joint1_failed(arm.id, t_s);
+    if (!free || !finite) continue;
+    const double p1 = joint1_momentum(arm.model, s.q, s.q_dot);
+    if (!joint1_free_[i]) {
+      joint1_free_[i] = true;
+      joint1_momentum_start_[i] = p1;
+    }
+    ArmStats& a = stats_.arms[i];
+    a.joint1_momentum_drift = std::max(a.joint1_momentum_drift.value_or(0.0), std::abs(p1 - joint1_momentum_start_[i]));
+  }
+  if (step % trend_every_ == 0 || step == spec_.step_count()) {
+    TrendSample sample{.t_s = t_s,
+                       .potential = potential,
+                       .energy = energy,
+                       .kinetic_j = kinetic,
+                       .max_error_m = errors.size() ? errors.cwiseAbs().maxCoeff() : 0.0,
+                       .revision = formation.revision,
+                       .q = {}};
+    for (const ArmState& s : states) sample.q.push_back(s.q);
+    stats_.trend.push_back(std::move(sample));
+  }
 
   if (!have_previous_) {
     stats_.potential_initial = potential;

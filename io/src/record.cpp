@@ -1,5 +1,7 @@
 #include "armada/io/record.hpp"
 
+#include "armada/core/verdict.hpp"
+
 
 
 
@@ -76,6 +78,7 @@ armada::record::RunSummary make_summary(const LoadedScenario& scenario, const co
     out->set_q2_min_rad(a.q2_min_rad);
     out->set_q2_max_rad(a.q2_max_rad);
     if (a.lemma_deviation_max_rad) out->set_lemma_deviation_max_rad(*a.lemma_deviation_max_rad);
+    if (a.joint1_momentum_drift) out->set_joint1_momentum_drift(*a.joint1_momentum_drift);
     if (i < stats.watchdog.size()) {
       out->set_watchdog_engagements(stats.watchdog[i].engagements);
       out->set_watchdog_safe_steps(stats.watchdog[i].safe_steps);
@@ -104,6 +107,27 @@ armada::record::RunSummary make_summary(const LoadedScenario& scenario, const co
     if (r.settle_time_s) out->set_settle_time_s(*r.settle_time_s);
     out->set_max_error_final_m(r.max_error_final_m);
   }
+  // The verdict; when the loop pumps energy, where a finer run settles says which period holds.
+  std::optional<double> critical;
+  const core::VerdictReport first = core::judge(spec, stats);
+  if (first.verdict == core::Verdict::kEnergyPumping || first.verdict == core::Verdict::kDiverged ||
+      !first.warnings.empty()) {
+    if (stats.energy_rise > core::kPumpingRise * std::max(stats.energy_rise_base, 1e-300)) {
+      const core::SettledStability settled = core::settled_stability(spec);
+      if (settled.fine_run_converged) critical = settled.critical_period_s;
+    }
+  }
+  const core::VerdictReport verdict = critical ? core::judge(spec, stats, critical) : first;
+  s.set_verdict(core::verdict_name(verdict.verdict));
+  s.set_verdict_text(verdict.text);
+  if (verdict.time_left_s) s.set_time_left_s(*verdict.time_left_s);
+  if (verdict.suggested_period_s) s.set_suggested_period_s(*verdict.suggested_period_s);
+  for (const std::string& w : verdict.warnings) s.add_verdict_warnings(w);
+  s.set_energy_rise(stats.energy_rise);
+  s.set_energy_rise_from_s(stats.energy_rise_from_s);
+  s.set_energy_rise_to_s(stats.energy_rise_to_s);
+  s.set_kinetic_final_j(stats.kinetic_final_j);
+  if (stats.diverged_at_s) s.set_diverged_at_s(*stats.diverged_at_s);
   return s;
 }
 
@@ -342,20 +366,15 @@ armada::record::Analysis analyze(const LoadedScenario& scenario, const DelayOpti
     // approaches). Unstable there too: a run cannot settle, a problem. Stable there: a warning.
     const double radius = report->rates(0).spectral_radius();
     if (radius > 1.0 + 1e-9) {
-      core::SystemSpec fine = spec;
-      fine.control_period_s = spec.control_period_s / 10;
-      const core::RunStats run = core::simulate(fine);
-      std::vector<core::Vec2> q_settled;
-      for (const core::ArmStats& arm : run.arms) q_settled.push_back(arm.final_state.q);
-      const core::DelayAnalysis settled(spec, q_settled);
-      const double settled_radius = settled.evaluate(spec.control_period_s, 0, 0).spectral_radius;
+      const core::SettledStability settled = core::settled_stability(spec);
+      const double settled_radius = settled.spectral_radius;
       report->set_settled_spectral_radius(settled_radius);
-      report->set_settled_critical_period_s(settled.critical_period(16.0 * spec.control_period_s));
+      report->set_settled_critical_period_s(settled.critical_period_s);
       const std::string at_found = "the sampled-data loop linearised at the formation the reachability search found is "
                                    "unstable at the scenario's control period " +
                                    core::format_number(spec.control_period_s * 1e3) + " ms (spectral radius " +
                                    core::format_number(radius) + ")";
-      if (!run.converged || settled_radius > 1.0 + 1e-9) {
+      if (!settled.fine_run_converged || settled_radius > 1.0 + 1e-9) {
         ok = false;
         a.add_problems(at_found + ", and so it is where a run from q(0) settles (spectral radius " +
                        core::format_number(settled_radius) + "): shorten the period below the critical " +
@@ -378,12 +397,13 @@ std::string describe(const armada::record::RunSummary& s) {
   if (s.converged()) {
     out << "converged, settle time " << format_double(s.settle_time_s(), 4) << " s";
   } else {
-    out << "NOT converged";
+    out << "NOT converged: " << (s.verdict_text().empty() ? std::string("no verdict") : s.verdict_text());
   }
   out << "; max |distance error| " << format_double(s.max_distance_error_m(), 3) << " m (tolerance "
       << format_double(s.tolerance_m(), 3) << " m) after " << format_double(s.duration_s(), 4)
       << " s, " << s.steps() << " steps of " << format_double(s.control_period_s() * 1e3, 3)
       << " ms\n";
+  for (const std::string& w : s.verdict_warnings()) out << "  warning: " << w << "\n";
   for (const auto& e : s.edges()) {
     out << "  edge (" << e.tail() << ", " << e.head() << "): distance "
         << format_double(e.distance_final_m(), 6) << " m, desired "

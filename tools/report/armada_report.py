@@ -40,6 +40,7 @@ MIN_ARROW_PATH_M = 1e-4  # a shorter end-effector path gets no direction arrowhe
 LONG_RUN_S = 60.0  # longer runs get a second column of panels on their first seconds
 JOINT_ZOOM_RUN_S = 10.0  # longer runs get a second velocity panel on their first seconds
 MIN_JOINT_SPAN_RAD = 0.01
+MOTION_SHARE = 0.05  # joints faster than this share of the run's peak |q̇| count as "in motion"
 MAX_DECADE_LABELS = 8  # a log axis over more decades labels every 2nd (3rd, …) one
 EVENT_LABEL_CHARS = 34  # longer event texts are cut on figures (the HTML lists them whole)
 # Figures a run or sweep may write; ones not written this time are removed from OUT_DIR so it
@@ -404,7 +405,8 @@ def plot_trajectories(data, arms, revisions, s, keep, out_dir, written):
     handles = [Line2D([], [], color=colours[a["id"]], lw=2, label=arm_label(a)) for a in arms]
     handles += [Line2D([], [], marker="x", color="k", ls="none", mew=2, label="start"),
                 Line2D([], [], marker="o", color="k", ls="none", mfc="none", label="end"),
-                Line2D([], [], marker=">", color="k", ls="-", lw=1.2, ms=6, label="direction of travel"),
+                Line2D([], [], marker=arrowhead(1.0, 0.0), color="k", ls="-", lw=1.2, ms=7, mew=0,
+                       label="direction of travel"),
                 Line2D([], [], marker="D", color="0.45", ls="--", ms=3.5, mfc="none", mec="0.15",
                        label="desired formation (final)")]
     if any(a["pa"] for a in arms):
@@ -434,11 +436,17 @@ def direction_arrows(ax, x, y, colour, fractions=(0.1, 0.3, 0.6)):
         norm = np.hypot(dx, dy)
         if norm == 0:
             continue
-        # the paths' axes keep x and y at one scale, so a data direction is a screen direction
+        # The paths' axes keep x and y at one scale, so a data direction is a screen direction. A
+        # marker, not an annotate arrow: that one's head flips when its shaft is shorter than it.
         lane = offset_copy(ax.transData, fig=ax.figure, x=-3.0 * dy / norm, y=3.0 * dx / norm, units="points")
-        ax.annotate("", xy=(x[head], y[head]), xytext=(x[tail], y[tail]), xycoords=lane, textcoords=lane,
-                    zorder=5, arrowprops={"arrowstyle": "-|>,head_length=0.7,head_width=0.35", "color": colour,
-                                          "lw": 0, "shrinkA": 0, "shrinkB": 0, "mutation_scale": 10})
+        ax.plot(x[head], y[head], marker=arrowhead(dx / norm, dy / norm), ms=8, mew=0, color=colour,
+                transform=lane, zorder=5)
+
+
+def arrowhead(ux, uy):
+    """A marker: a notched arrowhead pointing along the unit vector (ux, uy)."""
+    shape = np.array([[1.0, 0.0], [-0.7, 0.7], [-0.3, 0.0], [-0.7, -0.7], [1.0, 0.0]])
+    return shape @ np.array([[ux, uy], [-uy, ux]])
 
 
 def zoom_to_paths(ax, arms, s, desired):
@@ -461,7 +469,7 @@ def early_window(t, share, floor_s):
 
 
 def plot_distance_errors(data, revisions, events, s, out_dir, written):
-    t, errors = s["t"], s["errors"]
+    t = s["t"]
     tolerance = number(field(data, "tolerance_m", "DATA_JSON"), "DATA_JSON tolerance_m")
     long_run = t[-1] - t[0] > LONG_RUN_S
     # In a long run the first seconds (the undershoot of some edges) are a few pixels wide: a
@@ -569,11 +577,13 @@ def plot_joints(data, arms, events, s, out_dir, written):
             tight_limits(ax, s[p + key])
             ax.tick_params(labelbottom=False)
         q1_ax.set_ylabel(arm_label(a), color=c)
+    for ax in positions[-1]:  # the velocity panel below the q2 column may be a zoom: say which t this is
+        ax.tick_params(labelbottom=True)
     positions[0][0].set_title("q1 [rad]")
     positions[0][1].set_title("q2 [rad]")
     velocity = [(whole, len(t))]
     if zoomed:
-        velocity.append((fig.add_subplot(grid[n, 1], sharey=whole), early_window(t, 0.15, 3.0)[1]))
+        velocity.append((fig.add_subplot(grid[n, 1], sharey=whole), motion_window(arms, s)))
     for ax, end in velocity:
         for a in arms:
             p, c = f"arm{a['id']}_", colours[a["id"]]
@@ -581,21 +591,35 @@ def plot_joints(data, arms, events, s, out_dir, written):
             draw(ax, t[:end], s[p + "q2_dot_rad_s"][:end], (), color=c, lw=1.3, ls="--")
         ax.set_xlabel("t [s]")
     whole.set_ylabel("q̇ [rad/s]")
+    # a little room left of t0: the fastest q̇ is often the first step's, under the spine otherwise
+    whole.set_xlim(t[0] - 0.01 * (t[-1] - t[0]), t[-1])
     if zoomed:
         early, end = velocity[1]
-        early.set_xlim(t[0], t[end - 1])
+        early.set_xlim(t[0] - 0.01 * (t[end - 1] - t[0]), t[end - 1])
         early.set_title(f"q̇, first {t[end - 1] - t[0]:.3g} s", fontsize=9)
         whole.set_title("q̇, whole run", fontsize=9)
         mark_events((early,), events, (t[0], t[end - 1]))
     # the event text on the velocity panel: the position rows are too short to hold it
     mark_events([whole] + [ax for row in positions for ax in row], events, (t[0], t[-1]))
-    first.set_xlim(t[0], t[-1])
     handles = [Line2D([], [], color=colours[a["id"]], lw=2, label=arm_label(a)) for a in arms]
     handles += [Line2D([], [], color="k", label="q̇1"), Line2D([], [], color="k", ls="--", label="q̇2")]
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), frameon=False)
     fig.suptitle(f"{data.get('scenario', '')}: joint positions and velocities")
     fig.tight_layout(rect=(0, 0.4 / height, 1, 1))  # 0.4 in for the legend
     save(fig, out_dir, "joints", "Joint positions and velocities", written)
+
+
+def motion_window(arms, s):
+    """One past the last row of the early velocity panel: 1.5 times as long as it takes every
+    |q̇| to fall below MOTION_SHARE of its peak for good, within [3 s, max(3 s, 15 % of the run)]."""
+    t = s["t"]
+    speed = np.fmax.reduce([np.abs(s[f"arm{a['id']}_{key}"]) for a in arms
+                            for key in ("q1_dot_rad_s", "q2_dot_rad_s")], axis=0)
+    moving = np.flatnonzero(speed > MOTION_SHARE * np.nanmax(speed)) if np.isfinite(speed).any() else []
+    settled_s = t[moving[-1]] - t[0] if len(moving) else 0.0
+    longest_s = max(3.0, 0.15 * (t[-1] - t[0]))
+    t_end = t[0] + min(max(3.0, 1.5 * settled_s), longest_s)
+    return int(np.searchsorted(t, t_end, side="right"))
 
 
 def tight_limits(ax, values):
@@ -644,7 +668,8 @@ def plot_lemma(data, arms, events, s, out_dir, written):
             label += ";\nno sample of q1 − f(q2) exceeds it — below trajectory.csv's resolution"
         handles.append(Line2D([], [], marker=".", ms=7, ls="none", color=c, label=label))
     deviation.axhspan(-resolution, resolution, color="0.6", alpha=0.25, lw=0)
-    handles.append(Patch(color="0.6", alpha=0.25, label=f"trajectory.csv's resolution (≤ ±{resolution:.2g} rad): not drawn"))
+    handles.append(Patch(color="0.6", alpha=0.25,
+                         label=f"trajectory.csv's resolution (≤ ±{resolution:.2g} rad): not drawn"))
     if not resolved_any:
         deviation.set_ylim(-4 * resolution, 4 * resolution)
         deviation.text(0.5, 0.5, "below trajectory.csv's resolution: q1 and f(q2) agree in every digit written there",
@@ -672,7 +697,8 @@ def plot_energy(data, events, s, out_dir, written):
     has_u = bool(np.isfinite(lyapunov).any())  # U is left empty when the arms' gains differ
     scaled = log_or_linear(bottom, np.concatenate([lyapunov, kinetic]) if has_u else kinetic, "energy [J]")
     if has_u:
-        draw(bottom, t, scaled[:len(t)], (), color="tab:orange", lw=1.4, label="U = K_P·V + kinetic (Lyapunov function)")
+        draw(bottom, t, scaled[:len(t)], (), color="tab:orange", lw=1.4,
+             label="U = K_P·V + kinetic (Lyapunov function)")
     draw(bottom, t, scaled[-len(t):], (), color="tab:purple", lw=1.3, label="kinetic energy")
     bottom.legend(loc="upper right")
     bottom.set_xlabel("t [s]")

@@ -49,4 +49,16 @@ class DelayAnalysis {
   std::vector<Vec2> q_eq_;
 };
 
+// Where a run from q(0) really settles, and how stable the loop is there: the formation's
+// equilibria form a set, and the loop's stability differs over it. A run at a tenth of the
+// scenario's period (which the continuous-time law approaches) gives the configuration; the
+// loop is linearised there at the scenario's period.
+struct SettledStability {
+  bool fine_run_converged = false;
+  std::vector<Vec2> q_settled;
+  double spectral_radius = 0.0;    // at the scenario's period, no delays
+  double critical_period_s = 0.0;  // searched up to 16 periods
+};
+[[nodiscard]] SettledStability settled_stability(const SystemSpec& spec);
+
 }  // namespace armada::core

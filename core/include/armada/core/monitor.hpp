@@ -24,6 +24,21 @@ struct ArmStats {
   double q2_max_rad = -std::numeric_limits<double>::infinity();
   // PA arms only: max |q1 − f(q2)| over the run (Lemma 2.1 says 0 up to integration error).
   std::optional<double> lemma_deviation_max_rad;
+  // Arms whose joint 1 gets no torque (PA arms, and from its fault on a failed joint 1): the
+  // largest change of the joint-1 momentum p1 = M11 q̇1 + M12 q̇2, which is conserved then
+  // [kg m²/s]; nothing for an arm whose joint 1 is driven throughout.
+  std::optional<double> joint1_momentum_drift;
+};
+
+// A sample of the run's course, kept about every 1 % of the run, for the verdict's trends.
+struct TrendSample {
+  double t_s = 0.0;
+  double potential = 0.0;      // V
+  double energy = 0.0;         // U = K_P V + kinetic (K_P: the arms' mean if they differ)
+  double kinetic_j = 0.0;
+  double max_error_m = 0.0;
+  std::uint32_t revision = 0;
+  std::vector<Vec2> q;         // per arm
 };
 
 struct EdgeStats {
@@ -62,7 +77,28 @@ struct RunStats {
   std::vector<LinkStats> links;
   std::uint64_t edge_terms_dropped = 0;
   std::vector<WatchdogStats> watchdog;  // per arm, filled by whoever runs the plant
+
+  // For the verdict (core/verdict.hpp). Energy U = K_P V + kinetic, with the arms' mean K_P when
+  // they differ (then it is not the paper's Lyapunov function, only a measure of the motion).
+  double energy_initial = 0.0;     // U at the start of the last revision
+  double energy_final = 0.0;
+  double kinetic_final_j = 0.0;
+  // The largest rise of U above its running minimum within a revision (a revision changes U by
+  // definition): by how much, from the time of that minimum to the time of the peak.
+  double energy_rise = 0.0;
+  double energy_rise_from_s = 0.0;
+  double energy_rise_to_s = 0.0;
+  double energy_rise_base = 0.0;  // U at the start of the revision the rise happened in
+  // A state not finite: from when. And the fastest joint of the run, and when.
+  std::optional<double> diverged_at_s;
+  double max_joint_speed_rad_s = 0.0;
+  double max_joint_speed_at_s = 0.0;
+  std::vector<TrendSample> trend;
 };
+
+// A joint faster than this at the end is no motion these arms can make (the paper's arms move at
+// < 1 rad/s): the run has blown up.
+inline constexpr double kDivergedSpeedRadS = 1e3;
 
 class RunMonitor {
  public:
@@ -94,6 +130,13 @@ class RunMonitor {
   std::optional<Formation> graph_;  // of the current revision
   Eigen::VectorXd last_distances_;
   Eigen::VectorXd last_errors_;
+  double energy_kp_ = 0.0;               // K_P in U: the common one, or the mean
+  double energy_min_ = 0.0;              // running minimum of U in this revision
+  double energy_min_t_ = 0.0;
+  double revision_energy_start_ = 0.0;
+  std::vector<double> joint1_momentum_start_;  // per arm, once its joint 1 runs free
+  std::vector<bool> joint1_free_;
+  std::int64_t trend_every_ = 1;
 };
 
 }  // namespace armada::core

@@ -1,0 +1,56 @@
+// Why a run ended as it did, from what core::RunMonitor kept: the first line of every run's
+// report and summary.json's `verdict`. In order of precedence when a run did not converge:
+//   diverged           a state not finite, or a joint faster than kDivergedSpeedRadS at the end;
+//   energy pumping     U = K_P V + kinetic rose by more than kPumpingRise of its value at the
+//                      revision's start above its running minimum: the sampled-data loop feeds
+//                      energy in (the continuous-time law only takes it out);
+//   inaccurate         a conserved quantity drifted: a PA arm's |q1 − f(q2)| beyond
+//                      kLemmaDriftRad, or a free joint 1's momentum beyond kMomentumDrift; or a
+//                      joint turned more than kMaxTurnPerPeriodRad in one control period;
+//   stalled            at rest (kinetic energy below kRestFraction of U at the start) with the
+//                      distance error no longer falling: an equilibrium that is not the
+//                      formation (distance-based gradient laws have such equilibria);
+//   still converging   the distance error still falling at the end: with the rate of its last
+//                      fifth, the time it would take to reach the tolerance;
+//   not converged      none of these (moving, but not towards the formation).
+// A converged run is `converged`; an inaccurate integration or an energy rise then is a warning.
+// Thresholds and their reasons are in docs/verdicts.md; the paper's cases sit orders of
+// magnitude inside each.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "armada/core/monitor.hpp"
+#include "armada/core/system.hpp"
+
+namespace armada::core {
+
+enum class Verdict { kConverged, kStillConverging, kStalled, kEnergyPumping, kInaccurate, kDiverged, kNotConverged };
+
+// "converged", "still-converging", "stalled", "energy-pumping", "inaccurate", "diverged",
+// "not-converged": what summary.json and sweep rows carry.
+[[nodiscard]] const char* verdict_name(Verdict verdict);
+
+inline constexpr double kPumpingRise = 0.01;      // paper cases: ≤ 1e-5 of U(0) (the zero-order hold)
+inline constexpr double kLemmaDriftRad = 1e-6;    // paper cases: ≤ 1e-12 rad with RK4 at 1 ms
+inline constexpr double kMomentumDrift = 1e-6;    // kg m²/s; paper cases: ≤ 1e-13
+inline constexpr double kRestFraction = 1e-9;     // kinetic energy "at rest" against U at the start
+inline constexpr double kMaxTurnPerPeriodRad = 0.1;  // paper cases: ≤ 3e-4 rad (0.3 rad/s at 1 ms)
+inline constexpr double kStillFallingRatio = 0.99;  // error over the last fifth fell by more than 1 %
+
+struct VerdictReport {
+  Verdict verdict = Verdict::kNotConverged;
+  std::string text;  // one line: the cause and the number that shows it
+  std::optional<double> time_left_s;          // still converging: estimated time to the tolerance
+  std::optional<double> suggested_period_s;   // energy pumping: a period that would hold it (if known)
+  std::vector<std::string> warnings;          // for a converged run: what still deserves a look
+};
+
+// `critical_period_s`: the control period below which the loop is stable where a run settles,
+// when the caller computed it (settled_critical_period); the pumping verdict names it.
+[[nodiscard]] VerdictReport judge(const SystemSpec& spec, const RunStats& stats,
+                                  std::optional<double> critical_period_s = std::nullopt);
+
+}  // namespace armada::core

@@ -1,0 +1,150 @@
+#include "armada/core/verdict.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "armada/core/format.hpp"
+
+namespace armada::core {
+namespace {
+
+std::string ms(double s) { return format_number(std::round(s * 1e6) / 1e3) + " ms"; }
+std::string seconds(double s) { return format_number(std::round(s * 100) / 100) + " s"; }
+std::string sci(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.3g", v);
+  return buf;
+}
+
+// The worst drift of a conserved quantity, named, or nothing within the bounds.
+std::optional<std::string> integration_drift(const SystemSpec& spec, const RunStats& stats) {
+  for (std::size_t i = 0; i < stats.arms.size(); ++i) {
+    const ArmStats& a = stats.arms[i];
+    const std::string advice = " (the period " + ms(spec.control_period_s) + " in " + std::to_string(spec.substeps) +
+                               " substeps is too coarse for this motion: raise substeps or shorten the period)";
+    if (a.lemma_deviation_max_rad && *a.lemma_deviation_max_rad > kLemmaDriftRad) {
+      return "arm " + std::to_string(a.id) + "'s |q1 - f(q2)| reached " + sci(*a.lemma_deviation_max_rad) +
+             " rad (Lemma 2.1 keeps it 0; bound " + sci(kLemmaDriftRad) + ")" + advice;
+    }
+    if (a.joint1_momentum_drift && *a.joint1_momentum_drift > kMomentumDrift) {
+      return "arm " + std::to_string(a.id) + "'s joint-1 momentum, conserved while joint 1 gets no torque, drifted by " +
+             sci(*a.joint1_momentum_drift) + " kg m^2/s (bound " + sci(kMomentumDrift) + ")" + advice;
+    }
+  }
+  const double turn = stats.max_joint_speed_rad_s * spec.control_period_s;
+  if (turn > kMaxTurnPerPeriodRad) {
+    return "a joint reached " + sci(stats.max_joint_speed_rad_s) + " rad/s at t = " + seconds(stats.max_joint_speed_at_s) +
+           ", " + sci(turn) + " rad in one control period of " + ms(spec.control_period_s) + " (bound " +
+           format_number(kMaxTurnPerPeriodRad) + " rad): the torques are too large for this period";
+  }
+  return std::nullopt;
+}
+
+bool pumping(const RunStats& stats) {
+  return stats.energy_rise > kPumpingRise * std::max(stats.energy_rise_base, 1e-300);
+}
+
+std::string pumping_text(const SystemSpec& spec, const RunStats& stats, std::optional<double> critical) {
+  std::string text = "the sampled-data loop pumps energy: U rose by " + sci(stats.energy_rise) + " (" +
+                     sci(stats.energy_rise / std::max(stats.energy_rise_base, 1e-300)) + " times its start value) from t = " +
+                     seconds(stats.energy_rise_from_s) + " to " + seconds(stats.energy_rise_to_s) + " at a control period of " +
+                     ms(spec.control_period_s);
+  if (critical && *critical < spec.control_period_s) {
+    text += "; where a finer run settles the loop is stable below " + ms(*critical) + ": use a shorter period";
+  } else {
+    text += "; try a shorter control period (armada analyze --delay gives the critical one)";
+  }
+  return text;
+}
+
+// The last fifth of the run's trend, within its last revision.
+std::pair<const TrendSample*, const TrendSample*> last_fifth(const RunStats& stats) {
+  if (stats.trend.size() < 2) return {nullptr, nullptr};
+  const TrendSample& last = stats.trend.back();
+  const double from = last.t_s - 0.2 * (last.t_s - stats.trend.front().t_s);
+  const TrendSample* start = nullptr;
+  for (const TrendSample& s : stats.trend) {
+    if (s.revision == last.revision && s.t_s >= from) {
+      start = &s;
+      break;
+    }
+  }
+  if (start == nullptr || start == &last) return {nullptr, nullptr};
+  return {start, &last};
+}
+
+}  // namespace
+
+const char* verdict_name(Verdict verdict) {
+  switch (verdict) {
+    case Verdict::kConverged: return "converged";
+    case Verdict::kStillConverging: return "still-converging";
+    case Verdict::kStalled: return "stalled";
+    case Verdict::kEnergyPumping: return "energy-pumping";
+    case Verdict::kInaccurate: return "inaccurate";
+    case Verdict::kDiverged: return "diverged";
+    case Verdict::kNotConverged: return "not-converged";
+  }
+  return "not-converged";
+}
+
+VerdictReport judge(const SystemSpec& spec, const RunStats& stats, std::optional<double> critical_period_s) {
+  VerdictReport r;
+  const std::optional<std::string> drift = integration_drift(spec, stats);
+  const bool blown_up = stats.diverged_at_s || (!stats.trend.empty() && stats.max_joint_speed_rad_s > kDivergedSpeedRadS &&
+                                                 stats.trend.back().kinetic_j > stats.energy_initial);
+  if (stats.converged && !blown_up) {
+    r.verdict = Verdict::kConverged;
+    r.text = "converged";
+    if (drift) r.warnings.push_back("integration inaccurate: " + *drift);
+    if (pumping(stats)) r.warnings.push_back(pumping_text(spec, stats, critical_period_s));
+    return r;
+  }
+  if (blown_up) {
+    r.verdict = Verdict::kDiverged;
+    r.text = stats.diverged_at_s ? "diverged at t = " + seconds(*stats.diverged_at_s) + " (a state not finite)"
+                                 : "diverged: a joint reached " + sci(stats.max_joint_speed_rad_s) + " rad/s and the arms "
+                                   "end with more kinetic energy than they started with potential energy";
+    if (pumping(stats)) r.text += "; before it, " + pumping_text(spec, stats, critical_period_s);
+    if (pumping(stats) && critical_period_s && *critical_period_s < spec.control_period_s) {
+      r.suggested_period_s = critical_period_s;
+    }
+    return r;
+  }
+  if (pumping(stats)) {
+    r.verdict = Verdict::kEnergyPumping;
+    r.text = pumping_text(spec, stats, critical_period_s);
+    if (critical_period_s && *critical_period_s < spec.control_period_s) r.suggested_period_s = critical_period_s;
+    if (drift) r.warnings.push_back("integration inaccurate too: " + *drift);
+    return r;
+  }
+  if (drift) {
+    r.verdict = Verdict::kInaccurate;
+    r.text = "integration inaccurate: " + *drift;
+    return r;
+  }
+  const auto [start, last] = last_fifth(stats);
+  if (start != nullptr && last->max_error_m < kStillFallingRatio * start->max_error_m && last->max_error_m > 0) {
+    // Exponential decay at the last fifth's rate.
+    const double rate = std::log(start->max_error_m / last->max_error_m) / (last->t_s - start->t_s);
+    r.verdict = Verdict::kStillConverging;
+    r.time_left_s = std::log(last->max_error_m / spec.tolerance_m) / rate;
+    r.text = "still converging: the largest distance error fell from " + sci(start->max_error_m) + " to " +
+             sci(last->max_error_m) + " m over the last " + seconds(last->t_s - start->t_s) + "; at that rate about " +
+             seconds(*r.time_left_s) + " more to the tolerance";
+    return r;
+  }
+  if (stats.kinetic_final_j <= kRestFraction * std::max(stats.energy_initial, 1e-300)) {
+    r.verdict = Verdict::kStalled;
+    r.text = "stalled at an equilibrium that is not the formation: at rest (kinetic energy " + sci(stats.kinetic_final_j) +
+             " J) with the largest distance error " + sci(stats.max_distance_error_m) + " m, V = " +
+             sci(stats.potential_final) + " (a critical point of the distance potential; other starts avoid it)";
+    return r;
+  }
+  r.verdict = Verdict::kNotConverged;
+  r.text = "not converged: still moving (kinetic energy " + sci(stats.kinetic_final_j) +
+           " J) without the distance error falling; largest error " + sci(stats.max_distance_error_m) + " m";
+  return r;
+}
+
+}  // namespace armada::core

@@ -1,0 +1,105 @@
+// Verdicts (core/verdict.hpp): each one produced by a scenario built for it, and none that is not
+// deserved on the paper's cases and the shipped scenarios that converge.
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <sstream>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "armada/core/closed_loop.hpp"
+#include "armada/core/delay_analysis.hpp"
+#include "armada/core/verdict.hpp"
+#include "armada/io/scenario.hpp"
+
+namespace armada::core {
+namespace {
+
+std::string source(const std::string& relative) { return std::string(ARMADA_SOURCE_DIR) + "/" + relative; }
+
+std::string text_of(const std::string& relative) {
+  std::ifstream in(source(relative));
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// Case 1 with its timing line replaced.
+SystemSpec case1_with(const std::string& timing) {
+  const std::string text = std::regex_replace(text_of("scenarios/paper-case1.txtpb"), std::regex("timing \\{[^}]*\\}"), timing);
+  return io::parse_scenario(text, "case1 variant").spec;
+}
+
+VerdictReport judged(const SystemSpec& spec, std::optional<double> critical = std::nullopt) {
+  return judge(spec, simulate(spec), critical);
+}
+
+TEST(Verdict, ConvergedRunsOfShippedScenariosGetNoWarning) {
+  for (const char* name : {"paper-case1", "paper-case2", "paper-case3", "paper-case1-resize", "triangle3", "hexa6-mixed",
+                           "faults/case1-actuator-at-rest", "faults/case1-restarts"}) {
+    const SystemSpec spec = io::load_scenario(source(std::string("scenarios/") + name + ".txtpb")).spec;
+    const RunStats stats = simulate(spec);
+    const VerdictReport r = judge(spec, stats);
+    if (!stats.converged) continue;  // those are judged below or are not meant to converge
+    EXPECT_EQ(r.verdict, Verdict::kConverged) << name << ": " << r.text;
+    EXPECT_TRUE(r.warnings.empty()) << name << ": " << (r.warnings.empty() ? "" : r.warnings.front());
+  }
+}
+
+TEST(Verdict, StillConvergingEstimatesTheTimeLeft) {
+  SystemSpec spec = case1_with("timing { control_period_s: 0.001 substeps: 4 integrator: RK4 duration_s: 5 }");
+  const VerdictReport r = judged(spec);
+  ASSERT_EQ(r.verdict, Verdict::kStillConverging) << r.text;
+  ASSERT_TRUE(r.time_left_s.has_value());
+  // The full run settles at 13.83 s; an exponential at the last fifth's rate says within a second.
+  EXPECT_NEAR(5.0 + *r.time_left_s, 13.83, 1.0) << r.text;
+}
+
+TEST(Verdict, EnergyPumpingNamesTheRiseAndAPeriodThatHolds) {
+  // Case 1 is stable below about 1.18 ms (where a finer run settles); at 1.2 ms U grows.
+  const SystemSpec spec = case1_with("timing { control_period_s: 0.0012 substeps: 4 integrator: RK4 duration_s: 20 }");
+  const SettledStability settled = settled_stability(spec);
+  ASSERT_TRUE(settled.fine_run_converged);
+  const VerdictReport r = judged(spec, settled.critical_period_s);
+  ASSERT_EQ(r.verdict, Verdict::kEnergyPumping) << r.text;
+  ASSERT_TRUE(r.suggested_period_s.has_value());
+  EXPECT_LT(*r.suggested_period_s, 0.0012);
+  EXPECT_GT(*r.suggested_period_s, 0.001);  // Case 1 converges at 1 ms
+  EXPECT_NE(r.text.find("U rose by"), std::string::npos) << r.text;
+  // And the period it names does hold: Case 1 at 1 ms converges without a pumping warning.
+  const SystemSpec shorter = case1_with("timing { control_period_s: 0.001 substeps: 4 integrator: RK4 duration_s: 20 }");
+  const VerdictReport fine = judged(shorter);
+  EXPECT_EQ(fine.verdict, Verdict::kConverged) << fine.text;
+}
+
+TEST(Verdict, DivergedWhenTheLoopBlowsUp) {
+  const VerdictReport r = judged(case1_with("timing { control_period_s: 0.004 substeps: 4 integrator: RK4 duration_s: 2 }"));
+  EXPECT_EQ(r.verdict, Verdict::kDiverged) << r.text;
+}
+
+TEST(Verdict, InaccurateIntegrationNamesTheArmAndTheDrift) {
+  // One semi-implicit Euler step per period: the PA arm's conserved joint-1 momentum drifts.
+  const VerdictReport r =
+      judged(case1_with("timing { control_period_s: 0.001 substeps: 1 integrator: SEMI_IMPLICIT_EULER duration_s: 5 }"));
+  ASSERT_EQ(r.verdict, Verdict::kInaccurate) << r.text;
+  EXPECT_NE(r.text.find("arm 4"), std::string::npos) << r.text;
+  EXPECT_NE(r.text.find("substeps"), std::string::npos) << r.text;
+  // Converged but drifting: a warning, not a verdict.
+  const VerdictReport converged =
+      judged(case1_with("timing { control_period_s: 0.001 substeps: 1 integrator: SEMI_IMPLICIT_EULER duration_s: 20 }"));
+  EXPECT_EQ(converged.verdict, Verdict::kConverged) << converged.text;
+  ASSERT_EQ(converged.warnings.size(), 1u);
+  EXPECT_NE(converged.warnings.front().find("joint-1 momentum"), std::string::npos) << converged.warnings.front();
+}
+
+TEST(Verdict, StalledAtAnEquilibriumThatIsNotTheFormation) {
+  const SystemSpec spec = io::load_scenario(source("scenarios/verdicts/stalled-collinear.txtpb")).spec;
+  const RunStats stats = simulate(spec);
+  const VerdictReport r = judge(spec, stats);
+  ASSERT_EQ(r.verdict, Verdict::kStalled) << r.text;
+  EXPECT_GT(stats.max_distance_error_m, 0.2);  // 0.5 m sides; the ends stand 0.577 m apart
+}
+
+}  // namespace
+}  // namespace armada::core
