@@ -106,6 +106,58 @@ TEST(Cli, BadInputGivesOneLineErrorAndExitCode2) {
   EXPECT_EQ(run("sim").exit_code, 2);
 }
 
+// A basin study: the same random starts at every grid point, each run with its verdict, starts
+// the scenario checks refuse counted apart, and the verdict figure drawn.
+TEST(Cli, BasinSweepDrawsTheSameStartsAtEveryGridPoint) {
+  const std::string dir = temp_dir("basin");
+  std::filesystem::create_directories(dir);
+  const std::string file = dir + "/basin.txtpb";
+  std::ofstream(file) << "scenario: \"" << scenario("paper-case1") << "\"\n"
+                      << "axes { parameter: \"control_period_s\" values: [0.001, 0.0005] }\n"
+                      << "basin { draws: 6 seed: 3 }\nduration_s: 2\n";
+  const Result r = run("sweep " + file + " --out " + dir + "/out --quiet");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  armada::sweep::SweepResults results;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(slurp(dir + "/out/results.json"), &results).ok());
+  ASSERT_EQ(results.rows_size(), 12);
+  int refused = 0;
+  for (int i = 0; i < 12; ++i) {
+    const auto& row = results.rows(i);
+    EXPECT_EQ(row.draw(), static_cast<std::uint32_t>(i % 6 + 1)) << i;
+    EXPECT_FALSE(row.verdict().empty()) << i;
+    if (row.status() == "invalid") {
+      ++refused;
+      EXPECT_EQ(row.verdict(), "refused") << i;
+      EXPECT_FALSE(row.error().empty()) << i;
+    }
+    // Draw d is the same start at both periods: the row 6 later has the same validity.
+    if (i < 6) {
+      EXPECT_EQ(row.status() == "invalid", results.rows(i + 6).status() == "invalid") << i;
+    }
+  }
+  // The two grid points' scenarios differ only in the period (the starts are the draw's).
+  const auto scenario_of = [&](int index) {
+    char name[8];
+    std::snprintf(name, sizeof name, "%04d", index);
+    std::string text = slurp(dir + "/out/runs/" + name + "/scenario.txtpb");
+    const auto at = text.find("control_period_s: ");
+    if (at != std::string::npos) text.erase(at, text.find('\n', at) - at);
+    return text;
+  };
+  for (int i = 0; i < 6; ++i) {
+    if (results.rows(i).status() == "invalid") continue;  // refused: no run directory
+    EXPECT_EQ(scenario_of(i), scenario_of(i + 6)) << "draw " << i + 1;
+  }
+  EXPECT_LT(refused, 12) << "every random start refused: nothing was studied";
+  EXPECT_TRUE(std::filesystem::exists(dir + "/out/verdicts.png"));
+  // seeds and basin together, or no draws, are refused.
+  std::ofstream(dir + "/both.txtpb") << "scenario: \"" << scenario("paper-case1") << "\"\n"
+                                     << "axes { parameter: \"kp\" values: [800] }\nseeds: 2\nbasin { draws: 2 }\n";
+  const Result both = run("sweep " + dir + "/both.txtpb --out " + dir + "/out2 --quiet");
+  EXPECT_EQ(both.exit_code, 2) << both.output;
+  EXPECT_NE(both.output.find("basin and seeds together"), std::string::npos) << both.output;
+}
+
 TEST(Cli, SweepRunsTheGridAndResumes) {
   const std::string dir = temp_dir("sweep");
   std::filesystem::create_directories(dir);

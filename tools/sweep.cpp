@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <random>
 #include <set>
 #include <sstream>
 #include <thread>
@@ -50,6 +51,7 @@ struct Run {
   std::uint32_t index = 0;
   std::vector<double> values;
   std::uint32_t seed = 1;
+  std::uint32_t draw = 0;  // basin studies
   std::string dir;
   std::string scenario_text;
   std::string invalid;  // set when the point does not make a valid scenario
@@ -98,6 +100,22 @@ scenario::Scenario apply_point(scenario::Scenario s, const std::vector<std::stri
   net->set_seed(seed);
   if (duration) s.mutable_timing()->set_duration_s(*duration);
   return s;
+}
+
+// Basin studies: every arm's q(0) for draw `draw`, the same at every grid point.
+void apply_draw(scenario::Scenario& s, const sweep::Basin& basin, std::uint32_t draw) {
+  std::mt19937_64 rng((basin.has_seed() ? basin.seed() : 1) * 0x9E3779B97F4A7C15ull + draw);
+  const double low = basin.has_q2_min_abs_rad() ? basin.q2_min_abs_rad() : 0.3;
+  const double high = basin.has_q2_max_abs_rad() ? basin.q2_max_abs_rad() : 2.8;
+  std::uniform_real_distribution<double> q1(-M_PI, M_PI), q2_abs(low, high), sign(0.0, 1.0);
+  for (int a = 0; a < s.arms_size(); ++a) {
+    auto* arm = s.mutable_arms(a);
+    arm->clear_q0_rad();
+    arm->clear_q_dot0_rad_s();  // at rest (Assumption 1 for PA arms; FA arms alike)
+    arm->add_q0_rad(q1(rng));
+    const double magnitude = q2_abs(rng);
+    arm->add_q0_rad(sign(rng) < 0.5 ? -magnitude : magnitude);
+  }
 }
 
 std::string format_eta(double seconds) {
@@ -158,7 +176,18 @@ int run_sweep(const SweepOptions& o) {
     throw io::ScenarioError(o.sweep_path + ": axis actuator_fault_t_s needs a scenario with exactly one faults.actuators entry, " +
                             scenario_path + " has " + std::to_string(scenario.proto.faults().actuators_size()));
   }
-  const std::uint32_t seeds = spec.has_seeds() ? std::max(1u, spec.seeds()) : 1;
+  const bool basin = spec.has_basin();
+  if (basin) {
+    const sweep::Basin& b = spec.basin();
+    if (b.draws() == 0 || b.draws() > 100000) throw io::ScenarioError(o.sweep_path + ": basin.draws must be 1 to 100000");
+    const double low = b.has_q2_min_abs_rad() ? b.q2_min_abs_rad() : 0.3;
+    const double high = b.has_q2_max_abs_rad() ? b.q2_max_abs_rad() : 2.8;
+    if (!(low >= 0 && low <= high && high <= M_PI)) {
+      throw io::ScenarioError(o.sweep_path + ": basin: need 0 <= q2_min_abs_rad <= q2_max_abs_rad <= pi");
+    }
+    if (spec.has_seeds()) throw io::ScenarioError(o.sweep_path + ": basin and seeds together: a basin study draws starts, not seeds");
+  }
+  const std::uint32_t seeds = basin ? spec.basin().draws() : (spec.has_seeds() ? std::max(1u, spec.seeds()) : 1);
   const int jobs = o.jobs > 0 ? o.jobs : (spec.has_jobs() ? static_cast<int>(spec.jobs()) : static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
   std::optional<double> duration;
   if (spec.has_duration_s()) {
@@ -182,11 +211,14 @@ int run_sweep(const SweepOptions& o) {
       Run r;
       r.index = static_cast<std::uint32_t>(runs.size());
       r.values = values;
-      r.seed = seed;
+      r.seed = basin ? 1 : seed;
+      r.draw = basin ? seed : 0;
       char name[16];
       std::snprintf(name, sizeof name, "%04u", r.index);
       r.dir = o.out_dir + "/runs/" + name;
-      pb::TextFormat::PrintToString(apply_point(scenario.proto, params, values, seed, duration), &r.scenario_text);
+      scenario::Scenario point = apply_point(scenario.proto, params, values, r.seed, duration);
+      if (basin) apply_draw(point, spec.basin(), r.draw);
+      pb::TextFormat::PrintToString(point, &r.scenario_text);
       try {
         (void)io::parse_scenario(r.scenario_text, "grid point");
       } catch (const io::ScenarioError& e) {
@@ -270,14 +302,16 @@ int run_sweep(const SweepOptions& o) {
   std::ostringstream csv;
   csv << "index";
   for (const std::string& p : params) csv << "," << p;
-  csv << ",seed,status,settle_time_s,max_distance_error_m,messages_dropped,error,verdict\n";
+  csv << ",seed,status,settle_time_s,max_distance_error_m,messages_dropped,error,verdict,draw\n";
   for (const Run& r : runs) {
     auto* row = results.add_rows();
     row->set_index(r.index);
     for (double v : r.values) row->add_values(v);
     row->set_seed(r.seed);
+    row->set_draw(r.draw);
     if (!r.invalid.empty()) {
       row->set_status("invalid");
+      row->set_verdict("refused");  // the scenario checks refused it: counted apart
       row->set_error(r.invalid);
     } else {
       record::RunSummary summary;
@@ -288,7 +322,7 @@ int run_sweep(const SweepOptions& o) {
         csv << row->index();
         for (double v : row->values()) csv << "," << core::format_number(v);
         csv << "," << row->seed() << ",failed,," << core::format_number(row->max_distance_error_m()) << ",0,\""
-            << row->error() << "\",\n";
+            << row->error() << "\",," << row->draw() << "\n";
         continue;
       }
       const double err = summary.max_distance_error_m();
@@ -306,7 +340,7 @@ int run_sweep(const SweepOptions& o) {
     csv << "," << row->seed() << "," << row->status() << ","
         << (row->has_settle_time_s() ? core::format_number(row->settle_time_s()) : "") << ","
         << core::format_number(row->max_distance_error_m()) << "," << row->messages_dropped() << ",\""
-        << row->error() << "\"," << row->verdict() << "\n";
+        << row->error() << "\"," << row->verdict() << "," << row->draw() << "\n";
   }
   io::write_text_file(o.out_dir + "/results.csv", csv.str());
   io::write_text_file(o.out_dir + "/results.json", io::to_json(results));
@@ -315,8 +349,12 @@ int run_sweep(const SweepOptions& o) {
   {
     int converged = 0;
     for (const auto& row : results.rows()) converged += row.status() == "converged";
-    std::printf("armada sweep: %d runs (%zu resumed), %d converged; wrote %s/results.csv, results.json%s\n",
-                results.rows_size(), resumed, converged, o.out_dir.c_str(),
+    std::map<std::string, int> verdicts;
+    for (const auto& row : results.rows()) ++verdicts[row.verdict().empty() ? row.status() : row.verdict()];
+    std::string counts;
+    for (const auto& [verdict, count] : verdicts) counts += (counts.empty() ? "" : ", ") + verdict + " " + std::to_string(count);
+    std::printf("armada sweep: %d runs (%zu resumed), %d converged (%s); wrote %s/results.csv, results.json%s\n",
+                results.rows_size(), resumed, converged, counts.c_str(), o.out_dir.c_str(),
                 drawn ? ", heatmap.png/.svg and sweep.html" : " (no figures: see the error above)");
   }
   return any_failed ? kExitRuntime : kExitOk;

@@ -46,7 +46,11 @@ EVENT_LABEL_CHARS = 34  # longer event texts are cut on figures (the HTML lists 
 # Figures a run or sweep may write; ones not written this time are removed from OUT_DIR so it
 # never shows a figure of another run.
 KNOWN_FIGURES = ("trajectories", "distance_errors", "joints", "lemma", "energy", "links",
-                 "heatmap", "settle_time")
+                 "heatmap", "settle_time", "verdicts")
+# Verdicts (docs/verdicts.md) in the order the verdict figure stacks them, with their colours.
+VERDICT_COLOURS = (("converged", "tab:green"), ("still-converging", "yellowgreen"), ("stalled", "tab:purple"),
+                   ("energy-pumping", "tab:red"), ("inaccurate", "tab:orange"), ("diverged", "black"),
+                   ("not-converged", "tab:brown"), ("refused", "0.75"), ("failed", "0.45"))
 
 plt.rcParams.update({
     "svg.hashsalt": "armada-report",  # stable ids: the same data gives byte-identical SVG
@@ -902,7 +906,9 @@ def parse_sweep_rows(results, parameters):
                      "settle": None if settle is None else number(settle, where),
                      "error_m": number(field(r, "max_distance_error_m", where, 0.0), where),
                      "dropped": int(number(field(r, "messages_dropped", where, 0), where)),
-                     "why": str(field(r, "error", where, ""))})
+                     "why": str(field(r, "error", where, "")),
+                     "verdict": str(field(r, "verdict", where, "")) or str(field(r, "status", where, "")),
+                     "draw": int(number(field(r, "draw", where, 0), where))})
     if not rows:
         raise InputError("DATA_JSON results: no rows (has the sweep run?)")
     return rows
@@ -977,6 +983,36 @@ def plot_settle_time(title, parameter, rows, out_dir, written):
     save(fig, out_dir, "settle_time", "Settle time and final error", written)
 
 
+def plot_verdicts(title, parameters, rows, out_dir, written):
+    """Per grid point, the share of runs (basin draws, seeds) of each verdict, stacked."""
+    points = sorted({tuple(r["values"]) for r in rows})
+    labels = [", ".join(f"{p}={v:g}" for p, v in zip(parameters, point)) for point in points]
+    fig, ax = plt.subplots(figsize=(9, 1.2 + 0.55 * len(points)))
+    left = np.zeros(len(points))
+    known = [name for name, _ in VERDICT_COLOURS]
+    for name, colour in VERDICT_COLOURS + (("other", "pink"),):
+        counts = np.array([sum((r["verdict"] if r["verdict"] in known else "other") == name
+                               for r in rows if tuple(r["values"]) == point) for point in points], dtype=float)
+        totals = np.array([sum(tuple(r["values"]) == point for r in rows) for point in points], dtype=float)
+        if not counts.any():
+            continue
+        share = counts / totals
+        ax.barh(range(len(points)), share, left=left, color=colour, label=name, edgecolor="white", linewidth=0.5)
+        for i, (c, s) in enumerate(zip(counts, share)):
+            if s >= 0.06:
+                ax.text(left[i] + s / 2, i, f"{int(c)}", ha="center", va="center", fontsize=8,
+                        color="white" if colour in ("black", "tab:purple", "tab:red", "tab:brown", "0.45") else "black")
+        left += share
+    ax.set_yticks(range(len(points)), labels)
+    ax.set_xlim(0, 1)
+    ax.set_xlabel("share of runs (count in the bar)")
+    ax.grid(False)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.35 if len(points) < 4 else -0.12), ncol=5, fontsize=8)
+    ax.set_title(f"{title}: verdict of every run, per grid point", fontsize=9)
+    fig.tight_layout()
+    save(fig, out_dir, "verdicts", "Verdicts per grid point (refused: starts the scenario checks refuse)", written)
+
+
 def render_sweep(data, out_dir):
     results = field(data, "results", "DATA_JSON")
     parameters = [str(p) for p in listing(results, "parameters", "DATA_JSON results")]
@@ -988,15 +1024,18 @@ def render_sweep(data, out_dir):
     plot_heatmap(title, parameters, rows, out_dir, written)
     if len(parameters) == 1:
         plot_settle_time(title, parameters[0], rows, out_dir, written)
+    if any(r["verdict"] for r in rows):
+        plot_verdicts(title, parameters, rows, out_dir, written)
     counts = {}
     for r in rows:
         counts[r["status"]] = counts.get(r["status"], 0) + 1
     body = [f"<h1>armada sweep: {html.escape(title)}</h1>",
             "<p>" + html.escape(", ".join(f"{n} {status}" for status, n in sorted(counts.items()))) + "</p>",
             "<h2>Figures</h2>", figures_html(out_dir, written), "<h2>Runs</h2>",
-            table(["index"] + parameters + ["seed", "status", "settle time [s]", "max distance error [m]",
-                                            "messages dropped", "error"],
-                  [[r["index"]] + r["values"] + [r["seed"], r["status"], r["settle"], r["error_m"], r["dropped"], r["why"]]
+            table(["index"] + parameters + ["seed", "draw", "status", "verdict", "settle time [s]",
+                                            "max distance error [m]", "messages dropped", "error"],
+                  [[r["index"]] + r["values"] + [r["seed"], r["draw"], r["status"], r["verdict"], r["settle"], r["error_m"],
+                                                 r["dropped"], r["why"]]
                    for r in rows])]
     return written, "sweep.html", page(f"armada sweep: {title}", "\n".join(body))
 
