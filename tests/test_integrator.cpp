@@ -56,6 +56,28 @@ TEST(Integrator, EnergyDriftRanksTheMethods) {
   EXPECT_LT(drift_rk4, drift_euler);
 }
 
+TEST(Integrator, DormandPrinceMeetsItsToleranceWhereFixedStepsDoNot) {
+  // Half a second with the torque held, from a fast state: the 8192-step RK4 reference.
+  const double dopri = error_with(Integrator::kDormandPrince45, 1);
+  EXPECT_LT(dopri, 1e-8);  // the local tolerances (1e-12 abs, 1e-10 rel) summed over its steps
+  EXPECT_GT(error_with(Integrator::kRk4, 4), 100 * dopri);  // 4 fixed substeps over 0.5 s cannot
+  // A fast free motion at a 1 ms period: energy held as well as by RK4's 4 substeps, or better.
+  const ArmModel arm = paper_arm();
+  auto energy = [&](const ArmState& s) { return 0.5 * s.q_dot.dot(mass_matrix(arm, s.q) * s.q_dot); };
+  ArmState fast{.q = Vec2(0.3, 1.0), .q_dot = Vec2(40.0, -60.0)};
+  const double e0 = energy(fast);
+  ArmState rk4 = fast;
+  double drift_dopri = 0.0, drift_rk4 = 0.0;
+  for (int k = 0; k < 500; ++k) {
+    fast = integrate(arm, fast, Vec2::Zero(), 1e-3, 4, Integrator::kDormandPrince45);
+    rk4 = integrate(arm, rk4, Vec2::Zero(), 1e-3, 4, Integrator::kRk4);
+    drift_dopri = std::max(drift_dopri, std::abs(energy(fast) - e0) / e0);
+    drift_rk4 = std::max(drift_rk4, std::abs(energy(rk4) - e0) / e0);
+  }
+  EXPECT_LT(drift_dopri, 1e-8);  // relative tolerance 1e-10 per step, 500 periods of a few steps
+  EXPECT_LE(drift_dopri, drift_rk4);
+}
+
 TEST(Integrator, RepeatedRunsAreBitIdentical) {
   const ArmModel arm = paper_arm();
   const ArmState a = integrate(arm, kStart, kTau, 1.0, 1000, Integrator::kRk4);

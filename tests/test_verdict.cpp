@@ -101,5 +101,20 @@ TEST(Verdict, StalledAtAnEquilibriumThatIsNotTheFormation) {
   EXPECT_GT(stats.max_distance_error_m, 0.2);  // 0.5 m sides; the ends stand 0.577 m apart
 }
 
+// The error-controlled integrator is an option, not the default: on the paper's Case 1 it and the
+// default (RK4, 4 substeps) agree to well within the 1e-9 m the reproduction is held to.
+TEST(Integration, ErrorControlledCase1AgreesWithTheDefault) {
+  const SystemSpec rk4 = case1_with("timing { control_period_s: 0.001 substeps: 4 integrator: RK4 duration_s: 20 }");
+  const SystemSpec dopri =
+      case1_with("timing { control_period_s: 0.001 substeps: 4 integrator: DORMAND_PRINCE_45 duration_s: 20 }");
+  const RunStats a = simulate(rk4);
+  const RunStats b = simulate(dopri);
+  ASSERT_TRUE(a.converged && b.converged);
+  for (std::size_t i = 0; i < a.arms.size(); ++i) {
+    EXPECT_LT((a.arms[i].p_world_ee_final - b.arms[i].p_world_ee_final).norm(), 1e-9) << "arm " << a.arms[i].id;
+  }
+  EXPECT_EQ(a.settle_time_s, b.settle_time_s);
+}
+
 }  // namespace
 }  // namespace armada::core

@@ -21,7 +21,7 @@ std::optional<std::string> integration_drift(const SystemSpec& spec, const RunSt
   for (std::size_t i = 0; i < stats.arms.size(); ++i) {
     const ArmStats& a = stats.arms[i];
     const std::string advice = " (the period " + ms(spec.control_period_s) + " in " + std::to_string(spec.substeps) +
-                               " substeps is too coarse for this motion: raise substeps or shorten the period)";
+                               " substeps is too coarse for this motion: raise substeps, use integrator DORMAND_PRINCE_45 (error-controlled) or shorten the period)";
     if (a.lemma_deviation_max_rad && *a.lemma_deviation_max_rad > kLemmaDriftRad) {
       return "arm " + std::to_string(a.id) + "'s |q1 - f(q2)| reached " + sci(*a.lemma_deviation_max_rad) +
              " rad (Lemma 2.1 keeps it 0; bound " + sci(kLemmaDriftRad) + ")" + advice;

@@ -139,9 +139,13 @@ class Builder {
     spec.duration_s = t.has_duration_s() ? t.duration_s() : 20.0;
     if (spec.duration_s <= 0.0) fail("timing.duration_s must be > 0");
     if (const auto problem = run_length_problem(spec, 0)) fail(*problem);
-    spec.integrator = t.integrator() == armada::scenario::SEMI_IMPLICIT_EULER
-                          ? core::Integrator::kSemiImplicitEuler
-                          : core::Integrator::kRk4;
+    switch (t.integrator()) {
+      case armada::scenario::SEMI_IMPLICIT_EULER: spec.integrator = core::Integrator::kSemiImplicitEuler; break;
+      case armada::scenario::DORMAND_PRINCE_45: spec.integrator = core::Integrator::kDormandPrince45; break;
+      case armada::scenario::RK4:
+      case armada::scenario::INTEGRATOR_UNSPECIFIED: spec.integrator = core::Integrator::kRk4; break;
+      default: fail("timing.integrator " + std::to_string(t.integrator()) + " is not one of RK4, SEMI_IMPLICIT_EULER, DORMAND_PRINCE_45");
+    }
     spec.tolerance_m =
         proto_.has_convergence_tolerance_m() ? proto_.convergence_tolerance_m() : 1e-3;
     if (spec.tolerance_m <= 0.0) fail("convergence_tolerance_m must be > 0");
