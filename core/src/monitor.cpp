@@ -106,6 +106,7 @@ void RunMonitor::observe(std::int64_t step, double t_s, std::span<const ArmState
     stats_.energy_rise_base = revision_energy_start_;
   }
   stats_.energy_final = energy;
+  stats_.energy_min_last = energy_min_;
   stats_.kinetic_final_j = kinetic;
   // Divergence and the conserved joint-1 momentum of arms whose joint 1 runs free.
   for (std::size_t i = 0; i < states.size(); ++i) {

@@ -40,8 +40,16 @@ std::optional<std::string> integration_drift(const SystemSpec& spec, const RunSt
   return std::nullopt;
 }
 
-bool pumping(const RunStats& stats) {
+// U rose by more than the bound above its running minimum at some time.
+bool energy_rose(const RunStats& stats) {
   return stats.energy_rise > kPumpingRise * std::max(stats.energy_rise_base, 1e-300);
+}
+
+// And it stayed up: U at the end is still above the revision's lowest by more than the bound
+// (a transient rise the damping then took out is a warning, the run is judged on what followed).
+bool pumping(const RunStats& stats) {
+  return energy_rose(stats) &&
+         stats.energy_final - stats.energy_min_last > kPumpingRise * std::max(stats.energy_rise_base, 1e-300);
 }
 
 std::string pumping_text(const SystemSpec& spec, const RunStats& stats, std::optional<double> critical) {
@@ -97,8 +105,12 @@ VerdictReport judge(const SystemSpec& spec, const RunStats& stats, std::optional
     r.verdict = Verdict::kConverged;
     r.text = "converged";
     if (drift) r.warnings.push_back("integration inaccurate: " + *drift);
-    if (pumping(stats)) r.warnings.push_back(pumping_text(spec, stats, critical_period_s));
+    if (energy_rose(stats)) r.warnings.push_back(pumping_text(spec, stats, critical_period_s));
     return r;
+  }
+  // A rise that did not stay: said, and the run judged on what followed.
+  if (!blown_up && energy_rose(stats) && !pumping(stats)) {
+    r.warnings.push_back("a transient energy rise: " + pumping_text(spec, stats, critical_period_s));
   }
   if (blown_up) {
     r.verdict = Verdict::kDiverged;

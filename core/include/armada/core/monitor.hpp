@@ -89,6 +89,7 @@ struct RunStats {
   double energy_rise_from_s = 0.0;
   double energy_rise_to_s = 0.0;
   double energy_rise_base = 0.0;  // U at the start of the revision the rise happened in
+  double energy_min_last = 0.0;   // the lowest U of the last revision (to tell a rise that stayed)
   // A state not finite: from when. And the fastest joint of the run, and when.
   std::optional<double> diverged_at_s;
   double max_joint_speed_rad_s = 0.0;
