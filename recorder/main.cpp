@@ -39,17 +39,6 @@ std::int64_t wall_ns() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
 }
 
-const char* state_name(std::uint32_t state) {
-  switch (state) {
-    case armada_wire_STATE_STARTING: return "STARTING";
-    case armada_wire_STATE_READY: return "READY";
-    case armada_wire_STATE_RUNNING: return "RUNNING";
-    case armada_wire_STATE_DONE: return "DONE";
-    case armada_wire_STATE_FAILED: return "FAILED";
-    default: return "UNKNOWN";
-  }
-}
-
 template <typename T>
 struct Subscription {
   std::unique_ptr<dds::Topic<T>> topic;
@@ -217,10 +206,7 @@ class Recorder {
 
   // A status is recorded when it says something new (heartbeats repeat the last one).
   void take_status(const armada_wire_Status& s) {
-    const std::string role = s.role == armada_wire_ROLE_PLANT         ? "plant"
-                             : s.role == armada_wire_ROLE_AGENT       ? "agent"
-                             : s.role == armada_wire_ROLE_COORDINATOR ? "coordinator"
-                                                                      : "recorder";
+    const std::string role = runtime::role_label(s.role);
     const std::string text(s.text, strnlen(s.text, sizeof s.text));
     const auto key = std::make_tuple(s.role, s.arm_id, s.nonce);
     const auto said = std::make_tuple(s.state, text);
@@ -234,7 +220,7 @@ class Recorder {
     tm::Status m;
     m.set_role(role);
     m.set_arm_id(s.arm_id);
-    m.set_state(state_name(s.state));
+    m.set_state(runtime::state_name(s.state));
     m.set_step(s.step);
     m.set_formation_revision(s.formation_revision);
     m.set_text(text);
@@ -247,7 +233,7 @@ class Recorder {
     e.set_t_s(t);
     e.set_kind("process");
     e.set_subject(runtime::role_name(s.role, s.arm_id));
-    e.set_text(runtime::role_name(s.role, s.arm_id) + " " + state_name(s.state) + (text.empty() ? "" : ": " + text));
+    e.set_text(runtime::role_name(s.role, s.arm_id) + " " + runtime::state_name(s.state) + (text.empty() ? "" : ": " + text));
     e.set_stamp_ns(s.stamp_ns);
     record_.write(e);
   }

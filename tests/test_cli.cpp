@@ -150,6 +150,15 @@ TEST(Cli, BasinSweepDrawsTheSameStartsAtEveryGridPoint) {
   }
   EXPECT_LT(refused, 12) << "every random start refused: nothing was studied";
   EXPECT_TRUE(std::filesystem::exists(dir + "/out/verdicts.png"));
+  // A local basin: starts within ±0.01 rad of the paper's q(0) all admit the formation.
+  std::ofstream(dir + "/local.txtpb") << "scenario: \"" << scenario("paper-case1") << "\"\n"
+                                      << "axes { parameter: \"kp\" values: [800] }\n"
+                                      << "basin { draws: 3 around_start_rad: 0.01 }\nduration_s: 1\n";
+  ASSERT_EQ(run("sweep " + dir + "/local.txtpb --out " + dir + "/local --quiet").exit_code, 0);
+  armada::sweep::SweepResults local;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(slurp(dir + "/local/results.json"), &local).ok());
+  ASSERT_EQ(local.rows_size(), 3);
+  for (const auto& row : local.rows()) EXPECT_NE(row.status(), "invalid") << row.error();
   // seeds and basin together, or no draws, are refused.
   std::ofstream(dir + "/both.txtpb") << "scenario: \"" << scenario("paper-case1") << "\"\n"
                                      << "axes { parameter: \"kp\" values: [800] }\nseeds: 2\nbasin { draws: 2 }\n";

@@ -108,10 +108,19 @@ void apply_draw(scenario::Scenario& s, const sweep::Basin& basin, std::uint32_t 
   const double low = basin.has_q2_min_abs_rad() ? basin.q2_min_abs_rad() : 0.3;
   const double high = basin.has_q2_max_abs_rad() ? basin.q2_max_abs_rad() : 2.8;
   std::uniform_real_distribution<double> q1(-M_PI, M_PI), q2_abs(low, high), sign(0.0, 1.0);
+  const double around = basin.has_around_start_rad() ? basin.around_start_rad() : 0.0;
+  std::uniform_real_distribution<double> offset(-around, around);
   for (int a = 0; a < s.arms_size(); ++a) {
     auto* arm = s.mutable_arms(a);
+    const double start_q1 = arm->q0_rad_size() == 2 ? arm->q0_rad(0) : 0.0;
+    const double start_q2 = arm->q0_rad_size() == 2 ? arm->q0_rad(1) : 0.0;
     arm->clear_q0_rad();
     arm->clear_q_dot0_rad_s();  // at rest (Assumption 1 for PA arms; FA arms alike)
+    if (basin.has_around_start_rad()) {
+      arm->add_q0_rad(start_q1 + offset(rng));
+      arm->add_q0_rad(start_q2 + offset(rng));
+      continue;
+    }
     arm->add_q0_rad(q1(rng));
     const double magnitude = q2_abs(rng);
     arm->add_q0_rad(sign(rng) < 0.5 ? -magnitude : magnitude);
@@ -186,6 +195,9 @@ int run_sweep(const SweepOptions& o) {
       throw io::ScenarioError(o.sweep_path + ": basin: need 0 <= q2_min_abs_rad <= q2_max_abs_rad <= pi");
     }
     if (spec.has_seeds()) throw io::ScenarioError(o.sweep_path + ": basin and seeds together: a basin study draws starts, not seeds");
+    if (b.has_around_start_rad() && !(b.around_start_rad() > 0 && b.around_start_rad() <= M_PI)) {
+      throw io::ScenarioError(o.sweep_path + ": basin.around_start_rad must be in (0, pi]");
+    }
   }
   const std::uint32_t seeds = basin ? spec.basin().draws() : (spec.has_seeds() ? std::max(1u, spec.seeds()) : 1);
   const int jobs = o.jobs > 0 ? o.jobs : (spec.has_jobs() ? static_cast<int>(spec.jobs()) : static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));

@@ -36,6 +36,27 @@ Identity make_identity(std::uint32_t role, std::uint32_t arm_id) {
   return Identity{role, arm_id, nonce, dds::now_realtime_ns()};
 }
 
+const char* role_label(std::uint32_t role) {
+  switch (role) {
+    case armada_wire_ROLE_PLANT: return "plant";
+    case armada_wire_ROLE_AGENT: return "agent";
+    case armada_wire_ROLE_COORDINATOR: return "coordinator";
+    case armada_wire_ROLE_RECORDER: return "recorder";
+    default: return "unknown";
+  }
+}
+
+const char* state_name(std::uint32_t state) {
+  switch (state) {
+    case armada_wire_STATE_STARTING: return "STARTING";
+    case armada_wire_STATE_READY: return "READY";
+    case armada_wire_STATE_RUNNING: return "RUNNING";
+    case armada_wire_STATE_DONE: return "DONE";
+    case armada_wire_STATE_FAILED: return "FAILED";
+    default: return "UNKNOWN";
+  }
+}
+
 std::string role_name(std::uint32_t role, std::uint32_t arm_id) {
   switch (role) {
     case armada_wire_ROLE_PLANT: return "plant";

@@ -12,26 +12,6 @@ namespace {
 
 using nlohmann::json;
 
-const char* state_name(std::uint32_t state) {
-  switch (state) {
-    case armada_wire_STATE_STARTING: return "STARTING";
-    case armada_wire_STATE_READY: return "READY";
-    case armada_wire_STATE_RUNNING: return "RUNNING";
-    case armada_wire_STATE_DONE: return "DONE";
-    case armada_wire_STATE_FAILED: return "FAILED";
-    default: return "UNKNOWN";
-  }
-}
-
-const char* role_label(std::uint32_t role) {
-  switch (role) {
-    case armada_wire_ROLE_PLANT: return "plant";
-    case armada_wire_ROLE_AGENT: return "agent";
-    case armada_wire_ROLE_COORDINATOR: return "coordinator";
-    default: return "unknown";
-  }
-}
-
 json pair(const core::Vec2& v) { return json::array({v.x(), v.y()}); }
 
 }  // namespace

@@ -34,6 +34,10 @@ struct Identity {
 
 [[nodiscard]] Identity make_identity(std::uint32_t role, std::uint32_t arm_id);
 [[nodiscard]] std::string role_name(std::uint32_t role, std::uint32_t arm_id);
+// "plant", "agent", "coordinator", "recorder": the role alone.
+[[nodiscard]] const char* role_label(std::uint32_t role);
+// "STARTING", "READY", "RUNNING", "DONE", "FAILED" (STATE_*).
+[[nodiscard]] const char* state_name(std::uint32_t state);
 
 class StatusPublisher {
  public:
