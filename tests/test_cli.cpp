@@ -233,6 +233,16 @@ TEST(Cli, AnalyzeDelayReportsTheBoundaries) {
   EXPECT_EQ(analysis.delay().rates(1).critical_own_delay_steps(), 2u);  // 2 kHz: two steps are
   EXPECT_FALSE(analysis.delay().rates(0).neighbour_boundary_found());
   EXPECT_GT(analysis.delay().critical_period_s(), 1e-3);
+  // Where a run really goes: the fine run settles, stably at 1 ms (critical 1.18 ms there, as the
+  // pumping verdict's advice for Case 1 at 1.2 ms says); along its way the frozen loop is stable
+  // at 1 ms everywhere (critical periods above 1.1 ms), and the set around it is sampled.
+  const auto& d = analysis.delay();
+  EXPECT_TRUE(d.settled_run_converged());
+  EXPECT_NEAR(d.settled_critical_period_s(), 1.177e-3, 0.005e-3);  // the search's 0.1 %, and then some
+  ASSERT_GE(d.along_motion_size(), 10);
+  for (const auto& p : d.along_motion()) EXPECT_GT(p.critical_period_s(), 1.1e-3) << "t = " << p.t_s();
+  EXPECT_GT(d.equilibrium_set_size(), 0);
+  for (const auto& p : d.equilibrium_set()) EXPECT_GT(p.critical_period_s(), 0.0);
 }
 
 TEST(Cli, HelpOnEveryCommand) {

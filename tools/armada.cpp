@@ -195,10 +195,20 @@ int main(int argc, char** argv) {
   armada::io::DelayOptions delay;
   analyze->add_flag("--delay", delay.enabled,
                     "Also: stability of the sampled-data loop linearised at the formation, against the control "
-                    "period, plant<->agent delay and neighbour-link delay, with the critical values");
+                    "period, plant<->agent delay and neighbour-link delay, with the critical values; and where a run "
+                    "really goes: along a run at a tenth of the period, where it settles, and over the equilibrium set "
+                    "near there");
   analyze->add_option("--max-neighbour-delay", delay.max_neighbour_delay_steps,
                       "Neighbour-delay search limit, steps (cost grows with its cube)")
       ->capture_default_str()->check(armada::runtime::number_in(1, 1000));
+  analyze->add_option("--motion-points", delay.motion_points,
+                      "With --delay: configurations along a run at a tenth of the period where the loop is also "
+                      "linearised (0: none)")
+      ->capture_default_str()->check(armada::runtime::number_in(0, 100));
+  analyze->add_option("--set-points", delay.set_points,
+                      "With --delay: other points of the formation's equilibrium set, near where that run settles, "
+                      "where the loop is also linearised (0: none)")
+      ->capture_default_str()->check(armada::runtime::number_in(0, 100));
 
   armada::io::StripOptions strip;
   std::string scenario_out;

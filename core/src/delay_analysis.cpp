@@ -3,10 +3,12 @@
 #include <algorithm>
 #include <cmath>
 #include <complex>
+#include <random>
 
 #include <Eigen/Eigenvalues>
 
 #include "armada/core/agent_core.hpp"
+#include "armada/core/analysis.hpp"
 #include "armada/core/closed_loop.hpp"
 
 namespace armada::core {
@@ -175,7 +177,7 @@ double DelayAnalysis::critical_period(double max_period_s) const {
   return 0.5 * (lo + hi);
 }
 
-SettledStability settled_stability(const SystemSpec& spec) {
+SettledStability settled_stability(const SystemSpec& spec, int motion_points) {
   SystemSpec fine = spec;
   fine.control_period_s = spec.control_period_s / 10;
   // At most 10^6 fine steps (seconds of CPU): a run that has not settled by then says so.
@@ -187,6 +189,43 @@ SettledStability settled_stability(const SystemSpec& spec) {
   const DelayAnalysis settled(spec, out.q_settled);
   out.spectral_radius = settled.evaluate(spec.control_period_s, 0, 0).spectral_radius;
   out.critical_period_s = settled.critical_period(16.0 * spec.control_period_s);
+  if (motion_points > 0 && !run.trend.empty()) {
+    const std::size_t every = std::max<std::size_t>(1, run.trend.size() / static_cast<std::size_t>(motion_points));
+    for (std::size_t i = 0; i < run.trend.size(); i += every) {
+      const DelayAnalysis at(spec, run.trend[i].q);
+      out.along_motion.push_back({.t_s = run.trend[i].t_s,
+                                  .spectral_radius = at.evaluate(spec.control_period_s, 0, 0).spectral_radius,
+                                  .critical_period_s = at.critical_period(16.0 * spec.control_period_s)});
+    }
+  }
+  return out;
+}
+
+std::vector<PointStability> equilibrium_set_stability(const SystemSpec& spec, const std::vector<Vec2>& q_settled,
+                                                      int samples, unsigned seed) {
+  std::vector<PointStability> out;
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> offset(-0.2, 0.2);
+  const std::vector<Edge>& edges = spec.formations.back().edges;
+  for (int s = 0; s < samples; ++s) {
+    SystemSpec moved = spec;
+    for (std::size_t i = 0; i < moved.arms.size(); ++i) {
+      ArmSpec& arm = moved.arms[i];
+      if (arm.actuation == Actuation::kPassiveActive) {
+        const PaLemmaCurve curve(spec.arms[i].model, spec.arms[i].initial.q);  // the run's own curve
+        const double q2 = q_settled[i][1] + offset(rng);
+        arm.initial.q = Vec2(curve.q1_of(q2), q2);
+      } else {
+        arm.initial.q = q_settled[i] + Vec2(offset(rng), offset(rng));
+      }
+    }
+    const ReachResult reach = find_reachable_configuration(moved, edges, 0.1 * spec.tolerance_m, seed + static_cast<unsigned>(s));
+    if (!reach.reachable) continue;
+    const DelayAnalysis at(spec, reach.q_solution);
+    out.push_back({.t_s = 0.0,
+                   .spectral_radius = at.evaluate(spec.control_period_s, 0, 0).spectral_radius,
+                   .critical_period_s = at.critical_period(16.0 * spec.control_period_s)});
+  }
   return out;
 }
 

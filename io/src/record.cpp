@@ -360,30 +360,83 @@ armada::record::Analysis analyze(const LoadedScenario& scenario, const DelayOpti
       rate->set_critical_neighbour_delay_steps(static_cast<std::uint32_t>(shown));
       rate->set_critical_neighbour_delay_s(shown * period);
     }
-    // Unstable at its own period at the configuration the search found. That is one point of
-    // the formation's equilibrium set; what counts is where a run really settles, so the loop
-    // is linearised again there (a run at a tenth of the period, which the continuous-time law
-    // approaches). Unstable there too: a run cannot settle, a problem. Stable there: a warning.
+    // The formation's equilibria form a set, and the loop's stability differs over it: what
+    // counts is where a run really settles (a run at a tenth of the period, which the
+    // continuous-time law approaches), the way there, and the set around that point.
+    //   unstable where the run settles: it cannot settle there — a problem;
+    //   unstable at the configuration the search found, on the way, or elsewhere on the set
+    //   near where it settles: a warning (other starts or disturbances may go there).
     const double radius = report->rates(0).spectral_radius();
+    const double period_ms = spec.control_period_s * 1e3;
+    const core::SettledStability settled = core::settled_stability(spec, delay.motion_points);
+    report->set_settled_run_converged(settled.fine_run_converged);
+    report->set_settled_spectral_radius(settled.spectral_radius);
+    report->set_settled_critical_period_s(settled.critical_period_s);
+    for (const core::PointStability& p : settled.along_motion) {
+      auto* out = report->add_along_motion();
+      out->set_t_s(p.t_s);
+      out->set_spectral_radius(p.spectral_radius);
+      out->set_critical_period_s(p.critical_period_s);
+    }
+    const std::vector<core::PointStability> around =
+        settled.fine_run_converged ? core::equilibrium_set_stability(spec, settled.q_settled, delay.set_points)
+                                   : std::vector<core::PointStability>{};
+    for (const core::PointStability& p : around) {
+      auto* out = report->add_equilibrium_set();
+      out->set_spectral_radius(p.spectral_radius);
+      out->set_critical_period_s(p.critical_period_s);
+    }
+    const bool settled_unstable = settled.spectral_radius > 1.0 + 1e-9;
     if (radius > 1.0 + 1e-9) {
-      const core::SettledStability settled = core::settled_stability(spec);
-      const double settled_radius = settled.spectral_radius;
-      report->set_settled_spectral_radius(settled_radius);
-      report->set_settled_critical_period_s(settled.critical_period_s);
       const std::string at_found = "the sampled-data loop linearised at the formation the reachability search found is "
                                    "unstable at the scenario's control period " +
-                                   core::format_number(spec.control_period_s * 1e3) + " ms (spectral radius " +
+                                   core::format_number(period_ms) + " ms (spectral radius " +
                                    core::format_number(radius) + ")";
-      if (!settled.fine_run_converged || settled_radius > 1.0 + 1e-9) {
+      if (!settled.fine_run_converged || settled_unstable) {
         ok = false;
         a.add_problems(at_found + ", and so it is where a run from q(0) settles (spectral radius " +
-                       core::format_number(settled_radius) + "): shorten the period below the critical " +
-                       core::format_number(report->settled_critical_period_s() * 1e3) + " ms");
+                       core::format_number(settled.spectral_radius) + "): shorten the period below the critical " +
+                       core::format_number(settled.critical_period_s * 1e3) + " ms");
       } else {
         a.add_warnings(at_found + "; where a run from q(0) settles it is stable (spectral radius " +
-                       core::format_number(settled_radius) + ", critical period " +
-                       core::format_number(report->settled_critical_period_s() * 1e3) +
+                       core::format_number(settled.spectral_radius) + ", critical period " +
+                       core::format_number(settled.critical_period_s * 1e3) +
                        " ms): other starts may settle where it is not");
+      }
+    } else if (settled.fine_run_converged && settled_unstable) {
+      ok = false;
+      a.add_problems("the sampled-data loop is unstable at the scenario's control period " + core::format_number(period_ms) +
+                     " ms where a run from q(0) settles (spectral radius " + core::format_number(settled.spectral_radius) +
+                     "): shorten the period below the critical " + core::format_number(settled.critical_period_s * 1e3) + " ms");
+    }
+    // On the way: the frozen loop unstable at some configurations the run passes.
+    double first = -1.0, last = -1.0, worst = 1e300;
+    for (const core::PointStability& p : settled.along_motion) {
+      worst = std::min(worst, p.critical_period_s);
+      if (p.spectral_radius > 1.0 + 1e-9) {
+        if (first < 0) first = p.t_s;
+        last = p.t_s;
+      }
+    }
+    if (first >= 0 && !settled_unstable) {
+      a.add_warnings("on the way to where it settles the loop, frozen at the configurations a run passes, is unstable at " +
+                     core::format_number(period_ms) + " ms from t = " + core::format_number(first) + " to " +
+                     core::format_number(last) + " s (critical period down to " + core::format_number(worst * 1e3) +
+                     " ms there): a transient, but a slower one could pump energy");
+    }
+    if (!around.empty()) {
+      double low = 1e300, high = 0.0;
+      int unstable = 0;
+      for (const core::PointStability& p : around) {
+        low = std::min(low, p.critical_period_s);
+        high = std::max(high, p.critical_period_s);
+        unstable += p.spectral_radius > 1.0 + 1e-9;
+      }
+      if (unstable > 0 && !settled_unstable) {
+        a.add_warnings("near where a run from q(0) settles, " + std::to_string(unstable) + " of " +
+                       std::to_string(around.size()) + " other points of the formation's equilibrium set are unstable at " +
+                       core::format_number(period_ms) + " ms (critical period " + core::format_number(low * 1e3) + " to " +
+                       core::format_number(high * 1e3) + " ms over them): a disturbed run may not settle");
       }
     }
   }
@@ -524,6 +577,28 @@ std::string describe(const armada::record::Analysis& a) {
         out << "stable up to the " << r.critical_neighbour_delay_steps() << "-step search limit ("
             << format_double(r.critical_neighbour_delay_s() * 1e3, 4) << " ms)\n";
       }
+    }
+    // Where a run really goes: the fine run's way, where it settles, the set around it.
+    const auto range = [](const auto& points) {
+      double low = 1e300, high = 0.0;
+      for (const auto& p : points) {
+        low = std::min(low, p.critical_period_s());
+        high = std::max(high, p.critical_period_s());
+      }
+      return format_double(low * 1e3, 4) + " to " + format_double(high * 1e3, 4) + " ms";
+    };
+    if (d.along_motion_size() > 0) {
+      out << "    along the motion (a run at T/10, the loop frozen at " << d.along_motion_size()
+          << " of its configurations): critical period " << range(d.along_motion()) << "\n";
+    }
+    if (d.has_settled_critical_period_s()) {
+      out << "    where that run settles" << (d.settled_run_converged() ? "" : " (it had not settled at its end)")
+          << ": critical period " << format_double(d.settled_critical_period_s() * 1e3, 4) << " ms, spectral radius "
+          << format_double(d.settled_spectral_radius(), 8) << " at T\n";
+    }
+    if (d.equilibrium_set_size() > 0) {
+      out << "    over " << d.equilibrium_set_size() << " other points of the equilibrium set near it: critical period "
+          << range(d.equilibrium_set()) << "\n";
     }
   }
   for (const auto& w : a.warnings()) out << "  warning: " << w << "\n";

@@ -53,12 +53,28 @@ class DelayAnalysis {
 // equilibria form a set, and the loop's stability differs over it. A run at a tenth of the
 // scenario's period (which the continuous-time law approaches) gives the configuration; the
 // loop is linearised there at the scenario's period.
+// The loop linearised at one configuration (frozen there: along the motion the configuration is
+// not an equilibrium, so this says how the loop behaves near it, not a proof).
+struct PointStability {
+  double t_s = 0.0;                // when the fine run passed it (0 for points of the set)
+  double spectral_radius = 0.0;    // at the scenario's period, no delays
+  double critical_period_s = 0.0;  // searched up to 16 periods
+};
+
 struct SettledStability {
   bool fine_run_converged = false;
   std::vector<Vec2> q_settled;
   double spectral_radius = 0.0;    // at the scenario's period, no delays
   double critical_period_s = 0.0;  // searched up to 16 periods
+  std::vector<PointStability> along_motion;  // when asked: at about `motion_points` times
 };
-[[nodiscard]] SettledStability settled_stability(const SystemSpec& spec);
+[[nodiscard]] SettledStability settled_stability(const SystemSpec& spec, int motion_points = 0);
+
+// Other points of the formation's equilibrium set near `q_settled`: the reachability search
+// started from `samples` seeded perturbations of it (FA joints by up to ±0.2 rad, PA arms moved
+// along their own Lemma 2.1 curve, so it is the same set), each with the loop linearised there.
+[[nodiscard]] std::vector<PointStability> equilibrium_set_stability(const SystemSpec& spec,
+                                                                    const std::vector<Vec2>& q_settled,
+                                                                    int samples, unsigned seed = 1);
 
 }  // namespace armada::core

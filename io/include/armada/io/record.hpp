@@ -59,6 +59,8 @@ struct DelayOptions {
   bool enabled = false;
   int max_own_delay_steps = 10;
   int max_neighbour_delay_steps = 200;
+  int motion_points = 10;  // configurations along the fine run where the loop is linearised
+  int set_points = 6;      // other points of the equilibrium set near where it settles
 };
 
 [[nodiscard]] armada::record::Analysis analyze(const LoadedScenario& scenario, const DelayOptions& delay = {});
