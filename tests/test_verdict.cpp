@@ -101,6 +101,40 @@ TEST(Verdict, StalledAtAnEquilibriumThatIsNotTheFormation) {
   EXPECT_GT(stats.max_distance_error_m, 0.2);  // 0.5 m sides; the ends stand 0.577 m apart
 }
 
+// Three FA arms pulled 2.5 m apart at once: joints reach 1,300 rad/s in the first steps. RK4 with
+// 4 substeps misses the period's energy balance by hundreds of J; the error-controlled
+// integrator keeps it, and the only warning left is the turn per period.
+TEST(Verdict, EnergyBalanceTellsTheIntegratorsApart) {
+  const std::string base = R"(name: "fast-transient"
+gains { kp: 800 kd: 600 }
+arms { id: 1 actuation: FULLY_ACTUATED base { x: 0 y: 0 } q0_rad: [-0.6, 1.0] }
+arms { id: 2 actuation: FULLY_ACTUATED base { x: 1 y: 0 } q0_rad: [0.0, 1.0] }
+arms { id: 3 actuation: FULLY_ACTUATED base { x: 2 y: 0 } q0_rad: [0.6, 1.0] }
+formation {
+  edges { tail: 1 head: 2 distance_m: 3.0 }
+  edges { tail: 2 head: 3 distance_m: 3.0 }
+  edges { tail: 3 head: 1 distance_m: 3.0 }
+}
+)";
+  const SystemSpec rk4 = io::parse_scenario(base + "timing { control_period_s: 0.001 substeps: 4 duration_s: 5 }", "rk4").spec;
+  const SystemSpec dopri = io::parse_scenario(
+      base + "timing { control_period_s: 0.001 substeps: 4 integrator: DORMAND_PRINCE_45 duration_s: 5 }", "dopri").spec;
+  const RunStats a = simulate(rk4);
+  const RunStats b = simulate(dopri);
+  EXPECT_GT(a.energy_balance_error_j, 1.0);   // 506 J measured
+  EXPECT_LT(b.energy_balance_error_j, 1e-3);  // 2.8e-5 J measured
+  const VerdictReport ra = judge(rk4, a);
+  const VerdictReport rb = judge(dopri, b);
+  const auto mentions = [](const VerdictReport& r, const std::string& what) {
+    bool found = r.text.find(what) != std::string::npos;
+    for (const std::string& w : r.warnings) found = found || w.find(what) != std::string::npos;
+    return found;
+  };
+  EXPECT_TRUE(mentions(ra, "energy balance")) << ra.text;
+  EXPECT_FALSE(mentions(rb, "energy balance")) << rb.text;
+  EXPECT_TRUE(mentions(rb, "in one control period")) << rb.text;
+}
+
 // The error-controlled integrator is an option, not the default: on the paper's Case 1 it and the
 // default (RK4, 4 substeps) agree to well within the 1e-9 m the reproduction is held to.
 TEST(Integration, ErrorControlledCase1AgreesWithTheDefault) {

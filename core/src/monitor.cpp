@@ -108,6 +108,25 @@ void RunMonitor::observe(std::int64_t step, double t_s, std::span<const ArmState
   stats_.energy_final = energy;
   stats_.energy_min_last = energy_min_;
   stats_.kinetic_final_j = kinetic;
+  // The energy balance of the period that just ended (the physical torque was held over it).
+  if (!last_states_.empty()) {
+    double imbalance = 0.0;
+    for (std::size_t i = 0; i < states.size(); ++i) {
+      const double ke = 0.5 * states[i].q_dot.dot(mass_matrix(spec_.arms[i].model, states[i].q) * states[i].q_dot);
+      const double work = last_tau_[i].dot(states[i].q - last_states_[i].q);
+      imbalance += std::abs(ke - last_kinetic_[i] - work);
+    }
+    if (std::isfinite(imbalance) && imbalance > stats_.energy_balance_error_j) {
+      stats_.energy_balance_error_j = imbalance;
+      stats_.energy_balance_error_at_s = t_s;
+    }
+  }
+  last_states_.assign(states.begin(), states.end());
+  last_tau_.assign(tau_applied.begin(), tau_applied.end());
+  last_kinetic_.resize(states.size());
+  for (std::size_t i = 0; i < states.size(); ++i) {
+    last_kinetic_[i] = 0.5 * states[i].q_dot.dot(mass_matrix(spec_.arms[i].model, states[i].q) * states[i].q_dot);
+  }
   // Divergence and the conserved joint-1 momentum of arms whose joint 1 runs free.
   for (std::size_t i = 0; i < states.size(); ++i) {
     const ArmState& s = states[i];

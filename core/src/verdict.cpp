@@ -31,6 +31,14 @@ std::optional<std::string> integration_drift(const SystemSpec& spec, const RunSt
              sci(*a.joint1_momentum_drift) + " kg m^2/s (bound " + sci(kMomentumDrift) + ")" + advice;
     }
   }
+  if (stats.energy_balance_error_j > kEnergyBalanceFraction * std::max(stats.energy_initial, 1e-300)) {
+    return "a period's energy balance (the kinetic energy must change by exactly the held torque's work) is off by " +
+           sci(stats.energy_balance_error_j) + " J at t = " + seconds(stats.energy_balance_error_at_s) + " (bound " +
+           sci(kEnergyBalanceFraction) + " of U at the start, " + sci(stats.energy_initial) +
+           " J): the period " + ms(spec.control_period_s) + " in " + std::to_string(spec.substeps) +
+           " substeps is too coarse for this motion: raise substeps, use integrator DORMAND_PRINCE_45 (error-controlled) "
+           "or shorten the period";
+  }
   const double turn = stats.max_joint_speed_rad_s * spec.control_period_s;
   if (turn > kMaxTurnPerPeriodRad) {
     return "a joint reached " + sci(stats.max_joint_speed_rad_s) + " rad/s at t = " + seconds(stats.max_joint_speed_at_s) +

@@ -128,6 +128,8 @@ armada::record::RunSummary make_summary(const LoadedScenario& scenario, const co
   s.set_energy_rise_to_s(stats.energy_rise_to_s);
   s.set_kinetic_final_j(stats.kinetic_final_j);
   if (stats.diverged_at_s) s.set_diverged_at_s(*stats.diverged_at_s);
+  s.set_energy_balance_error_j(stats.energy_balance_error_j);
+  s.set_energy_balance_error_at_s(stats.energy_balance_error_at_s);
   return s;
 }
 

@@ -90,6 +90,11 @@ struct RunStats {
   double energy_rise_to_s = 0.0;
   double energy_rise_base = 0.0;  // U at the start of the revision the rise happened in
   double energy_min_last = 0.0;   // the lowest U of the last revision (to tell a rise that stayed)
+  // The energy balance of each period, an integration error: with the torque held over a period
+  // and no other force doing work, the kinetic energy changes by exactly τᵀ(q(k+1) − q(k)). The
+  // largest |ΔKE − τᵀΔq| over the run, per arm summed [J], and when.
+  double energy_balance_error_j = 0.0;
+  double energy_balance_error_at_s = 0.0;
   // A state not finite: from when. And the fastest joint of the run, and when.
   std::optional<double> diverged_at_s;
   double max_joint_speed_rad_s = 0.0;
@@ -136,6 +141,9 @@ class RunMonitor {
   double energy_min_t_ = 0.0;
   double revision_energy_start_ = 0.0;
   std::vector<double> joint1_momentum_start_;  // per arm, once its joint 1 runs free
+  std::vector<ArmState> last_states_;          // the previous step's, for the energy balance
+  std::vector<Vec2> last_tau_;                 // the torques held over the previous period
+  std::vector<double> last_kinetic_;
   std::vector<bool> joint1_free_;
   std::int64_t trend_every_ = 1;
 };

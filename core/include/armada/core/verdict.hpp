@@ -6,7 +6,8 @@
 //                      energy in (the continuous-time law only takes it out);
 //   inaccurate         a conserved quantity drifted: a PA arm's |q1 − f(q2)| beyond
 //                      kLemmaDriftRad, or a free joint 1's momentum beyond kMomentumDrift; or a
-//                      joint turned more than kMaxTurnPerPeriodRad in one control period;
+//                      joint turned more than kMaxTurnPerPeriodRad in one control period; or a
+//                      period's energy balance off by more than kEnergyBalanceFraction of U;
 //   stalled            at rest (kinetic energy below kRestFraction of U at the start) with the
 //                      distance error no longer falling: an equilibrium that is not the
 //                      formation (distance-based gradient laws have such equilibria);
@@ -38,6 +39,8 @@ inline constexpr double kLemmaDriftRad = 1e-6;    // paper cases: ≤ 1e-12 rad 
 inline constexpr double kMomentumDrift = 1e-6;    // kg m²/s; paper cases: ≤ 1e-13
 inline constexpr double kRestFraction = 1e-9;     // kinetic energy "at rest" against U at the start
 inline constexpr double kMaxTurnPerPeriodRad = 0.1;  // paper cases: ≤ 3e-4 rad (0.3 rad/s at 1 ms)
+// A period's energy balance |ΔKE − τᵀΔq| against U at the start: paper cases ≤ 1e-13 of it.
+inline constexpr double kEnergyBalanceFraction = 1e-6;
 inline constexpr double kStillFallingRatio = 0.99;  // error over the last fifth fell by more than 1 %
 
 struct VerdictReport {
