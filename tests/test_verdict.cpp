@@ -135,6 +135,34 @@ formation {
   EXPECT_TRUE(mentions(rb, "in one control period")) << rb.text;
 }
 
+// The fallback, from statistics built by hand: still moving, the error not falling, no energy
+// rise, nothing drifting (no natural scenario sits there for long: a loop that keeps moving
+// without damping its energy away is pumping it).
+TEST(Verdict, NotConvergedWhenNoCauseIsSeen) {
+  const SystemSpec spec = case1_with("timing { control_period_s: 0.001 substeps: 4 integrator: RK4 duration_s: 10 }");
+  RunStats stats;
+  stats.converged = false;
+  stats.max_distance_error_m = 0.05;
+  stats.energy_initial = 10.0;
+  stats.energy_final = 10.0;
+  stats.energy_min_last = 10.0;
+  stats.kinetic_final_j = 1.0;  // moving
+  for (int i = 0; i <= 100; ++i) {
+    stats.trend.push_back({.t_s = 0.1 * i, .potential = 0.01, .energy = 10.0, .kinetic_j = 1.0, .max_error_m = 0.05,
+                           .revision = 1, .q = {}});
+  }
+  stats.arms.resize(spec.arms.size());
+  const VerdictReport r = judge(spec, stats);
+  EXPECT_EQ(r.verdict, Verdict::kNotConverged) << r.text;
+  EXPECT_NE(r.text.find("still moving"), std::string::npos) << r.text;
+  // The same at rest is a stall; with the error falling, still converging.
+  stats.kinetic_final_j = 0.0;
+  EXPECT_EQ(judge(spec, stats).verdict, Verdict::kStalled);
+  stats.kinetic_final_j = 1.0;
+  stats.trend.back().max_error_m = 0.04;
+  EXPECT_EQ(judge(spec, stats).verdict, Verdict::kStillConverging);
+}
+
 // The error-controlled integrator is an option, not the default: on the paper's Case 1 it and the
 // default (RK4, 4 substeps) agree to well within the 1e-9 m the reproduction is held to.
 TEST(Integration, ErrorControlledCase1AgreesWithTheDefault) {
