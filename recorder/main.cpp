@@ -170,8 +170,10 @@ class Recorder {
       // Link health from the watch samples (best effort: a lost sample only delays an event).
       (void)a.watch->take_with([&](const armada_wire_ArmWatch& w) {
         if (runtime::check(w, a.id) != nullptr) return (void)++rejected_;
-        std::map<std::uint32_t, std::int64_t> ages;
-        for (std::uint32_t i = 0; i < w.neighbours._length; ++i) ages[w.neighbours._buffer[i].arm_id] = w.neighbours._buffer[i].steps_behind;
+        core::NeighbourAges ages;
+        for (std::uint32_t i = 0; i < w.neighbours._length; ++i) {
+          ages.emplace_back(w.neighbours._buffer[i].arm_id, w.neighbours._buffer[i].steps_behind);
+        }
         std::vector<tm::Event> changes;
         links_.observe(w.arm_id, static_cast<std::int64_t>(w.step), ages, changes);
         for (tm::Event& e : changes) {

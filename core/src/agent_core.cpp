@@ -62,11 +62,11 @@ Vec2 AgentCore::command(std::int64_t step, std::span<const IncidentEdge> edges, 
     const auto* newest = it == neighbours_.end() ? nullptr : it->second.inbox.at(key(step, now_ns));
     if (newest == nullptr) {
       ++terms_dropped_;
-      ages_[e.neighbour] = -1;
+      ages_.emplace_back(e.neighbour, -1);
       continue;
     }
     const std::int64_t age = step - newest->sent_step;
-    ages_[e.neighbour] = age;
+    ages_.emplace_back(e.neighbour, age);
     if (stale_.kind == StalePolicy::Kind::kDropAfterTimeout && static_cast<double>(age) * period_s_ > stale_.timeout_s) {
       ++terms_dropped_;
       continue;

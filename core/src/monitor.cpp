@@ -71,10 +71,12 @@ void RunMonitor::observe(std::int64_t step, double t_s, std::span<const ArmState
 
   const double potential = graph_->potential(p_world_ee);
   double kinetic = 0.0;
+  kinetic_now_.resize(states.size());
   for (std::size_t i = 0; i < states.size(); ++i) {
     const ArmSpec& arm = spec_.arms[i];
     const ArmState& s = states[i];
-    kinetic += 0.5 * s.q_dot.dot(mass_matrix(arm.model, s.q) * s.q_dot);
+    kinetic_now_[i] = 0.5 * s.q_dot.dot(mass_matrix(arm.model, s.q) * s.q_dot);
+    kinetic += kinetic_now_[i];
     ArmStats& a = stats_.arms[i];
     a.final_state = s;
     a.p_world_ee_final = p_world_ee.segment<2>(2 * static_cast<Eigen::Index>(i));
@@ -112,9 +114,8 @@ void RunMonitor::observe(std::int64_t step, double t_s, std::span<const ArmState
   if (!last_states_.empty()) {
     double imbalance = 0.0;
     for (std::size_t i = 0; i < states.size(); ++i) {
-      const double ke = 0.5 * states[i].q_dot.dot(mass_matrix(spec_.arms[i].model, states[i].q) * states[i].q_dot);
       const double work = last_tau_[i].dot(states[i].q - last_states_[i].q);
-      imbalance += std::abs(ke - last_kinetic_[i] - work);
+      imbalance += std::abs(kinetic_now_[i] - last_kinetic_[i] - work);
     }
     if (std::isfinite(imbalance) && imbalance > stats_.energy_balance_error_j) {
       stats_.energy_balance_error_j = imbalance;
@@ -123,10 +124,7 @@ void RunMonitor::observe(std::int64_t step, double t_s, std::span<const ArmState
   }
   last_states_.assign(states.begin(), states.end());
   last_tau_.assign(tau_applied.begin(), tau_applied.end());
-  last_kinetic_.resize(states.size());
-  for (std::size_t i = 0; i < states.size(); ++i) {
-    last_kinetic_[i] = 0.5 * states[i].q_dot.dot(mass_matrix(spec_.arms[i].model, states[i].q) * states[i].q_dot);
-  }
+  last_kinetic_ = kinetic_now_;
   // Divergence and the conserved joint-1 momentum of arms whose joint 1 runs free.
   for (std::size_t i = 0; i < states.size(); ++i) {
     const ArmState& s = states[i];

@@ -111,7 +111,7 @@ LinkEvents::LinkEvents(const core::SystemSpec& spec)
     : period_s_(spec.control_period_s),
       lost_after_steps_(std::llround(spec.faults.watchdog.timeout_s / spec.control_period_s)) {}
 
-void LinkEvents::observe(std::uint32_t to, std::int64_t step, const std::map<std::uint32_t, std::int64_t>& ages,
+void LinkEvents::observe(std::uint32_t to, std::int64_t step, const core::NeighbourAges& ages,
                          std::vector<armada::telemetry::Event>& out) {
   for (const auto& [from, age] : ages) {
     const core::LinkHealth now = core::link_health(age, lost_after_steps_);

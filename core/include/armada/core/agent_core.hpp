@@ -28,6 +28,9 @@ struct IncidentEdge {
   double distance_m = 0.0;
 };
 
+// (neighbour arm id, steps behind) per incident edge.
+using NeighbourAges = std::vector<std::pair<std::uint32_t, std::int64_t>>;
+
 class AgentCore {
  public:
   // `neighbours`: every arm id this agent may hear from (over all formation revisions).
@@ -51,9 +54,10 @@ class AgentCore {
   [[nodiscard]] std::int64_t delivered_state_step(std::int64_t now_ns);
   [[nodiscard]] std::optional<std::int64_t> next_state_arrival() const { return state_inbox_.next_arrival(); }
 
-  // Per incident neighbour of the last command: how many steps behind that command's step the
-  // position it used was (−1: none usable). What observers call the link's health.
-  [[nodiscard]] const std::map<std::uint32_t, std::int64_t>& neighbour_ages() const { return ages_; }
+  // Per incident neighbour of the last command, in edge order: how many steps behind that
+  // command's step the position it used was (−1: none usable). What observers call the link's
+  // health. A vector reused step after step: no allocation in the loop once it has its size.
+  [[nodiscard]] const NeighbourAges& neighbour_ages() const { return ages_; }
   [[nodiscard]] std::vector<LinkStats> link_stats() const;
   [[nodiscard]] std::uint64_t terms_dropped() const { return terms_dropped_; }
   [[nodiscard]] std::uint32_t id() const { return id_; }
@@ -81,7 +85,7 @@ class AgentCore {
   Inbox<ArmState> state_inbox_;
   std::map<std::uint32_t, NeighbourLink> neighbours_;
   std::vector<NeighbourTerm> terms_;
-  std::map<std::uint32_t, std::int64_t> ages_;
+  NeighbourAges ages_;
   std::uint64_t terms_dropped_ = 0;
 };
 

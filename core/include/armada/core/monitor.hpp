@@ -144,6 +144,7 @@ class RunMonitor {
   std::vector<ArmState> last_states_;          // the previous step's, for the energy balance
   std::vector<Vec2> last_tau_;                 // the torques held over the previous period
   std::vector<double> last_kinetic_;
+  std::vector<double> kinetic_now_;            // per arm, this step's
   std::vector<bool> joint1_free_;
   std::int64_t trend_every_ = 1;
 };

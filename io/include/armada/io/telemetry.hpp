@@ -58,7 +58,7 @@ class LinkEvents {
  public:
   explicit LinkEvents(const core::SystemSpec& spec);
   // The ages of `to`'s neighbours' data at step k; appends an Event per link whose grade changed.
-  void observe(std::uint32_t to, std::int64_t step, const std::map<std::uint32_t, std::int64_t>& ages,
+  void observe(std::uint32_t to, std::int64_t step, const core::NeighbourAges& ages,
                std::vector<armada::telemetry::Event>& out);
 
  private:
