@@ -3,6 +3,10 @@
 
 Anchors, measured in the same run because this machine is shared and its speed drifts:
   - the DDS floor: ddsperf ping/pong on armada's own loopback profile (one-way latency, round trip);
+  - the scheduling floor: before each real-time run, cyclictest with the plant's period, priority
+    (SCHED_FIFO 50) and memory locking, for as long, idle or beside the same busy loops: how often
+    a bare thread wakes more than a period late on this machine; and the host's steal time
+    (/proc/stat) during the armada run itself;
   - optionally the same runs with another build (--compare BUILD_DIR, e.g. a build of the
     commit before a change), one after the other, so a change is judged against itself.
 
@@ -16,7 +20,9 @@ measurement briefly (CI's smoke test: it checks that the benchmark runs, not how
 Only stdlib; DDS stays on the loopback interface (the profile armada compiles in).
 """
 import argparse
+import contextlib
 import json
+import math
 import os
 import platform
 import re
@@ -30,6 +36,12 @@ import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PROFILE = os.path.join(ROOT, "deploy", "cyclonedds-loopback.xml")
+# What the plant runs at in --mode realtime: SCHED_FIFO priority (kDefaultRealtimePriority in
+# runtime/include/armada/runtime/process.hpp) and the part of a tick it waits for commands
+# (command_deadline_fraction in plant/main.cpp). The cyclictest anchor uses the same.
+PLANT_RT_PRIORITY = 50
+COMMAND_DEADLINE_FRACTION = 0.6
+CYCLICTEST_HISTOGRAM_US = 5000  # 1 us bins up to 5 ms; later wake-ups are counted as overflows
 
 
 def log(msg):
@@ -85,6 +97,92 @@ def ddsperf_floor(seconds, domain):
     one_way = medians[len(medians) // 2]
     return {"one_way_p50_us": one_way, "one_way_p99_us": max(p99s), "round_trip_p50_us": 2 * one_way,
             "round_trips_per_s": max(counts)}
+
+
+def steal_ms():
+    """The host's steal time so far, summed over CPUs, in ms: /proc/stat's cpu line, 8th field, in
+    USER_HZ jiffies (time this VM's CPUs were ready to run but the hypervisor ran something else).
+    None where the kernel does not report it."""
+    try:
+        with open("/proc/stat") as f:
+            fields = f.readline().split()
+        if fields[0] != "cpu":
+            return None
+        return int(fields[8]) * 1000.0 / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+class Steal:
+    """Steal time (ms, summed over CPUs) while a block runs; .ms is None where not reported."""
+
+    def __enter__(self):
+        self.ms = None
+        self._start = steal_ms()
+        return self
+
+    def __exit__(self, *exc):
+        end = steal_ms()
+        if self._start is not None and end is not None:
+            self.ms = end - self._start
+
+
+_anchor_problem = []  # why cyclictest could not run, said once per bench run
+
+
+def cyclictest_anchor(period_s, seconds):
+    """The machine's own floor for wake-ups: one bare thread at the plant's SCHED_FIFO priority,
+    memory locked, waking every period for `seconds` (cyclictest, latency histogram in 1 us bins).
+    Counts the wake-ups more than a period late (what the plant counts as an overrun: both skip
+    the periods a late wake-up missed, so one stall counts once) and later than the plant's
+    command deadline. Where cyclictest is missing or may not use SCHED_FIFO, the numbers are None
+    and "unavailable" says why (the bench goes on)."""
+    interval_us = int(round(period_s * 1e6))
+    duration = max(1, int(math.ceil(seconds)))
+    cmd = ["cyclictest", "-m", "-p", str(PLANT_RT_PRIORITY), "-t", "1", "-i", str(interval_us), "-D", str(duration),
+           "-h", str(CYCLICTEST_HISTOGRAM_US), "-q"]
+    result = {"command": " ".join(cmd), "seconds": duration, "wakeups": None, "late_over_period": None,
+              "late_over_deadline": None, "max_latency_us": None, "avg_latency_us": None, "steal_ms": None}
+
+    def unavailable(why):
+        if not _anchor_problem:
+            _anchor_problem.append(why)
+            log(f"bench: no scheduling anchor (cyclictest): {why}; its fields are null")
+        return dict(result, unavailable=why)
+
+    exe = shutil.which("cyclictest")
+    if exe is None:
+        return unavailable("cyclictest not found (Debian package rt-tests)")
+    try:
+        with Steal() as steal:
+            proc = subprocess.run([exe] + cmd[1:], capture_output=True, text=True, timeout=duration + 30)
+    except (OSError, subprocess.TimeoutExpired) as e:
+        return unavailable(f"cyclictest failed: {e}")
+    hist, header = {}, {}
+    for line in proc.stdout.splitlines():
+        m = re.match(r"(\d+)\s+(\d+)\s*$", line)
+        if m:
+            hist[int(m.group(1))] = hist.get(int(m.group(1)), 0) + int(m.group(2))
+            continue
+        m = re.match(r"# (Total|Min Latencies|Avg Latencies|Max Latencies|Histogram Overflows):\s*([\d.]+)", line)
+        if m:
+            header[m.group(1)] = float(m.group(2))
+    if proc.returncode != 0 or "Total" not in header or "Histogram Overflows" not in header:
+        text = (proc.stderr.strip() or proc.stdout.strip()).splitlines()
+        why = text[0].strip() if text else f"exit status {proc.returncode}"
+        if "scheduling policy" in why or "capabilit" in why or "permi" in why.lower():
+            why += f" (needs CAP_SYS_NICE or RLIMIT_RTPRIO >= {PLANT_RT_PRIORITY})"
+        return unavailable(f"cyclictest: {why}")
+    overflows = int(header["Histogram Overflows"])  # wake-ups at least CYCLICTEST_HISTOGRAM_US late
+
+    def later_than(us):
+        # A bin holds latencies truncated to whole microseconds: bin b is [b, b + 1) us.
+        return overflows + sum(n for b, n in hist.items() if b >= us)
+
+    return dict(result, wakeups=int(header["Total"]), late_over_period=later_than(interval_us),
+                late_over_deadline=later_than(int(round(COMMAND_DEADLINE_FRACTION * interval_us))),
+                max_latency_us=header.get("Max Latencies"), avg_latency_us=header.get("Avg Latencies"),
+                steal_ms=steal.ms)
 
 
 class Rss:
@@ -160,18 +258,18 @@ def lockstep(build, scenario, steps, work, label, domain):
             "round_trip_p99_us": rtt.get("p99_us")}
 
 
-def realtime(build, scenario, work, label, domain, busy):
+def realtime(build, scenario, work, label, domain, busy, period_s, seconds):
     out = os.path.join(work, f"realtime-{label}")
-    with Rss() as rss:
-        if busy:
-            with Busy():
-                proc, _ = run_armada(build, ["run", scenario, "--mode", "realtime", "--out", out, "--csv-every",
-                                             "1000"], timeout=900)
-        else:
+    with Busy() if busy else contextlib.nullcontext():
+        # The scheduling anchor first, beside the same loops, then armada: one after the other,
+        # never together, so neither disturbs the other.
+        anchor = cyclictest_anchor(period_s, seconds)
+        with Rss() as rss, Steal() as steal:
             proc, _ = run_armada(build, ["run", scenario, "--mode", "realtime", "--out", out, "--csv-every", "1000"],
-                               timeout=900)
+                                 timeout=900)
     if proc.returncode not in (0, 1):
-        return {"error": f"armada run exited {proc.returncode}: {proc.stderr.strip().splitlines()[-1:]}"}
+        return {"error": f"armada run exited {proc.returncode}: {proc.stderr.strip().splitlines()[-1:]}",
+                "cyclictest": anchor}
     s = read_summary(out)
     t = s["timing"]
     ticks, arms = int(t["ticks"]), len(s["arms"])
@@ -187,7 +285,8 @@ def realtime(build, scenario, work, label, domain, busy):
             "late_after_deadline_fraction": int(t.get("late_commands", 0)) / commands,
             "overruns": int(t.get("tick_overruns", 0)), "overrun_fraction": int(t.get("tick_overruns", 0)) / ticks,
             "round_trip_p50_us": rtt.get("p50_us"), "round_trip_p99_us": rtt.get("p99_us"),
-            "round_trip_max_us": rtt.get("max_us"), "scheduling": sched, "rss_kb": rss.max_kb}
+            "round_trip_max_us": rtt.get("max_us"), "scheduling": sched, "rss_kb": rss.max_kb,
+            "steal_ms": steal.ms, "cyclictest": anchor}
 
 
 def sim_speed(build, scenario, duration, work):
@@ -245,7 +344,7 @@ def measure(build, args, shared_work, domain, primary):
         for busy in (False, True):
             key = f"{hz}hz-{'busy' if busy else 'idle'}"
             log(f"[{build}] realtime {key}")
-            r["realtime"][key] = realtime(build, path, work, key, domain, busy)
+            r["realtime"][key] = realtime(build, path, work, key, domain, busy, 1.0 / hz, rt_duration)
             log(f"  {r['realtime'][key]}")
     log(f"[{build}] sim and sweep")
     r["sim"] = sim_speed(build, case1, 2 if quick else 20, work)
@@ -274,7 +373,7 @@ def print_table(result):
               f"{chain_rate(floor):.0f} steps/s")
     builds = result["runs"]
     head = "".join(f" | {os.path.basename(os.path.dirname(b['build'] + '/')) or b['build']:>22}" for b in builds)
-    print(f"{'measure':<44}{head}")
+    print(f"{'measure':<52}{head}")
     rows = [("lockstep steps/s, N = " + n, lambda b, n=n: b["lockstep"][n].get("steps_per_s"), "{:.0f}")
             for n in builds[0]["lockstep"]]
     rows += [("lockstep arm-steps/s, N = " + n, lambda b, n=n: b["lockstep"][n].get("arm_steps_per_s"), "{:.0f}")
@@ -284,6 +383,13 @@ def print_table(result):
         rows += [
             (f"realtime {key}: late %", lambda b, k=key: 100 * b["realtime"][k].get("late_fraction", float("nan")), "{:.3f}"),
             (f"realtime {key}: overruns", lambda b, k=key: b["realtime"][k].get("overruns"), "{:.0f}"),
+            (f"realtime {key}: cyclictest wake-ups > 1 period",
+             lambda b, k=key: b["realtime"][k]["cyclictest"]["late_over_period"], "{:.0f}"),
+            (f"realtime {key}: cyclictest wake-ups > deadline",
+             lambda b, k=key: b["realtime"][k]["cyclictest"]["late_over_deadline"], "{:.0f}"),
+            (f"realtime {key}: cyclictest max latency us",
+             lambda b, k=key: b["realtime"][k]["cyclictest"]["max_latency_us"], "{:.0f}"),
+            (f"realtime {key}: steal ms during run", lambda b, k=key: b["realtime"][k].get("steal_ms"), "{:.0f}"),
             (f"realtime {key}: rtt p50/p99/max us", lambda b, k=key: "/".join(
                 fmt(b["realtime"][k].get(x), "{:.0f}") for x in ("round_trip_p50_us", "round_trip_p99_us",
                                                                   "round_trip_max_us")), "{}"),
@@ -301,7 +407,9 @@ def print_table(result):
                 cells += f" | {fmt(v, spec):>22}"
             except (KeyError, TypeError):
                 cells += f" | {'-':>22}"
-        print(f"{name:<44}{cells}")
+        print(f"{name:<52}{cells}")
+    if _anchor_problem:
+        print(f"scheduling anchor not measured (cyclictest rows are -): {_anchor_problem[0]}")
     lk = builds[0]["lockstep"].get("4", {})
     chain = chain_rate(floor)
     if chain and lk.get("steps_per_s"):

@@ -15,6 +15,7 @@ packages=(
   python3
   python3-matplotlib python3-numpy  # armada report's figures (/usr/bin/python3)
   chromium                          # the live view's browser test
+  rt-tests                          # cyclictest: the benchmark's scheduling anchor (deploy/bench.py)
 )
 
 sudo_cmd=()
