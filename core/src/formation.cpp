@@ -12,6 +12,15 @@ namespace {
 Vec2 position_of(const Eigen::VectorXd& x, int arm) { return x.segment<2>(2 * arm); }
 }  // namespace
 
+const FormationRevision& revision_at(std::span<const FormationRevision> revisions, double t_s) {
+  if (revisions.empty()) throw std::logic_error("system has no formation");
+  const FormationRevision* current = &revisions.front();
+  for (const FormationRevision& r : revisions) {
+    if (r.t_effective_s <= t_s) current = &r;
+  }
+  return *current;
+}
+
 Vec2 local_gradient(const Vec2& p_world_self, std::span<const NeighbourTerm> terms) {
   Vec2 grad = Vec2::Zero();
   for (const NeighbourTerm& term : terms) {

@@ -1,7 +1,5 @@
 #include "armada/core/system.hpp"
 
-#include "armada/core/agent_core.hpp"
-
 #include <cmath>
 #include <stdexcept>
 
@@ -10,15 +8,6 @@ namespace armada::core {
 std::int64_t SystemSpec::step_count() const {
   // Round, not truncate: 10 s / 1 ms must give 10000 steps despite 10 / 0.001 = 9999.999…
   return static_cast<std::int64_t>(std::llround(duration_s / control_period_s));
-}
-
-const FormationRevision& SystemSpec::revision_at(double t_s) const {
-  if (formations.empty()) throw std::logic_error("system has no formation");
-  const FormationRevision* current = &formations.front();
-  for (const FormationRevision& f : formations) {
-    if (f.t_effective_s <= t_s) current = &f;
-  }
-  return *current;
 }
 
 int SystemSpec::index_of_id(std::uint32_t id) const {

@@ -23,11 +23,6 @@
 
 namespace armada::core {
 
-struct IncidentEdge {
-  std::uint32_t neighbour = 0;  // arm id at the other end
-  double distance_m = 0.0;
-};
-
 // (neighbour arm id, steps behind) per incident edge.
 using NeighbourAges = std::vector<std::pair<std::uint32_t, std::int64_t>>;
 

@@ -3,6 +3,7 @@
 //   z_k = x_tail − x_head,  e_k = ‖z_k‖² − d_k²,  V = ½ Σ e_k²,  ê_i = ∂V/∂x_i = Σ_k b_ik 2 z_k e_k.
 #pragma once
 
+#include <cstdint>
 #include <span>
 #include <vector>
 
@@ -16,6 +17,23 @@ struct Edge {
   int tail = 0;
   int head = 0;
   double distance_m = 0.0;  // d_k
+};
+
+// A formation revision: from t_effective_s on, these edges and distances apply.
+struct FormationRevision {
+  std::uint32_t revision = 1;
+  double t_effective_s = 0.0;
+  std::vector<Edge> edges;
+};
+
+// The revision in force at time t: the last one effective by then (revisions sorted by
+// t_effective_s, the first effective from the start). Throws std::logic_error when empty.
+[[nodiscard]] const FormationRevision& revision_at(std::span<const FormationRevision> revisions, double t_s);
+
+// One of an agent's edges by arm id: the arm at the other end and the desired distance.
+struct IncidentEdge {
+  std::uint32_t neighbour = 0;  // arm id at the other end
+  double distance_m = 0.0;
 };
 
 // One edge as seen from one agent: the neighbour's end-effector and the desired distance.

@@ -22,13 +22,6 @@ struct ArmSpec {
   ArmState initial;
 };
 
-// A formation revision: from t_effective_s on, these edges and distances apply.
-struct FormationRevision {
-  std::uint32_t revision = 1;
-  double t_effective_s = 0.0;
-  std::vector<Edge> edges;
-};
-
 struct SystemSpec {
   std::vector<ArmSpec> arms;
   std::vector<FormationRevision> formations;  // revision 1 at t = 0 first, then by time
@@ -47,14 +40,13 @@ struct SystemSpec {
     return static_cast<double>(step) * control_period_s;
   }
   // The revision in force at time t (formations sorted by t_effective_s).
-  [[nodiscard]] const FormationRevision& revision_at(double t_s) const;
+  [[nodiscard]] const FormationRevision& revision_at(double t_s) const { return core::revision_at(formations, t_s); }
   [[nodiscard]] int index_of_id(std::uint32_t id) const;  // −1 when unknown
 };
 
 // The torque the physical joint receives: a PA arm's passive joint has no actuator.
 [[nodiscard]] Vec2 applied_torque(Actuation actuation, const Vec2& tau_commanded);
 
-struct IncidentEdge;
 // Arm `id`'s edges in a revision, in the revision's edge order (the order the gradient sums in).
 [[nodiscard]] std::vector<IncidentEdge> incident_edges(const SystemSpec& spec, const FormationRevision& revision,
                                                        std::uint32_t id);

@@ -1,0 +1,186 @@
+// The plant's run, apart from DDS: when a step starts and ends, in lockstep and in real time,
+// around core::PlantCore (the step itself, shared with `armada sim`). armada-plant gives it its
+// ports — sending the states, taking the formation, status — and feeds it the commands its
+// listeners take; a test gives it a controller in the same process and checks it against
+// core::ClosedLoop.
+//   lockstep: step k+1 starts when every command of step k is in; the step that completes a
+//             step runs on the thread that delivered the last command (Cyclone's receive
+//             thread in the plant), so no thread is woken per step.
+//   realtime: ticks on absolute deadlines (TickClock); commands later than the command deadline
+//             are not waited for (the core's late policy decides), a tick woken more than a
+//             period late re-anchors the clock and counts an overrun.
+// Every command is checked before use; refused ones are counted by reason, never used.
+#pragma once
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "armada/core/monitor.hpp"
+#include "armada/core/plant_core.hpp"
+#include "armada/core/sample_summary.hpp"
+#include "armada/io/record.hpp"
+#include "armada/runtime/adapters.hpp"
+#include "armada/runtime/rejections.hpp"
+#include "armada/runtime/status.hpp"
+
+namespace armada::runtime {
+
+// Real time: the tick schedule on absolute deadlines. Catching up after the plant itself was
+// not scheduled would be a burst of ticks that gives the agents no time to answer and shows the
+// controller a fault that is the simulator's; a tick woken more than a period late instead
+// re-anchors the schedule and counts an overrun.
+class TickClock {
+ public:
+  TickClock(SteadyClock::duration period, double command_deadline_fraction, SteadyClock::time_point start);
+
+  [[nodiscard]] SteadyClock::time_point due(std::int64_t k) const { return start_ + k * period_; }
+  // Called on waking for tick k at `now`; true (and the schedule moved) when it was an overrun.
+  bool woke(std::int64_t k, SteadyClock::time_point now);
+  // Commands for tick k are waited for until then.
+  [[nodiscard]] SteadyClock::time_point command_deadline(std::int64_t k) const { return due(k) + deadline_; }
+  [[nodiscard]] std::uint64_t overruns() const { return overruns_; }
+
+ private:
+  SteadyClock::duration period_, deadline_;
+  SteadyClock::time_point start_;
+  std::uint64_t overruns_ = 0;
+};
+
+// What the plant still waits for before it starts stepping; nothing when it may start.
+struct PlantStartView {
+  std::vector<std::uint32_t> agents_not_ready;
+  bool topics_matched = false;       // every state writer and command reader has its peers
+  bool formation_complete = false;   // every announced revision accepted and mapped to arms
+  bool coordinator_ready = false;
+  bool wait_for_recorder = false;
+  bool recorder_ready = false;
+};
+[[nodiscard]] std::optional<std::string> plant_start_blocker(const PlantStartView& view);
+
+// The plant's log line for a core event (a watchdog engaging or releasing, an actuator fault).
+[[nodiscard]] std::string describe(const core::PlantEvent& event, std::uint32_t arm_id, double t_s,
+                                   std::int64_t plant_step, const core::WatchdogSpec& watchdog);
+
+// The run's end, for summary.json: the timing block.
+struct PlantTiming {
+  std::string mode_name;
+  std::uint64_t ticks = 0, overruns = 0, late_commands = 0, missing_commands_held = 0, rejected_samples = 0;
+  double wall_time_s = 0.0;
+  const core::SampleSummary* round_trip_us = nullptr;
+};
+void fill_timing(const PlantTiming& timing, record::TimingSummary* out);
+
+struct PlantDriverOptions {
+  bool realtime = false;
+  std::string mode_name = "lockstep";      // as written into summary.json
+  double command_deadline_fraction = 0.6;  // realtime: wait for commands up to this part of a tick
+  double step_timeout_s = 10.0;            // a step with a command missing this long fails the run
+  core::LatePolicy late_policy = core::LatePolicy::kZero;
+  std::string out_dir = "out";
+  int csv_every = 1;
+};
+
+// What the driver needs from its transport. send_states is called from the step thread or
+// (lockstep) from the thread that delivered a step's last command; progress and housekeeping
+// are called with the driver's lock held, never two at once.
+class PlantPorts {
+ public:
+  virtual ~PlantPorts() = default;
+  virtual void send_states(std::int64_t k, double t_s, const std::vector<core::ArmState>& states) = 0;
+  // Once, after step 0's states are out: hand the driver (on_commands) what the readers took in
+  // before it listened.
+  virtual void take_pending() = 0;
+  virtual void progress(std::uint64_t k, std::uint32_t revision) = 0;
+  // About every 100 ms while running: heartbeats, peers; formation revisions received since the
+  // last call go into `revisions` (the driver checks them).
+  virtual void housekeeping(std::vector<WireRevision>& revisions) = 0;
+};
+
+class PlantDriver {
+ public:
+  PlantDriver(const io::LoadedScenario& scenario, PlantDriverOptions options, PlantPorts& ports);
+
+  // Start-up: a formation revision from the coordinator (checked, mapped to arm indices).
+  void offer_revision(const WireRevision& revision);
+  // Every revision announced is accepted and names only arms this plant simulates.
+  [[nodiscard]] bool formation_complete() const;
+
+  // From here on commands are taken; before, they stay in the readers for the first step.
+  void start_listening();
+  // A listener's delivery for arm index i: `take(visit)` calls visit for every new command.
+  template <class Take>
+  void on_commands(std::size_t arm, Take&& take) {
+    bool step_here = false, wake = false;
+    {
+      const std::lock_guard lock(mutex_);
+      if (!listening_) return;
+      take([&](const armada_wire_TorqueCommand& c) { receive_locked(arm, c); });
+      decide_locked(step_here, wake);
+    }
+    after_commands(step_here, wake);
+  }
+
+  // Runs the whole run; a failure (a step's commands missing for step_timeout_s, a signal, an
+  // output that could not be written) is returned as the line to report. `stop` is polled.
+  [[nodiscard]] std::optional<std::string> run(const std::function<bool()>& stop);
+
+  // After run(): summary.json into out_dir; returns the process's exit code (converged or not).
+  [[nodiscard]] int write_outputs(double wall_time_s);
+
+  [[nodiscard]] std::uint64_t step() const { return step_; }
+  [[nodiscard]] const Rejections& rejections() const { return rejections_; }
+
+ private:
+  void receive_locked(std::size_t arm, const armada_wire_TorqueCommand& c);
+  void decide_locked(bool& step_here, bool& wake);
+  void after_commands(bool step_here, bool wake);
+  void continue_lockstep();
+  void start_step(std::int64_t k);
+  void finish_step(std::int64_t k, bool integrate_after);
+  void housekeeping_locked();
+  void offer_revision_locked(const WireRevision& revision);
+  void prepare_outputs();
+  [[nodiscard]] std::optional<std::string> run_lockstep(const std::function<bool()>& stop);
+  [[nodiscard]] std::optional<std::string> run_realtime(const std::function<bool()>& stop);
+  [[nodiscard]] std::optional<std::string> collect_all_commands(std::int64_t k, const std::function<bool()>& stop);
+  [[nodiscard]] std::string missing_commands_message(std::int64_t k) const;
+
+  const io::LoadedScenario& scenario_;
+  const core::SystemSpec& spec_;
+  PlantDriverOptions options_;
+  PlantPorts& ports_;
+  std::vector<std::uint32_t> ids_;
+  // Shared by the step thread and the listeners: the core's inbox and per-step flags, the
+  // rejections, the round-trip statistics, the formation, the ports' progress/housekeeping.
+  // The core's states and applied torques are written by one stepping thread at a time.
+  mutable std::mutex mutex_;
+  std::condition_variable step_ready_;
+  bool listening_ = false;
+  struct {
+    std::int64_t last_step = 0;
+    bool running = false;   // steps run on the delivering thread
+    bool stepping = false;  // one is running now
+    bool done = false;      // the last step is finished
+    std::optional<std::string> failure;  // why the steps stopped early
+  } lockstep_;
+  core::PlantCore core_;
+  Rejections rejections_{"plant"};
+  core::SampleSummary round_trip_us_;
+  std::uint64_t ticks_ = 0, overruns_ = 0;
+  FormationBook book_;
+  std::vector<core::FormationRevision> revisions_;  // accepted, arm ids mapped to indices, by number
+  std::vector<WireRevision> incoming_;
+  std::vector<core::PlantEvent> events_;
+  std::unique_ptr<core::RunMonitor> monitor_;
+  std::unique_ptr<io::TrajectoryWriter> trajectory_;
+  std::uint64_t step_ = 0;
+};
+
+}  // namespace armada::runtime
