@@ -6,6 +6,7 @@
 
 #include "armada/io/exit_codes.hpp"
 #include "armada/io/scenario.hpp"
+#include "armada/runtime/launcher.hpp"
 
 namespace CLI {
 class App;
@@ -18,26 +19,8 @@ using armada::kExitNotConverged;
 using armada::kExitOk;
 using armada::kExitRuntime;
 
-struct RunOptions {
-  std::string scenario_path;
-  std::string mode = "lockstep";
-  std::optional<double> duration_s;
-  std::string out_dir = "out";
-  int csv_every = 1;
-  int domain_id = -1;  // −1: lease one no other armada run on this host holds
-  double start_timeout_s = 20.0;
-  std::optional<double> neighbour_wait_s;          // realtime, passed to the agents
-  std::optional<double> command_deadline_fraction;  // realtime, passed to the plant
-  std::string late_policy = "zero";                 // realtime, passed to the plant
-  int rt_priority = -1;       // plant and agents: SCHED_FIFO priority; −1 = the mode's default
-  std::string cpu_affinity;   // every child: CPUs it may run on
-  bool quiet = false;
-  io::NetworkOverrides network;
-  std::string security_dir;  // deploy/security-init.sh output: each child runs with its own identity
-  bool record = false;       // an armada-recorder writes OUT/record.mcap; the plant waits for it
-  bool view = false;         // an armada-view serves the live view on 127.0.0.1:view_port
-  int view_port = 8765;
-};
+// armada run's options: runtime/launcher.hpp, where the launcher that reads them is.
+using RunOptions = runtime::RunOptions;
 
 struct SweepOptions {
   std::string sweep_path;

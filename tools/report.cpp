@@ -42,15 +42,10 @@ CLI::App* add_report_command(CLI::App& app, ReportOptions& o) {
 }
 
 int render_report(const ReportOptions& o) {
-  if (!std::filesystem::is_directory(o.dir)) throw io::ScenarioError("armada report: " + o.dir + ": not a directory");
+  if (!std::filesystem::is_directory(o.dir)) throw BadInput("armada report: " + o.dir + ": not a directory");
   const std::string out = o.out_dir.empty() ? o.dir + "/report" : o.out_dir;
   const bool sweep = io::is_sweep_directory(o.dir);
-  std::string data;
-  try {
-    data = sweep ? io::prepare_sweep_report(o.dir, out) : io::prepare_run_report(o.dir, out);
-  } catch (const io::ReportError& e) {
-    throw io::ScenarioError(e.what());  // bad input: exit 2
-  }
+  const std::string data = sweep ? io::prepare_sweep_report(o.dir, out) : io::prepare_run_report(o.dir, out);
   const std::string script = renderer();
   if (!std::filesystem::exists(script)) {
     std::fprintf(stderr, "armada report: error: the renderer %s is missing (build armada again)\n", script.c_str());

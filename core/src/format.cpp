@@ -1,5 +1,6 @@
 #include "armada/core/format.hpp"
 
+#include <charconv>
 #include <sstream>
 
 namespace armada::core {
@@ -8,6 +9,12 @@ std::string format_number(double value) {
   std::ostringstream out;
   out << value;
   return out.str();
+}
+
+std::string format_exact(double value) {
+  char buf[32];  // the longest shortest form of a double, "-2.2250738585072014e-308", is 24
+  const auto [end, ec] = std::to_chars(buf, buf + sizeof buf, value);
+  return ec == std::errc() ? std::string(buf, end) : std::string("nan");
 }
 
 }  // namespace armada::core

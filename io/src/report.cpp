@@ -1,7 +1,6 @@
 #include "armada/io/report.hpp"
 
 #include <algorithm>
-#include <charconv>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -27,12 +26,8 @@ using nlohmann::json;
 
 constexpr int kCurveSamples = 721;  // the lemma curve every half degree of q2
 
-// The shortest text that reads back as the same double (series.csv feeds plots and checks).
-std::string exact(double value) {
-  char buf[32];
-  const auto [end, ec] = std::to_chars(buf, buf + sizeof buf, value);
-  return ec == std::errc() ? std::string(buf, end) : std::string("nan");
-}
+// series.csv feeds plots and checks: every number reads back as the same double.
+using core::format_exact;
 
 std::string read_file(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
@@ -159,11 +154,11 @@ void write_series(const std::string& path, const core::SystemSpec& spec, const T
     for (std::size_t i = 0; i < states.size(); ++i) {
       kinetic += 0.5 * states[i].q_dot.dot(core::mass_matrix(spec.arms[i].model, states[i].q) * states[i].q_dot);
     }
-    text += exact(trajectory.t_s[row]) + "," + exact(potential) + ",";
-    if (kp) text += exact(*kp * potential + kinetic);
-    text += "," + exact(kinetic);
+    text += format_exact(trajectory.t_s[row]) + "," + format_exact(potential) + ",";
+    if (kp) text += format_exact(*kp * potential + kinetic);
+    text += "," + format_exact(kinetic);
     for (std::size_t i = 0; i < curves.size(); ++i) {
-      if (curves[i]) text += "," + exact(curves[i]->q1_of(states[i].q[1]));
+      if (curves[i]) text += "," + format_exact(curves[i]->q1_of(states[i].q[1]));
     }
     text += "\n";
   }

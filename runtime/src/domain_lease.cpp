@@ -12,7 +12,6 @@ namespace armada::runtime {
 
 namespace {
 constexpr int kFirstDomain = 1;
-constexpr int kLastDomain = 230;  // Cyclone's port mapping allows ids up to about 232
 
 // The domain's lock; ".run": the one a run takes inside a lease its parent holds (so that of
 // two runs a test starts on its own leased domain, the second is refused too).
@@ -54,8 +53,8 @@ std::string holder(const std::string& path) {
 }  // namespace
 
 DomainLease::DomainLease(int domain_id, Exactly) {
-  if (domain_id < 0 || domain_id > kLastDomain) {
-    throw DomainInUse("DDS domain " + std::to_string(domain_id) + " is outside 0.." + std::to_string(kLastDomain));
+  if (domain_id < 0 || domain_id > kLastDomainId) {
+    throw DomainInUse("DDS domain " + std::to_string(domain_id) + " is outside 0.." + std::to_string(kLastDomainId));
   }
   std::string path = lock_path(domain_id);
   fd_ = try_lock(path);
@@ -73,7 +72,7 @@ DomainLease::DomainLease(int domain_id, Exactly) {
 }
 
 DomainLease::DomainLease(int first) {
-  const int span = kLastDomain - kFirstDomain + 1;
+  const int span = kLastDomainId - kFirstDomain + 1;
   for (int i = 0; i < span; ++i) {
     const int id = kFirstDomain + ((first - kFirstDomain + i) % span + span) % span;
     if (const int fd = try_lock(lock_path(id)); fd >= 0) {

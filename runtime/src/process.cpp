@@ -10,26 +10,16 @@
 #include <spdlog/spdlog.h>
 
 #include "armada/dds/dds.hpp"
-#include "armada/io/scenario.hpp"
 #include "armada/runtime/realtime.hpp"
 
 namespace armada::runtime {
 
 void add_common_options(CLI::App& app, CommonOptions& options) {
   app.add_option("scenario", options.scenario_path, "Scenario file (protobuf text format)")->required();
-  app.add_option("--domain", options.domain_id, "DDS domain id; runs on different ids never mix")
-      ->capture_default_str()
-      ->check(number_in(0, 230));
-  app.add_option("--mode", options.mode_name, "lockstep (deterministic) or realtime (wall-clock ticks)")
-      ->capture_default_str()
-      ->check(CLI::IsMember({"lockstep", "realtime"}));
-  app.add_option("--start-timeout", options.start_timeout_s, "Seconds to wait for peers before giving up")
-      ->capture_default_str()
-      ->check(number_above(0));
-  app.add_option("--rt-priority", options.rt_priority,
-                 "SCHED_FIFO priority for the step thread and DDS threads, with memory locked; 0 = normal "
-                 "scheduling; default 50 in realtime mode (where permitted), 0 in lockstep")
-      ->check(number_in(0, 98));
+  options::kDomain.add_to(app, options.domain_id);
+  options::kMode.add_to(app, options.mode_name);
+  options::kStartTimeout.add_to(app, options.start_timeout_s);
+  options::kRtPriority.add_to(app, options.rt_priority);
   app.add_option("--cpu-affinity", options.cpu_affinity, "CPUs this process may run on, e.g. 1 or 0-1 (default: any)")
       ->check([](const std::string& text) {
         try {
@@ -139,10 +129,7 @@ int run_process(CLI::App& app, int argc, char** argv, const std::string& name_fo
   }
   try {
     return body();
-  } catch (const io::ScenarioError& e) {
-    std::fprintf(stderr, "%s: error: %s\n", name_for_errors.c_str(), e.what());
-    return kExitBadInput;
-  } catch (const StartRefused& e) {
+  } catch (const BadInput& e) {
     std::fprintf(stderr, "%s: error: %s\n", name_for_errors.c_str(), e.what());
     return kExitBadInput;
   } catch (const dds::DdsError& e) {

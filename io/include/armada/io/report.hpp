@@ -15,12 +15,14 @@
 #include <string>
 
 #include "armada/core/formation.hpp"
+#include "armada/io/exit_codes.hpp"
 
 namespace armada::io {
 
-class ReportError : public std::runtime_error {
+// Exit 2: the directory is not a run's or a sweep's.
+class ReportError : public BadInput {
  public:
-  using std::runtime_error::runtime_error;
+  using BadInput::BadInput;
 };
 
 // True when DIR holds a sweep's results.json rather than a run's summary.json.

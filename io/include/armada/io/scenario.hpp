@@ -8,13 +8,14 @@
 #include <vector>
 
 #include "armada/core/system.hpp"
+#include "armada/io/exit_codes.hpp"
 #include "scenario.pb.h"
 
 namespace armada::io {
 
-class ScenarioError : public std::runtime_error {
+class ScenarioError : public BadInput {
  public:
-  using std::runtime_error::runtime_error;
+  using BadInput::BadInput;
 };
 
 struct LoadOptions {

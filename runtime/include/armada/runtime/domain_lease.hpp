@@ -4,13 +4,16 @@
 // the file, so a refusal can name it.
 #pragma once
 
-#include <stdexcept>
+#include "armada/io/exit_codes.hpp"
 
 namespace armada::runtime {
 
-class DomainInUse : public std::runtime_error {
+inline constexpr int kLastDomainId = 230;  // Cyclone's port mapping allows ids up to about 232
+
+// Exit 2: the operator chooses another domain, or ends the runs holding them.
+class DomainInUse : public BadInput {
  public:
-  using std::runtime_error::runtime_error;
+  using BadInput::BadInput;
 };
 
 class DomainLease {

@@ -9,17 +9,18 @@
 #include <CLI/CLI.hpp>
 
 #include "armada/io/exit_codes.hpp"
+#include "armada/runtime/options.hpp"
 #include "armada/runtime/wire.hpp"
 
 namespace armada::runtime {
 
 struct CommonOptions {
   std::string scenario_path;
-  int domain_id = 0;
-  std::string mode_name = "lockstep";
-  double start_timeout_s = 20.0;
+  int domain_id = options::kDomain.default_value;
+  std::string mode_name{options::kMode.default_value};
+  double start_timeout_s = options::kStartTimeout.default_value;
   std::string log_level = "info";
-  int rt_priority = -1;      // SCHED_FIFO priority; 0 = normal; -1 = the mode's default
+  int rt_priority = options::kRtPriority.default_value;  // SCHED_FIFO priority; 0 = normal; -1 = the mode's default
   std::string cpu_affinity;  // "0", "0,1", "0-1"; empty = any CPU
 
   [[nodiscard]] Mode mode() const { return mode_name == "realtime" ? Mode::kRealtime : Mode::kLockstep; }
@@ -50,15 +51,15 @@ void setup_logging(const std::string& name, const std::string& level);
 // "--duration nan: not a finite number"; nothing if there is none.
 [[nodiscard]] std::optional<std::string> non_finite_option(const CLI::App& app);
 
-// Parses (refusing non-finite numbers), then runs body; a refused start or bad input gives exit 2, a failure while running 3.
+// Parses (refusing non-finite numbers), then runs body; a BadInput gives exit 2, a failure while running 3.
 int run_process(CLI::App& app, int argc, char** argv, const std::string& name_for_errors,
                 const std::function<int()>& body);
 
-// Thrown for conditions the operator must fix before starting (e.g. an arm id that already has
-// an agent); exits with kExitBadInput.
-class StartRefused : public std::runtime_error {
+// A start the operator must fix (e.g. an arm id that already has an agent): exit 2, as every
+// BadInput.
+class StartRefused : public BadInput {
  public:
-  using std::runtime_error::runtime_error;
+  using BadInput::BadInput;
 };
 
 }  // namespace armada::runtime

@@ -1,0 +1,221 @@
+// armada run's decisions, apart from its wiring (tools/run.cpp): what it refuses, which children
+// it starts with which arguments and environment, how it supervises them (start, restart, reap,
+// stop with a grace period, which end is a failure), which scheduled process fault is due when,
+// and how the agents' link reports join the plant's summary. Where a decision depends on time,
+// the time is passed in, so tests need no processes and no DDS.
+#pragma once
+
+#include <chrono>
+#include <csignal>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include "armada/core/faults.hpp"
+#include "armada/core/system.hpp"
+#include "armada/io/exit_codes.hpp"
+#include "armada/io/scenario.hpp"
+#include "armada/runtime/child_process.hpp"
+#include "armada/runtime/options.hpp"
+#include "armada/runtime/status.hpp"
+#include "record.pb.h"
+
+namespace armada::runtime {
+
+struct RunOptions {
+  std::string scenario_path;
+  std::string mode{options::kMode.default_value};
+  std::optional<double> duration_s;
+  std::string out_dir = "out";
+  int csv_every = options::kCsvEvery.default_value;
+  std::optional<int> domain_id;  // none: lease one no other armada run on this host holds
+  double start_timeout_s = options::kStartTimeout.default_value;
+  std::optional<double> neighbour_wait_s;          // realtime, passed to the agents
+  std::optional<double> command_deadline_fraction;  // realtime, passed to the plant
+  std::string late_policy{options::kLatePolicy.default_value};  // realtime, passed to the plant
+  int rt_priority = options::kRtPriority.default_value;  // plant and agents: SCHED_FIFO; −1 = the mode's default
+  std::string cpu_affinity;  // every child: CPUs it may run on
+  bool quiet = false;
+  io::NetworkOverrides network;  // added by the caller (tools: add_network_options)
+  std::string security_dir;  // deploy/security-init.sh output: each child runs with its own identity
+  bool record = false;       // an armada-recorder writes OUT/record.mcap; the plant waits for it
+  bool view = false;         // an armada-view serves the live view on 127.0.0.1:view_port
+  int view_port = 8765;
+};
+
+// armada run's own options (all but the network ones) on its subcommand.
+void add_run_options(CLI::App& run, RunOptions& options);
+
+// What a run cannot do, refused before anything starts (BadInput, one line): DDS Security with
+// process faults or with the observers (neither the launcher nor they have credentials). A bad
+// --cpu-affinity is refused here too (std::invalid_argument, as parse_cpu_list says).
+void check_run(const RunOptions& options, const core::SystemSpec& spec);
+
+// Where a run's pieces are: what every child shares.
+struct RunLayout {
+  std::string bin_dir;        // the children's executables
+  std::string scenario_path;  // the file every child reads (the scenario with the network options)
+  std::string out_dir;
+  std::string logs_dir;
+  std::string links_dir;      // the agents' link reports
+  int domain = 0;
+  std::string security_dir;   // absolute; empty: no DDS Security
+  std::string profile;        // under security: the loopback profile written out as a file
+};
+
+struct ChildPlan {
+  std::string name;  // "plant", "coordinator", "agent 3", "recorder", "view"
+  ChildSpec spec;
+};
+
+// Every child in start order: the observers first, so they hear the others from the start (the
+// plant waits for the recorder), then the coordinator, the plant and one agent per arm. Under
+// security every child's credentials are checked (BadInput) before any is started.
+[[nodiscard]] std::vector<ChildPlan> plan_children(const RunOptions& options, const core::SystemSpec& spec,
+                                                   const RunLayout& layout);
+
+// A child's environment under --security: CYCLONEDDS_URI = the run's loopback profile + the
+// child's own Security section, DIR/<identity>.xml (BadInput if missing). Empty without.
+[[nodiscard]] std::vector<std::string> security_env(const std::string& dir, const std::string& profile,
+                                                    const std::string& identity);
+
+struct Child {
+  std::string name;
+  ChildSpec spec;
+  pid_t pid = -1;
+  bool running = false;
+  bool killed_by_fault = false;  // its end is expected, not a failure
+  int status = 0;                // the wait status once it ended
+};
+
+// The children of a run: one supervisor starts, restarts, reaps and stops them.
+class Supervisor {
+ public:
+  // sigtimedwait waits on `wake_on` (blocked by the caller): a signal in it other than SIGCHLD
+  // is returned by wait_event, SIGCHLD only wakes it early.
+  explicit Supervisor(sigset_t wake_on);
+  ~Supervisor();  // stops whoever still runs (kStopGraceOnExit)
+  Supervisor(const Supervisor&) = delete;
+  Supervisor& operator=(const Supervisor&) = delete;
+
+  Child& spawn(ChildPlan plan);
+  // Starts a child that ended again, with the same arguments, appending to its log.
+  void restart(Child& child);
+  // Reaps ended children; returns those that ended in this call.
+  std::vector<Child*> reap();
+  // Waits for a signal or a child's end, at most `timeout`; returns the signal number or 0.
+  int wait_event(std::chrono::milliseconds timeout);
+  [[nodiscard]] bool any_running() const;
+  // SIGTERM to everyone still running, SIGKILL to whoever outlives `grace`.
+  void stop_all(std::chrono::milliseconds grace);
+  [[nodiscard]] Child* find(const std::string& name);
+
+ private:
+  sigset_t wake_on_;
+  std::deque<Child> children_;  // a deque: the Child* handed out stay valid as more are spawned
+};
+
+// How long children get between SIGTERM and SIGKILL: after a failure or a signal, and when the
+// launcher itself ends.
+inline constexpr std::chrono::seconds kStopGrace{5};
+inline constexpr std::chrono::seconds kStopGraceOnExit{3};
+
+// How one child's end counts while the run goes on.
+enum class EndKind {
+  kFaultKill,        // the scenario's SIGKILL ended it: expected
+  kPlantResult,      // the plant finished: exit 0 (converged) or 1 (not converged)
+  kCoordinatorDown,  // the coordinator failed before the plant finished: the run goes on without it
+  kFailure,          // before the plant finished nobody may fail
+  kFine,             // ended cleanly, or after the plant finished (0 means it saw DONE)
+};
+[[nodiscard]] EndKind classify_end(const Child& child, bool plant_finished);
+// Of the children that failed, in the order they ended, the one to name: the plant if it is
+// among them (the others follow from it), else the first.
+[[nodiscard]] const Child* cause_of(const std::vector<const Child*>& failures);
+
+// The scenario's process faults in time: a kill falls due at the plant's simulated time t_s, the
+// restart restart_after_s of wall time after the kill. Holds no process and no clock.
+struct FaultAction {
+  enum class Kind { kKill, kRestart };
+  Kind kind = Kind::kKill;
+  std::string process;  // "agent 3", "coordinator"
+
+  friend bool operator==(const FaultAction&, const FaultAction&) = default;
+};
+
+class FaultSchedule {
+ public:
+  explicit FaultSchedule(std::vector<core::ProcessFault> faults);
+
+  // Whether a process runs now; nothing if the run has no such process.
+  using RunningQuery = std::function<std::optional<bool>(const std::string& process)>;
+  // What is due at simulated time t_s and wall time now, in the scenario's order, each once: a
+  // kill of a running process once t_s reaches its time; its restart once it has ended and its
+  // delay has passed since the kill.
+  [[nodiscard]] std::vector<FaultAction> due(double t_s, SteadyClock::time_point now, const RunningQuery& running);
+  [[nodiscard]] bool restart_pending() const;
+
+ private:
+  struct Pending {
+    core::ProcessFault fault;
+    bool killed = false;
+    std::optional<SteadyClock::time_point> restart_at;
+  };
+  std::vector<Pending> pending_;
+};
+
+// The process a fault is about: "coordinator" or "agent <id>".
+[[nodiscard]] std::string fault_target(const core::ProcessFault& fault);
+
+// Carries out what is due (SIGKILL, restart), each as a process event at t_s in `events` and one
+// stderr line.
+void carry_out(const std::vector<FaultAction>& actions, double t_s, Supervisor& supervisor,
+               record::RunSummary& events);
+
+// The plant's simulated time, followed from its status heartbeats (every 200 ms of wall time) by
+// a participant of the launcher's own on the run's domain.
+class PlantClock {
+ public:
+  PlantClock(const core::SystemSpec& spec, int domain);
+  ~PlantClock();
+  // The time of the plant's latest RUNNING heartbeat (0 before one).
+  double poll();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// What supervise() does besides waiting.
+struct SupervisionHooks {
+  std::chrono::milliseconds poll{200};   // the longest wait for a signal or a child's end
+  std::function<void()> before_wait;     // the progress line
+  std::function<void()> after_wait;      // the faults, before the ends are looked at
+  std::function<void()> before_message;  // clears the progress line
+  std::string logs_dir;                  // named when everything was stopped
+};
+
+struct SupervisionEnd {
+  bool plant_finished = false;
+  int code = kExitRuntime;  // the plant's (0 or 1) once it finished, else the run's exit code
+};
+
+// Runs until the plant has finished (the others then get kStopGrace to end on its DONE, the view
+// a SIGTERM), a child fails (it is named with the last lines of its log, the others stopped:
+// kExitRuntime) or a signal in the supervisor's set arrives (everyone stopped: 128 + signal).
+[[nodiscard]] SupervisionEnd supervise(Supervisor& supervisor, const SupervisionHooks& hooks);
+
+// The last `count` lines of a log, each indented by four spaces.
+[[nodiscard]] std::string last_lines(const std::string& path, int count);
+
+// The summary lists every link as armada sim does: each agent's incoming links in arm order (from
+// DIR/agent-<id>.json), then the plant's (agent → plant) ones; the agents' rejections and dropped
+// edge terms join it too. A missing or unreadable report is a warning, not a failure.
+void merge_link_reports(record::RunSummary& summary, const core::SystemSpec& spec, const std::string& dir);
+
+}  // namespace armada::runtime

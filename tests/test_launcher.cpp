@@ -1,0 +1,416 @@
+// armada run's decisions without a run: the shared option descriptors, each child's arguments
+// and environment, the refusals, the fault schedule in given time, how a child's end counts,
+// supervision of tiny shell children, and the merge of the agents' link reports.
+#include <algorithm>
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "armada/io/record.hpp"
+#include "armada/runtime/launcher.hpp"
+#include "armada/runtime/options.hpp"
+#include "armada/runtime/process.hpp"
+
+namespace armada::runtime {
+namespace {
+
+using namespace std::chrono_literals;
+using Args = std::vector<std::string>;
+
+core::SystemSpec three_arms() {
+  core::SystemSpec spec;
+  for (std::uint32_t id : {1u, 2u, 3u}) {
+    core::ArmSpec arm;
+    arm.id = id;
+    spec.arms.push_back(arm);
+  }
+  return spec;
+}
+
+std::string temp_dir(const std::string& name) {
+  const auto dir = std::filesystem::temp_directory_path() / ("armada-launcher-" + name + "-" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir.string();
+}
+
+// Parses `args` (after the program name) as armada run does.
+RunOptions parse_run(Args args) {
+  CLI::App app;
+  RunOptions o;
+  add_run_options(app, o);
+  std::reverse(args.begin(), args.end());  // CLI11 takes them last first
+  app.parse(args);
+  return o;
+}
+
+RunLayout layout_for_tests() {
+  return {.bin_dir = "/bin", .scenario_path = "s.txtpb", .out_dir = "o", .logs_dir = "o/logs",
+          .links_dir = "o/links", .domain = 7, .security_dir = "", .profile = ""};
+}
+
+const ChildPlan& plan_named(const std::vector<ChildPlan>& plans, const std::string& name) {
+  for (const ChildPlan& p : plans) {
+    if (p.name == name) return p;
+  }
+  throw std::runtime_error("no child " + name);
+}
+
+Args concat(Args head, const Args& tail) {
+  head.insert(head.end(), tail.begin(), tail.end());
+  return head;
+}
+
+TEST(Options, ChildrenStartAtTheDefaultsAndRefuseWhatTheCheckRefuses) {
+  CLI::App app;
+  CommonOptions common;
+  common.mode_name = "realtime";  // add_to resets it: the default is the descriptor's
+  std::string late_policy;
+  double deadline = 0.0;
+  add_common_options(app, common);
+  options::kLatePolicy.add_to(app, late_policy);
+  options::kCommandDeadline.add_to(app, deadline);
+  app.parse(Args{"s.txtpb"});
+  EXPECT_EQ(common.mode_name, "lockstep");
+  EXPECT_EQ(common.domain_id, 0);
+  EXPECT_EQ(common.start_timeout_s, 20.0);
+  EXPECT_EQ(common.rt_priority, -1);
+  EXPECT_EQ(late_policy, "zero");
+  EXPECT_EQ(deadline, 0.6);
+
+  const auto refusal = [](Args args) {
+    CLI::App child;
+    CommonOptions c;
+    double d = 0.0;
+    add_common_options(child, c);
+    options::kCommandDeadline.add_to(child, d);
+    args.insert(args.begin(), "s.txtpb");
+    std::reverse(args.begin(), args.end());
+    try {
+      child.parse(args);
+    } catch (const CLI::ParseError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(refusal({"--command-deadline", "2"}).find("2 is not in [0.05, 0.95]"), std::string::npos);
+  EXPECT_NE(refusal({"--domain", "231"}).find("231 is not in [0, 230]"), std::string::npos);
+  EXPECT_NE(refusal({"--start-timeout", "0"}).find("0 is not > 0"), std::string::npos);
+  EXPECT_NE(refusal({"--mode", "fast"}).find("fast"), std::string::npos);
+  EXPECT_EQ(refusal({"--domain", "230", "--command-deadline", "0.05"}), "");
+}
+
+TEST(Options, NumbersReachAChildAsTheVeryDoubleTheParentHolds) {
+  EXPECT_EQ(options::kNeighbourWait.arg(5e-7), (Args{"--neighbour-wait", "5e-07"}));  // to_string: 0.000000
+  EXPECT_EQ(options::kCommandDeadline.arg(std::optional<double>()), Args{});
+  EXPECT_EQ(options::kDomain.arg(12), (Args{"--domain", "12"}));
+  for (const double x : {0.1, 1.0 / 3.0, 5e-7, 0.95, 20.0}) {
+    CLI::App child;
+    double back = -1.0;
+    options::kNeighbourWait.add_to(child, back);
+    Args args = options::kNeighbourWait.arg(x);
+    std::reverse(args.begin(), args.end());
+    child.parse(args);
+    EXPECT_EQ(back, x) << options::kNeighbourWait.arg(x)[1];  // exact: bit for bit, no tolerance
+  }
+}
+
+TEST(Launcher, EachChildGetsTheSharedArgumentsAndItsOwnByDefault) {
+  const RunOptions o = parse_run({"s.txtpb"});
+  EXPECT_FALSE(o.domain_id.has_value());
+  const std::vector<ChildPlan> plans = plan_children(o, three_arms(), layout_for_tests());
+  std::vector<std::string> names;
+  for (const ChildPlan& p : plans) names.push_back(p.name);
+  EXPECT_EQ(names, (Args{"coordinator", "plant", "agent 1", "agent 2", "agent 3"}));
+  const Args common = {"s.txtpb", "--domain", "7", "--mode", "lockstep", "--start-timeout", "20"};
+  EXPECT_EQ(plan_named(plans, "coordinator").spec.args, common);
+  EXPECT_EQ(plan_named(plans, "coordinator").spec.binary, "/bin/armada-coordinator");
+  EXPECT_EQ(plan_named(plans, "plant").spec.args,
+            concat(common, {"--out", "o", "--csv-every", "1", "--late-policy", "zero"}));
+  EXPECT_EQ(plan_named(plans, "agent 2").spec.args, concat(common, {"--id", "2", "--stats-file", "o/links/agent-2.json"}));
+  EXPECT_EQ(plan_named(plans, "agent 2").spec.log_path, "o/logs/agent-2.log");
+  for (const ChildPlan& p : plans) EXPECT_TRUE(p.spec.env.empty()) << p.name;
+}
+
+TEST(Launcher, WhatWasGivenReachesTheChildrenThatUseIt) {
+  const RunOptions o = parse_run({"s.txtpb", "--mode", "realtime", "--neighbour-wait", "5e-7", "--command-deadline",
+                                  "0.35", "--late-policy", "hold", "--rt-priority", "0", "--duration", "2.5",
+                                  "--start-timeout", "7.25", "--cpu-affinity", "0", "--record", "--view",
+                                  "--view-port", "9000", "--domain", "9"});
+  ASSERT_EQ(o.domain_id, 9);
+  const std::vector<ChildPlan> plans = plan_children(o, three_arms(), layout_for_tests());
+  ASSERT_EQ(plans.size(), 7u);
+  EXPECT_EQ(plans[0].name, "recorder");  // observers first: they hear the others from the start
+  EXPECT_EQ(plans[1].name, "view");
+  const Args common = {"s.txtpb", "--domain", "7", "--mode", "realtime", "--start-timeout", "7.25",
+                       "--cpu-affinity", "0"};
+  EXPECT_EQ(plans[0].spec.args, concat(common, {"--out", "o/record.mcap"}));
+  EXPECT_EQ(plans[1].spec.args, concat(common, {"--port", "9000"}));
+  EXPECT_EQ(plan_named(plans, "plant").spec.args,
+            concat(common, {"--out", "o", "--csv-every", "1", "--late-policy", "hold", "--wait-for-recorder",
+                            "--rt-priority", "0", "--duration", "2.5", "--command-deadline", "0.35"}));
+  EXPECT_EQ(plan_named(plans, "agent 3").spec.args,
+            concat(common, {"--id", "3", "--stats-file", "o/links/agent-3.json", "--rt-priority", "0",
+                            "--neighbour-wait", "5e-07"}));
+
+  // The agent reads back exactly what armada run was given.
+  CLI::App agent;
+  agent.allow_extras();
+  CommonOptions common_options;
+  double neighbour_wait = -1.0;
+  add_common_options(agent, common_options);
+  options::kNeighbourWait.add_to(agent, neighbour_wait);
+  Args args = plan_named(plans, "agent 3").spec.args;
+  std::reverse(args.begin(), args.end());
+  agent.parse(args);
+  EXPECT_EQ(neighbour_wait, 5e-7);
+  EXPECT_EQ(common_options.start_timeout_s, 7.25);
+  EXPECT_EQ(common_options.mode(), Mode::kRealtime);
+  EXPECT_EQ(common_options.rt_priority, 0);
+}
+
+TEST(Launcher, RefusalsAreOneLineBadInput) {
+  core::SystemSpec spec = three_arms();
+  RunOptions o;
+  o.security_dir = "/nowhere";
+  EXPECT_NO_THROW(check_run(o, spec));
+  const auto message = [&](const RunOptions& options) {
+    try {
+      check_run(options, spec);
+    } catch (const BadInput& e) {
+      return std::string(e.what());
+    }
+    return std::string("not refused");
+  };
+  o.view = true;
+  EXPECT_EQ(message(o), "--security with --record or --view is not supported: the recorder and the view have no "
+                        "credentials of their own");
+  o.view = false;
+  o.record = true;
+  EXPECT_NE(message(o).find("--security with --record or --view"), std::string::npos);
+  o.record = false;
+  spec.faults.processes.push_back({.kind = core::ProcessFaultKind::kKillAgent, .arm_id = 2, .t_s = 1.0, .restart_after_s = {}});
+  EXPECT_EQ(message(o), "--security with process faults is not supported: the launcher follows the plant over DDS "
+                        "and has no credentials of its own");
+  o.security_dir.clear();
+  o.record = o.view = true;
+  EXPECT_NO_THROW(check_run(o, spec));  // without security both are fine
+  o.cpu_affinity = "x";
+  EXPECT_THROW(check_run(o, spec), std::invalid_argument);
+}
+
+TEST(Launcher, UnderSecurityEachChildGetsItsOwnIdentityAndAMissingOneIsRefusedFirst) {
+  const std::string dir = temp_dir("security");
+  for (const char* who : {"coordinator", "plant", "agent-1", "agent-3"}) std::ofstream(dir + "/" + who + ".xml") << "<x/>";
+  RunOptions o;
+  RunLayout layout = layout_for_tests();
+  layout.security_dir = dir;
+  layout.profile = "/o/cyclonedds-loopback.xml";
+  try {
+    (void)plan_children(o, three_arms(), layout);
+    ADD_FAILURE() << "agent 2 has no credentials";
+  } catch (const BadInput& e) {
+    EXPECT_EQ(std::string(e.what()), "--security " + dir + ": no credentials for agent-2 (" + dir +
+                                         "/agent-2.xml); create them with deploy/security-init.sh");
+  }
+  std::ofstream(dir + "/agent-2.xml") << "<x/>";
+  const std::vector<ChildPlan> plans = plan_children(o, three_arms(), layout);
+  EXPECT_EQ(plan_named(plans, "plant").spec.env,
+            Args{"CYCLONEDDS_URI=file:///o/cyclonedds-loopback.xml,file://" + dir + "/plant.xml"});
+  EXPECT_EQ(plan_named(plans, "agent 2").spec.env,
+            Args{"CYCLONEDDS_URI=file:///o/cyclonedds-loopback.xml,file://" + dir + "/agent-2.xml"});
+  std::filesystem::remove_all(dir);
+}
+
+TEST(FaultSchedule, KillsAtTheSimulatedTimeAndRestartsAfterTheWallDelayOnceEnded) {
+  const std::vector<core::ProcessFault> faults = {
+      {.kind = core::ProcessFaultKind::kKillAgent, .arm_id = 2, .t_s = 1.0, .restart_after_s = 0.5},
+      {.kind = core::ProcessFaultKind::kKillCoordinator, .arm_id = 0, .t_s = 2.0, .restart_after_s = {}},
+      {.kind = core::ProcessFaultKind::kKillAgent, .arm_id = 9, .t_s = 0.0, .restart_after_s = {}}};  // no such agent
+  FaultSchedule schedule(faults);
+  std::map<std::string, bool> running = {{"agent 2", true}, {"coordinator", true}};
+  const FaultSchedule::RunningQuery query = [&](const std::string& name) -> std::optional<bool> {
+    const auto it = running.find(name);
+    return it == running.end() ? std::nullopt : std::optional<bool>(it->second);
+  };
+  using K = FaultAction::Kind;
+  const auto t0 = SteadyClock::now();
+  EXPECT_TRUE(schedule.due(0.999, t0, query).empty());
+  EXPECT_EQ(schedule.due(1.0, t0, query), (std::vector<FaultAction>{{K::kKill, "agent 2"}}));
+  EXPECT_TRUE(schedule.restart_pending());
+  EXPECT_TRUE(schedule.due(1.1, t0 + 600ms, query).empty());  // due, but not reaped yet: still running
+  running["agent 2"] = false;
+  EXPECT_TRUE(schedule.due(1.1, t0 + 499ms, query).empty());  // ended, but not 0.5 s after the kill yet
+  EXPECT_EQ(schedule.due(1.2, t0 + 500ms, query), (std::vector<FaultAction>{{K::kRestart, "agent 2"}}));
+  EXPECT_FALSE(schedule.restart_pending());
+  running["agent 2"] = true;
+  EXPECT_TRUE(schedule.due(1.9, t0 + 1s, query).empty());  // each fault once
+  EXPECT_EQ(schedule.due(2.5, t0 + 1s, query), (std::vector<FaultAction>{{K::kKill, "coordinator"}}));
+  EXPECT_FALSE(schedule.restart_pending());  // the coordinator is not started again
+  running["coordinator"] = false;
+  EXPECT_TRUE(schedule.due(100.0, t0 + 100s, query).empty());
+}
+
+TEST(FaultSchedule, AProcessNotRunningAtItsTimeIsKilledOnceItRuns) {
+  FaultSchedule schedule(
+      std::vector<core::ProcessFault>{{.kind = core::ProcessFaultKind::kKillAgent, .arm_id = 1, .t_s = 1.0, .restart_after_s = {}}});
+  bool runs = false;
+  const auto query = [&](const std::string&) -> std::optional<bool> { return runs; };
+  EXPECT_TRUE(schedule.due(5.0, SteadyClock::now(), query).empty());
+  runs = true;
+  EXPECT_EQ(schedule.due(5.0, SteadyClock::now(), query).size(), 1u);
+}
+
+Child ended(const std::string& name, int status, bool killed_by_fault = false) {
+  Child c;
+  c.name = name;
+  c.status = status;
+  c.killed_by_fault = killed_by_fault;
+  return c;
+}
+
+TEST(Supervision, HowEachEndCounts) {
+  const int exit0 = W_EXITCODE(0, 0), exit1 = W_EXITCODE(1, 0), exit3 = W_EXITCODE(3, 0), sigkill = SIGKILL;
+  EXPECT_EQ(classify_end(ended("plant", exit0), false), EndKind::kPlantResult);
+  EXPECT_EQ(classify_end(ended("plant", exit1), false), EndKind::kPlantResult);  // not converged is a result
+  EXPECT_EQ(classify_end(ended("plant", exit3), false), EndKind::kFailure);
+  EXPECT_EQ(classify_end(ended("plant", sigkill), false), EndKind::kFailure);
+  EXPECT_EQ(classify_end(ended("agent 2", sigkill, true), false), EndKind::kFaultKill);
+  EXPECT_EQ(classify_end(ended("agent 2", exit3, true), false), EndKind::kFailure);  // failed before the kill
+  EXPECT_EQ(classify_end(ended("agent 2", sigkill), false), EndKind::kFailure);
+  EXPECT_EQ(classify_end(ended("agent 2", exit0), false), EndKind::kFine);
+  EXPECT_EQ(classify_end(ended("agent 2", exit3), true), EndKind::kFine);  // after the plant's DONE
+  EXPECT_EQ(classify_end(ended("coordinator", exit3), false), EndKind::kCoordinatorDown);
+  EXPECT_EQ(classify_end(ended("coordinator", exit3), true), EndKind::kFine);
+
+  const Child a1 = ended("agent 1", exit3), plant = ended("plant", exit3), a2 = ended("agent 2", exit3);
+  EXPECT_EQ(cause_of({&a1, &plant, &a2}), &plant);  // the others follow from the plant's
+  EXPECT_EQ(cause_of({&a2, &a1}), &a2);
+}
+
+ChildPlan shell(const std::string& name, const std::string& script, const std::string& dir) {
+  return {.name = name,
+          .spec = {.binary = "/bin/sh", .args = {"-c", script}, .env = {}, .log_path = dir + "/" + name + ".log",
+                   .append_log = false}};
+}
+
+SupervisionHooks quick_hooks(const std::string& logs_dir) {
+  SupervisionHooks hooks;
+  hooks.poll = std::chrono::milliseconds(10);
+  hooks.logs_dir = logs_dir;
+  return hooks;
+}
+
+sigset_t no_signals() {
+  sigset_t none;
+  sigemptyset(&none);
+  return none;
+}
+
+TEST(Supervisor, StopAllTermsAndKillsWhoeverOutlivesTheGrace) {
+  const std::string dir = temp_dir("stop");
+  Supervisor supervisor(no_signals());
+  supervisor.spawn(shell("stubborn", "trap '' TERM; echo ready; while :; do :; done", dir));
+  supervisor.spawn(shell("polite", "exec sleep 10", dir));
+  const auto until = SteadyClock::now() + 5s;  // a loaded machine may take a while to start a shell
+  while (std::ifstream(dir + "/stubborn.log").peek() == EOF && SteadyClock::now() < until) std::this_thread::sleep_for(5ms);
+  const auto started = SteadyClock::now();
+  supervisor.stop_all(300ms);
+  EXPECT_GE(SteadyClock::now() - started, 300ms);  // the stubborn one was given its grace
+  EXPECT_FALSE(supervisor.any_running());
+  const int polite = supervisor.find("polite")->status, stubborn = supervisor.find("stubborn")->status;
+  EXPECT_TRUE(WIFSIGNALED(polite) && WTERMSIG(polite) == SIGTERM) << describe_exit(polite);
+  EXPECT_TRUE(WIFSIGNALED(stubborn) && WTERMSIG(stubborn) == SIGKILL) << describe_exit(stubborn);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Supervisor, RestartAppendsToTheLog) {
+  const std::string dir = temp_dir("restart");
+  Supervisor supervisor(no_signals());
+  Child& child = supervisor.spawn(shell("agent 1", "echo run", dir));
+  for (int round = 0; round < 2; ++round) {
+    while (supervisor.any_running()) {
+      (void)supervisor.wait_event(5ms);
+      (void)supervisor.reap();
+    }
+    if (round == 0) supervisor.restart(child);
+  }
+  std::ifstream log(dir + "/agent 1.log");
+  std::stringstream text;
+  text << log.rdbuf();
+  EXPECT_EQ(text.str(), "run\nrun\n");
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Supervision, ThePlantsResultEndsTheRun) {
+  const std::string dir = temp_dir("result");
+  Supervisor supervisor(no_signals());
+  supervisor.spawn(shell("plant", "exit 1", dir));
+  supervisor.spawn(shell("agent 1", "exit 0", dir));
+  const SupervisionEnd end = supervise(supervisor, quick_hooks(dir));
+  EXPECT_TRUE(end.plant_finished);
+  EXPECT_EQ(end.code, kExitNotConverged);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Supervision, AFailureIsNamedWithItsLastLogLinesAndEveryoneIsStopped) {
+  const std::string dir = temp_dir("failure");
+  Supervisor supervisor(no_signals());
+  supervisor.spawn(shell("agent 1", "echo the agent ends; exit 3", dir));
+  supervisor.spawn(shell("plant", "sleep 0.2; echo agent 1 went silent; exit 3", dir));
+  supervisor.spawn(shell("agent 2", "exec sleep 10", dir));
+  testing::internal::CaptureStderr();
+  const SupervisionEnd end = supervise(supervisor, quick_hooks(dir));
+  const std::string err = testing::internal::GetCapturedStderr();
+  EXPECT_FALSE(end.plant_finished);
+  EXPECT_EQ(end.code, kExitRuntime);
+  EXPECT_FALSE(supervisor.any_running());
+  const pid_t plant = supervisor.find("plant")->pid;
+  EXPECT_NE(err.find("armada run: error: plant (pid " + std::to_string(plant) +
+                     ") exited with code 3\n    agent 1 went silent\n"),
+            std::string::npos)
+      << err;
+  EXPECT_NE(err.find("armada run: then also ended: agent 1\n"), std::string::npos) << err;
+  EXPECT_NE(err.find("armada run: stopped every process; logs in " + dir), std::string::npos) << err;
+  std::filesystem::remove_all(dir);
+}
+
+TEST(MergeLinkReports, AgentsLinksInArmOrderThenThePlantsWithRejectionsAndDroppedTerms) {
+  const std::string dir = temp_dir("links");
+  for (std::uint32_t id : {2u, 1u}) {
+    record::LinkReport report;
+    report.add_links()->set_name("agent " + std::to_string(3 - id) + " -> agent " + std::to_string(id));
+    report.set_edge_terms_dropped(id * 10);
+    record::Rejection* r = report.add_rejections();
+    r->set_process("agent " + std::to_string(id));
+    r->set_count(id);
+    io::write_text_file(dir + "/agent-" + std::to_string(id) + ".json", io::to_json(report));
+  }
+  record::RunSummary summary;
+  summary.add_links()->set_name("agent 1 -> plant");
+  summary.add_rejections()->set_process("plant");
+  testing::internal::CaptureStderr();
+  merge_link_reports(summary, three_arms(), dir);
+  const std::string err = testing::internal::GetCapturedStderr();
+  ASSERT_EQ(summary.links_size(), 3);
+  EXPECT_EQ(summary.links(0).name(), "agent 2 -> agent 1");
+  EXPECT_EQ(summary.links(1).name(), "agent 1 -> agent 2");
+  EXPECT_EQ(summary.links(2).name(), "agent 1 -> plant");
+  EXPECT_EQ(summary.edge_terms_dropped(), 30u);
+  ASSERT_EQ(summary.rejections_size(), 3);
+  EXPECT_EQ(summary.rejections(1).process(), "agent 1");
+  EXPECT_NE(err.find("armada run: warning: no link records from agent 3"), std::string::npos) << err;
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace armada::runtime
