@@ -53,7 +53,8 @@ void add_run_options(CLI::App& run, RunOptions& options);
 
 // What a run cannot do, refused before anything starts (BadInput, one line): DDS Security with
 // process faults or with the observers (neither the launcher nor they have credentials). A bad
-// --cpu-affinity is refused here too (std::invalid_argument, as parse_cpu_list says).
+// --cpu-affinity is refused here too, with parse_cpu_list's std::invalid_argument (exit 3, as it
+// always was; the children's own check gives 2).
 void check_run(const RunOptions& options, const core::SystemSpec& spec);
 
 // Where a run's pieces are: what every child shares.
