@@ -19,6 +19,7 @@
 
 #include "armada/runtime/adapters.hpp"
 #include "armada/runtime/node.hpp"
+#include "armada/runtime/options.hpp"
 #include "armada/runtime/plant_driver.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/scenario_check.hpp"
@@ -30,11 +31,11 @@ using runtime::SteadyClock;
 
 struct PlantOptions {
   std::string out_dir = "out";
-  int csv_every = 1;
+  int csv_every = runtime::options::kCsvEvery.default_value;
   std::optional<double> duration_s;
-  double command_deadline_fraction = 0.6;  // realtime: wait for commands up to this part of a tick
-  double step_timeout_s = 10.0;            // a step with a command missing this long fails
-  std::string late_policy = "zero";         // realtime: what a late command's arm gets
+  double command_deadline_fraction = runtime::options::kCommandDeadline.default_value;  // realtime
+  double step_timeout_s = 10.0;  // a step with a command missing this long fails
+  std::string late_policy{runtime::options::kLatePolicy.default_value};  // realtime: a late command's arm gets
   bool wait_for_recorder = false;           // start only once a recorder hears every writer
 };
 
@@ -217,16 +218,10 @@ int main(int argc, char** argv) {
   armada::PlantOptions options;
   armada::runtime::add_common_options(app, common);
   app.add_option("--out", options.out_dir, "Directory for summary.json and trajectory.csv")->capture_default_str();
-  app.add_option("--csv-every", options.csv_every, "Write every Nth step to trajectory.csv")
-      ->capture_default_str()->check(armada::runtime::number_above(0));
-  app.add_option("--duration", options.duration_s, "Simulated time in s (default: the scenario's)")
-      ->check(armada::runtime::number_above(0));
-  app.add_option("--command-deadline", options.command_deadline_fraction,
-                 "realtime: fraction of a tick to wait for commands before holding the last ones")
-      ->capture_default_str()->check(armada::runtime::number_in(0.05, 0.95));
-  app.add_option("--late-policy", options.late_policy,
-                 "realtime: torque for an arm whose command is late: hold (the last one) or zero (coast)")
-      ->capture_default_str()->check(CLI::IsMember({"hold", "zero"}));
+  armada::runtime::options::kCsvEvery.add_to(app, options.csv_every);
+  armada::runtime::options::kDuration.add_to(app, options.duration_s);
+  armada::runtime::options::kCommandDeadline.add_to(app, options.command_deadline_fraction);
+  armada::runtime::options::kLatePolicy.add_to(app, options.late_policy);
   app.add_option("--step-timeout", options.step_timeout_s, "lockstep: fail when a step's commands take longer (s)")
       ->capture_default_str()->check(armada::runtime::number_above(0));
   app.add_flag("--wait-for-recorder", options.wait_for_recorder,
