@@ -69,6 +69,8 @@ target_link_libraries(armada_proto PUBLIC protobuf::libprotobuf)
 
 add_library(armada_io STATIC io/src/scenario.cpp io/src/record.cpp io/src/generate.cpp io/src/mcap.cpp
             io/src/telemetry.cpp io/src/report.cpp)
+# The table of scenario parameters (sweep axes, command-line overrides) and armada sweep's plan.
+target_sources(armada_io PRIVATE io/src/parameters.cpp io/src/sweep_plan.cpp)
 target_include_directories(armada_io PUBLIC io/include)
 target_link_libraries(armada_io PUBLIC armada_core armada_proto PRIVATE fmt::fmt ZLIB::ZLIB nlohmann_json::nlohmann_json)
 target_compile_options(armada_io PRIVATE ${ARMADA_WARNINGS})

@@ -223,13 +223,13 @@ faults {
 TEST(Scenario, NetworkOverridesApplyAndValidate) {
   const LoadedScenario base = load_scenario(source_path("scenarios/paper-case1.txtpb"));
   NetworkOverrides o;
-  o.neighbour_delay_s = 0.02;
-  o.command_loss = 0.1;
+  o.values["neighbour_delay_s"] = 0.02;
+  o.values["command_loss"] = 0.1;
   const LoadedScenario changed = with_overrides(base, o);
   EXPECT_DOUBLE_EQ(changed.spec.network.neighbour.delay_s, 0.02);
   EXPECT_DOUBLE_EQ(changed.spec.network.agent_to_plant.loss, 0.1);
   EXPECT_TRUE(base.spec.network.ideal());
-  o.command_loss = 2.0;
+  o.values["command_loss"] = 2.0;
   EXPECT_THROW((void)with_overrides(base, o), ScenarioError);
 }
 

@@ -4,6 +4,7 @@
 // 2 bad input (scenario, arguments), 3 runtime failure.
 #include <cerrno>
 #include <chrono>
+#include <cmath>
 #include <cstring>
 #include <cstdio>
 #include <filesystem>
@@ -16,6 +17,7 @@
 
 #include "armada/core/closed_loop.hpp"
 #include "armada/io/generate.hpp"
+#include "armada/io/parameters.hpp"
 #include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
 #include "armada/io/telemetry.hpp"
@@ -112,18 +114,16 @@ namespace armada::tools {
 
 void add_network_options(CLI::App& command, io::NetworkOverrides& o) {
   const char* group = "Network (emulated, seeded; replace the scenario's link defaults)";
-  command.add_option("--neighbour-delay", o.neighbour_delay_s, "Delay on every agent -> agent link, s")
-      ->group(group)->check(armada::runtime::number_at_least(0));
-  command.add_option("--neighbour-loss", o.neighbour_loss, "Drop probability on every agent -> agent link")
-      ->group(group)->check(armada::runtime::number_in(0.0, 1.0));
-  command.add_option("--state-delay", o.state_delay_s, "Delay on every plant -> agent link, s")
-      ->group(group)->check(armada::runtime::number_at_least(0));
-  command.add_option("--state-loss", o.state_loss, "Drop probability on every plant -> agent link")
-      ->group(group)->check(armada::runtime::number_in(0.0, 1.0));
-  command.add_option("--command-delay", o.command_delay_s, "Delay on every agent -> plant link, s")
-      ->group(group)->check(armada::runtime::number_at_least(0));
-  command.add_option("--command-loss", o.command_loss, "Drop probability on every agent -> plant link")
-      ->group(group)->check(armada::runtime::number_in(0.0, 1.0));
+  for (const io::ScenarioParameter& p : io::scenario_parameters()) {
+    if (p.flag.empty()) continue;
+    command
+        .add_option_function<double>(
+            std::string(p.flag), [&o, name = std::string(p.name)](double value) { o.values[name] = value; },
+            std::string(p.help))
+        ->group(group)
+        ->check(std::isinf(p.flag_high) ? armada::runtime::number_at_least(p.flag_low)
+                                        : armada::runtime::number_in(p.flag_low, p.flag_high));
+  }
   command.add_option("--network-seed", o.seed, "Seed of the link decisions")->group(group);
 }
 

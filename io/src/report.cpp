@@ -35,11 +35,9 @@ std::string exact(double value) {
 }
 
 std::string read_file(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw ReportError(path + ": cannot be read (is this the directory of a run?)");
-  std::ostringstream text;
-  text << in.rdbuf();
-  return text.str();
+  std::optional<std::string> text = read_text_file(path);
+  if (!text) throw ReportError(path + ": cannot be read (is this the directory of a run?)");
+  return std::move(*text);
 }
 
 json parse_json(const std::string& path) {

@@ -15,6 +15,7 @@
 
 #include "armada/core/analysis.hpp"
 #include "armada/core/format.hpp"
+#include "armada/io/parameters.hpp"
 
 namespace armada::io {
 
@@ -507,21 +508,25 @@ LoadedScenario parse_scenario(const std::string& text, const std::string& origin
   return out;
 }
 
-bool NetworkOverrides::any() const {
-  return neighbour_delay_s || neighbour_loss || state_delay_s || state_loss || command_delay_s || command_loss ||
-         seed;
-}
+bool NetworkOverrides::any() const { return !values.empty() || seed; }
 
 LoadedScenario with_overrides(const LoadedScenario& scenario, const NetworkOverrides& o, std::string* text) {
   armada::scenario::Scenario proto = scenario.proto;
-  auto* net = proto.mutable_network();
-  if (o.neighbour_delay_s) net->mutable_neighbour()->set_delay_s(*o.neighbour_delay_s);
-  if (o.neighbour_loss) net->mutable_neighbour()->set_loss(*o.neighbour_loss);
-  if (o.state_delay_s) net->mutable_plant_to_agent()->set_delay_s(*o.state_delay_s);
-  if (o.state_loss) net->mutable_plant_to_agent()->set_loss(*o.state_loss);
-  if (o.command_delay_s) net->mutable_agent_to_plant()->set_delay_s(*o.command_delay_s);
-  if (o.command_loss) net->mutable_agent_to_plant()->set_loss(*o.command_loss);
-  if (o.seed) net->set_seed(*o.seed);
+  std::vector<const ScenarioParameter*> parameters;
+  std::vector<double> values;
+  for (const auto& [name, value] : o.values) {
+    const ScenarioParameter* parameter = find_parameter(name);
+    if (parameter == nullptr) throw std::invalid_argument("with_overrides: no parameter " + name);
+    if (parameter->unfit) {
+      if (const auto reason = parameter->unfit(proto, scenario.path)) {
+        throw ScenarioError(scenario.path + ": " + name + " " + *reason);
+      }
+    }
+    parameters.push_back(parameter);
+    values.push_back(value);
+  }
+  apply_parameters(proto, parameters, values);
+  if (o.seed) proto.mutable_network()->set_seed(*o.seed);
   std::string printed;
   pb::TextFormat::PrintToString(proto, &printed);
   if (text) *text = printed;

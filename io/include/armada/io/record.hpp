@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdio>
+#include <optional>
 #include <string>
 
 #include "armada/core/monitor.hpp"
@@ -19,6 +20,8 @@ namespace armada::io {
 // Pretty JSON with every field present, so scripts need not guess defaults.
 [[nodiscard]] std::string to_json(const google::protobuf::Message& message);
 void write_text_file(const std::string& path, const std::string& text);
+// The whole file, or nothing when it cannot be opened: the caller says what a missing file means.
+[[nodiscard]] std::optional<std::string> read_text_file(const std::string& path);
 // Creates DIR (and parents) if needed.
 void ensure_directory(const std::string& dir);
 

@@ -2,6 +2,7 @@
 // Every problem is reported as one ScenarioError line naming the file and what is wrong.
 #pragma once
 
+#include <map>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -32,9 +33,8 @@ struct LoadedScenario {
 
 // Command-line changes to a scenario's network defaults, for quick studies without editing files.
 struct NetworkOverrides {
-  std::optional<double> neighbour_delay_s, neighbour_loss;
-  std::optional<double> state_delay_s, state_loss;      // plant → agent
-  std::optional<double> command_delay_s, command_loss;  // agent → plant
+  // By parameter name ("neighbour_delay_s"): the rows of io/parameters.hpp that have a flag.
+  std::map<std::string, double, std::less<>> values;
   std::optional<std::uint64_t> seed;
 
   [[nodiscard]] bool any() const;
