@@ -164,9 +164,11 @@ TEST(SweepPlan, OverridesGoThroughTheTable) {
   EXPECT_TRUE(o.any());
   std::string text;
   const LoadedScenario changed = with_overrides(base, o, &text);
-  EXPECT_EQ(parsed(text).network().neighbour().p_bad_to_good(), 0.25);
-  EXPECT_FALSE(parsed(text).network().neighbour().has_loss());
-  EXPECT_EQ(parsed(text).network().seed(), 9u);
+  EXPECT_TRUE(changed.spec.network.neighbour.bursty);
+  EXPECT_EQ(changed.spec.network.neighbour.p_bad_to_good, 0.25);
+  EXPECT_EQ(changed.spec.network.neighbour.loss, 0.0);
+  EXPECT_EQ(changed.spec.network.seed, 9u);
+  EXPECT_EQ(parsed(text).network().neighbour().p_bad_to_good(), 0.25);  // the text every process reads
   o.values["no_such_parameter"] = 1;
   EXPECT_THROW((void)with_overrides(base, o), std::invalid_argument);
 }
