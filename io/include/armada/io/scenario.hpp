@@ -33,14 +33,15 @@ struct LoadedScenario {
 
 // Command-line changes to a scenario's network defaults, for quick studies without editing files.
 struct NetworkOverrides {
-  // By parameter name ("neighbour_delay_s"): the rows of io/parameters.hpp that have a flag.
+  // By the name of a row of io/parameters.hpp ("neighbour_delay_s"); the command line sets the
+  // rows that have a flag.
   std::map<std::string, double, std::less<>> values;
   std::optional<std::uint64_t> seed;
 
   [[nodiscard]] bool any() const;
 };
 
-// The scenario with the overrides applied, validated again; its text is in `text`.
+// The scenario with the overrides applied through their rows, validated again; its text is in `text`.
 [[nodiscard]] LoadedScenario with_overrides(const LoadedScenario& scenario, const NetworkOverrides& overrides,
                                             std::string* text = nullptr);
 
