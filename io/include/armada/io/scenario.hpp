@@ -2,6 +2,7 @@
 // Every problem is reported as one ScenarioError line naming the file and what is wrong.
 #pragma once
 
+#include <map>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -33,15 +34,15 @@ struct LoadedScenario {
 
 // Command-line changes to a scenario's network defaults, for quick studies without editing files.
 struct NetworkOverrides {
-  std::optional<double> neighbour_delay_s, neighbour_loss;
-  std::optional<double> state_delay_s, state_loss;      // plant → agent
-  std::optional<double> command_delay_s, command_loss;  // agent → plant
+  // By the name of a row of io/parameters.hpp ("neighbour_delay_s"); the command line sets the
+  // rows that have a flag.
+  std::map<std::string, double, std::less<>> values;
   std::optional<std::uint64_t> seed;
 
   [[nodiscard]] bool any() const;
 };
 
-// The scenario with the overrides applied, validated again; its text is in `text`.
+// The scenario with the overrides applied through their rows, validated again; its text is in `text`.
 [[nodiscard]] LoadedScenario with_overrides(const LoadedScenario& scenario, const NetworkOverrides& overrides,
                                             std::string* text = nullptr);
 
