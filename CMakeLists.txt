@@ -78,7 +78,7 @@ add_subdirectory(dds)
 add_library(armada_runtime STATIC runtime/src/wire.cpp runtime/src/status.cpp runtime/src/process.cpp
             runtime/src/domain_lease.cpp runtime/src/node.cpp runtime/src/rejections.cpp
             runtime/src/realtime.cpp runtime/src/adapters.cpp runtime/src/plant_presence.cpp
-            runtime/src/scenario_check.cpp runtime/src/agent_step.cpp
+            runtime/src/scenario_check.cpp runtime/src/agent_step.cpp runtime/src/agent_node.cpp
             runtime/src/child_process.cpp runtime/src/view_state.cpp
             runtime/src/watcher.cpp)
 target_include_directories(armada_runtime PUBLIC runtime/include)

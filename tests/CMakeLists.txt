@@ -57,7 +57,7 @@ armada_process_tests(armada_realtime_tests test_realtime.cpp TIMEOUT 300 RUN_SER
 armada_process_tests(armada_output_tests test_outputs.cpp TIMEOUT 300 RUN_SERIAL TRUE)
 
 # runtime/ without other processes: scheduling, CPU lists, listeners (one in-process domain).
-add_executable(armada_runtime_tests test_runtime.cpp)
+add_executable(armada_runtime_tests test_runtime.cpp test_agent_node.cpp)
 target_link_libraries(armada_runtime_tests PRIVATE armada_runtime GTest::gtest_main)
 target_compile_options(armada_runtime_tests PRIVATE ${ARMADA_WARNINGS})
 target_compile_definitions(armada_runtime_tests PRIVATE ARMADA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

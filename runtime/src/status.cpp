@@ -149,21 +149,23 @@ std::vector<std::uint32_t> StatusBoard::agents_not_ready(const std::vector<std::
   return missing;
 }
 
+bool is_older_agent_with_same_id(const PeerStatus& p, const Identity& self, SteadyClock::time_point now) {
+  const armada_wire_Status& s = p.status;
+  if (s.role != armada_wire_ROLE_AGENT || s.arm_id != self.arm_id || s.nonce == self.nonce) return false;
+  if (now - p.heard >= kPresenceTimeout) return false;
+  if (s.state == armada_wire_STATE_DONE || s.state == armada_wire_STATE_FAILED) return false;
+  // A supervisor may restart an agent before its predecessor's last heartbeat is 1.5 s old.
+  // On this host the pid tells at once that it is gone — but only together with a few
+  // heartbeats of silence, because a live agent in another PID namespace (a container
+  // sharing the host name) has a pid this process cannot see. Elsewhere only silence tells.
+  if (now - p.heard > 2 * kHeartbeatPeriod && local_process_gone(s)) return false;
+  return s.started_ns < self.started_ns || (s.started_ns == self.started_ns && s.nonce < self.nonce);
+}
+
 const PeerStatus* StatusBoard::older_agent_with_same_id(const Identity& self) const {
   const auto now = SteadyClock::now();
   for (const auto& [key, p] : peers_) {
-    const armada_wire_Status& s = p.status;
-    if (s.role != armada_wire_ROLE_AGENT || s.arm_id != self.arm_id || s.nonce == self.nonce) continue;
-    if (now - p.heard >= kPresenceTimeout) continue;
-    if (s.state == armada_wire_STATE_DONE || s.state == armada_wire_STATE_FAILED) continue;
-    // A supervisor may restart an agent before its predecessor's last heartbeat is 1.5 s old.
-    // On this host the pid tells at once that it is gone — but only together with a few
-    // heartbeats of silence, because a live agent in another PID namespace (a container
-    // sharing the host name) has a pid this process cannot see. Elsewhere only silence tells.
-    if (now - p.heard > 2 * kHeartbeatPeriod && local_process_gone(s)) continue;
-    const bool older = s.started_ns < self.started_ns ||
-                       (s.started_ns == self.started_ns && s.nonce < self.nonce);
-    if (older) return &p;
+    if (is_older_agent_with_same_id(p, self, now)) return &p;
   }
   return nullptr;
 }

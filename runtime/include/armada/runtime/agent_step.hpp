@@ -35,6 +35,14 @@ struct AgentOutbox {
   bool degraded_now = false;  // the actuator fault's PA law took over with this command
 };
 
+// How far the step is, for the agent's own thread (copied out under the agent's lock).
+struct AgentProgress {
+  bool answered_any = false;         // a state was answered: the run has begun
+  std::int64_t last_progress_ns = 0;  // when a state was last answered (or listening began)
+  std::uint64_t last_step = 0;       // of the newest command
+  std::uint32_t revision = 0;        // the formation revision it used
+};
+
 struct AgentStepConfig {
   Mode mode = Mode::kLockstep;
   std::chrono::nanoseconds neighbour_wait{0};  // real time only
@@ -57,13 +65,10 @@ class AgentStep {
   [[nodiscard]] std::optional<std::int64_t> next_deadline_ns() const;
 
   void set_plant_lost(bool lost) { plant_lost_ = lost; }
-  [[nodiscard]] bool answered_any() const { return answered_any_; }
-  [[nodiscard]] std::int64_t last_progress_ns() const { return last_progress_ns_; }
   void mark_progress(std::int64_t now_ns) { last_progress_ns_ = now_ns; }
   [[nodiscard]] std::uint64_t steps() const { return steps_; }
-  [[nodiscard]] std::uint64_t last_step() const { return last_step_; }
-  [[nodiscard]] std::uint32_t revision() const { return revision_; }
   [[nodiscard]] const core::AgentCore& core() const { return core_; }
+  [[nodiscard]] AgentProgress progress() const { return {answered_any_, last_progress_ns_, last_step_, revision_}; }
 
  private:
   void answer(const armada_wire_JointState& s, std::int64_t now_ns);

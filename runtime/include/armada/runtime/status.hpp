@@ -73,6 +73,10 @@ struct PeerStatus {
   SteadyClock::time_point heard{};
 };
 
+// Whether `p` is another live agent serving `self.arm_id` that started before `self` (the older
+// one keeps the id): the decision behind StatusBoard::older_agent_with_same_id, time passed in.
+[[nodiscard]] bool is_older_agent_with_same_id(const PeerStatus& p, const Identity& self, SteadyClock::time_point now);
+
 class StatusBoard {
  public:
   StatusBoard(const dds::Participant& participant, const dds::Topic<armada_wire_Status>& topic);
