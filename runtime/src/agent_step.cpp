@@ -55,12 +55,10 @@ void AgentStep::answer_delivered_state(std::int64_t now_ns) {
   in_flight_.erase(in_flight_.begin(), std::next(it));  // older ones can no longer be answered
 }
 
-bool AgentStep::neighbours_ready(const WireRevision& revision, std::int64_t now_ns) const {
+bool AgentStep::neighbours_ready(std::int64_t now_ns) const {
   if (realtime() && now_ns - state_received_ns_ >= config_.neighbour_wait.count()) return true;
-  for (const WireEdge& e : revision.edges) {
-    if (e.tail != id_ && e.head != id_) continue;
-    const std::uint32_t neighbour = e.tail == id_ ? e.head : e.tail;
-    const auto it = neighbour_step_.find(neighbour);
+  for (const core::IncidentEdge& e : edges_) {
+    const auto it = neighbour_step_.find(e.neighbour);
     if (it == neighbour_step_.end() || it->second < static_cast<std::int64_t>(state_->step)) return false;
   }
   return true;
@@ -108,8 +106,9 @@ void AgentStep::step(const FormationBook& book, std::int64_t now_ns, std::int64_
     ee_published_ = true;
   }
   const WireRevision* revision = book.at(state_->t_s);
-  if (revision == nullptr || !neighbours_ready(*revision, now_ns)) return;
-  incident_edges(*revision, id_, edges_);
+  if (revision == nullptr) return;
+  incident_edges(*revision, id_, edges_);  // a reused vector: no allocation once it has its size
+  if (!neighbours_ready(now_ns)) return;
   const core::Vec2 tau = core_.command(k, edges_, now_ns);
   out.command = to_wire(id_, k, tau, revision->revision, state_->stamp_ns, stamp_ns);
   if (k % config_.watch_every == 0) fill_watch(k, revision->revision, stamp_ns, out);

@@ -74,7 +74,9 @@ class AgentStep {
   void answer(const armada_wire_JointState& s, std::int64_t now_ns);
   void answer_delivered_state(std::int64_t now_ns);
   void fill_watch(std::int64_t k, std::uint32_t revision, std::int64_t stamp_ns, AgentOutbox& out) const;
-  [[nodiscard]] bool neighbours_ready(const WireRevision& revision, std::int64_t now_ns) const;
+  // Every neighbour of edges_ (the revision's, at this arm) has sent the step's position, or the
+  // real-time neighbour wait is over.
+  [[nodiscard]] bool neighbours_ready(std::int64_t now_ns) const;
   [[nodiscard]] bool realtime() const { return config_.mode == Mode::kRealtime; }
 
   std::uint32_t id_;
