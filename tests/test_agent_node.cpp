@@ -131,10 +131,10 @@ std::string this_host() {
   return host;
 }
 
-PeerStatus agent_peer(std::uint32_t arm_id, std::uint64_t nonce, std::int64_t started_ns, SteadyClock::time_point heard,
-                      std::int32_t pid, const std::string& host) {
+PeerStatus peer(std::uint32_t role, std::uint32_t arm_id, std::uint64_t nonce, std::int64_t started_ns,
+                SteadyClock::time_point heard, std::int32_t pid, const std::string& host) {
   PeerStatus p;
-  p.status.role = armada_wire_ROLE_AGENT;
+  p.status.role = role;
   p.status.arm_id = arm_id;
   p.status.nonce = nonce;
   p.status.started_ns = started_ns;
@@ -143,6 +143,11 @@ PeerStatus agent_peer(std::uint32_t arm_id, std::uint64_t nonce, std::int64_t st
   std::snprintf(p.status.host, sizeof p.status.host, "%s", host.c_str());
   p.heard = heard;
   return p;
+}
+
+PeerStatus agent_peer(std::uint32_t arm_id, std::uint64_t nonce, std::int64_t started_ns, SteadyClock::time_point heard,
+                      std::int32_t pid, const std::string& host) {
+  return peer(armada_wire_ROLE_AGENT, arm_id, nonce, started_ns, heard, pid, host);
 }
 
 // The board's decision, peer by peer: the older live agent of an arm keeps it; a dead one (gone
@@ -179,15 +184,8 @@ TEST(DuplicateAgent, TheRefusalNamesTheOtherAgentsPidAndHost) {
   EXPECT_EQ(duplicate_refusal(2, &other), "arm 2 already has an agent (pid 4321 on hostB); refusing to start a second one");
 }
 
-PeerStatus plant_peer(std::uint64_t nonce, SteadyClock::time_point heard, std::uint32_t state = armada_wire_STATE_RUNNING) {
-  PeerStatus p;
-  p.status.role = armada_wire_ROLE_PLANT;
-  p.status.nonce = nonce;
-  p.status.state = state;
-  p.status.pid = 42;
-  std::snprintf(p.status.host, sizeof p.status.host, "%s", "hostB");
-  p.heard = heard;
-  return p;
+PeerStatus plant_peer(std::uint64_t nonce, SteadyClock::time_point heard) {
+  return peer(armada_wire_ROLE_PLANT, 0, nonce, 0, heard, 42, "hostB");
 }
 
 // Every pass of the agent's thread for `plant` heard at `heard` (nullopt: not on the board).
