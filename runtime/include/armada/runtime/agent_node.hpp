@@ -44,6 +44,8 @@ struct AgentOptions {
 
 void add_agent_options(CLI::App& app, AgentOptions& options);
 
+// The step's configuration: --neighbour-wait in ns, a watch sample every kWatchPeriodS of
+// simulated time.
 [[nodiscard]] AgentStepConfig agent_step_config(Mode mode, const AgentOptions& options, double period_s);
 
 // Refuses (StartRefused) an id listed twice, and several ids with a --stats-file without {id}.
