@@ -37,10 +37,10 @@ struct AgentOutbox {
 
 // How far the step is, for the agent's own thread (copied out under the agent's lock).
 struct AgentProgress {
-  bool answered_any = false;         // a state was answered: the run has begun
+  bool answered_any = false;          // a state was answered: the run has begun
   std::int64_t last_progress_ns = 0;  // when a state was last answered (or listening began)
-  std::uint64_t last_step = 0;       // of the newest command
-  std::uint32_t revision = 0;        // the formation revision it used
+  std::uint64_t last_step = 0;        // of the newest command
+  std::uint32_t revision = 0;         // the formation revision it used
 };
 
 struct AgentStepConfig {
