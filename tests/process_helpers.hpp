@@ -16,6 +16,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "shell.hpp"
 #include "armada/runtime/child_process.hpp"
 #include "record.pb.h"
 
@@ -61,13 +62,6 @@ inline int wait_for(const Process& p, std::chrono::seconds limit) {
 }
 
 inline int exit_code(int status) { return WIFEXITED(status) ? WEXITSTATUS(status) : -1; }
-
-inline std::string slurp(const std::string& path) {
-  std::ifstream in(path);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 inline std::string fresh_dir(const std::string& name) {
   const auto dir = std::filesystem::temp_directory_path() /

@@ -11,27 +11,15 @@
 #include <gtest/gtest.h>
 
 #include "record.pb.h"
+#include "shell.hpp"
 #include "sweep.pb.h"
 
 namespace {
 
-struct Result {
-  int exit_code = -1;
-  std::string output;  // stdout and stderr
-};
+using Result = armada::test::ShellResult;
+using armada::test::slurp;
 
-Result run(const std::string& args) {
-  const std::string command = std::string(ARMADA_BINARY) + " " + args + " 2>&1";
-  Result r;
-  FILE* pipe = popen(command.c_str(), "r");
-  if (pipe == nullptr) return r;
-  std::array<char, 4096> buf{};
-  std::size_t n = 0;
-  while ((n = fread(buf.data(), 1, buf.size(), pipe)) > 0) r.output.append(buf.data(), n);
-  const int status = pclose(pipe);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+Result run(const std::string& args) { return armada::test::shell(std::string(ARMADA_BINARY) + " " + args); }
 
 std::string scenario(const std::string& name) {
   return std::string(ARMADA_SOURCE_DIR) + "/scenarios/" + name + ".txtpb";
@@ -42,13 +30,6 @@ std::string temp_dir(const std::string& name) {
                    ("armada-cli-" + name + "-" + std::to_string(::getpid()));
   std::filesystem::remove_all(dir);
   return dir.string();
-}
-
-std::string slurp(const std::string& path) {
-  std::ifstream in(path);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
 }
 
 TEST(Cli, SimWritesSummaryAndTrajectory) {

@@ -29,22 +29,8 @@ using armada::test::read_summary;
 using armada::test::scenario_file;
 using armada::test::slurp;
 
-struct Result {
-  int exit_code = -1;
-  std::string output;  // stdout and stderr
-};
-
-Result shell(const std::string& command) {
-  Result r;
-  FILE* pipe = popen((command + " 2>&1").c_str(), "r");
-  if (pipe == nullptr) return r;
-  std::array<char, 4096> buf{};
-  std::size_t n = 0;
-  while ((n = fread(buf.data(), 1, buf.size(), pipe)) > 0) r.output.append(buf.data(), n);
-  const int status = pclose(pipe);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+using armada::test::shell;
+using Result = armada::test::ShellResult;
 
 Result armada(const std::string& args) { return shell(binary("armada") + " " + args); }
 

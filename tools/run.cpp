@@ -207,14 +207,12 @@ int run_distributed(const RunOptions& o) {
        .logs_dir = layout.logs_dir});
   if (!end.plant_finished) return end.code;
 
-  std::ifstream in(o.out_dir + "/summary.json");
-  std::stringstream text;
-  text << in.rdbuf();
-  record::RunSummary summary;
-  if (!google::protobuf::util::JsonStringToMessage(text.str(), &summary).ok()) {
+  std::optional<record::RunSummary> read = io::read_summary(o.out_dir);
+  if (!read) {
     std::fprintf(stderr, "armada run: error: the plant wrote no readable %s/summary.json\n", o.out_dir.c_str());
     return kExitRuntime;
   }
+  record::RunSummary& summary = *read;
   runtime::merge_link_reports(summary, scenario.spec, layout.links_dir);
   for (const auto& e : events.process_events()) *summary.add_process_events() = e;
   io::write_text_file(o.out_dir + "/summary.json", io::to_json(summary));

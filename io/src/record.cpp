@@ -182,6 +182,13 @@ void write_text_file(const std::string& path, const std::string& text) {
   if (!out) throw std::runtime_error(path + ": write failed on close: " + std::strerror(errno));
 }
 
+std::optional<record::RunSummary> read_summary(const std::string& run_dir) {
+  const std::optional<std::string> text = read_text_file(run_dir + "/summary.json");
+  record::RunSummary summary;
+  if (!text || !google::protobuf::util::JsonStringToMessage(*text, &summary).ok()) return std::nullopt;
+  return summary;
+}
+
 std::optional<std::string> read_text_file(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) return std::nullopt;

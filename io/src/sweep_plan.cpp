@@ -187,13 +187,6 @@ void apply_draw(Scenario& s, const sweep::Basin& basin, std::uint32_t draw) {
   }
 }
 
-std::optional<record::RunSummary> read_summary(const std::string& run_dir) {
-  const std::optional<std::string> text = read_text_file(run_dir + "/summary.json");
-  record::RunSummary summary;
-  if (!text || !pb::util::JsonStringToMessage(*text, &summary).ok()) return std::nullopt;
-  return summary;
-}
-
 bool done_before(const SweepRun& run) {
   return read_text_file(run.dir + "/scenario.txtpb") == run.scenario_text && read_summary(run.dir).has_value();
 }

@@ -11,6 +11,7 @@
 #include "armada/io/exit_codes.hpp"
 #include "armada/io/record.hpp"
 #include "armada/runtime/adapters.hpp"
+#include "armada/runtime/options.hpp"
 #include "armada/runtime/process.hpp"
 
 namespace armada::runtime {
@@ -20,12 +21,7 @@ void add_agent_options(CLI::App& app, AgentOptions& options) {
                  "Arm id(s) this process controls, as in the scenario: 3, or 1,3 for several agents in one process")
       ->required()
       ->delimiter(',');
-  app.add_option("--neighbour-wait", options.neighbour_wait_s,
-                 "realtime: seconds after a joint state to wait for the neighbours' positions of the "
-                 "same tick before using their latest ones; 0 (default) never waits: the formation "
-                 "loop is slow, a tick-old neighbour costs little, a late command costs much")
-      ->capture_default_str()
-      ->check(number_at_least(0));
+  options::kNeighbourWait.add_to(app, options.neighbour_wait_s);
   app.add_option("--idle-timeout", options.idle_timeout_s, "Stop when no joint state arrives for this long (s)")
       ->capture_default_str()
       ->check(number_above(0));

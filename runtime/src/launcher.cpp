@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include "armada/dds/dds.hpp"
+#include "armada/io/record.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/realtime.hpp"
 #include "armada/runtime/wire.hpp"
@@ -425,11 +426,9 @@ void merge_link_reports(record::RunSummary& summary, const core::SystemSpec& spe
   std::uint64_t dropped_terms = 0;
   for (const core::ArmSpec& arm : spec.arms) {
     const std::string path = dir + "/agent-" + std::to_string(arm.id) + ".json";
-    std::ifstream in(path);
-    std::stringstream text;
-    text << in.rdbuf();
+    const std::optional<std::string> text = io::read_text_file(path);
     record::LinkReport report;
-    if (!in || !google::protobuf::util::JsonStringToMessage(text.str(), &report).ok()) {
+    if (!text || !google::protobuf::util::JsonStringToMessage(*text, &report).ok()) {
       std::fprintf(stderr, "armada run: warning: no link records from agent %u (%s)\n", arm.id, path.c_str());
       continue;
     }

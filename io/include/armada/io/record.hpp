@@ -22,6 +22,8 @@ namespace armada::io {
 void write_text_file(const std::string& path, const std::string& text);
 // The whole file, or nothing when it cannot be opened: the caller says what a missing file means.
 [[nodiscard]] std::optional<std::string> read_text_file(const std::string& path);
+// DIR/summary.json, or nothing when it is missing or not a run summary.
+[[nodiscard]] std::optional<armada::record::RunSummary> read_summary(const std::string& run_dir);
 // Creates DIR (and parents) if needed.
 void ensure_directory(const std::string& dir);
 

@@ -71,8 +71,6 @@ struct SweepRun {
 // same at every grid point), every arm at rest.
 void apply_draw(armada::scenario::Scenario& scenario, const armada::sweep::Basin& basin, std::uint32_t draw);
 
-// RUN_DIR/summary.json, when it reads back.
-[[nodiscard]] std::optional<armada::record::RunSummary> read_summary(const std::string& run_dir);
 // A resumed sweep skips a run whose directory holds the same scenario text and a summary that
 // reads back (a torn or corrupt one runs again).
 [[nodiscard]] bool done_before(const SweepRun& run);

@@ -36,7 +36,7 @@ namespace armada::runtime {
 struct AgentOptions {
   std::vector<std::uint32_t> arm_ids;
   std::uint32_t arm_id = 0;       // the one this agent serves
-  double neighbour_wait_s = 0.0;  // realtime: 0 = use the neighbours' latest positions at once
+  double neighbour_wait_s = 0.0;  // realtime: 0 (options::kNeighbourWait's default) = the latest positions at once
   double idle_timeout_s = 30.0;
   double plant_lost_timeout_s = 5.0;
   std::string stats_file;  // where to write this agent's records at the end (JSON); {id} → arm id
