@@ -257,16 +257,18 @@ class Agent {
 }  // namespace armada
 
 int main(int argc, char** argv) {
-  armada::dds::ShutdownSignal shutdown;  // first: its signal mask must reach Cyclone's threads
-  CLI::App app{"armada-agent: the controller of one manipulator (or of several, one thread each), over DDS."};
-  armada::runtime::CommonOptions common;
   armada::runtime::AgentOptions options;
-  armada::runtime::add_common_options(app, common);
-  armada::runtime::add_agent_options(app, options);
-  return armada::runtime::run_process(app, argc, argv, "armada-agent", [&] {
-    const std::string name = options.arm_ids.size() == 1 ? "agent " + std::to_string(options.arm_ids.front()) : "agents";
-    armada::runtime::setup_logging(name, common.log_level);
-    armada::runtime::apply_scheduling(common);
+  return armada::runtime::process_main(
+      argc, argv,
+      {.program = "armada-agent",
+       .about = "armada-agent: the controller of one manipulator (or of several, one thread each), over DDS.",
+       .log_name = [&] {
+         return options.arm_ids.size() == 1 ? "agent " + std::to_string(options.arm_ids.front())
+                                            : std::string("agents");
+       },
+       .in_the_loop = true},
+      [&](CLI::App& app) { armada::runtime::add_agent_options(app, options); },
+      [&](const armada::runtime::CommonOptions& common, armada::dds::ShutdownSignal& shutdown) {
     armada::runtime::check_agent_ids(options);
     armada::io::LoadOptions load;
     load.check_reachability = false;  // the coordinator and plant check the whole formation
@@ -278,5 +280,5 @@ int main(int argc, char** argv) {
       const auto& arm = scenario.spec.arms[static_cast<std::size_t>(scenario.spec.index_of_id(id))];
       return armada::Agent(common, own, scenario.spec, arm, shutdown).run();
     });
-  });
+      });
 }

@@ -197,17 +197,15 @@ class Coordinator {
 }  // namespace armada
 
 int main(int argc, char** argv) {
-  armada::dds::ShutdownSignal shutdown;  // first: its signal mask must reach Cyclone's threads
-  CLI::App app{"armada-coordinator: publishes the desired formation (and its schedule) and watches convergence."};
-  armada::runtime::CommonOptions common;
-  armada::runtime::add_common_options(app, common);
-  return armada::runtime::run_process(app, argc, argv, "armada-coordinator", [&] {
-    armada::runtime::setup_logging("coordinator", common.log_level);
-    // Not in the loop: normal scheduling unless asked, so it never competes with the step threads.
-    if (common.rt_priority < 0) common.rt_priority = 0;
-    armada::runtime::apply_scheduling(common);
-    const armada::io::LoadedScenario scenario = armada::io::load_scenario(common.scenario_path);
-    armada::Coordinator coordinator(common, scenario, shutdown);
-    return coordinator.run();
-  });
+  return armada::runtime::process_main(
+      argc, argv,
+      {.program = "armada-coordinator",
+       .about = "armada-coordinator: publishes the desired formation (and its schedule) and watches convergence.",
+       .log_name = [] { return std::string("coordinator"); },
+       .in_the_loop = false},
+      {}, [](const armada::runtime::CommonOptions& common, armada::dds::ShutdownSignal& shutdown) {
+        const armada::io::LoadedScenario scenario = armada::io::load_scenario(common.scenario_path);
+        armada::Coordinator coordinator(common, scenario, shutdown);
+        return coordinator.run();
+      });
 }

@@ -212,27 +212,33 @@ class Plant final : public runtime::PlantPorts {
 }  // namespace armada
 
 int main(int argc, char** argv) {
-  armada::dds::ShutdownSignal shutdown;  // first: its signal mask must reach Cyclone's threads
-  CLI::App app{"armada-plant: simulates every manipulator's dynamics and serves the agents over DDS."};
-  armada::runtime::CommonOptions common;
-  armada::PlantOptions options;
-  armada::runtime::add_common_options(app, common);
-  app.add_option("--out", options.out_dir, "Directory for summary.json and trajectory.csv")->capture_default_str();
-  armada::runtime::options::kCsvEvery.add_to(app, options.csv_every);
-  armada::runtime::options::kDuration.add_to(app, options.duration_s);
-  armada::runtime::options::kCommandDeadline.add_to(app, options.command_deadline_fraction);
-  armada::runtime::options::kLatePolicy.add_to(app, options.late_policy);
-  app.add_option("--step-timeout", options.step_timeout_s, "lockstep: fail when a step's commands take longer (s)")
-      ->capture_default_str()->check(armada::runtime::number_above(0));
-  app.add_flag("--wait-for-recorder", options.wait_for_recorder,
-               "Start stepping only once an armada-recorder on the domain hears every writer (armada run --record)");
-  return armada::runtime::run_process(app, argc, argv, "armada-plant", [&] {
-    armada::runtime::setup_logging("plant", common.log_level);
-    armada::runtime::apply_scheduling(common);
-    armada::io::LoadedScenario scenario = armada::io::load_scenario(common.scenario_path);
-    if (options.duration_s) scenario.spec.duration_s = *options.duration_s;
-    armada::io::check_run_length(scenario.spec, options.csv_every);
-    armada::Plant plant(common, options, scenario, shutdown);
-    return plant.run();
-  });
+  namespace options = armada::runtime::options;
+  armada::PlantOptions plant_options;
+  return armada::runtime::process_main(
+      argc, argv,
+      {.program = "armada-plant",
+       .about = "armada-plant: simulates every manipulator's dynamics and serves the agents over DDS.",
+       .log_name = [] { return std::string("plant"); },
+       .in_the_loop = true},
+      [&](CLI::App& app) {
+        armada::PlantOptions& o = plant_options;
+        app.add_option("--out", o.out_dir, "Directory for summary.json and trajectory.csv")->capture_default_str();
+        options::kCsvEvery.add_to(app, o.csv_every);
+        options::kDuration.add_to(app, o.duration_s);
+        options::kCommandDeadline.add_to(app, o.command_deadline_fraction);
+        options::kLatePolicy.add_to(app, o.late_policy);
+        app.add_option("--step-timeout", o.step_timeout_s, "lockstep: fail when a step's commands take longer (s)")
+            ->capture_default_str()
+            ->check(armada::runtime::number_above(0));
+        app.add_flag("--wait-for-recorder", o.wait_for_recorder,
+                     "Start stepping only once an armada-recorder on the domain hears every writer (armada run "
+                     "--record)");
+      },
+      [&](const armada::runtime::CommonOptions& common, armada::dds::ShutdownSignal& shutdown) {
+        armada::io::LoadedScenario scenario = armada::io::load_scenario(common.scenario_path);
+        if (plant_options.duration_s) scenario.spec.duration_s = *plant_options.duration_s;
+        armada::io::check_run_length(scenario.spec, plant_options.csv_every);
+        armada::Plant plant(common, plant_options, scenario, shutdown);
+        return plant.run();
+      });
 }

@@ -265,19 +265,18 @@ class Recorder {
 }  // namespace armada
 
 int main(int argc, char** argv) {
-  armada::dds::ShutdownSignal shutdown;  // first: its signal mask must reach Cyclone's threads
-  CLI::App app{"armada record: writes record.mcap of a distributed run from what crosses DDS (subscribes only)."};
-  armada::runtime::CommonOptions common;
-  armada::runtime::add_common_options(app, common);
   std::string out = "record.mcap";
-  app.add_option("--out", out, "MCAP file to write")->capture_default_str();
-  return armada::runtime::run_process(app, argc, argv, "armada record", [&] {
-    armada::runtime::setup_logging("recorder", common.log_level);
-    if (common.rt_priority < 0) common.rt_priority = 0;  // an observer: never above the loop
-    armada::runtime::apply_scheduling(common);
-    const armada::io::LoadedScenario scenario =
-        armada::io::load_scenario(common.scenario_path, {.check_reachability = false});
-    armada::Recorder recorder(common, scenario, out);
-    return recorder.run(shutdown, common.start_timeout_s);
-  });
+  return armada::runtime::process_main(
+      argc, argv,
+      {.program = "armada record",
+       .about = "armada record: writes record.mcap of a distributed run from what crosses DDS (subscribes only).",
+       .log_name = [] { return std::string("recorder"); },
+       .in_the_loop = false},  // an observer: never above the loop
+      [&](CLI::App& app) { app.add_option("--out", out, "MCAP file to write")->capture_default_str(); },
+      [&](const armada::runtime::CommonOptions& common, armada::dds::ShutdownSignal& shutdown) {
+        const armada::io::LoadedScenario scenario =
+            armada::io::load_scenario(common.scenario_path, {.check_reachability = false});
+        armada::Recorder recorder(common, scenario, out);
+        return recorder.run(shutdown, common.start_timeout_s);
+      });
 }

@@ -58,20 +58,22 @@ int run_view(const runtime::CommonOptions& common, const std::string& bind, int 
 }  // namespace armada
 
 int main(int argc, char** argv) {
-  armada::dds::ShutdownSignal shutdown;  // first: its signal mask must reach Cyclone's threads
-  CLI::App app{"armada view: a live view of a run in the browser; subscribes only, so it never slows the run."};
-  armada::runtime::CommonOptions common;
-  armada::runtime::add_common_options(app, common);
   std::string bind = "127.0.0.1";
   int port = 8765;
-  app.add_option("--port", port, "TCP port of the page (0: any free one, printed)")->capture_default_str()
-      ->check(armada::runtime::number_in(0, 65535));
-  app.add_option("--bind", bind, "Address to serve on; keep the default unless others must see the page")
-      ->capture_default_str();
-  return armada::runtime::run_process(app, argc, argv, "armada view", [&] {
-    armada::runtime::setup_logging("view", common.log_level);
-    if (common.rt_priority < 0) common.rt_priority = 0;  // an observer: never above the loop
-    armada::runtime::apply_scheduling(common);
-    return armada::run_view(common, bind, port, shutdown);
-  });
+  return armada::runtime::process_main(
+      argc, argv,
+      {.program = "armada view",
+       .about = "armada view: a live view of a run in the browser; subscribes only, so it never slows the run.",
+       .log_name = [] { return std::string("view"); },
+       .in_the_loop = false},  // an observer: never above the loop
+      [&](CLI::App& app) {
+        app.add_option("--port", port, "TCP port of the page (0: any free one, printed)")
+            ->capture_default_str()
+            ->check(armada::runtime::number_in(0, 65535));
+        app.add_option("--bind", bind, "Address to serve on; keep the default unless others must see the page")
+            ->capture_default_str();
+      },
+      [&](const armada::runtime::CommonOptions& common, armada::dds::ShutdownSignal& shutdown) {
+        return armada::run_view(common, bind, port, shutdown);
+      });
 }

@@ -141,4 +141,19 @@ int run_process(CLI::App& app, int argc, char** argv, const std::string& name_fo
   }
 }
 
+int process_main(int argc, char** argv, const ProcessInfo& info, const std::function<void(CLI::App&)>& add_options,
+                 const std::function<int(const CommonOptions&, dds::ShutdownSignal&)>& body) {
+  dds::ShutdownSignal shutdown;
+  CLI::App app{info.about};
+  CommonOptions common;
+  add_common_options(app, common);
+  if (add_options) add_options(app);
+  return run_process(app, argc, argv, info.program, [&] {
+    setup_logging(info.log_name(), common.log_level);
+    if (!info.in_the_loop && common.rt_priority < 0) common.rt_priority = 0;
+    apply_scheduling(common);
+    return body(common, shutdown);
+  });
+}
+
 }  // namespace armada::runtime

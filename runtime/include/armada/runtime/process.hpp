@@ -57,6 +57,29 @@ int run_process(CLI::App& app, int argc, char** argv, const std::string& name_fo
 
 // A start the operator must fix (e.g. an arm id that already has an agent): exit 2, as every
 // BadInput.
+}  // namespace armada::runtime
+namespace armada::dds {
+class ShutdownSignal;
+}  // namespace armada::dds
+namespace armada::runtime {
+
+// How a process of a run starts: its name in errors and logs, and its place beside the loop.
+struct ProcessInfo {
+  std::string program;  // in error lines: "armada-plant"
+  std::string about;    // the first line of --help
+  std::function<std::string()> log_name;  // "plant"; a function, since an agent names its arms
+  // The plant and agents take real-time scheduling by default in realtime mode; every other
+  // process runs at normal priority unless --rt-priority says otherwise, so it never competes
+  // with the step threads.
+  bool in_the_loop = false;
+};
+
+// The whole start of a process's main: the shutdown signal first (its mask must reach
+// Cyclone's threads), the common options and then add_options's, parsing (run_process's
+// checks), logging, scheduling; then body. Returns the exit code.
+int process_main(int argc, char** argv, const ProcessInfo& info, const std::function<void(CLI::App&)>& add_options,
+                 const std::function<int(const CommonOptions&, dds::ShutdownSignal&)>& body);
+
 class StartRefused : public BadInput {
  public:
   using BadInput::BadInput;
