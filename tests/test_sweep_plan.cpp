@@ -269,6 +269,9 @@ TEST(SweepPlan, RefusesBadSweepFiles) {
   expect_refused(kp + "basin { draws: 1 q2_max_abs_rad: 3.2 }\n", "need 0 <= q2_min_abs_rad");
   expect_refused(kp + "basin { draws: 1 around_start_rad: 0 }\n", "basin.around_start_rad must be in (0, pi]");
   expect_refused(kp + "duration_s: -1\n", "duration_s: the duration -1 s is not a finite time > 0");
+  // jobs: 0 would start nothing and mark every run failed; a huge count would fork every run at once.
+  expect_refused(kp + "jobs: 0\n", "jobs must be 1 to 256, not 0");
+  expect_refused(kp + "jobs: 4294967295\n", "jobs must be 1 to 256, not 4294967295");
   try {
     (void)parse_sweep(kp, "study.txtpb");
     ADD_FAILURE() << "no scenario accepted";
@@ -276,6 +279,12 @@ TEST(SweepPlan, RefusesBadSweepFiles) {
     EXPECT_NE(std::string(e.what()).find("no scenario (scenario: \"FILE\""), std::string::npos) << e.what();
   }
   EXPECT_THROW((void)read_sweep("/nonexistent/study.txtpb"), ScenarioError);
+}
+
+TEST(SweepPlan, ErrorTextsAreQuotedAsCsvFields) {
+  EXPECT_EQ(csv_quoted("plain"), "\"plain\"");
+  EXPECT_EQ(csv_quoted("a, \"b\" c"), "\"a, \"\"b\"\" c\"");  // quote inside doubled, comma kept
+  EXPECT_EQ(csv_quoted(""), "\"\"");
 }
 
 TEST(SweepPlan, JobsFromTheCommandLineThenTheFileThenTheCores) {

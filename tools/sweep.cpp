@@ -28,7 +28,7 @@ CLI::App* add_sweep_command(CLI::App& app, SweepOptions& o) {
   sweep->add_option("--out", o.out_dir, "Directory for results.csv, results.json, heatmap.png/.svg, sweep.html and runs/")
       ->capture_default_str();
   sweep->add_option("--jobs", o.jobs, "Parallel runs (default: the sweep file's, else the core count)")
-      ->check(armada::runtime::number_above(0));
+      ->check(armada::runtime::number_in(1, io::kMaxSweepJobs));
   sweep->add_flag("--quiet", o.quiet, "No progress bar (the closing line is still printed)");
   return sweep;
 }

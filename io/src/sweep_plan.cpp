@@ -83,6 +83,10 @@ SweepPlan parse_sweep(const std::string& text, const std::string& sweep_path) {
     throw ScenarioError(sweep_path + ": no scenario (scenario: \"FILE\", relative to the sweep file)");
   }
   if (spec.axes_size() == 0) throw ScenarioError(sweep_path + ": no axes");
+  if (spec.has_jobs() && (spec.jobs() < 1 || spec.jobs() > kMaxSweepJobs)) {
+    throw ScenarioError(sweep_path + ": jobs must be 1 to " + std::to_string(kMaxSweepJobs) + ", not " +
+                        std::to_string(spec.jobs()));
+  }
   for (const sweep::Axis& axis : spec.axes()) {
     const ScenarioParameter* parameter = find_parameter(axis.parameter());
     if (parameter == nullptr) throw ScenarioError(sweep_path + ": unknown parameter '" + axis.parameter() + "'");
@@ -234,6 +238,13 @@ sweep::SweepResults collect_results(const SweepPlan& plan, std::span<const Sweep
   return out;
 }
 
+// RFC 4180: the field in double quotes, a quote inside doubled (error texts quote file names).
+std::string csv_quoted(const std::string& text) {
+  std::string out = "\"";
+  for (const char c : text) out += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return out + "\"";
+}
+
 std::string results_csv(const sweep::SweepResults& results) {
   std::ostringstream csv;
   csv << "index";
@@ -244,8 +255,8 @@ std::string results_csv(const sweep::SweepResults& results) {
     for (double v : row.values()) csv << "," << core::format_number(v);
     csv << "," << row.seed() << "," << row.status() << ","
         << (row.has_settle_time_s() ? core::format_number(row.settle_time_s()) : "") << ","
-        << core::format_number(row.max_distance_error_m()) << "," << row.messages_dropped() << ",\"" << row.error()
-        << "\"," << row.verdict() << "," << row.draw() << "\n";
+        << core::format_number(row.max_distance_error_m()) << "," << row.messages_dropped() << ","
+        << csv_quoted(row.error()) << "," << row.verdict() << "," << row.draw() << "\n";
   }
   return csv.str();
 }

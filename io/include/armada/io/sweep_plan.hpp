@@ -18,6 +18,9 @@
 
 namespace armada::io {
 
+// More runs at once than this is a typo, not a machine: each is a process.
+inline constexpr std::uint32_t kMaxSweepJobs = 256;
+
 // What a run of the grid came to.
 enum class SweepStatus {
   kConverged,
@@ -87,6 +90,8 @@ struct SweepResult {
 // results.json (through to_json) and results.csv.
 [[nodiscard]] armada::sweep::SweepResults collect_results(const SweepPlan& plan, std::span<const SweepResult> results);
 [[nodiscard]] std::string results_csv(const armada::sweep::SweepResults& results);
+// One CSV field, quoted as RFC 4180 says (quotes inside doubled).
+[[nodiscard]] std::string csv_quoted(const std::string& text);
 // The closing line's counts: "4 runs (3 resumed), 2 converged (converged 2, diverged 2)", a run
 // counted under its verdict, or its status when it has none.
 [[nodiscard]] std::string tally(std::span<const SweepResult> results, std::size_t resumed);
