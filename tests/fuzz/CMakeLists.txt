@@ -45,10 +45,11 @@ function(armada_fuzz_copy original copy source_regex)
   target_link_libraries(${copy} PUBLIC ${ARGN})
 endfunction()
 
-# All of core (the source list follows the top-level one). Of io only the scenario loader: the
-# run-record writer is not fuzzed and need not build here.
+# All of core (the source list follows the top-level one). Of io only the scenario loader and the
+# parameter table its overrides go through: the run-record writer is not fuzzed and need not
+# build here.
 armada_fuzz_copy(armada_core armada_fuzz_core ".*" Eigen3::Eigen)
-armada_fuzz_copy(armada_io armada_fuzz_io "/scenario\\.cpp$" armada_fuzz_core armada_proto)
+armada_fuzz_copy(armada_io armada_fuzz_io "/(scenario|parameters)\\.cpp$" armada_fuzz_core armada_proto)
 
 # Bytes → parse_scenario (fuzz_scenario.cpp). Seed corpus: scenarios/*.txtpb; dictionary:
 # scenario.dict (the field and enum names of idl/scenario.proto).
