@@ -112,6 +112,13 @@ class PlantDriverTest : public ::testing::Test {
             .csv_every = 1};
   }
 
+  // As armada-plant starts: the coordinator's revisions in, then listening.
+  void listen(PlantDriver& driver, InProcessAgents& agents) const {
+    agents.attach(driver);
+    for (const WireRevision& r : wire_revisions(scenario_.spec)) driver.offer_revision(r);
+    driver.start_listening();
+  }
+
   io::LoadedScenario scenario_;
   std::string out_;
 };
@@ -149,9 +156,7 @@ TEST_F(PlantDriverTest, LockstepRepeatedCommandsAreTakenOnceAndStepNothingTwice)
   InProcessAgents agents(scenario_.spec);
   agents.duplicate = true;
   PlantDriver driver(scenario_, options(false), agents);
-  agents.attach(driver);
-  for (const WireRevision& r : wire_revisions(scenario_.spec)) driver.offer_revision(r);
-  driver.start_listening();
+  listen(driver, agents);
   ASSERT_EQ(driver.run([] { return false; }), std::nullopt);
   (void)driver.write_outputs(0.0);
   EXPECT_EQ(agents.states_sent, scenario_.spec.step_count() + 1);
@@ -163,9 +168,7 @@ TEST_F(PlantDriverTest, LockstepNamesTheSilentAgentsAfterTheStepTimeout) {
   InProcessAgents agents(scenario_.spec);
   agents.silent_from = 5;
   PlantDriver driver(scenario_, options(false), agents);
-  agents.attach(driver);
-  for (const WireRevision& r : wire_revisions(scenario_.spec)) driver.offer_revision(r);
-  driver.start_listening();
+  listen(driver, agents);
   const std::optional<std::string> failure = driver.run([] { return false; });
   ASSERT_TRUE(failure.has_value());
   EXPECT_EQ(*failure, "no command for step 5 from agent(s) 1, 2, 3, 4 within 0.3 s");
@@ -176,9 +179,7 @@ TEST_F(PlantDriverTest, NonFiniteCommandIsCountedNotUsed) {
   InProcessAgents agents(scenario_.spec);
   agents.corrupt_arm = 1;
   PlantDriver driver(scenario_, options(false), agents);
-  agents.attach(driver);
-  for (const WireRevision& r : wire_revisions(scenario_.spec)) driver.offer_revision(r);
-  driver.start_listening();
+  listen(driver, agents);
   const std::optional<std::string> failure = driver.run([] { return false; });
   ASSERT_TRUE(failure.has_value());  // arm 2's step 3 never comes: lockstep cannot go on
   EXPECT_EQ(*failure, "no command for step 3 from agent(s) 2 within 0.3 s (1 samples rejected so far)");
@@ -189,9 +190,7 @@ TEST_F(PlantDriverTest, RealtimeRunsEveryTickAndAnswersInTimeAreNotLate) {
   scenario_.spec.duration_s = 0.05;  // 50 ticks of 1 ms
   InProcessAgents agents(scenario_.spec);
   PlantDriver driver(scenario_, options(true), agents);
-  agents.attach(driver);
-  for (const WireRevision& r : wire_revisions(scenario_.spec)) driver.offer_revision(r);
-  driver.start_listening();
+  listen(driver, agents);
   ASSERT_EQ(driver.run([] { return false; }), std::nullopt);
   (void)driver.write_outputs(0.05);
   const std::string summary = read_file(out_ + "/summary.json");
@@ -217,9 +216,7 @@ TEST_F(PlantDriverTest, StopRequestEndsTheRunWithTheStep) {
   InProcessAgents agents(scenario_.spec);
   agents.silent_from = 2;
   PlantDriver driver(scenario_, options(false), agents);
-  agents.attach(driver);
-  for (const WireRevision& r : wire_revisions(scenario_.spec)) driver.offer_revision(r);
-  driver.start_listening();
+  listen(driver, agents);
   EXPECT_EQ(driver.run([] { return true; }), "stopped by signal at step 2");
 }
 

@@ -148,10 +148,9 @@ void PlantDriver::receive_locked(std::size_t i, const armada_wire_TorqueCommand&
     round_trip_us_.add(static_cast<double>(dds::now_realtime_ns() - c.state_stamp_ns) * 1e-3);
     return;
   }
+  if (outcome == core::CommandOutcome::kRepeat) return;  // nothing to say, so nothing formatted
   const std::string what = fmt::format("command for arm {} step {}", c.arm_id, c.step);
   switch (outcome) {
-    case core::CommandOutcome::kRepeat:
-      break;
     case core::CommandOutcome::kNonFinite:
       rejections_.count(kNonFinite, what + fmt::format(" tau = ({}, {}) N m", c.tau_nm[0], c.tau_nm[1]), log());
       break;
