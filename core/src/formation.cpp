@@ -21,6 +21,11 @@ const FormationRevision& revision_at(std::span<const FormationRevision> revision
   return *current;
 }
 
+double distance_error(const Eigen::VectorXd& x, const Edge& edge) {
+  const Vec2 z = position_of(x, edge.tail) - position_of(x, edge.head);
+  return z.norm() - edge.distance_m;
+}
+
 Vec2 local_gradient(const Vec2& p_world_self, std::span<const NeighbourTerm> terms) {
   Vec2 grad = Vec2::Zero();
   for (const NeighbourTerm& term : terms) {
@@ -62,10 +67,7 @@ Eigen::VectorXd Formation::edge_errors(const Eigen::VectorXd& x) const {
 
 Eigen::VectorXd Formation::distance_errors(const Eigen::VectorXd& x) const {
   Eigen::VectorXd err(static_cast<Eigen::Index>(edges_.size()));
-  for (std::size_t k = 0; k < edges_.size(); ++k) {
-    const Vec2 z = position_of(x, edges_[k].tail) - position_of(x, edges_[k].head);
-    err[static_cast<Eigen::Index>(k)] = z.norm() - edges_[k].distance_m;
-  }
+  for (std::size_t k = 0; k < edges_.size(); ++k) err[static_cast<Eigen::Index>(k)] = distance_error(x, edges_[k]);
   return err;
 }
 

@@ -110,11 +110,16 @@ void PlantCore::advance() {
 }
 
 Eigen::VectorXd PlantCore::p_world() const {
-  Eigen::VectorXd p(2 * spec_.arm_count());
-  for (std::size_t i = 0; i < states_.size(); ++i) {
-    p.segment<2>(2 * static_cast<Eigen::Index>(i)) = ee_position(spec_.arms[i].model, states_[i].q);
-  }
+  Eigen::VectorXd p;
+  p_world(p);
   return p;
+}
+
+void PlantCore::p_world(Eigen::VectorXd& out) const {
+  out.resize(2 * spec_.arm_count());  // a no-op when the size is already right
+  for (std::size_t i = 0; i < states_.size(); ++i) {
+    out.segment<2>(2 * static_cast<Eigen::Index>(i)) = ee_position(spec_.arms[i].model, states_[i].q);
+  }
 }
 
 }  // namespace armada::core

@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <charconv>
 #include <cmath>
 #include <cstring>
 #include <cstdio>
@@ -267,28 +268,28 @@ void TrajectoryWriter::write(std::int64_t step, double t_s, std::span<const core
                              const Eigen::VectorXd& p_world_ee,
                              const core::FormationRevision& formation) {
   if (step % every_n_steps_ != 0 || fd_ < 0) return;
-  char cell[64];
-  auto put = [&](const char* format, auto value) {
-    const int n = std::snprintf(cell, sizeof cell, format, value);
-    rows_.append(cell, static_cast<std::size_t>(std::clamp(n, 0, static_cast<int>(sizeof cell) - 1)));
+  // std::to_chars with a precision prints exactly what printf's %.6f and %.9g print (the
+  // standard defines it so) at a fraction of the cost: this runs once per plant step, and with
+  // printf it took twice as long as the rest of a `sim` step.
+  char cell[400];  // the longest fixed-point double with 6 decimals fits (309 digits + 8)
+  auto put = [&](auto value, auto... format) {
+    const std::to_chars_result r = std::to_chars(cell, cell + sizeof cell, value, format...);
+    rows_.append(cell, r.ptr);
   };
-  put("%.6f", t_s);
-  put(",%u", formation.revision);
+  put(t_s, std::chars_format::fixed, 6);
+  rows_ += ',';
+  put(formation.revision);
   for (int i = 0; i < arm_count_; ++i) {
     const auto& s = states[static_cast<std::size_t>(i)];
     const auto& tau = tau_applied[static_cast<std::size_t>(i)];
     for (const double v : {s.q[0], s.q[1], s.q_dot[0], s.q_dot[1], tau[0], tau[1], p_world_ee[2 * i], p_world_ee[2 * i + 1]}) {
-      put(",%.9g", v);
+      rows_ += ',';
+      put(v, std::chars_format::general, 9);
     }
   }
-  const core::Formation graph(arm_count_, formation.edges);
-  const Eigen::VectorXd err = graph.distance_errors(p_world_ee);
   for (std::size_t k = 0; k < max_edges_; ++k) {
-    if (k < formation.edges.size()) {
-      put(",%.9g", err[static_cast<Eigen::Index>(k)]);
-    } else {
-      rows_ += ',';
-    }
+    rows_ += ',';
+    if (k < formation.edges.size()) put(core::distance_error(p_world_ee, formation.edges[k]), std::chars_format::general, 9);
   }
   rows_ += '\n';
   if (rows_.size() >= kRowBufferBytes) flush_rows();

@@ -189,6 +189,10 @@ void PlantDriver::continue_lockstep() {
     const std::int64_t k = core_.step();
     try {
       finish_step(k, k < lockstep_.last_step);
+      // The next states go out before this step is written down: the agents start on them
+      // while the row is formatted (it was on every step's critical path).
+      if (k < lockstep_.last_step) start_step(k + 1);
+      record_step();
     } catch (const std::exception& e) {
       // Not out of the delivering thread (Cyclone's): the step thread reports it.
       const std::lock_guard lock(mutex_);
@@ -197,7 +201,6 @@ void PlantDriver::continue_lockstep() {
       step_ready_.notify_one();
       return;
     }
-    if (k < lockstep_.last_step) start_step(k + 1);
     const std::lock_guard lock(mutex_);
     if (k >= lockstep_.last_step) lockstep_.done = true;
     // Commands another thread took while this one was busy found the step claimed: if they
@@ -222,7 +225,8 @@ void PlantDriver::start_step(std::int64_t k) {
   ports_.send_states(k, spec_.time_of_step(k), core_.states());  // states: written by this thread only
 }
 
-// Decides and records step k's torques, then integrates unless it is the last step.
+// Decides step k's torques and integrates unless it is the last step; what step k was is kept
+// for record_step, so that lockstep can send the next states before writing this step down.
 void PlantDriver::finish_step(std::int64_t k, bool integrate_after) {
   const std::lock_guard lock(mutex_);
   events_.clear();
@@ -236,13 +240,23 @@ void PlantDriver::finish_step(std::int64_t k, bool integrate_after) {
       spdlog::warn("{}", line);
     }
   }
-  const Eigen::VectorXd p = core_.p_world();
-  const core::FormationRevision& formation = core::revision_at(revisions_, t);
-  ports_.progress(static_cast<std::uint64_t>(k), formation.revision);
-  monitor_->observe(k, t, core_.states(), core_.tau_applied(), p, formation);
-  trajectory_->write(k, t, core_.states(), core_.tau_applied(), p, formation);
+  finished_.step = k;
+  finished_.t_s = t;
+  finished_.states = core_.states();  // copies into the kept capacity: no allocation per step
+  finished_.tau_applied = core_.tau_applied();
+  core_.p_world(finished_.p_world);
+  ports_.progress(static_cast<std::uint64_t>(k), core::revision_at(revisions_, t).revision);
   if (integrate_after) core_.advance();
   ++ticks_;
+}
+
+// The monitor's observation and the trajectory row of the step finish_step last finished. Under
+// the lock, as the formation revisions may grow meanwhile.
+void PlantDriver::record_step() {
+  const std::lock_guard lock(mutex_);
+  const core::FormationRevision& formation = core::revision_at(revisions_, finished_.t_s);
+  monitor_->observe(finished_.step, finished_.t_s, finished_.states, finished_.tau_applied, finished_.p_world, formation);
+  trajectory_->write(finished_.step, finished_.t_s, finished_.states, finished_.tau_applied, finished_.p_world, formation);
 }
 
 void PlantDriver::housekeeping_locked() {
@@ -338,6 +352,7 @@ std::optional<std::string> PlantDriver::run_realtime(const std::function<bool()>
   if (auto failure = collect_all_commands(0, stop)) return failure;
   TickClock clock(seconds(spec_.control_period_s), options_.command_deadline_fraction, SteadyClock::now());
   finish_step(0, steps > 0);
+  record_step();
   for (std::int64_t k = 1; k <= steps; ++k) {
     if (stop()) return "stopped by signal at step " + std::to_string(k);
     std::this_thread::sleep_until(clock.due(k));
@@ -359,6 +374,7 @@ std::optional<std::string> PlantDriver::run_realtime(const std::function<bool()>
       }
     }
     finish_step(k, k < steps);
+    record_step();
     if ((k & kRealtimeHousekeepingMask) == 0) {
       const std::lock_guard lock(mutex_);
       housekeeping_locked();

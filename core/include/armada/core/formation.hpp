@@ -43,6 +43,10 @@ struct NeighbourTerm {
   double distance_m = 0.0;
 };
 
+// ‖z_k‖ − d_k of one edge for stacked positions x: the distance error in metres. Free, so a
+// per-step writer needs no Formation (and no allocation) for it.
+[[nodiscard]] double distance_error(const Eigen::VectorXd& x, const Edge& edge);
+
 // ê_i from local data only: Σ_j 2 (x_i − x_j)(‖x_i − x_j‖² − d_ij²).
 [[nodiscard]] Vec2 local_gradient(const Vec2& p_world_self, std::span<const NeighbourTerm> terms);
 

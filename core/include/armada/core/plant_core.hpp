@@ -75,6 +75,7 @@ class PlantCore {
   [[nodiscard]] const std::vector<ArmState>& states() const { return states_; }
   [[nodiscard]] const std::vector<Vec2>& tau_applied() const { return tau_applied_; }
   [[nodiscard]] Eigen::VectorXd p_world() const;
+  void p_world(Eigen::VectorXd& out) const;  // the same into out, reusing its storage
   [[nodiscard]] std::vector<LinkStats> link_stats() const { return inbox_.link_stats(); }
   [[nodiscard]] const std::vector<WatchdogStats>& watchdog_stats() const { return watchdog_.stats(); }
   [[nodiscard]] const CommandWatchdog& watchdog() const { return watchdog_; }

@@ -144,6 +144,7 @@ class PlantDriver {
   void continue_lockstep();
   void start_step(std::int64_t k);
   void finish_step(std::int64_t k, bool integrate_after);
+  void record_step();
   void housekeeping_locked();
   void offer_revision_locked(const WireRevision& revision);
   void prepare_outputs();
@@ -178,6 +179,13 @@ class PlantDriver {
   std::vector<core::FormationRevision> revisions_;  // accepted, arm ids mapped to indices, by number
   std::vector<WireRevision> incoming_;
   std::vector<core::PlantEvent> events_;
+  struct {
+    std::int64_t step = 0;
+    double t_s = 0.0;
+    std::vector<core::ArmState> states;
+    std::vector<core::Vec2> tau_applied;
+    Eigen::VectorXd p_world;
+  } finished_;  // the step finish_step last finished, as record_step writes it
   std::unique_ptr<core::RunMonitor> monitor_;
   std::unique_ptr<io::TrajectoryWriter> trajectory_;
   std::uint64_t step_ = 0;
