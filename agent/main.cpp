@@ -79,6 +79,7 @@ class Agent {
     for (const auto until = SteadyClock::now() + runtime::kDuplicateListen;
          SteadyClock::now() < until && !shutdown_.requested();) {
       pump(DDS_MSECS(50));
+      take_formation();
     }
     const runtime::PeerStatus* older = node_.board.older_agent_with_same_id(node_.status.identity());
     if (auto why = runtime::duplicate_refusal(options_.arm_id, older)) throw runtime::StartRefused(*why);
@@ -115,6 +116,9 @@ class Agent {
     for (auto& [id, link] : links_) link.reader->close();
   }
 
+  // Every caller takes the formation too: the waitset triggers while any attached reader has
+  // data not yet taken, so a loop that left the formation in its reader would spin, and in real
+  // time, at SCHED_FIFO, hold a core from the running arms' threads for the whole start-up.
   void pump(dds_duration_t wait) {
     (void)node_.waitset.wait(wait);
     node_.pump_status();

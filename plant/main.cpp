@@ -139,6 +139,11 @@ class Plant final : public runtime::PlantPorts {
     driver_.on_commands(i, [&](auto&& visit) { (void)links_[i].command_reader->take_with(visit); });
   }
 
+  void take_formation() {
+    (void)formation_reader_.take_with(
+        [&](const armada_wire_Formation& f) { driver_.offer_revision(runtime::from_wire(f)); });
+  }
+
   // Another run's plant on this domain: its agents would take this one for a new run and stop.
   // Decided before this plant announces itself (its status would be enough to do that harm).
   void refuse_if_another_plant() {
@@ -146,6 +151,7 @@ class Plant final : public runtime::PlantPorts {
     while (SteadyClock::now() < until && !shutdown_.requested()) {
       (void)node_.waitset.wait(DDS_MSECS(kStartPollPeriod.count()));
       node_.board.poll();
+      take_formation();  // else the formation left in its reader keeps the waitset triggered: a spin
     }
     if (const runtime::PeerStatus* other = node_.board.other_plant(node_.status.identity())) {
       throw runtime::StartRefused(fmt::format(
@@ -164,8 +170,7 @@ class Plant final : public runtime::PlantPorts {
       (void)node_.waitset.wait(DDS_MSECS(kStartPollPeriod.count()));
       node_.board.poll();
       node_.status.heartbeat();
-      (void)formation_reader_.take_with(
-          [&](const armada_wire_Formation& f) { driver_.offer_revision(runtime::from_wire(f)); });
+      take_formation();
       refuse_other_scenarios();
       runtime::PlantStartView view{.agents_not_ready = node_.board.agents_not_ready(ids_),
                                    .topics_matched = true,

@@ -6,6 +6,7 @@
 #include <fstream>
 #include <functional>
 #include <map>
+#include <sstream>
 
 #include <google/protobuf/util/json_util.h>
 #include <google/protobuf/util/message_differencer.h>
@@ -143,6 +144,40 @@ TEST_F(Distributed, DuplicateAgentIdIsRefused) {
   EXPECT_EQ(::waitpid(first.pid, nullptr, WNOHANG), 0);  // the first one is unaffected
   ::kill(first.pid, SIGTERM);
   EXPECT_EQ(exit_code(wait_for(first, seconds(10))), 3);  // stopped before any formation came
+}
+
+// The start-up waits (the plant's for another plant and for its peers, the agent's for a
+// duplicate and for the formation) block on the waitset. A loop that left the coordinator's
+// formation in its reader spun instead, a core for a second per process; in real time, at
+// SCHED_FIFO, a restarted agent's spin kept the running arms' threads off that core long enough
+// for the plant's watchdog to engage on arms whose agents never left.
+TEST_F(Distributed, StartUpWaitsBlockInsteadOfSpinning) {
+  const std::string dir = fresh_dir("start-up-cpu");
+  const std::vector<std::string> common = {scenario_file("paper-case1"), "--domain", domain_arg()};
+  const Process coordinator = spawn(binary("armada-coordinator"), common, dir + "/coordinator.log");
+  const Process plant = spawn(binary("armada-plant"), concat(common, {"--out", dir}), dir + "/plant.log");
+  const Process agent = spawn(binary("armada-agent"), concat(common, {"--id", "2"}), dir + "/agent.log");
+  // Past both 1 s listening phases, with the formation published: the plant now waits for the
+  // missing agents, the agent for the plant's start.
+  std::this_thread::sleep_for(std::chrono::seconds(3));
+  const auto cpu_seconds = [](pid_t pid) {
+    std::istringstream stat(slurp("/proc/" + std::to_string(pid) + "/stat"));
+    std::string field;
+    double ticks = 0.0;
+    for (int i = 1; i <= 15 && stat >> field; ++i) {
+      if (i >= 14) ticks += std::stod(field);  // utime, stime
+    }
+    return ticks / static_cast<double>(::sysconf(_SC_CLK_TCK));
+  };
+  // Blocking, each takes some 10 ms (more under the sanitizers); a spinning wait takes most of
+  // the 3 s, and well over 0.3 s even on a core shared with a parallel test.
+  EXPECT_LT(cpu_seconds(plant.pid), 0.3) << slurp(dir + "/plant.log");
+  EXPECT_LT(cpu_seconds(agent.pid), 0.3) << slurp(dir + "/agent.log");
+  EXPECT_LT(cpu_seconds(coordinator.pid), 0.3) << slurp(dir + "/coordinator.log");
+  for (const Process* p : {&agent, &plant, &coordinator}) {
+    ::kill(p->pid, SIGTERM);
+    (void)wait_for(*p, seconds(10));
+  }
 }
 
 TEST_F(Distributed, KilledAgentIsReportedAndNothingIsLeftBehind) {
