@@ -18,6 +18,7 @@
 #include <spdlog/spdlog.h>
 
 #include "armada/runtime/adapters.hpp"
+#include "armada/runtime/launcher.hpp"
 #include "armada/runtime/node.hpp"
 #include "armada/runtime/options.hpp"
 #include "armada/runtime/plant_driver.hpp"
@@ -126,7 +127,16 @@ class Plant final : public runtime::PlantPorts {
   void take_pending() override {
     for (std::size_t i = 0; i < links_.size(); ++i) take_commands(i);
   }
-  void progress(std::uint64_t k, std::uint32_t revision) override { node_.status.progress(k, revision); }
+  void progress(std::uint64_t k, std::uint32_t revision) override {
+    node_.status.progress(k, revision);
+    // armada run kills and restarts processes by this plant's time: told at once when a
+    // scheduled fault falls due, it need not wait for the next heartbeat (at lockstep's rate,
+    // 200 ms are more than a second of simulated time).
+    if (next_fault_ < fault_steps_.size() && k >= fault_steps_[next_fault_]) {
+      while (next_fault_ < fault_steps_.size() && k >= fault_steps_[next_fault_]) ++next_fault_;
+      node_.status.send_now();
+    }
+  }
   void housekeeping(std::vector<runtime::WireRevision>& revisions) override {
     node_.board.poll();
     (void)formation_reader_.take_with([&](const armada_wire_Formation& f) { revisions.push_back(runtime::from_wire(f)); });
@@ -211,6 +221,8 @@ class Plant final : public runtime::PlantPorts {
   dds::Reader<armada_wire_Formation> formation_reader_;
   std::vector<ArmLink> links_;
   std::vector<std::uint32_t> ids_;
+  const std::vector<std::uint64_t> fault_steps_ = runtime::fault_announcement_steps(spec_);
+  std::size_t next_fault_ = 0;
 };
 
 }  // namespace

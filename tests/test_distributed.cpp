@@ -376,11 +376,12 @@ TEST_F(Distributed, KilledAndRestartedProcessesRejoinAndTheRunEqualsSim) {
   EXPECT_EQ(s.process_events(0).process(), "agent 2");
   EXPECT_EQ(s.process_events(1).event(), "restarted");
   EXPECT_EQ(s.process_events(4).process(), "coordinator");
-  // Heartbeats come every 200 ms of wall time: a fault lands within about 0.35 s of simulated
-  // time after its t_s at the ≈ 0.6 ms per step lockstep runs at; the run then waits for the
-  // killed agent, so the restart is seen at most a heartbeat's worth of steps later.
+  // The plant announces its time at the fault's step and the launcher polls every 10 ms, so the
+  // kill is decided at 3.000 s; 0.3 s more is a later heartbeat, read only if a loaded host
+  // delayed all 20 polls of a heartbeat period. The run then waits for the killed agent, so the
+  // restart is seen at most a heartbeat's worth of steps later.
   EXPECT_GE(s.process_events(0).t_s(), 3.0);
-  EXPECT_LT(s.process_events(0).t_s(), 3.6);
+  EXPECT_LT(s.process_events(0).t_s(), 3.3);
   EXPECT_GE(s.process_events(1).t_s(), s.process_events(0).t_s());
   EXPECT_LT(s.process_events(1).t_s() - s.process_events(0).t_s(), 0.4);
 }

@@ -270,6 +270,32 @@ TEST(FaultSchedule, AProcessNotRunningAtItsTimeIsKilledOnceItRuns) {
   EXPECT_EQ(schedule.due(5.0, SteadyClock::now(), query).size(), 1u);
 }
 
+// The plant announces its time at the first step whose time reaches each fault's t_s, as
+// FaultSchedule::due decides it, whatever the division rounds to: step 1001's time is
+// 1001 × 0.001 = 1.0010000000000001, whose quotient by 0.001 rounds up past 1001.
+TEST(FaultSchedule, ThePlantAnnouncesAtTheFirstStepWhereAFaultIsDue) {
+  core::SystemSpec spec = three_arms();
+  spec.control_period_s = 0.001;
+  spec.duration_s = 20.0;
+  const auto kill = [](std::uint32_t arm, double t_s) {
+    return core::ProcessFault{.kind = core::ProcessFaultKind::kKillAgent, .arm_id = arm, .t_s = t_s, .restart_after_s = {}};
+  };
+  spec.faults.processes = {kill(1, 6.0),         kill(2, 1001 * 0.001), kill(3, 3.0005),
+                           kill(1, 0.0),         kill(2, 25.0),         kill(3, 1.001)};
+  const std::vector<std::uint64_t> steps = fault_announcement_steps(spec);
+  EXPECT_EQ(steps, (std::vector<std::uint64_t>{0, 1001, 1001, 3001, 6000}));  // sorted; 25 s is after the run
+  FaultSchedule schedule(spec.faults.processes);
+  const auto running = [](const std::string&) -> std::optional<bool> { return true; };
+  for (const std::uint64_t k : {0u, 1001u, 3001u, 6000u}) {
+    const auto step = static_cast<std::int64_t>(k);
+    if (step > 0) {
+      EXPECT_TRUE(schedule.due(spec.time_of_step(step - 1), SteadyClock::now(), running).empty()) << k;
+    }
+    const auto announced_here = static_cast<std::size_t>(std::count(steps.begin(), steps.end(), k));
+    EXPECT_EQ(schedule.due(spec.time_of_step(step), SteadyClock::now(), running).size(), announced_here) << k;
+  }
+}
+
 Child ended(const std::string& name, int status, bool killed_by_fault = false) {
   Child c;
   c.name = name;

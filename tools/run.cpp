@@ -190,7 +190,7 @@ int run_distributed(const RunOptions& o) {
 
   const runtime::SupervisionEnd end = runtime::supervise(
       supervisor,
-      {.poll = std::chrono::milliseconds(faults || progress ? 50 : 200),
+      {.poll = faults ? runtime::kFaultPoll : std::chrono::milliseconds(progress ? 50 : 200),
        .before_wait = [&] { if (progress) progress->show(); },
        .after_wait =
            [&] {

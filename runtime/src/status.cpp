@@ -104,6 +104,10 @@ void StatusPublisher::note(const std::string& text) {
 
 void StatusPublisher::heartbeat() {
   if (SteadyClock::now() - last_sent_ < kHeartbeatPeriod) return;
+  send_now();
+}
+
+void StatusPublisher::send_now() {
   last_.stamp_ns = dds::now_realtime_ns();
   last_sent_ = SteadyClock::now();
   (void)writer_.try_write(last_);

@@ -49,6 +49,9 @@ class StatusPublisher {
                const std::string& text = {});
   // Republishes the last state when a heartbeat period has passed; cheap to call every step.
   void heartbeat();
+  // Republishes the last state now, with the progress set since (the heartbeat period then
+  // starts again).
+  void send_now();
   // Updates the step and revision the next heartbeat reports (no publish): observers follow a
   // run's progress from heartbeats.
   void progress(std::uint64_t step, std::uint32_t revision) {
