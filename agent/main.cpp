@@ -79,7 +79,7 @@ class Agent {
     for (const auto until = SteadyClock::now() + runtime::kDuplicateListen;
          SteadyClock::now() < until && !shutdown_.requested();) {
       pump(DDS_MSECS(50));
-      take_formation();
+      take_formation(/*offer=*/false);
     }
     const runtime::PeerStatus* older = node_.board.older_agent_with_same_id(node_.status.identity());
     if (auto why = runtime::duplicate_refusal(options_.arm_id, older)) throw runtime::StartRefused(*why);
@@ -124,10 +124,14 @@ class Agent {
     node_.pump_status();
   }
 
-  // Main thread: before the step runs, creates the readers of the neighbours a revision adds.
-  void take_formation() {
-    (void)formation_reader_.take_with([&](const armada_wire_Formation& f) {
-      for (std::uint32_t neighbour : formation_.offer(runtime::from_wire(f), rejections_, *log_)) {
+  // Main thread, before the step runs: takes the revisions received, then (with `offer`) offers
+  // them and creates the readers of the neighbours they add. The duplicate listen only holds
+  // them: a duplicate about to be refused must not subscribe to a running run's positions.
+  void take_formation(bool offer = true) {
+    (void)formation_reader_.take_with([&](const armada_wire_Formation& f) { held_.push_back(runtime::from_wire(f)); });
+    if (!offer) return;
+    for (const runtime::WireRevision& revision : held_) {
+      for (std::uint32_t neighbour : formation_.offer(revision, rejections_, *log_)) {
         NeighbourLink& link = links_[neighbour];
         link.topic = std::make_unique<dds::Topic<armada_wire_EePosition>>(
             node_.participant, armada_wire_EePosition_desc, runtime::ee_topic(neighbour),
@@ -136,7 +140,8 @@ class Agent {
             node_.participant, *link.topic, runtime::per_step_reader_qos(mode_),
             [this, neighbour] { on_sample([this, neighbour] { take_neighbour(neighbour); }); });
       }
-    });
+    }
+    held_.clear();
   }
 
   // From here on the listeners run the step; what arrived before is taken now.
@@ -254,6 +259,7 @@ class Agent {
   dds::Writer<armada_wire_EePosition> ee_writer_;
   dds::Writer<armada_wire_ArmWatch> watch_writer_;
   dds::Reader<armada_wire_Formation> formation_reader_;
+  std::vector<runtime::WireRevision> held_;  // taken during the duplicate listen, offered after it
   std::map<std::uint32_t, NeighbourLink> links_;
 };
 

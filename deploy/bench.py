@@ -321,22 +321,52 @@ def generated(build, arms, pa, work):
     return path
 
 
-def measure(build, args, shared_work, domain, primary):
+def work_dir(shared_work, build):
+    """Each build its own outputs: a sweep resumes what it finds, so a shared one would be skipped."""
+    work = os.path.join(shared_work, "build-" + build.strip("/").replace("/", "_"))
+    os.makedirs(work, exist_ok=True)
+    return work
+
+
+def lockstep_interleaved(builds, args, shared_work, domain, primary):
+    """Lockstep at every size for every build, run by run in turn and repeated: over the minutes
+    a benchmark takes, this machine's speed drifts by more than two builds differ (one run each,
+    all of one build first, once showed a build 11 % slower that alternating runs showed 6 %
+    faster). Per build and size: the run with the median rate, with every run's rate beside it."""
     quick = args.quick
-    # Each build its own outputs: a sweep resumes what it finds, so a shared one would be skipped.
-    work = os.path.join(shared_work, f"build{len(os.listdir(shared_work))}")
-    os.makedirs(work)
+    scen = os.path.join(ROOT, "scenarios")
+    sizes = [(4, os.path.join(scen, "paper-case1.txtpb")), (6, os.path.join(scen, "hexa6-mixed.txtpb"))]
+    sizes += [(n, generated(primary, n, 0, shared_work)) for n in (8, 16, 32)]
+    repeats = 1 if quick else args.lockstep_repeats
+    runs = {b: {n: [] for n, _ in sizes} for b in builds}
+    for rep in range(repeats):
+        for n, path in sizes:
+            steps = (300 if quick else 10000) if n <= 8 else (200 if quick else 3000)
+            for b in builds:
+                r = lockstep(b, path, steps, work_dir(shared_work, b), f"{n}", domain)
+                runs[b][n].append(r)
+                log(f"  [{b}] lockstep {n} arms, run {rep + 1} of {repeats}: {r}")
+    result = {}
+    for b in builds:
+        result[b] = {}
+        for n, _ in sizes:
+            failed = [r for r in runs[b][n] if "error" in r]
+            if failed:
+                result[b][str(n)] = failed[0]
+                continue
+            ordered = sorted(runs[b][n], key=lambda r: r["steps_per_s"])
+            median = dict(ordered[len(ordered) // 2])
+            median["steps_per_s_runs"] = [r["steps_per_s"] for r in runs[b][n]]
+            result[b][str(n)] = median
+    return result
+
+
+def measure(build, args, shared_work, domain, lockstep_result):
+    quick = args.quick
+    work = work_dir(shared_work, build)
     scen = os.path.join(ROOT, "scenarios")
     case1 = os.path.join(scen, "paper-case1.txtpb")
-    r = {"build": build}
-    log(f"[{build}] lockstep")
-    sizes = [(4, case1), (6, os.path.join(scen, "hexa6-mixed.txtpb"))]
-    sizes += [(n, generated(primary, n, 0, shared_work)) for n in (8, 16, 32)]
-    r["lockstep"] = {}
-    for n, path in sizes:
-        steps = (300 if quick else 10000) if n <= 8 else (200 if quick else 3000)
-        r["lockstep"][str(n)] = lockstep(build, path, steps, work, f"{n}", domain)
-        log(f"  {n} arms: {r['lockstep'][str(n)]}")
+    r = {"build": build, "lockstep": lockstep_result}
     rt_duration = 2 if quick else args.realtime_duration
     r["realtime"] = {}
     for hz in (1000, 2000):
@@ -426,11 +456,17 @@ def main():
                     help="another build directory measured in the same run (repeatable)")
     ap.add_argument("--quick", action="store_true", help="every measurement briefly (smoke test)")
     ap.add_argument("--realtime-duration", type=float, default=60.0, help="seconds per real-time run")
+    ap.add_argument("--lockstep-repeats", type=int, default=3,
+                    help="lockstep runs per build and size, the builds in turn (the median is reported)")
     ap.add_argument("--domain", type=int, default=0,
                     help="DDS domain for ddsperf (default: one from this process id; armada run leases its own)")
     ap.add_argument("--json", default=os.path.join(ROOT, "out", "bench", "bench.json"), help="JSON output")
     args = ap.parse_args()
     domain = args.domain or 180 + os.getpid() % 40
+    if len({os.path.abspath(b) for b in [args.build] + args.compare}) != 1 + len(args.compare):
+        sys.exit("bench: error: a build directory is named twice")
+    if args.lockstep_repeats < 1:
+        sys.exit("bench: error: --lockstep-repeats must be at least 1")
     for b in [args.build] + args.compare:
         if not os.path.exists(os.path.join(b, "armada")):
             sys.exit(f"bench: error: {b}/armada not found (build first: bash deploy/build.sh)")
@@ -441,7 +477,10 @@ def main():
         result["floor"] = ddsperf_floor(2 if args.quick else 5, domain)
         log(f"  {result['floor']}")
         primary = os.path.abspath(args.build)
-        result["runs"] = [measure(os.path.abspath(b), args, work, domain, primary) for b in [args.build] + args.compare]
+        builds = [os.path.abspath(b) for b in [args.build] + args.compare]
+        log("lockstep, the builds in turn")
+        steps = lockstep_interleaved(builds, args, work, domain, primary)
+        result["runs"] = [measure(b, args, work, domain, steps[b]) for b in builds]
     floor = result["floor"]
     result["lockstep_case1_over_chain"] = (result["runs"][0]["lockstep"]["4"].get("steps_per_s", 0) /
                                            chain_rate(floor)) if chain_rate(floor) else None

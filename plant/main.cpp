@@ -18,7 +18,6 @@
 #include <spdlog/spdlog.h>
 
 #include "armada/runtime/adapters.hpp"
-#include "armada/runtime/launcher.hpp"
 #include "armada/runtime/node.hpp"
 #include "armada/runtime/options.hpp"
 #include "armada/runtime/plant_driver.hpp"
@@ -221,7 +220,7 @@ class Plant final : public runtime::PlantPorts {
   dds::Reader<armada_wire_Formation> formation_reader_;
   std::vector<ArmLink> links_;
   std::vector<std::uint32_t> ids_;
-  const std::vector<std::uint64_t> fault_steps_ = runtime::fault_announcement_steps(spec_);
+  const std::vector<std::uint64_t> fault_steps_ = core::process_fault_steps(spec_);
   std::size_t next_fault_ = 0;
 };
 

@@ -169,8 +169,11 @@ TEST_F(Distributed, StartUpWaitsBlockInsteadOfSpinning) {
     }
     return ticks / static_cast<double>(::sysconf(_SC_CLK_TCK));
   };
-  // Blocking, each takes some 10 ms (more under the sanitizers); a spinning wait takes most of
-  // the 3 s, and well over 0.3 s even on a core shared with a parallel test.
+  // Still waiting, not ended early (which would read as little CPU too).
+  for (const Process* p : {&plant, &agent, &coordinator}) ASSERT_EQ(::waitpid(p->pid, nullptr, WNOHANG), 0) << p->log_path;
+  // Blocking, each takes some 10 ms (more under the sanitizers); the spin this guards against
+  // took the whole 1 s listening phase (1.0 s of CPU measured), and over 0.3 s even on a core
+  // shared with a parallel test.
   EXPECT_LT(cpu_seconds(plant.pid), 0.3) << slurp(dir + "/plant.log");
   EXPECT_LT(cpu_seconds(agent.pid), 0.3) << slurp(dir + "/agent.log");
   EXPECT_LT(cpu_seconds(coordinator.pid), 0.3) << slurp(dir + "/coordinator.log");

@@ -282,7 +282,7 @@ TEST(FaultSchedule, ThePlantAnnouncesAtTheFirstStepWhereAFaultIsDue) {
   };
   spec.faults.processes = {kill(1, 6.0),         kill(2, 1001 * 0.001), kill(3, 3.0005),
                            kill(1, 0.0),         kill(2, 25.0),         kill(3, 1.001)};
-  const std::vector<std::uint64_t> steps = fault_announcement_steps(spec);
+  const std::vector<std::uint64_t> steps = core::process_fault_steps(spec);
   EXPECT_EQ(steps, (std::vector<std::uint64_t>{0, 1001, 1001, 3001, 6000}));  // sorted; 25 s is after the run
   FaultSchedule schedule(spec.faults.processes);
   const auto running = [](const std::string&) -> std::optional<bool> { return true; };

@@ -107,6 +107,26 @@ TEST(PlantCore, RealTimeCommandIsFreshOnlyOnceItsEmulatedDelayHasPassed) {
   EXPECT_TRUE(plant.all_fresh());
 }
 
+// An older step's command whose emulated delay has run out is delivered by refresh() even when
+// its arm's own command for this step is not in: left in flight, it stayed the earliest
+// next_arrival(), in the past, and the tick thread woke for it at once until the deadline.
+TEST(PlantCore, RealTimeRefreshLeavesNoArrivalInThePast) {
+  SystemSpec spec = test::paper_case(0);
+  spec.network.agent_to_plant.delay_s = 0.002;  // two ticks on every agent → plant link
+  PlantCore plant(spec, LinkClock::kWallClock);
+  plant.begin_step(0);
+  for (std::size_t i = 0; i < 4; ++i) (void)plant.receive_command(i, 0, Vec2(1, 2), 100'000);  // due at 2.1 ms
+  plant.apply(600'000);
+  plant.advance();
+  plant.begin_step(1);
+  plant.apply(1'600'000);
+  plant.advance();
+  plant.begin_step(2);  // no command of step 2 is in yet; step 0's fall due at 2.1 ms
+  plant.refresh(2'200'000);
+  const std::optional<std::int64_t> next = plant.next_arrival();
+  EXPECT_TRUE(!next.has_value() || *next > 2'200'000) << *next;
+}
+
 // Stepped by hand with the agents' commands, PlantCore is the simulator's plant: same states,
 // bit for bit (the distributed lockstep run relies on exactly this).
 TEST(PlantCore, SteppedByHandEqualsTheClosedLoop) {

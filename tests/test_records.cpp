@@ -1,7 +1,10 @@
 // io/ writers for other tools: the MCAP layout the spec fixes (checked byte by byte here; an
 // independent reader checks it in test_outputs.cpp) and the report's model-side helpers.
 #include <cstdint>
+#include <cstdio>
 #include <cstring>
+#include <limits>
+#include <vector>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -12,6 +15,7 @@
 
 #include "armada/core/formation.hpp"
 #include "armada/io/mcap.hpp"
+#include "armada/io/record.hpp"
 #include "armada/io/report.hpp"
 #include "telemetry.pb.h"
 
@@ -33,6 +37,63 @@ T le(const std::string& bytes, std::size_t at) {
 }
 
 const std::string kMagic("\x89MCAP0\r\n", 8);
+
+// trajectory.csv's cells come from std::to_chars, which the standard defines to print what
+// printf prints: checked here against snprintf on the values where formatting differs most
+// (zeros of either sign, NaNs of either sign, infinities, subnormals, ties, the extremes).
+TEST(TrajectoryWriter, CellsAreExactlyWhatPrintfPrints) {
+  const double inf = std::numeric_limits<double>::infinity();
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const std::vector<double> values = {0.0,   -0.0,   nan,     -nan,    inf,      -inf,  4.9e-324, -2.2250738585072009e-308,
+                                      1.0 / 128, 0.5,  2.5e-10, 1.0e300, 123456789.5, -1.0 / 3.0, 1.7976931348623157e308, 1e-5};
+  core::SystemSpec spec;
+  const std::size_t arms = (values.size() + 7) / 8;  // eight cells per arm
+  for (std::size_t i = 0; i < arms; ++i) {
+    core::ArmSpec arm;
+    arm.id = static_cast<std::uint32_t>(i + 1);
+    spec.arms.push_back(arm);
+  }
+  spec.formations.push_back(core::FormationRevision{.revision = 1, .t_effective_s = 0.0, .edges = {}});
+  std::vector<core::ArmState> states(arms);
+  std::vector<core::Vec2> tau(arms, core::Vec2::Zero());
+  Eigen::VectorXd p = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(2 * arms));
+  for (std::size_t c = 0; c < 8 * arms; ++c) {
+    const double v = values[c % values.size()];
+    const std::size_t arm = c / 8;
+    switch (c % 8) {
+      case 0: states[arm].q[0] = v; break;
+      case 1: states[arm].q[1] = v; break;
+      case 2: states[arm].q_dot[0] = v; break;
+      case 3: states[arm].q_dot[1] = v; break;
+      case 4: tau[arm][0] = v; break;
+      case 5: tau[arm][1] = v; break;
+      case 6: p[static_cast<Eigen::Index>(2 * arm)] = v; break;
+      default: p[static_cast<Eigen::Index>(2 * arm + 1)] = v; break;
+    }
+  }
+  const std::string path = (std::filesystem::temp_directory_path() / ("armada-rows-" + std::to_string(::getpid()) + ".csv")).string();
+  const std::vector<double> times = {0.0, 1.0000005, 12345.678901, 1e20};
+  {
+    TrajectoryWriter writer(path, spec, 1);
+    for (std::size_t k = 0; k < times.size(); ++k) writer.write(static_cast<std::int64_t>(k), times[k], states, tau, p, spec.formations.front());
+    writer.finish();
+  }
+  std::ifstream in(path);
+  std::string header, row;
+  std::getline(in, header);
+  for (const double t : times) {
+    ASSERT_TRUE(std::getline(in, row));
+    char cell[512];
+    std::snprintf(cell, sizeof cell, "%.6f,%u", t, 1u);
+    std::string expected = cell;
+    for (std::size_t c = 0; c < 8 * arms; ++c) {
+      std::snprintf(cell, sizeof cell, ",%.9g", values[c % values.size()]);
+      expected += cell;
+    }
+    EXPECT_EQ(row, expected);
+  }
+  std::filesystem::remove(path);
+}
 
 TEST(Mcap, FileHasMagicFooterSummaryAndCrcsWhereTheSpecPutsThem) {
   const std::string path = (std::filesystem::temp_directory_path() / ("armada-mcap-" + std::to_string(::getpid()) + ".mcap")).string();

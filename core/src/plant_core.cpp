@@ -63,8 +63,13 @@ CommandOutcome PlantCore::receive_command(std::size_t arm, std::int64_t step, co
 
 void PlantCore::refresh(std::int64_t now_ns) {
   if (clock_ != LinkClock::kWallClock) return;
+  // Every link is brought up to now, not only those waited for: a message of another step whose
+  // emulated delay has run out would otherwise stay the earliest next_arrival(), in the past, and
+  // the tick thread would wake for it at once, again and again, until the deadline (a spin at
+  // SCHED_FIFO). What apply() reads is the same: the newest delivered by then, either way.
   for (std::size_t i = 0; i < fresh_.size(); ++i) {
-    if (!fresh_[i] && arrived_[i] && inbox_.delivered_step(i, now_ns) == step_) mark_fresh(i);
+    const std::int64_t delivered = inbox_.delivered_step(i, now_ns);
+    if (!fresh_[i] && arrived_[i] && delivered == step_) mark_fresh(i);
   }
 }
 

@@ -1,5 +1,6 @@
 #include "armada/core/system.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -31,6 +32,20 @@ std::vector<IncidentEdge> incident_edges(const SystemSpec& spec, const Formation
     if (e.head == self) out.push_back({spec.arms[static_cast<std::size_t>(e.tail)].id, e.distance_m});
   }
   return out;
+}
+
+std::vector<std::uint64_t> process_fault_steps(const SystemSpec& spec) {
+  std::vector<std::uint64_t> steps;
+  const double end_s = spec.time_of_step(spec.step_count());
+  for (const ProcessFault& f : spec.faults.processes) {
+    if (!(f.t_s <= end_s)) continue;  // after the run: never due
+    auto k = static_cast<std::int64_t>(std::ceil(f.t_s / spec.control_period_s));
+    while (k > 0 && spec.time_of_step(k - 1) >= f.t_s) --k;  // the division's rounding, either way
+    while (spec.time_of_step(k) < f.t_s) ++k;
+    steps.push_back(static_cast<std::uint64_t>(std::max<std::int64_t>(k, 0)));
+  }
+  std::sort(steps.begin(), steps.end());
+  return steps;
 }
 
 }  // namespace armada::core

@@ -1,7 +1,6 @@
 #include "armada/runtime/launcher.hpp"
 
 #include <algorithm>
-#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -231,20 +230,6 @@ const Child* cause_of(const std::vector<const Child*>& failures) {
 
 std::string fault_target(const core::ProcessFault& fault) {
   return fault.kind == core::ProcessFaultKind::kKillCoordinator ? "coordinator" : "agent " + std::to_string(fault.arm_id);
-}
-
-std::vector<std::uint64_t> fault_announcement_steps(const core::SystemSpec& spec) {
-  std::vector<std::uint64_t> steps;
-  const double end_s = spec.time_of_step(spec.step_count());
-  for (const core::ProcessFault& f : spec.faults.processes) {
-    if (!(f.t_s <= end_s)) continue;  // after the run: never due
-    auto k = static_cast<std::int64_t>(std::ceil(f.t_s / spec.control_period_s));
-    while (k > 0 && spec.time_of_step(k - 1) >= f.t_s) --k;  // the division's rounding, either way
-    while (spec.time_of_step(k) < f.t_s) ++k;
-    steps.push_back(static_cast<std::uint64_t>(std::max<std::int64_t>(k, 0)));
-  }
-  std::sort(steps.begin(), steps.end());
-  return steps;
 }
 
 FaultSchedule::FaultSchedule(std::vector<core::ProcessFault> faults) {

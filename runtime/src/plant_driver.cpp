@@ -207,7 +207,7 @@ void PlantDriver::continue_lockstep() {
     // completed it, it is taken up here.
     if (lockstep_.done || !lockstep_.running || !core_.all_arrived()) {
       lockstep_.stepping = false;
-      done = lockstep_.done;
+      done = lockstep_.done || !lockstep_.running;  // the step thread waits for either
       break;
     }
   }
@@ -245,16 +245,19 @@ void PlantDriver::finish_step(std::int64_t k, bool integrate_after) {
   finished_.states = core_.states();  // copies into the kept capacity: no allocation per step
   finished_.tau_applied = core_.tau_applied();
   core_.p_world(finished_.p_world);
-  ports_.progress(static_cast<std::uint64_t>(k), core::revision_at(revisions_, t).revision);
+  finished_.revision = core::revision_at(revisions_, t).revision;
+  ports_.progress(static_cast<std::uint64_t>(k), finished_.revision);
   if (integrate_after) core_.advance();
   ++ticks_;
 }
 
-// The monitor's observation and the trajectory row of the step finish_step last finished. Under
-// the lock, as the formation revisions may grow meanwhile.
+// The monitor's observation and the trajectory row of the step finish_step last finished, with
+// the revision it reported. Under the lock, as the formation revisions may grow meanwhile.
 void PlantDriver::record_step() {
   const std::lock_guard lock(mutex_);
-  const core::FormationRevision& formation = core::revision_at(revisions_, finished_.t_s);
+  const auto same = std::find_if(revisions_.begin(), revisions_.end(),
+                                 [&](const core::FormationRevision& r) { return r.revision == finished_.revision; });
+  const core::FormationRevision& formation = same != revisions_.end() ? *same : core::revision_at(revisions_, finished_.t_s);
   monitor_->observe(finished_.step, finished_.t_s, finished_.states, finished_.tau_applied, finished_.p_world, formation);
   trajectory_->write(finished_.step, finished_.t_s, finished_.states, finished_.tau_applied, finished_.p_world, formation);
 }
@@ -295,9 +298,11 @@ std::optional<std::string> PlantDriver::run_lockstep(const std::function<bool()>
   std::int64_t watched_step = -1;
   auto watched_since = SteadyClock::now();
   std::unique_lock lock(mutex_);
-  // Under the lock: no step runs after this.
+  // Under the lock: no step starts after this, and one the delivering thread is in the middle of
+  // is waited for (it may be publishing this process's status, which the caller then does).
   const auto stop_steps = [&](std::string why) {
     lockstep_.running = false;
+    step_ready_.wait(lock, [&] { return !lockstep_.stepping; });
     return why;
   };
   while (!lockstep_.done) {

@@ -44,6 +44,11 @@ struct SystemSpec {
   [[nodiscard]] int index_of_id(std::uint32_t id) const;  // −1 when unknown
 };
 
+// For each scheduled process fault within the run, the first step whose time reaches its t_s
+// (the launcher's FaultSchedule::due kills at t ≥ t_s), ascending: the plant announces its time
+// at once at these steps, not only with its heartbeat.
+[[nodiscard]] std::vector<std::uint64_t> process_fault_steps(const SystemSpec& spec);
+
 // The torque the physical joint receives: a PA arm's passive joint has no actuator.
 [[nodiscard]] Vec2 applied_torque(Actuation actuation, const Vec2& tau_commanded);
 

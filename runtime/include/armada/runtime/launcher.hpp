@@ -149,11 +149,9 @@ struct FaultAction {
   friend bool operator==(const FaultAction&, const FaultAction&) = default;
 };
 
-// The steps at which the plant announces its time at once (a status, besides the heartbeat
-// every 200 ms): for each scheduled process fault, the first step whose time reaches its t_s
-// (FaultSchedule::due's test), ascending. The launcher polls every kFaultPoll while faults
-// are scheduled, so a kill lands within about that much wall time of its step, at any rate.
-[[nodiscard]] std::vector<std::uint64_t> fault_announcement_steps(const core::SystemSpec& spec);
+// While faults are scheduled the launcher polls this often; the plant announces its time at each
+// fault's step (core::process_fault_steps), so a kill lands within about this much wall time
+// of its step, at any rate of stepping.
 inline constexpr std::chrono::milliseconds kFaultPoll{10};
 
 class FaultSchedule {

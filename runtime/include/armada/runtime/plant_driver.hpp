@@ -182,6 +182,7 @@ class PlantDriver {
   struct {
     std::int64_t step = 0;
     double t_s = 0.0;
+    std::uint32_t revision = 1;  // the formation revision in force, as progress() reported it
     std::vector<core::ArmState> states;
     std::vector<core::Vec2> tau_applied;
     Eigen::VectorXd p_world;
