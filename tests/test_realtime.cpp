@@ -3,9 +3,14 @@
 #include <google/protobuf/util/json_util.h>
 #include <gtest/gtest.h>
 
+#include <iostream>
+#include <thread>
+
 #include "armada/runtime/domain_lease.hpp"
+#include "armada/runtime/process.hpp"
 #include "process_helpers.hpp"
 #include "record.pb.h"
+#include "wakeup_floor.hpp"
 
 namespace armada::test {
 namespace {
@@ -15,11 +20,15 @@ using std::chrono::seconds;
 TEST(Realtime, Case1ConvergesWithSaneTiming) {
   const runtime::DomainLease lease(1 + static_cast<int>(::getpid() % 200));
   const std::string dir = fresh_dir("realtime");
+  // The machine's floor over the same seconds: the 1 ms tick and its 0.6 ms command deadline.
+  WakeupFloor floor_probe(std::chrono::microseconds(1000), std::chrono::microseconds(600),
+                          runtime::kDefaultRealtimePriority + 1);
   const Process run = spawn(binary("armada"),
                             {"run", scenario_file("paper-case1"), "--mode", "realtime", "--out", dir, "--domain",
                              std::to_string(lease.domain_id()), "--csv-every", "100"},
                             dir + "/run.log");
   ASSERT_EQ(exit_code(wait_for(run, seconds(90))), 0) << slurp(dir + "/run.log");
+  const WakeupCounts floor = floor_probe.stop();
   const record::RunSummary s = read_summary(dir);
   EXPECT_TRUE(s.converged());
   const record::TimingSummary& t = s.timing();
@@ -35,13 +44,37 @@ TEST(Realtime, Case1ConvergesWithSaneTiming) {
   EXPECT_LE(rtt.p50_us(), rtt.p99_us());
   EXPECT_LE(rtt.p99_us(), rtt.max_us());
   // Measured on this 2-core machine kind (docs/performance.md): at SCHED_FIFO, where permitted,
-  // 0.01-0.06 % of commands miss the 0.6 ms deadline, alone or beside two busy loops; at normal
-  // priority 0.02 % alone, 5.7 % beside two busy loops. The bounds leave room for a shared host.
+  // 0.01-0.06 % of commands miss the 0.6 ms deadline, alone or beside two busy loops, on a host
+  // whose own floor (the probe) is 0; at normal priority 0.02 % alone, 5.7 % beside two busy
+  // loops. Where the host itself wakes threads late, no program keeps those deadlines: the bounds
+  // add what the probe saw, with room for the step's third hop (agent to agent), which the
+  // probe's two hand-offs do not make: 2 x its late fraction; an overrun is a late timer wake-up
+  // of the plant, which the probe's timer sees as well: 1.5 x its count. (Measured on a noisy
+  // host: probe 1.8-2.1 % past the deadline, 155-168 woken a period late; armada 2.0 %, 108-132.)
   const bool fifo = slurp(dir + "/logs/plant.log").find("SCHED_FIFO") != std::string::npos;
   const double missed = static_cast<double>(t.missing_commands_held()) / (4.0 * 20001.0);
-  EXPECT_LT(missed, fifo ? 0.01 : 0.2) << (fifo ? "at SCHED_FIFO" : "at normal priority");
-  EXPECT_LT(t.tick_overruns(), fifo ? 20u : 400u);  // ≤ 0.1 % / 2 % of ticks: the simulator kept time
+  const double allowed_missed = (fifo ? 0.01 : 0.2) + 2.0 * floor.late_over_deadline_fraction();
+  EXPECT_LT(missed, allowed_missed) << (fifo ? "at SCHED_FIFO; " : "at normal priority; ") << floor.describe();
+  const std::uint64_t allowed_overruns = (fifo ? 20u : 400u) + floor.late_over_period * 3 / 2;
+  EXPECT_LT(t.tick_overruns(), allowed_overruns) << floor.describe();  // quiet host: ≤ 0.1 % / 2 % of ticks
+  std::cout << floor.describe() << "; armada: " << missed * 100 << " % of commands late, " << t.tick_overruns()
+            << " overruns\n";
   EXPECT_EQ(t.rejected_samples(), 0u);
+}
+
+// The probe the bounds above lean on counts what it should: one wake-up per period (fewer where
+// the host stalls it, since a stall's missed periods count once), each answered by its second thread.
+TEST(Realtime, WakeupFloorProbeCountsItsPeriods) {
+  WakeupFloor probe(std::chrono::microseconds(1000), std::chrono::microseconds(600),
+                    runtime::kDefaultRealtimePriority + 1);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const WakeupCounts c = probe.stop();
+  EXPECT_LE(c.wakeups, 301u);  // 300 periods in 300 ms, one more for the stop
+  EXPECT_GE(c.wakeups, 100u);  // even a host stalling a third of the time wakes it 100 times
+  EXPECT_LE(c.late_over_period, c.wakeups);
+  EXPECT_LE(c.late_over_deadline, c.wakeups);
+  EXPECT_GT(c.max_latency_us, 0);  // a wake-up and two hand-offs take microseconds, not zero
+  EXPECT_EQ(probe.stop().wakeups, c.wakeups);  // a second stop returns the same counts
 }
 
 TEST(Realtime, ImpairmentsAreAppliedInWallClockTime) {
