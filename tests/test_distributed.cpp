@@ -146,6 +146,18 @@ TEST_F(Distributed, DuplicateAgentIdIsRefused) {
   EXPECT_EQ(exit_code(wait_for(first, seconds(10))), 3);  // stopped before any formation came
 }
 
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kSanitized = true;  // gcc's -fsanitize=address
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+constexpr bool kSanitized = true;  // clang's
+#else
+constexpr bool kSanitized = false;
+#endif
+#else
+constexpr bool kSanitized = false;
+#endif
+
 // The start-up waits (the plant's for another plant and for its peers, the agent's for a
 // duplicate and for the formation) block on the waitset. A loop that left the coordinator's
 // formation in its reader spun instead, a core for a second per process; in real time, at
@@ -171,12 +183,14 @@ TEST_F(Distributed, StartUpWaitsBlockInsteadOfSpinning) {
   };
   // Still waiting, not ended early (which would read as little CPU too).
   for (const Process* p : {&plant, &agent, &coordinator}) ASSERT_EQ(::waitpid(p->pid, nullptr, WNOHANG), 0) << p->log_path;
-  // Blocking, each takes some 10 ms (more under the sanitizers); the spin this guards against
-  // took the whole 1 s listening phase (1.0 s of CPU measured), and over 0.3 s even on a core
-  // shared with a parallel test.
-  EXPECT_LT(cpu_seconds(plant.pid), 0.3) << slurp(dir + "/plant.log");
-  EXPECT_LT(cpu_seconds(agent.pid), 0.3) << slurp(dir + "/agent.log");
-  EXPECT_LT(cpu_seconds(coordinator.pid), 0.3) << slurp(dir + "/coordinator.log");
+  // Blocking, each takes some 10 ms of CPU; the spin this guards against took the whole 1 s
+  // listening phase (1.0 s of CPU measured), and over 0.3 s even on a core shared with a parallel
+  // test. Under the sanitizers a process's start-up alone took 0.30-0.36 s on a slow host: there
+  // the bound only catches a spin on a core of its own, and the plain build guards the rest.
+  const double bound = kSanitized ? 0.8 : 0.3;
+  EXPECT_LT(cpu_seconds(plant.pid), bound) << slurp(dir + "/plant.log");
+  EXPECT_LT(cpu_seconds(agent.pid), bound) << slurp(dir + "/agent.log");
+  EXPECT_LT(cpu_seconds(coordinator.pid), bound) << slurp(dir + "/coordinator.log");
   for (const Process* p : {&agent, &plant, &coordinator}) {
     ::kill(p->pid, SIGTERM);
     (void)wait_for(*p, seconds(10));

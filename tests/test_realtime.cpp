@@ -44,35 +44,65 @@ TEST(Realtime, Case1ConvergesWithSaneTiming) {
   EXPECT_LE(rtt.p50_us(), rtt.p99_us());
   EXPECT_LE(rtt.p99_us(), rtt.max_us());
   // Measured on this 2-core machine kind (docs/performance.md): at SCHED_FIFO, where permitted,
-  // 0.01-0.06 % of commands miss the 0.6 ms deadline, alone or beside two busy loops, on a host
-  // whose own floor (the probe) is 0; at normal priority 0.02 % alone, 5.7 % beside two busy
-  // loops. Where the host itself wakes threads late, no program keeps those deadlines: the bounds
-  // add what the probe saw, with room for the step's third hop (agent to agent), which the
-  // probe's two hand-offs do not make: 2 x its late fraction; an overrun is a late timer wake-up
-  // of the plant, which the probe's timer sees as well: 1.5 x its count. (Measured on a noisy
-  // host: probe 1.8-2.1 % past the deadline, 155-168 woken a period late; armada 2.0 %, 108-132.)
+  // 0.01-0.06 % of commands miss the 0.6 ms deadline, alone or beside two busy loops, on hosts
+  // where cyclictest missed no period; at normal priority 0.02 % alone, 5.7 % beside two busy
+  // loops. Where the host itself wakes threads late, no program keeps those deadlines, and the
+  // bounds add what the probe saw: 2 x its late fraction, since each tick four agents answer on
+  // two CPUs where the probe's one token does (measured on a noisy host: armada's late fraction
+  // 0.9-1.1 x the probe's), and 1.5 x its late timer wake-ups, which the plant's tick meets alike.
+  // A probe that could not run above armada measures armada's own load, so it allows nothing; a
+  // host that misses over 5 % of deadlines by itself cannot test real time, and says so.
   const bool fifo = slurp(dir + "/logs/plant.log").find("SCHED_FIFO") != std::string::npos;
+  const bool floor_measured = fifo && floor.fifo;
+  if (floor_measured && floor.late_over_deadline_fraction() > 0.05) {
+    GTEST_SKIP() << "this host misses real-time deadlines by itself: " << floor.describe();
+  }
   const double missed = static_cast<double>(t.missing_commands_held()) / (4.0 * 20001.0);
-  const double allowed_missed = (fifo ? 0.01 : 0.2) + 2.0 * floor.late_over_deadline_fraction();
+  const double allowed_missed =
+      (fifo ? 0.01 : 0.2) + (floor_measured ? 2.0 * floor.late_over_deadline_fraction() : 0.0);
   EXPECT_LT(missed, allowed_missed) << (fifo ? "at SCHED_FIFO; " : "at normal priority; ") << floor.describe();
-  const std::uint64_t allowed_overruns = (fifo ? 20u : 400u) + floor.late_over_period * 3 / 2;
+  const std::uint64_t allowed_overruns =
+      (fifo ? 20u : 400u) + (floor_measured ? floor.late_over_period_in(t.ticks()) * 3 / 2 : 0u);
   EXPECT_LT(t.tick_overruns(), allowed_overruns) << floor.describe();  // quiet host: ≤ 0.1 % / 2 % of ticks
   std::cout << floor.describe() << "; armada: " << missed * 100 << " % of commands late, " << t.tick_overruns()
             << " overruns\n";
   EXPECT_EQ(t.rejected_samples(), 0u);
 }
 
-// The probe the bounds above lean on counts what it should: one wake-up per period (fewer where
-// the host stalls it, since a stall's missed periods count once), each answered by its second thread.
-TEST(Realtime, WakeupFloorProbeCountsItsPeriods) {
+// The probe the bounds above lean on counts as the plant does: a wake-up over a period late is one
+// overrun however many periods it missed (the caller re-anchors), a hand-off back at or after the
+// deadline is one late command.
+TEST(Realtime, WakeupFloorCountsLikeThePlant) {
+  constexpr std::int64_t period = 1'000'000, deadline = 600'000;  // ns
+  WakeupCounts c;
+  EXPECT_FALSE(c.count(period, deadline, 20'000, 80'000));     // on time
+  EXPECT_FALSE(c.count(period, deadline, period, period + 1));  // exactly a period late: not an overrun
+  EXPECT_EQ(c.late_over_period, 0u);
+  EXPECT_EQ(c.late_over_deadline, 1u);                          // but its token came back too late
+  EXPECT_TRUE(c.count(period, deadline, 5 * period, 5 * period + 50'000));  // a 5-period stall: one overrun
+  EXPECT_EQ(c.late_over_period, 1u);
+  EXPECT_EQ(c.late_over_deadline, 2u);
+  EXPECT_FALSE(c.count(period, deadline, 10'000, deadline));    // answered at the deadline: late
+  EXPECT_EQ(c.late_over_deadline, 3u);
+  EXPECT_EQ(c.wakeups, 4u);
+  EXPECT_EQ(c.max_latency_us, 5050);
+  EXPECT_DOUBLE_EQ(c.late_over_deadline_fraction(), 0.75);
+  EXPECT_EQ(c.late_over_period_in(2), 0u);  // 1 in 4 periods, scaled to a 2-period run: 0.5, rounded down
+  EXPECT_EQ(c.late_over_period_in(100), 1u);
+}
+
+// The probe itself: one wake-up per period at most (fewer where the host stalls it), each answered
+// by its second thread.
+TEST(Realtime, WakeupFloorProbeWakesEachPeriod) {
+  const auto started = std::chrono::steady_clock::now();
   WakeupFloor probe(std::chrono::microseconds(1000), std::chrono::microseconds(600),
                     runtime::kDefaultRealtimePriority + 1);
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   const WakeupCounts c = probe.stop();
-  EXPECT_LE(c.wakeups, 301u);  // 300 periods in 300 ms, one more for the stop
-  EXPECT_GE(c.wakeups, 100u);  // even a host stalling a third of the time wakes it 100 times
-  EXPECT_LE(c.late_over_period, c.wakeups);
-  EXPECT_LE(c.late_over_deadline, c.wakeups);
+  const auto elapsed_ms = std::chrono::duration_cast<std::chrono::milliseconds>(
+                              std::chrono::steady_clock::now() - started).count();
+  EXPECT_LE(c.wakeups, static_cast<std::uint64_t>(elapsed_ms) + 1);  // never more than one a period
+  EXPECT_GE(c.wakeups, 100u);  // even a host stalling it two thirds of the time wakes it 100 times
   EXPECT_GT(c.max_latency_us, 0);  // a wake-up and two hand-offs take microseconds, not zero
   EXPECT_EQ(probe.stop().wakeups, c.wakeups);  // a second stop returns the same counts
 }

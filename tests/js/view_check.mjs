@@ -18,9 +18,9 @@ const SAMPLE_MS = 100;
 const READY_TIMEOUT_MS = 15000;
 // The page polls /state.json at 25 Hz and draws every answer. Chromium runs at normal priority
 // beside a real-time run whose threads are SCHED_FIFO on two cores: on a quiet host it drew
-// close to 25 frames/s, on a slow shared one 11: a floor of 5 leaves room for that and still
-// fails a page that stalls or polls at a few Hz.
-const MIN_FRAMES_PER_S = 5;
+// 24.5 frames/s, on a slow shared one 11. A floor of 8 leaves room for that and still fails a page
+// that polls at 5 Hz or slower, or stalls for more than two thirds of the time.
+const MIN_FRAMES_PER_S = 8;
 // trajectory.csv prints about 9 significant digits (|x| < 10 m, |q| < 2π), so its values are
 // within 5e-8 of the doubles the plant had; 1e-6 m and 1e-6 rad stay well above that rounding
 // and well below one control step of motion while the arms move.
