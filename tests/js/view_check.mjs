@@ -2,7 +2,7 @@
 // playwright-core), and checks what it showed against the run's trajectory.
 //
 //   node view_check.mjs --url http://127.0.0.1:PORT/ --arms N --seconds S --samples OUT.json
-//                       [--screenshot OUT.png]
+//                       [--screenshot OUT.png] [--min-frames-per-s F]
 //     loads the page, waits for it to draw N arms, samples window.armadaView every 100 ms for
 //     S seconds and writes the sampled states to OUT.json.
 //   node view_check.mjs --compare OUT.json --trajectory RUN/trajectory.csv --period 0.001
@@ -18,9 +18,10 @@ const SAMPLE_MS = 100;
 const READY_TIMEOUT_MS = 15000;
 // The page polls /state.json at 25 Hz and draws every answer. Chromium runs at normal priority
 // beside a real-time run whose threads are SCHED_FIFO on two cores: on a quiet host it drew
-// 24.5 frames/s, on a slow shared one 11. A floor of 8 leaves room for that and still fails a page
-// that polls at 5 Hz or slower, or stalls for more than two thirds of the time.
-const MIN_FRAMES_PER_S = 8;
+// 24.5 frames/s, on a slow shared one 11, and 6.1 with the view's server built with the
+// sanitizers. A floor of 8 (--min-frames-per-s, 3 for a sanitized build) leaves room for that
+// and still fails a page that polls at 5 Hz (2 Hz) or slower.
+const DEFAULT_MIN_FRAMES_PER_S = 8;
 // trajectory.csv prints about 9 significant digits (|x| < 10 m, |q| < 2π), so its values are
 // within 5e-8 of the doubles the plant had; 1e-6 m and 1e-6 rad stay well above that rounding
 // and well below one control step of motion while the arms move.
@@ -66,6 +67,8 @@ async function watch(args) {
   const url = args.url;
   const arms = positiveNumber(args, 'arms');
   const seconds = positiveNumber(args, 'seconds');
+  const MIN_FRAMES_PER_S = args['min-frames-per-s'] === undefined ? DEFAULT_MIN_FRAMES_PER_S
+                                                                  : positiveNumber(args, 'min-frames-per-s');
   // Over a shorter window one frame more or less moves the rate by more than the margin.
   if (seconds < 2) fail(`--seconds must be at least 2, got ${seconds}`);
   if (!url || !args.samples) fail('--url and --samples are required');
