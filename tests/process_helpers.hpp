@@ -22,6 +22,20 @@
 
 namespace armada::test {
 
+// Built with AddressSanitizer (deploy/sanitize.sh): processes start and run slower, which a few
+// process tests allow for.
+#if defined(__SANITIZE_ADDRESS__)
+inline constexpr bool kSanitized = true;  // gcc's -fsanitize=address
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+inline constexpr bool kSanitized = true;  // clang's
+#else
+inline constexpr bool kSanitized = false;
+#endif
+#else
+inline constexpr bool kSanitized = false;
+#endif
+
 struct Process {
   pid_t pid = -1;
   std::string log_path;

@@ -146,18 +146,6 @@ TEST_F(Distributed, DuplicateAgentIdIsRefused) {
   EXPECT_EQ(exit_code(wait_for(first, seconds(10))), 3);  // stopped before any formation came
 }
 
-#if defined(__SANITIZE_ADDRESS__)
-constexpr bool kSanitized = true;  // gcc's -fsanitize=address
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer)
-constexpr bool kSanitized = true;  // clang's
-#else
-constexpr bool kSanitized = false;
-#endif
-#else
-constexpr bool kSanitized = false;
-#endif
-
 // The start-up waits (the plant's for another plant and for its peers, the agent's for a
 // duplicate and for the formation) block on the waitset. A loop that left the coordinator's
 // formation in its reader spun instead, a core for a second per process; in real time, at

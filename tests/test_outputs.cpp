@@ -224,18 +224,6 @@ int free_port() {
 
 // The page in a real browser while a real-time run goes on: it shows the four arms, keeps
 // updating, and what it drew is what the agents published (the run's own trajectory).
-#if defined(__SANITIZE_ADDRESS__)
-constexpr bool kSanitized = true;  // gcc's -fsanitize=address: the view's server is slower
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer)
-constexpr bool kSanitized = true;  // clang's
-#else
-constexpr bool kSanitized = false;
-#endif
-#else
-constexpr bool kSanitized = false;
-#endif
-
 TEST(View, BrowserFollowsARealTimeRun) {
   require_js_tools();
   const int port = free_port();
@@ -250,7 +238,7 @@ TEST(View, BrowserFollowsARealTimeRun) {
   const std::string screenshot = dir + "/view.png";
   const Result page = shell("node " + js("view_check.mjs") + " --url http://127.0.0.1:" + std::to_string(port) +
                             "/ --arms 4 --seconds 3 --samples " + dir + "/samples.json --screenshot " + screenshot +
-                            (kSanitized ? " --min-frames-per-s 3" : ""));
+                            (armada::test::kSanitized ? " --min-frames-per-s 3" : ""));
   const int status = armada::test::wait_for(run, std::chrono::seconds(60));
   ASSERT_EQ(page.exit_code, 0) << page.output << slurp(dir + "/logs/view.log");
   EXPECT_TRUE(std::filesystem::exists(screenshot));
