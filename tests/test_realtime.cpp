@@ -52,17 +52,24 @@ TEST(Realtime, Case1ConvergesWithSaneTiming) {
   // 0.9-1.1 x the probe's), and 1.5 x its late timer wake-ups, which the plant's tick meets alike.
   // A probe that could not run above armada measures armada's own load, so it allows nothing; a
   // host that misses over 5 % of deadlines by itself cannot test real time, and says so.
+  // Under AddressSanitizer every step's work (the agents' commands, DDS's copies) is 2-3 x slower,
+  // so more of the tail crosses the deadline: measured on a noisy host, 1.0-2.6 % late (1.5-3.8 x
+  // the probe's fraction) and 31-57 overruns where the probe saw 24-64 late wake-ups. The sanitized
+  // suite checks this path's memory and behaviour; the plain build's bounds are the timing claim.
   const bool fifo = slurp(dir + "/logs/plant.log").find("SCHED_FIFO") != std::string::npos;
   const bool floor_measured = fifo && floor.fifo;
   if (floor_measured && floor.late_over_deadline_fraction() > 0.05) {
     GTEST_SKIP() << "this host misses real-time deadlines by itself: " << floor.describe();
   }
   const double missed = static_cast<double>(t.missing_commands_held()) / (4.0 * 20001.0);
-  const double allowed_missed =
-      (fifo ? 0.01 : 0.2) + (floor_measured ? 2.0 * floor.late_over_deadline_fraction() : 0.0);
+  const double quiet_missed = kSanitized ? 0.03 : 0.01;
+  const double floor_factor = kSanitized ? 4.0 : 2.0;
+  const double allowed_missed = (fifo ? quiet_missed : 0.2) +
+                                (floor_measured ? floor_factor * floor.late_over_deadline_fraction() : 0.0);
   EXPECT_LT(missed, allowed_missed) << (fifo ? "at SCHED_FIFO; " : "at normal priority; ") << floor.describe();
+  const std::uint64_t quiet_overruns = kSanitized ? 60u : 20u;
   const std::uint64_t allowed_overruns =
-      (fifo ? 20u : 400u) + (floor_measured ? floor.late_over_period_in(t.ticks()) * 3 / 2 : 0u);
+      (fifo ? quiet_overruns : 400u) + (floor_measured ? floor.late_over_period_in(t.ticks()) * 3 / 2 : 0u);
   EXPECT_LT(t.tick_overruns(), allowed_overruns) << floor.describe();  // quiet host: ≤ 0.1 % / 2 % of ticks
   std::cout << floor.describe() << "; armada: " << missed * 100 << " % of commands late, " << t.tick_overruns()
             << " overruns\n";
