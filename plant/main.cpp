@@ -245,7 +245,7 @@ int main(int argc, char** argv) {
         options::kLatePolicy.add_to(app, o.late_policy);
         app.add_option("--step-timeout", o.step_timeout_s, "lockstep: fail when a step's commands take longer (s)")
             ->capture_default_str()
-            ->check(armada::runtime::number_above(0));
+            ->check(armada::runtime::number_above_at_most(0, armada::runtime::kMaxWaitS));
         app.add_flag("--wait-for-recorder", o.wait_for_recorder,
                      "Start stepping only once an armada-recorder on the domain hears every writer (armada run "
                      "--record)");

@@ -83,8 +83,13 @@ TEST(Cli, BadInputGivesOneLineErrorAndExitCode2) {
   EXPECT_EQ(r.output.find('\n'), r.output.size() - 1) << r.output;
 
   EXPECT_EQ(run("sim /nonexistent.txtpb").exit_code, 2);
-  EXPECT_EQ(run("frobnicate").exit_code, 2);
-  EXPECT_EQ(run("sim").exit_code, 2);
+  // Command-line mistakes are one line too, named as the program's own errors.
+  for (const std::string args : {"frobnicate", "sim", "scenario --arms 1e3", "sim x --csv-every 0"}) {
+    const Result mistake = run(args);
+    EXPECT_EQ(mistake.exit_code, 2) << args;
+    EXPECT_EQ(mistake.output.rfind("armada: error: ", 0), 0u) << args << "\n" << mistake.output;
+    EXPECT_EQ(mistake.output.find('\n'), mistake.output.size() - 1) << args << "\n" << mistake.output;
+  }
 }
 
 // A basin study: the same random starts at every grid point, each run with its verdict, starts
@@ -280,9 +285,9 @@ TEST(Cli, RunawayRunsAndFilesAreRefused) {
   std::filesystem::create_directories(work);
   const std::string tiny = work + "/tiny.txtpb";
   std::string text = slurp(scenario("paper-case1"));
-  text.replace(text.find("control_period_s: 0.001"), 23, "control_period_s: 1e-12");
+  text.replace(text.find("control_period_s: 0.001"), 23, "control_period_s: 1e-06");
   std::ofstream(tiny) << text;
-  expect_refused("sim " + tiny + " --out " + out, "is 2e+13 steps, more than the limit", out);
+  expect_refused("sim " + tiny + " --out " + out + " --duration 1000", "is 1e+09 steps, more than the limit", out);
   text = slurp(scenario("paper-case1"));
   text.replace(text.find("substeps: 4"), 11, "substeps: 4000000000");
   std::ofstream(tiny) << text;
@@ -405,6 +410,17 @@ TEST(Cli, SweepsResumeWhatTheyCannotReadAndRefuseBadFiles) {
   std::ofstream(work + "/long.txtpb") << "scenario: \"" << scenario("paper-case1")
                                       << "\"\naxes { parameter: \"kp\" values: [800] }\nduration_s: -1\n";
   expect_refused("sweep " + work + "/long.txtpb", "duration_s: the duration -1 s is not a finite time > 0");
+  // Every point refused: the grid is the mistake, exit 2, and nothing is written.
+  std::ofstream(work + "/refused.txtpb") << "scenario: \"" << scenario("paper-case1")
+                                         << "\"\naxes { parameter: \"neighbour_loss\" values: [1.5, -2] }\n";
+  expect_refused("sweep " + work + "/refused.txtpb --out " + work + "/refused-out",
+                 "every point of the grid is refused; the first: ", work + "/refused-out");
+  std::ofstream(work + "/typo.txtpb") << "scenario: \"" << scenario("paper-case1")
+                                      << "\"\naxes { parameter: \"kp\" valuez: [1] }\n";
+  const Result typo = run("sweep " + work + "/typo.txtpb");
+  EXPECT_EQ(typo.exit_code, 2);
+  EXPECT_EQ(typo.output.find('\n'), typo.output.size() - 1) << typo.output;  // no protobuf log line before it
+  EXPECT_NE(typo.output.find("no field named \"valuez\""), std::string::npos) << typo.output;
 }
 
 TEST(Cli, MisleadingInputsGetMessagesThatSayWhatTheyAre) {
@@ -418,6 +434,50 @@ TEST(Cli, MisleadingInputsGetMessagesThatSayWhatTheyAre) {
   text.replace(text.find("name: \"paper-case1\""), 19, "name: \"paper\\000case1\"");
   std::ofstream(work + "/nul.txtpb") << text;
   expect_refused("sim " + work + "/nul.txtpb", "name contains a control character");
+}
+
+// Options that would do nothing where they were given, or whose values mean nothing: refused
+// before anything is written, not ignored.
+TEST(Cli, OptionsThatWouldDoNothingOrOverflowAreRefused) {
+  const std::string out = temp_dir("no-effect");
+  const std::string case1 = scenario("paper-case1");
+  expect_refused("run " + case1 + " --out " + out + " --command-deadline 0.5", "--command-deadline applies to --mode realtime only", out);
+  expect_refused("run " + case1 + " --out " + out + " --late-policy hold", "--late-policy applies to --mode realtime only", out);
+  expect_refused("run " + case1 + " --out " + out + " --neighbour-wait 0.0002", "--neighbour-wait applies to --mode realtime only", out);
+  expect_refused("run " + case1 + " --out " + out + " --view-port 9000", "--view-port requires --view", out);
+  expect_refused("analyze " + case1 + " --motion-points 3", "--motion-points requires --delay");
+  expect_refused("analyze " + case1 + " --max-neighbour-delay 3", "--max-neighbour-delay requires --delay");
+  expect_refused("run " + case1 + " --out " + out + " --cpu-affinity abc", "--cpu-affinity", out);
+  // 1e10 s is past what a clock's nanoseconds hold: the wait would end at once, not in 300 years.
+  expect_refused("run " + case1 + " --out " + out + " --start-timeout 1e10", "1e10 is not in (0, 1e+06]", out);
+  expect_refused("sim " + case1 + " --out " + out + " --network-seed -1", "-1 is not >= 0", out);
+  expect_refused("scenario --arms 4 --seed -1", "-1 is not >= 0");
+  expect_refused("sim " + case1 + " --out ''", "the output directory is empty");
+  expect_refused("sim " + case1 + " --out " + out + " --duration 1e-9", "shorter than one control period", out);
+  // --duration is checked as the scenario's own duration: a schedule change after the end is refused.
+  expect_refused("sim " + scenario("paper-case1-resize") + " --out " + out + " --duration 1",
+                 "paper-case1-resize.txtpb (with --duration 1): schedule[0] t_s = ", out);
+  expect_refused("run " + scenario("paper-case1-resize") + " --out " + out + " --duration 1", "is not inside the run", out);
+}
+
+// The delay analysis solves dense eigenproblems of 4N + 2N·delay dimensions: on many arms its
+// searches stop where that would pass the limit, and say so; beyond 416 arms it refuses.
+TEST(Cli, AnalyzeDelayKeepsItsEigenproblemsBounded) {
+  const std::string work = temp_dir("delay-size");
+  std::filesystem::create_directories(work);
+  ASSERT_EQ(run("scenario --arms 8 --out " + work + "/strip8.txtpb").exit_code, 0);
+  const Result r = run("analyze " + work + "/strip8.txtpb --delay --json --max-neighbour-delay 1000 --motion-points 0 "
+                       "--set-points 0");
+  armada::record::Analysis analysis;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(r.output, &analysis).ok()) << r.output;
+  const std::string warnings = [&] {
+    std::string all;
+    for (const std::string& w : analysis.warnings()) all += w + "\n";
+    return all;
+  }();
+  // (2500 - 4·8) / (2·8) = 154 steps.
+  EXPECT_NE(warnings.find("the neighbour-delay search stops at 154 steps, not 1000"), std::string::npos) << warnings;
+  for (const auto& rate : analysis.delay().rates()) EXPECT_LE(rate.critical_neighbour_delay_steps(), 154u);
 }
 
 }  // namespace

@@ -104,7 +104,8 @@ TEST(Options, ChildrenStartAtTheDefaultsAndRefuseWhatTheCheckRefuses) {
   };
   EXPECT_NE(refusal({"--command-deadline", "2"}).find("2 is not in [0.05, 0.95]"), std::string::npos);
   EXPECT_NE(refusal({"--domain", "231"}).find("231 is not in [0, 230]"), std::string::npos);
-  EXPECT_NE(refusal({"--start-timeout", "0"}).find("0 is not > 0"), std::string::npos);
+  EXPECT_NE(refusal({"--start-timeout", "0"}).find("0 is not in (0, 1e+06]"), std::string::npos);
+  EXPECT_NE(refusal({"--start-timeout", "1e10"}).find("1e10 is not in (0, 1e+06]"), std::string::npos);  // overflows ns
   EXPECT_NE(refusal({"--mode", "fast"}).find("fast"), std::string::npos);
   EXPECT_EQ(refusal({"--domain", "230", "--command-deadline", "0.05"}), "");
 }
@@ -113,7 +114,7 @@ TEST(Options, NumbersReachAChildAsTheVeryDoubleTheParentHolds) {
   EXPECT_EQ(options::kNeighbourWait.arg(5e-7), (Args{"--neighbour-wait", "5e-07"}));  // to_string: 0.000000
   EXPECT_EQ(options::kCommandDeadline.arg(std::optional<double>()), Args{});
   EXPECT_EQ(options::kDomain.arg(12), (Args{"--domain", "12"}));
-  for (const double x : {0.1, 1.0 / 3.0, 5e-7, 0.95, 20.0}) {
+  for (const double x : {0.1, 1.0 / 3.0, 5e-7, 0.95, 0.75}) {
     CLI::App child;
     double back = -1.0;
     options::kNeighbourWait.add_to(child, back);
@@ -135,7 +136,7 @@ TEST(Launcher, EachChildGetsTheSharedArgumentsAndItsOwnByDefault) {
   EXPECT_EQ(plan_named(plans, "coordinator").spec.args, common);
   EXPECT_EQ(plan_named(plans, "coordinator").spec.binary, "/bin/armada-coordinator");
   EXPECT_EQ(plan_named(plans, "plant").spec.args,
-            concat(common, {"--out", "o", "--csv-every", "1", "--late-policy", "zero"}));
+            concat(common, {"--out", "o", "--csv-every", "1"}));  // --late-policy only when given (realtime)
   EXPECT_EQ(plan_named(plans, "agent 2").spec.args, concat(common, {"--id", "2", "--stats-file", "o/links/agent-2.json"}));
   EXPECT_EQ(plan_named(plans, "agent 2").spec.log_path, "o/logs/agent-2.log");
   for (const ChildPlan& p : plans) EXPECT_TRUE(p.spec.env.empty()) << p.name;
@@ -204,8 +205,13 @@ TEST(Launcher, RefusalsAreOneLineBadInput) {
   o.security_dir.clear();
   o.record = o.view = true;
   EXPECT_NO_THROW(check_run(o, spec));  // without security both are fine
-  o.cpu_affinity = "x";
-  EXPECT_THROW(check_run(o, spec), std::invalid_argument);
+  // The real-time options in lockstep would do nothing: refused, named.
+  o.record = o.view = false;
+  o.late_policy = "hold";
+  EXPECT_EQ(message(o), "--late-policy applies to --mode realtime only: lockstep has no deadline, waits for every "
+                        "message and holds no late command");
+  o.mode = "realtime";
+  EXPECT_NO_THROW(check_run(o, spec));
 }
 
 TEST(Launcher, UnderSecurityEachChildGetsItsOwnIdentityAndAMissingOneIsRefusedFirst) {

@@ -195,6 +195,23 @@ TEST(Report, DrawsEveryFigureOfCase1FromItsRun) {
   }
 }
 
+// A run that diverged (triangle3 held 50 ms a step pumps energy in) ends in NaN rows: its report
+// is still drawn, the desired shape placed where the arms last were.
+TEST(Report, DrawsARunThatDiverged) {
+  const std::string dir = fresh_dir("report-diverged");
+  std::string text = slurp(scenario_file("triangle3"));
+  const std::size_t at = text.find("control_period_s: ");
+  ASSERT_NE(at, std::string::npos);
+  text.replace(at, text.find(' ', at + 18) - at, "control_period_s: 0.05");
+  std::filesystem::create_directories(dir);
+  std::ofstream(dir + "/slow.txtpb") << text;
+  ASSERT_EQ(armada("sim " + dir + "/slow.txtpb --quiet --duration 60 --out " + dir + "/run").exit_code, 1);
+  ASSERT_NE(slurp(dir + "/run/trajectory.csv").find("nan"), std::string::npos) << "the run did not diverge";
+  const Result r = armada("report " + dir + "/run");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(std::filesystem::exists(dir + "/run/report/trajectories.png"));
+}
+
 TEST(Report, RefusesADirectoryThatHoldsNoRun) {
   const std::string dir = fresh_dir("report-empty");
   const Result r = armada("report " + dir);

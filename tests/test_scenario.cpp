@@ -142,6 +142,16 @@ TEST(ScenarioValidation, SingularStart) {
                   "starts at a singular point of J̄");
 }
 
+// Finite but far outside any manipulator: the numbers would overflow or lose their digits.
+TEST(ScenarioValidation, PositionsAnglesAndRatesOutsideAnyArm) {
+  expect_rejected(case1_with("base { x: 5 y: 3 }", "base { x: 1e300 y: 3 }"), "arm 3: base coordinates must be within ±1e6 m");
+  expect_rejected(case1_with("q0_rad: [-1.5707963267948966, -1.0471975511965976]", "q0_rad: [1e300, -1.0471975511965976]"),
+                  "q0_rad must be within ±1000 rad");
+  expect_rejected(case1_with("q0_rad: [-1.5707963267948966, -1.0471975511965976]",
+                             "q0_rad: [-1.5707963267948966, -1.0471975511965976] q_dot0_rad_s: [1e300, 0]"),
+                  "q_dot0_rad_s must be within ±1000 rad/s");
+}
+
 TEST(ScenarioValidation, NonFiniteNumber) {
   expect_rejected(case1_with("base { x: 5 y: 3 }", "base { x: nan y: 3 }"), "arms[2].base.x is not a finite number");
   expect_rejected(case1_with("gains { kp: 800", "gains { kp: inf"), "gains.kp is not a finite number");
@@ -153,7 +163,16 @@ TEST(ScenarioValidation, UnknownFieldAndSyntax) {
 }
 
 TEST(ScenarioValidation, BadTimingAndSchedule) {
-  expect_rejected(case1_with("control_period_s: 0.001", "control_period_s: 0"), "control_period_s must be > 0");
+  expect_rejected(case1_with("control_period_s: 0.001", "control_period_s: 0"),
+                  "timing.control_period_s is 0 s: must be in [1e-06, 1] s");
+  // Below 1 µs step counts and nanosecond clocks overflow; above 1 s a held torque controls nothing.
+  expect_rejected(case1_with("control_period_s: 0.001", "control_period_s: 1e-300"), "must be in [1e-06, 1] s");
+  expect_rejected(case1_with("control_period_s: 0.001", "control_period_s: 1e300"), "must be in [1e-06, 1] s");
+  expect_rejected(case1_with("duration_s: 20", "duration_s: 0.0004"),
+                  "the duration 0.0004 s is shorter than one control period (0.001 s): the run would take no step");
+  // A tolerance near a desired distance would call a collapsed formation converged.
+  expect_rejected(case1_with("convergence_tolerance_m: 0.001", "convergence_tolerance_m: 1e300"),
+                  "convergence_tolerance_m = 1e+300 m is not below a tenth of the desired distance");
   expect_rejected(case1_text() + "\nschedule { t_s: 50 scale: 2 }\n", "is not inside the run");
   expect_rejected(case1_text() + "\nschedule { t_s: 5 }\n", "changes nothing");
 }
@@ -166,7 +185,9 @@ TEST(ScenarioValidation, BadNetwork) {
   expect_rejected(case1_text() + "\nnetwork { neighbour { jitter_s: 0.001 } }\n", "no jitter distribution");
   expect_rejected(case1_text() + "\nnetwork { links { kind: NEIGHBOUR from: 1 to: 9 } }\n",
                   "network.links[0] must join two different known arms");
-  expect_rejected(case1_text() + "\nnetwork { stale_policy: DROP_AFTER_TIMEOUT }\n", "needs stale_timeout_s > 0");
+  expect_rejected(case1_text() + "\nnetwork { stale_policy: DROP_AFTER_TIMEOUT }\n", "needs stale_timeout_s in (0, 1e6] s");
+  expect_rejected(case1_text() + "\nnetwork { stale_policy: DROP_AFTER_TIMEOUT stale_timeout_s: 1e300 }\n",
+                  "needs stale_timeout_s in (0, 1e6] s");
   expect_rejected(case1_text() + "\nnetwork { neighbour { outages { t_start_s: 2 t_end_s: 1 } } }\n",
                   "outage [2, 1) is empty or negative");
 }
@@ -177,7 +198,8 @@ TEST(ScenarioValidation, BadFaults) {
   expect_rejected(with("actuators { arm: 9 t_s: 1 }"), "faults.actuators[0] names unknown arm 9");
   expect_rejected(with("actuators { arm: 1 t_s: 1 } actuators { arm: 1 t_s: 2 }"), "arm 1 already has a fault");
   expect_rejected(with("actuators { arm: 1 t_s: -1 }"), "t_s must be >= 0");
-  expect_rejected(with("actuators { arm: 1 t_s: 1 detection_delay_s: -0.1 }"), "detection_delay_s must be >= 0");
+  expect_rejected(with("actuators { arm: 1 t_s: 1 detection_delay_s: -0.1 }"), "detection_delay_s must be in [0, 1e6] s");
+  expect_rejected(with("actuators { arm: 1 t_s: 1 detection_delay_s: 1e300 }"), "detection_delay_s must be in [0, 1e6] s");
   expect_rejected(with("processes { arm: 1 t_s: 1 }"), "needs kind KILL_AGENT or KILL_COORDINATOR");
   expect_rejected(with("processes { kind: KILL_AGENT arm: 7 t_s: 1 }"), "names unknown arm 7");
   expect_rejected(with("processes { kind: KILL_AGENT arm: 1 t_s: 25 }"), "t_s must be inside the run, in (0, 20)");

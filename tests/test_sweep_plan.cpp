@@ -60,6 +60,17 @@ std::string temp_dir(const std::string& name) {
   return dir.string();
 }
 
+void expect_refused(const std::string& body, const std::string& needle) {
+  try {
+    (void)plan_of(body);
+    ADD_FAILURE() << "accepted: " << body;
+  } catch (const ScenarioError& e) {
+    const std::string message = e.what();
+    EXPECT_EQ(message.rfind("study.txtpb: ", 0), 0u) << message;
+    EXPECT_NE(message.find(needle), std::string::npos) << message;
+  }
+}
+
 TEST(SweepPlan, OneTableNamesEverySweepAxisAndCommandLineOverride) {
   std::vector<std::string> names, flags;
   for (const ScenarioParameter& p : scenario_parameters()) {
@@ -113,9 +124,15 @@ TEST(SweepPlan, BurstTurnsTheLossIntoAGilbertElliottChannelInEitherAxisOrder) {
     // roundings of numbers near 0.2 (p_gb = 0.0625 is computed, not exact) allow 1e-15.
     EXPECT_NEAR(n.p_good_to_bad() / (n.p_good_to_bad() + n.p_bad_to_good()) * n.loss_bad(), 0.2, 1e-15);
   }
-  // Bursts shorter than a step are one step; a link that always loses stays in the bad state.
-  EXPECT_EQ(with({{"neighbour_loss", 0.5}, {"neighbour_burst_steps", 0.5}}).network().neighbour().p_bad_to_good(), 1.0);
+  // A one-step burst leaves the bad state at once; a link that always loses stays in it.
+  EXPECT_EQ(with({{"neighbour_loss", 0.5}, {"neighbour_burst_steps", 1}}).network().neighbour().p_bad_to_good(), 1.0);
   EXPECT_EQ(with({{"neighbour_loss", 1.0}, {"neighbour_burst_steps", 3}}).network().neighbour().p_good_to_bad(), 1.0);
+  // A burst shorter than a step, or none at all, is no mean burst length: the sweep file is refused.
+  for (const char* value : {"0.5", "0", "-1", "1e7"}) {
+    expect_refused(std::string("axes { parameter: \"neighbour_burst_steps\" values: [") + value + "] }\n",
+                   "axis neighbour_burst_steps value " + std::string(value == std::string("1e7") ? "1e+07" : value) +
+                       " must be a mean burst length in [1, 1e6] steps");
+  }
 }
 
 TEST(SweepPlan, PaArmsMakesTheLastArmsPassiveActive) {
@@ -129,8 +146,12 @@ TEST(SweepPlan, PaArmsMakesTheLastArmsPassiveActive) {
   constexpr int FA = scenario::FULLY_ACTUATED, PA = scenario::PASSIVE_ACTIVE;
   EXPECT_EQ(actuations(with({{"pa_arms", 0}}, base)), (std::vector<int>{FA, FA, FA, FA}));
   EXPECT_EQ(actuations(with({{"pa_arms", 2}}, base)), (std::vector<int>{FA, FA, PA, PA}));
-  EXPECT_EQ(actuations(with({{"pa_arms", 0.6}}, base)), (std::vector<int>{FA, FA, FA, PA}));  // rounded
-  EXPECT_EQ(actuations(with({{"pa_arms", 9}}, base)), (std::vector<int>{PA, PA, PA, PA}));
+  EXPECT_EQ(actuations(with({{"pa_arms", 4}}, base)), (std::vector<int>{PA, PA, PA, PA}));
+  // A fraction of an arm, a negative count or more arms than the scenario has: refused, not rounded.
+  for (const char* value : {"0.6", "-5", "5"}) {
+    expect_refused(std::string("axes { parameter: \"pa_arms\" values: [1, ") + value + "] }\n",
+                   "axis pa_arms value " + std::string(value) + " must be a whole number of arms from 0 to 4");
+  }
 }
 
 TEST(SweepPlan, ActuatorFaultAxisNeedsExactlyOneFault) {
@@ -244,16 +265,6 @@ TEST(SweepPlan, BasinDrawsTheSameSeededStartsAtEveryGridPoint) {
 }
 
 // Asserts the sweep file body is refused with a message containing `needle`.
-void expect_refused(const std::string& body, const std::string& needle) {
-  try {
-    (void)plan_of(body);
-    ADD_FAILURE() << "accepted: " << body;
-  } catch (const ScenarioError& e) {
-    const std::string message = e.what();
-    EXPECT_EQ(message.rfind("study.txtpb: ", 0), 0u) << message;
-    EXPECT_NE(message.find(needle), std::string::npos) << message;
-  }
-}
 
 TEST(SweepPlan, RefusesBadSweepFiles) {
   const std::string kp = "axes { parameter: \"kp\" values: [800] }\n";
@@ -261,7 +272,14 @@ TEST(SweepPlan, RefusesBadSweepFiles) {
   expect_refused("", "no axes");
   expect_refused("axes { parameter: \"kp\" }\n", "axis kp has no values");
   expect_refused(kp + kp, "axis kp appears twice (one axis per parameter)");
-  expect_refused(kp + "frobnicate: 1\n", "not a valid sweep file");
+  expect_refused(kp + "frobnicate: 1\n", "not a valid sweep file: line 3:11: Message type \"armada.sweep.Sweep\" has no field named \"frobnicate\"");
+  expect_refused("axes { parameter: \"neighbour_loss\" values: [0.1, nan] }\n",
+                 "axis neighbour_loss value nan is not a finite number");
+  expect_refused(kp + "seeds: 0\n", "seeds must be at least 1");
+  // The grid is laid out in memory before any run: 4e9 runs would exhaust it, not start.
+  expect_refused(kp + "seeds: 4000000000\n", "the grid is 4e+09 runs (axes x seeds), more than the limit of 1e+06");
+  expect_refused("axes { parameter: \"kp\" values: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11] }\nbasin { draws: 100000 }\n",
+                 "the grid is 1.1e+06 runs (axes x draws), more than the limit of 1e+06");
   expect_refused(kp + "seeds: 2\nbasin { draws: 2 }\n", "basin and seeds together");
   expect_refused(kp + "basin { draws: 0 }\n", "basin.draws must be 1 to 100000");
   expect_refused(kp + "basin { draws: 100001 }\n", "basin.draws must be 1 to 100000");
@@ -279,6 +297,12 @@ TEST(SweepPlan, RefusesBadSweepFiles) {
     EXPECT_NE(std::string(e.what()).find("no scenario (scenario: \"FILE\""), std::string::npos) << e.what();
   }
   EXPECT_THROW((void)read_sweep("/nonexistent/study.txtpb"), ScenarioError);
+  try {
+    (void)read_sweep(source_path("scenarios"));
+    ADD_FAILURE() << "a directory accepted as a sweep file";
+  } catch (const ScenarioError& e) {
+    EXPECT_NE(std::string(e.what()).find("scenarios: is a directory, not a sweep file"), std::string::npos) << e.what();
+  }
 }
 
 TEST(SweepPlan, ErrorTextsAreQuotedAsCsvFields) {

@@ -36,6 +36,7 @@ int run_sim(const std::string& scenario_path, std::optional<double> duration,
             const armada::io::NetworkOverrides& network) {
   armada::io::LoadedScenario scenario = armada::io::load_scenario(scenario_path);
   if (network.any()) scenario = armada::io::with_overrides(scenario, network);
+  if (duration) scenario = armada::io::with_duration(scenario, *duration);
   for (const std::string& w : scenario.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   if (!scenario.spec.faults.processes.empty()) {
     // In lockstep with ideal links a restarted agent answers the same step with the same
@@ -46,7 +47,6 @@ int run_sim(const std::string& scenario_path, std::optional<double> duration,
                                                : " (with these link impairments a restarted agent loses what was in "
                                                  "flight to it, so armada run will differ from this)");
   }
-  if (duration) scenario.spec.duration_s = *duration;
   armada::io::check_run_length(scenario.spec, csv_every);
   armada::io::ensure_directory(out_dir);
   std::filesystem::remove(out_dir + "/summary.json");  // never left from an earlier run beside a new trajectory
@@ -124,7 +124,9 @@ void add_network_options(CLI::App& command, io::NetworkOverrides& o) {
         ->check(std::isinf(p.flag_high) ? armada::runtime::number_at_least(p.flag_low)
                                         : armada::runtime::number_in(p.flag_low, p.flag_high));
   }
-  command.add_option("--network-seed", o.seed, "Seed of the link decisions")->group(group);
+  command.add_option("--network-seed", o.seed, "Seed of the link decisions")
+      ->group(group)
+      ->check(armada::runtime::number_at_least(0));  // an unsigned option would take -1 as 2^64 - 1
 }
 
 }  // namespace armada::tools
@@ -193,22 +195,25 @@ int main(int argc, char** argv) {
   analyze->add_option("scenario", scenario_path, "Scenario file")->required();
   analyze->add_flag("--json", json, "Print the report as JSON");
   armada::io::DelayOptions delay;
-  analyze->add_flag("--delay", delay.enabled,
+  CLI::Option* delay_flag = analyze->add_flag("--delay", delay.enabled,
                     "Also: stability of the sampled-data loop linearised at the formation, against the control "
                     "period, plant<->agent delay and neighbour-link delay, with the critical values; and where a run "
                     "really goes: along a run at a tenth of the period, where it settles, and over the equilibrium set "
                     "near there");
   analyze->add_option("--max-neighbour-delay", delay.max_neighbour_delay_steps,
                       "Neighbour-delay search limit, steps (cost grows with its cube)")
-      ->capture_default_str()->check(armada::runtime::number_in(1, 1000));
+      ->capture_default_str()->check(armada::runtime::number_in(1, 1000))
+      ->needs(delay_flag);
   analyze->add_option("--motion-points", delay.motion_points,
                       "With --delay: configurations along a run at a tenth of the period where the loop is also "
                       "linearised (0: none)")
-      ->capture_default_str()->check(armada::runtime::number_in(0, 100));
+      ->capture_default_str()->check(armada::runtime::number_in(0, 100))
+      ->needs(delay_flag);
   analyze->add_option("--set-points", delay.set_points,
                       "With --delay: other points of the formation's equilibrium set, near where that run settles, "
                       "where the loop is also linearised (0: none)")
-      ->capture_default_str()->check(armada::runtime::number_in(0, 100));
+      ->capture_default_str()->check(armada::runtime::number_in(0, 100))
+      ->needs(delay_flag);
 
   armada::io::StripOptions strip;
   std::string scenario_out;
@@ -218,7 +223,9 @@ int main(int argc, char** argv) {
   generate->add_option("--pa", strip.passive_active, "How many of them are passive-active (spread along the strip)")
       ->capture_default_str();
   generate->add_option("--side", strip.side_m, "Side of the strip's triangles, m")->capture_default_str();
-  generate->add_option("--seed", strip.seed, "Seed of the start offsets")->capture_default_str();
+  generate->add_option("--seed", strip.seed, "Seed of the start offsets")
+      ->capture_default_str()
+      ->check(armada::runtime::number_at_least(0));  // an unsigned option would take -1 as 2^64 - 1
   generate->add_option("--duration", strip.duration_s, "Simulated time, s")->capture_default_str();
   generate->add_option("--out", scenario_out, "File to write (default: standard output)");
 

@@ -112,12 +112,11 @@ int run_distributed(const RunOptions& o) {
     scenario_path = o.out_dir + "/scenario.txtpb";
     io::write_text_file(scenario_path, text);
   }
-  for (const std::string& w : scenario.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
-  {
-    core::SystemSpec with_duration = scenario.spec;
-    if (o.duration_s) with_duration.duration_s = *o.duration_s;
-    io::check_run_length(with_duration, o.csv_every);  // refused here, not by the plant later
-  }
+  // The plant runs the file for --duration; the scenario with that duration is checked here (a
+  // schedule change or a fault after the new end is refused, as in the file), not by the plant later.
+  const io::LoadedScenario as_run = o.duration_s ? io::with_duration(scenario, *o.duration_s) : scenario;
+  for (const std::string& w : as_run.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
+  io::check_run_length(as_run.spec, o.csv_every);
   runtime::check_run(o, scenario.spec);
   // An explicit domain is leased too: a second run on it is refused at once, not let in to
   // destroy the first (and automatic choices skip it).

@@ -4,6 +4,7 @@
 // OUT/runs/NNNN/. Interrupted, it resumes: a run whose directory already holds a summary for
 // the same scenario text is not run again. What is decided — the grid, each point's scenario,
 // what resumes, the results — is io/sweep_plan.hpp's; this file runs the children and writes.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -36,8 +37,12 @@ CLI::App* add_sweep_command(CLI::App& app, SweepOptions& o) {
 int run_sweep(const SweepOptions& o) {
   const io::SweepPlan plan = io::read_sweep(o.sweep_path);
   const std::size_t jobs = io::sweep_jobs(plan, o.jobs, std::thread::hardware_concurrency());
-  io::ensure_directory(o.out_dir + "/runs");
   const std::vector<io::SweepRun> runs = io::expand_grid(plan, o.out_dir);
+  if (std::all_of(runs.begin(), runs.end(), [](const io::SweepRun& r) { return !r.invalid.empty(); })) {
+    // Nothing would run: the grid is the mistake, not each point.
+    throw io::ScenarioError(o.sweep_path + ": every point of the grid is refused; the first: " + runs.front().invalid);
+  }
+  io::ensure_directory(o.out_dir + "/runs");
 
   std::vector<bool> done(runs.size(), false);  // refused, or finished before: not run
   std::size_t finished = 0, resumed = 0;

@@ -8,6 +8,8 @@
 #include <string>
 
 #include <Eigen/Cholesky>
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
 
 namespace armada::core {
 
@@ -133,9 +135,12 @@ ReachResult find_reachable_configuration(const SystemSpec& spec, const std::vect
   };
   const Formation graph(n, edges);
   auto residual_of = [&](const Eigen::VectorXd& theta) { return graph.distance_errors(positions_of(theta)); };
+  // Each edge's row has at most four entries (two arms, two joints each): sparse, so a search
+  // over 1000 arms costs seconds where dense products and factorisations took minutes.
   auto jacobian_of = [&](const Eigen::VectorXd& theta) {
     const Eigen::VectorXd p = positions_of(theta);
-    Eigen::MatrixXd jac = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(edges.size()), total);
+    std::vector<Eigen::Triplet<double>> entries;
+    entries.reserve(4 * edges.size());
     for (std::size_t k = 0; k < edges.size(); ++k) {
       const Vec2 z = p.segment<2>(2 * edges[k].tail) - p.segment<2>(2 * edges[k].head);
       const double len = std::max(z.norm(), 1e-12);
@@ -146,12 +151,16 @@ ReachResult find_reachable_configuration(const SystemSpec& spec, const std::vect
         const ArmModel& model = spec.arms[static_cast<std::size_t>(arm)].model;
         const auto row = static_cast<Eigen::Index>(k);
         if (u.count == 1) {
-          jac(row, u.offset) += sign * dir.dot(pa_jacobian(model, q));
+          entries.emplace_back(row, u.offset, sign * dir.dot(pa_jacobian(model, q)));
         } else {
-          jac.block(row, u.offset, 1, 2) += sign * dir.transpose() * jacobian(model, q);
+          const Eigen::RowVector2d d = sign * dir.transpose() * jacobian(model, q);
+          entries.emplace_back(row, u.offset, d[0]);
+          entries.emplace_back(row, u.offset + 1, d[1]);
         }
       }
     }
+    Eigen::SparseMatrix<double> jac(static_cast<Eigen::Index>(edges.size()), total);
+    jac.setFromTriplets(entries.begin(), entries.end());  // duplicates (none: an edge joins two arms) summed
     return jac;
   };
 
@@ -180,12 +189,13 @@ ReachResult find_reachable_configuration(const SystemSpec& spec, const std::vect
     Eigen::VectorXd r = residual_of(theta);
     double cost = r.squaredNorm();
     for (int it = 0; it < 300; ++it) {
-      const Eigen::MatrixXd jac = jacobian_of(theta);
-      const Eigen::MatrixXd jtj = jac.transpose() * jac;
+      const Eigen::SparseMatrix<double> jac = jacobian_of(theta);
+      const Eigen::SparseMatrix<double> jtj = jac.transpose() * jac;
       const Eigen::VectorXd g = jac.transpose() * r;
-      const Eigen::MatrixXd damped =
-          jtj + lambda * Eigen::MatrixXd(jtj.diagonal().cwiseMax(1e-9).asDiagonal());
-      const Eigen::VectorXd delta = damped.ldlt().solve(-g);
+      Eigen::SparseMatrix<double> damped = jtj;
+      for (Eigen::Index j = 0; j < total; ++j) damped.coeffRef(j, j) += lambda * std::max(jtj.coeff(j, j), 1e-9);
+      const Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> factor(damped);
+      const Eigen::VectorXd delta = factor.solve(-g);
       const Eigen::VectorXd trial = theta + delta;
       const Eigen::VectorXd r_trial = residual_of(trial);
       const double trial_cost = r_trial.squaredNorm();

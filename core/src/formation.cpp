@@ -117,9 +117,11 @@ Eigen::MatrixXd Formation::rigidity_matrix(const Eigen::VectorXd& x) const {
   return r;
 }
 
+// Singular values only, by divide and conquer (BDCSVD): Jacobi's SVD took 21 s for the rigidity
+// matrix of 400 arms, which every scenario of that size is checked with.
 int Formation::rigidity_rank(const Eigen::VectorXd& x) const {
   if (edges_.empty()) return 0;
-  Eigen::JacobiSVD<Eigen::MatrixXd> svd(rigidity_matrix(x));
+  Eigen::BDCSVD<Eigen::MatrixXd> svd(rigidity_matrix(x));
   // Relative threshold: entries scale with the formation size, rank must not.
   const double largest = svd.singularValues()[0];
   if (largest == 0.0) return 0;
@@ -133,7 +135,7 @@ int Formation::rigidity_rank(const Eigen::VectorXd& x) const {
 double Formation::rigidity_margin(const Eigen::VectorXd& x) const {
   if (edges_.empty() || arm_count_ < 2) return 0.0;
   const Eigen::Index needed = arm_count_ == 2 ? 1 : 2 * arm_count_ - 3;
-  Eigen::JacobiSVD<Eigen::MatrixXd> svd(rigidity_matrix(x));
+  Eigen::BDCSVD<Eigen::MatrixXd> svd(rigidity_matrix(x));
   const Eigen::VectorXd& sigma = svd.singularValues();
   if (sigma.size() < needed || sigma[0] == 0.0) return 0.0;
   return sigma[needed - 1] / sigma[0];

@@ -15,16 +15,26 @@ void set_neighbour_burst(Scenario& s, double burst_steps) {
   auto* n = s.mutable_network()->mutable_neighbour();
   const double p = n->loss();
   n->clear_loss();
-  n->set_p_bad_to_good(1.0 / std::max(1.0, burst_steps));
+  n->set_p_bad_to_good(1.0 / burst_steps);  // burst_steps >= 1: not_a_burst_length
   n->set_p_good_to_bad(p >= 1.0 ? 1.0 : p * n->p_bad_to_good() / (1.0 - p));
   n->set_loss_bad(1.0);
 }
 
 void set_pa_arms(Scenario& s, double count) {
-  const int pa = static_cast<int>(std::lround(count));
+  const int pa = static_cast<int>(count);  // a whole number in [0, arms]: not_an_arm_count
   for (int a = 0; a < s.arms_size(); ++a) {
     s.mutable_arms(a)->set_actuation(a >= s.arms_size() - pa ? scenario::PASSIVE_ACTIVE : scenario::FULLY_ACTUATED);
   }
+}
+
+std::optional<std::string> not_an_arm_count(const Scenario& s, double count) {
+  if (count >= 0 && count <= s.arms_size() && count == std::floor(count)) return std::nullopt;
+  return "must be a whole number of arms from 0 to " + std::to_string(s.arms_size());
+}
+
+std::optional<std::string> not_a_burst_length(const Scenario&, double steps) {
+  if (steps >= 1.0 && steps <= 1e6) return std::nullopt;  // a mean burst: at least one step
+  return "must be a mean burst length in [1, 1e6] steps";
 }
 
 std::optional<std::string> not_one_actuator_fault(const Scenario& s, const std::string& origin) {
@@ -47,7 +57,8 @@ const ScenarioParameter kParameters[] = {
      .help = "Mean burst length of the agent -> agent losses, steps (a Gilbert-Elliott channel whose long-run loss "
              "is neighbour_loss)",
      .set = set_neighbour_burst,
-     .order = ApplyOrder::kAfterOthers},  // it turns neighbour_loss, whatever the axis order, into the chain
+     .order = ApplyOrder::kAfterOthers,
+     .bad_value = not_a_burst_length},  // it turns neighbour_loss, whatever the axis order, into the chain
     {.name = "state_delay_s",
      .help = "Delay on every plant -> agent link, s",
      .set = [](Scenario& s, double v) { s.mutable_network()->mutable_plant_to_agent()->set_delay_s(v); },
@@ -76,8 +87,9 @@ const ScenarioParameter kParameters[] = {
      .help = "Control period T (zero-order hold), s",
      .set = [](Scenario& s, double v) { s.mutable_timing()->set_control_period_s(v); }},
     {.name = "pa_arms",
-     .help = "How many of the last arms are passive-active (the others fully actuated), rounded",
-     .set = set_pa_arms},
+     .help = "How many of the last arms are passive-active (the others fully actuated)",
+     .set = set_pa_arms,
+     .bad_value = not_an_arm_count},
     {.name = "actuator_fault_t_s",
      .help = "Time of the scenario's one actuator fault (faults.actuators), s",
      .set = [](Scenario& s, double v) { s.mutable_faults()->mutable_actuators(0)->set_t_s(v); },

@@ -165,6 +165,7 @@ std::string to_json(const google::protobuf::Message& message) {
 void ensure_directory(const std::string& dir) {
   // An output directory that cannot be made or written is the caller's input to fix (exit 2),
   // found before the run, not a failure of the run.
+  if (dir.empty()) throw ScenarioError("the output directory is empty: give a directory, e.g. --out out");
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
   if (ec) throw ScenarioError(dir + ": cannot create directory: " + ec.message());
@@ -297,6 +298,11 @@ void TrajectoryWriter::write(std::int64_t step, double t_s, std::span<const core
 
 armada::record::Analysis analyze(const LoadedScenario& scenario, const DelayOptions& delay) {
   const core::SystemSpec& spec = scenario.spec;
+  if (delay.enabled && 6 * spec.arm_count() > kMaxDelayDimension) {
+    throw ScenarioError(scenario.path + ": --delay handles up to " + std::to_string(kMaxDelayDimension / 6) +
+                        " arms (its eigenproblems have 4N + 2N·delay dimensions), not " +
+                        std::to_string(spec.arm_count()));
+  }
   armada::record::Analysis a;
   a.set_scenario(scenario.proto.name().empty() ? scenario.path : scenario.proto.name());
   a.set_arm_count(static_cast<std::uint32_t>(spec.arm_count()));
@@ -361,6 +367,24 @@ armada::record::Analysis analyze(const LoadedScenario& scenario, const DelayOpti
     }
   }
   if (delay.enabled && reach.reachable) {
+    // Each evaluation is a dense eigenproblem of 4N + 2N·(neighbour delay) or 4N·(own delay + 1)
+    // dimensions: its memory grows with the square, its time with the cube. The searches stop
+    // where it would pass kMaxDelayDimension, and say so.
+    const int n = spec.arm_count();
+    const int neighbour_limit = std::min(delay.max_neighbour_delay_steps, (kMaxDelayDimension - 4 * n) / (2 * n));
+    const int own_limit = std::min(delay.max_own_delay_steps, kMaxDelayDimension / (4 * n) - 1);
+    if (neighbour_limit < delay.max_neighbour_delay_steps) {
+      a.add_warnings("the neighbour-delay search stops at " + std::to_string(neighbour_limit) + " steps, not " +
+                     std::to_string(delay.max_neighbour_delay_steps) + ": with " + std::to_string(n) +
+                     " arms a longer delay makes an eigenproblem of over " + std::to_string(kMaxDelayDimension) +
+                     " dimensions");
+    }
+    if (own_limit < delay.max_own_delay_steps) {
+      a.add_warnings("the plant<->agent delay search stops at " + std::to_string(own_limit) + " steps, not " +
+                     std::to_string(delay.max_own_delay_steps) + ": with " + std::to_string(n) +
+                     " arms a longer delay makes an eigenproblem of over " + std::to_string(kMaxDelayDimension) +
+                     " dimensions");
+    }
     const core::DelayAnalysis lin(spec, reach.q_solution);
     auto* report = a.mutable_delay();
     report->set_structural_modes(static_cast<std::uint32_t>(lin.evaluate(spec.control_period_s, 0, 0).structural_modes));
@@ -369,12 +393,12 @@ armada::record::Analysis analyze(const LoadedScenario& scenario, const DelayOpti
       auto* rate = report->add_rates();
       rate->set_period_s(period);
       rate->set_spectral_radius(lin.evaluate(period, 0, 0).spectral_radius);
-      const int own = lin.critical_own_delay(period, delay.max_own_delay_steps);
+      const int own = lin.critical_own_delay(period, own_limit);
       rate->set_critical_own_delay_steps(static_cast<std::uint32_t>(own));
       rate->set_critical_own_delay_s(own * period);
-      const int nb = lin.critical_neighbour_delay(period, delay.max_neighbour_delay_steps);
-      rate->set_neighbour_boundary_found(nb <= delay.max_neighbour_delay_steps);
-      const int shown = std::min(nb, delay.max_neighbour_delay_steps);
+      const int nb = lin.critical_neighbour_delay(period, neighbour_limit);
+      rate->set_neighbour_boundary_found(nb <= neighbour_limit);
+      const int shown = std::min(nb, neighbour_limit);
       rate->set_critical_neighbour_delay_steps(static_cast<std::uint32_t>(shown));
       rate->set_critical_neighbour_delay_s(shown * period);
     }

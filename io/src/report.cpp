@@ -275,8 +275,11 @@ std::string prepare_run_report(const std::string& run_dir, const std::string& ou
   data["revisions"] = revisions;
   // The desired shape drawn where the arms ended: the last row's revision, realised nearest to
   // the final end-effector positions.
-  const core::FormationRevision& last = revision_numbered(spec, trajectory.revision.back());
-  const Eigen::VectorXd x_final = ee_positions(spec, trajectory.states.back());
+  // A run that diverged ends in NaN rows: its shape is drawn where the arms last were.
+  std::size_t last_row = trajectory.states.size() - 1;
+  while (last_row > 0 && !ee_positions(spec, trajectory.states[last_row]).allFinite()) --last_row;
+  const core::FormationRevision& last = revision_numbered(spec, trajectory.revision[last_row]);
+  const Eigen::VectorXd x_final = ee_positions(spec, trajectory.states[last_row]);
   const Eigen::VectorXd desired = realise_formation(core::Formation(spec.arm_count(), last.edges), x_final);
   json desired_points = json::array();
   for (int i = 0; i < spec.arm_count(); ++i) desired_points.push_back(point(desired.segment<2>(2 * i)));

@@ -92,6 +92,15 @@ core::LinkParams merge_link(const armada::scenario::Link& own, const armada::sce
 // Physical parameters far outside any manipulator make the dynamics overflow into NaN rather
 // than fail visibly; these bounds are generous (a 1000 t link, 1 km long) and refuse the rest.
 constexpr double kMaxMassKg = 1e6, kMaxLengthM = 1e3, kMaxInertiaKgM2 = 1e9, kMaxGain = 1e9;
+// Positions (bases, shape points) within 1000 km, angles within ±1000 rad (unwrapped, as given;
+// the sine keeps 1e-13 rad there) and rates within ±1000 rad/s (10,000 rpm): beyond them the
+// numbers overflow or lose their digits, which no study means.
+constexpr double kMaxCoordinateM = 1e6, kMaxAngleRad = 1e3, kMaxRateRadS = 1e3;
+// Above a tenth of the shortest desired distance "converged" would say little of the shape.
+constexpr double kMaxToleranceShare = 0.1;
+// Waits and timeouts in seconds: 1e6 s (11.6 days) is longer than any run may be; beyond it a
+// time only overflows the clocks' nanoseconds.
+constexpr double kMaxWaitS = 1e6;
 
 void check_link(const core::LinkParams& link, const std::string& what, const std::string& origin) {
   if (!(link.mass_kg > 0.0 && link.mass_kg <= kMaxMassKg)) {
@@ -121,6 +130,7 @@ class Builder {
     build_timing(spec);
     build_arms(spec);
     build_formations(spec);
+    check_tolerance(spec);
     build_network(spec);
     build_faults(spec, warnings);
     check_rigidity_and_reach(spec, options, warnings);
@@ -131,7 +141,10 @@ class Builder {
   void build_timing(core::SystemSpec& spec) const {
     const auto& t = proto_.timing();
     spec.control_period_s = t.has_control_period_s() ? t.control_period_s() : 1e-3;
-    if (spec.control_period_s <= 0.0) fail("timing.control_period_s must be > 0");
+    if (!(spec.control_period_s >= kMinControlPeriodS && spec.control_period_s <= kMaxControlPeriodS)) {
+      fail("timing.control_period_s is " + core::format_number(spec.control_period_s) + " s: must be in [" +
+           core::format_number(kMinControlPeriodS) + ", " + core::format_number(kMaxControlPeriodS) + "] s");
+    }
     const std::uint32_t substeps = t.has_substeps() ? t.substeps() : 4;
     if (substeps < 1 || substeps > kMaxSubsteps) {
       fail("timing.substeps is " + std::to_string(substeps) + ": must be in [1, " + std::to_string(kMaxSubsteps) + "]");
@@ -150,6 +163,21 @@ class Builder {
     spec.tolerance_m =
         proto_.has_convergence_tolerance_m() ? proto_.convergence_tolerance_m() : 1e-3;
     if (spec.tolerance_m <= 0.0) fail("convergence_tolerance_m must be > 0");
+  }
+
+  // A tolerance as large as a desired distance would call any run converged, a collapsed
+  // formation included.
+  void check_tolerance(const core::SystemSpec& spec) const {
+    for (const core::FormationRevision& revision : spec.formations) {
+      for (const core::Edge& e : revision.edges) {
+        if (spec.tolerance_m >= kMaxToleranceShare * e.distance_m) {
+          fail("convergence_tolerance_m = " + core::format_number(spec.tolerance_m) +
+               " m is not below a tenth of the desired distance " + core::format_number(e.distance_m) +
+               " m (formation revision " + std::to_string(revision.revision) +
+               "): every run would count as converged");
+        }
+      }
+    }
   }
 
   void build_arms(core::SystemSpec& spec) {
@@ -174,11 +202,18 @@ class Builder {
       check_link(arm.model.link1, name + " link1", origin_);
       check_link(arm.model.link2, name + " link2", origin_);
       arm.model.p_world_base = core::Vec2(a.base().x(), a.base().y());
+      if (!(arm.model.p_world_base.cwiseAbs().maxCoeff() <= kMaxCoordinateM)) {
+        fail(name + ": base coordinates must be within ±1e6 m");
+      }
       if (a.q0_rad_size() != 2) fail(name + ": q0_rad needs exactly 2 angles, found " +
                                      std::to_string(a.q0_rad_size()));
       arm.initial.q = core::Vec2(a.q0_rad(0), a.q0_rad(1));
+      if (!(arm.initial.q.cwiseAbs().maxCoeff() <= kMaxAngleRad)) fail(name + ": q0_rad must be within ±1000 rad");
       if (a.q_dot0_rad_s_size() == 2) {
         arm.initial.q_dot = core::Vec2(a.q_dot0_rad_s(0), a.q_dot0_rad_s(1));
+        if (!(arm.initial.q_dot.cwiseAbs().maxCoeff() <= kMaxRateRadS)) {
+          fail(name + ": q_dot0_rad_s must be within ±1000 rad/s");
+        }
       } else if (a.q_dot0_rad_s_size() != 0) {
         fail(name + ": q_dot0_rad_s needs 0 or 2 rates, found " +
              std::to_string(a.q_dot0_rad_s_size()));
@@ -216,6 +251,9 @@ class Builder {
     std::map<std::uint32_t, core::Vec2> shape;
     for (const auto& p : f.shape()) {
       if (!ids_.count(p.arm())) fail(what + " shape names unknown arm " + std::to_string(p.arm()));
+      if (!(std::abs(p.p().x()) <= kMaxCoordinateM && std::abs(p.p().y()) <= kMaxCoordinateM)) {
+        fail(what + " shape point of arm " + std::to_string(p.arm()) + " must be within ±1e6 m");
+      }
       if (!shape.emplace(p.arm(), core::Vec2(p.p().x(), p.p().y())).second) {
         fail(what + " shape gives arm " + std::to_string(p.arm()) + " twice");
       }
@@ -246,7 +284,7 @@ class Builder {
         fail(edge_name + " has no distance_m and the formation has no shape");
       }
       d *= scale;
-      if (d <= 0.0) fail(edge_name + " desired distance must be > 0");
+      if (!(d > 0.0 && d <= kMaxCoordinateM)) fail(edge_name + " desired distance must be in (0, 1e6] m");
       edges.push_back(core::Edge{.tail = spec.index_of_id(e.tail()),
                                  .head = spec.index_of_id(e.head()),
                                  .distance_m = d});
@@ -277,7 +315,10 @@ class Builder {
       } else if (change.has_scale()) {
         if (change.scale() <= 0.0) fail(what + " scale must be > 0");
         edges = previous;
-        for (core::Edge& e : edges) e.distance_m *= change.scale();
+        for (core::Edge& e : edges) {
+          e.distance_m *= change.scale();
+          if (!(e.distance_m <= kMaxCoordinateM)) fail(what + " scale makes a desired distance over 1e6 m");
+        }
       } else {
         fail(what + " changes nothing: give a formation or a scale");
       }
@@ -296,8 +337,8 @@ class Builder {
                                                                                : core::JitterKind::kNone;
     out.loss = l.loss();
     // 1e6 s (11.6 days) is longer than any run may be; beyond it a delay only overflows.
-    if (!(out.delay_s >= 0.0 && out.delay_s <= 1e6)) fail(what + " delay_s must be in [0, 1e6] s");
-    if (!(out.jitter_s >= 0.0 && out.jitter_s <= 1e6)) fail(what + " jitter_s must be in [0, 1e6] s");
+    if (!(out.delay_s >= 0.0 && out.delay_s <= kMaxWaitS)) fail(what + " delay_s must be in [0, 1e6] s");
+    if (!(out.jitter_s >= 0.0 && out.jitter_s <= kMaxWaitS)) fail(what + " jitter_s must be in [0, 1e6] s");
     if (out.jitter_s > 0.0 && out.jitter == core::JitterKind::kNone) {
       fail(what + " has jitter_s but no jitter distribution (UNIFORM or EXPONENTIAL)");
     }
@@ -336,7 +377,7 @@ class Builder {
         fail("faults.watchdog.command_timeout_s = " + core::format_number(out.watchdog.timeout_s) +
              " s is shorter than the control period: every command would count as stale");
       }
-      if (out.watchdog.timeout_s > 1e6) fail("faults.watchdog.command_timeout_s must be <= 1e6 s");
+      if (out.watchdog.timeout_s > kMaxWaitS) fail("faults.watchdog.command_timeout_s must be <= 1e6 s");
     }
     switch (f.watchdog().safe_torque()) {
       case armada::scenario::DAMPING: out.watchdog.safe = core::SafeTorque::kDamping; break;
@@ -353,7 +394,9 @@ class Builder {
       }
       if (out.actuator_fault(a.arm()) != nullptr) fail(what + ": arm " + std::to_string(a.arm()) + " already has a fault");
       if (a.t_s() < 0.0) fail(what + " t_s must be >= 0");
-      if (a.detection_delay_s() < 0.0) fail(what + " detection_delay_s must be >= 0");
+      if (!(a.detection_delay_s() >= 0.0 && a.detection_delay_s() <= kMaxWaitS)) {
+        fail(what + " detection_delay_s must be in [0, 1e6] s");
+      }
       if (a.t_s() > spec.duration_s) {
         warnings.push_back(what + " at t = " + core::format_number(a.t_s()) + " s is after the run ends");
       }
@@ -378,7 +421,7 @@ class Builder {
         fail(what + " t_s must be inside the run, in (0, " + core::format_number(spec.duration_s) + ")");
       }
       if (p.has_restart_after_s()) {
-        if (p.restart_after_s() < 0.0 || p.restart_after_s() > 1e6) fail(what + " restart_after_s must be in [0, 1e6] s");
+        if (p.restart_after_s() < 0.0 || p.restart_after_s() > kMaxWaitS) fail(what + " restart_after_s must be in [0, 1e6] s");
         fault.restart_after_s = p.restart_after_s();
       }
       fault.arm_id = p.arm();
@@ -419,8 +462,8 @@ class Builder {
       net.overrides.push_back({link, build_impairment(o.impairment(), what)});
     }
     if (n.stale_policy() == armada::scenario::DROP_AFTER_TIMEOUT) {
-      if (!n.has_stale_timeout_s() || n.stale_timeout_s() <= 0.0) {
-        fail("network.stale_policy DROP_AFTER_TIMEOUT needs stale_timeout_s > 0");
+      if (!n.has_stale_timeout_s() || !(n.stale_timeout_s() > 0.0 && n.stale_timeout_s() <= kMaxWaitS)) {
+        fail("network.stale_policy DROP_AFTER_TIMEOUT needs stale_timeout_s in (0, 1e6] s");
       }
       net.stale = {core::StalePolicy::Kind::kDropAfterTimeout, n.stale_timeout_s()};
     }
@@ -478,6 +521,31 @@ const char* actuation_label(core::Actuation actuation) {
   return actuation == core::Actuation::kPassiveActive ? "PA" : "FA";
 }
 
+std::optional<std::string> parse_text_format(std::string_view text, pb::Message& message) {
+  pb::TextFormat::Parser parser;
+  FirstErrorCollector errors;
+  parser.RecordErrorsTo(&errors);  // the first error as the message, not protobuf's log lines
+  if (parser.ParseFromString(std::string(text), &message)) return std::nullopt;
+  return errors.first().empty() ? std::string("cannot parse") : errors.first();
+}
+
+std::string read_input_file(const std::string& path, std::string_view what) {
+  std::error_code error;
+  if (std::filesystem::is_directory(path, error)) throw ScenarioError(path + ": is a directory, not a " + std::string(what));
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw ScenarioError(path + ": cannot open " + std::string(what));
+  // Read at most one byte past the limit: /dev/zero or a log given by mistake is refused, not
+  // read until memory runs out.
+  std::string text(kMaxScenarioBytes + 1, '\0');
+  in.read(text.data(), static_cast<std::streamsize>(text.size()));
+  text.resize(static_cast<std::size_t>(in.gcount()));
+  if (text.size() > kMaxScenarioBytes) {
+    throw ScenarioError(path + ": larger than " + std::to_string(kMaxScenarioBytes >> 20) + " MiB, not a " +
+                        std::string(what));
+  }
+  return text;
+}
+
 LoadedScenario parse_scenario(const std::string& text, const std::string& origin,
                               const LoadOptions& options) {
   LoadedScenario out;
@@ -485,12 +553,7 @@ LoadedScenario parse_scenario(const std::string& text, const std::string& origin
   // Editors on some systems start a UTF-8 file with a byte-order mark; it is not the text.
   const std::string_view body = std::string_view(text).starts_with("\xEF\xBB\xBF") ? std::string_view(text).substr(3)
                                                                                    : std::string_view(text);
-  pb::TextFormat::Parser parser;
-  FirstErrorCollector errors;
-  parser.RecordErrorsTo(&errors);
-  if (!parser.ParseFromString(std::string(body), &out.proto)) {
-    throw ScenarioError(origin + ": " + (errors.first().empty() ? "cannot parse" : errors.first()));
-  }
+  if (const auto problem = parse_text_format(body, out.proto)) throw ScenarioError(origin + ": " + *problem);
   if (out.proto.arms_size() == 0) {
     throw ScenarioError(origin + ": defines no arms: not a scenario file" +
                         std::string(body.find_first_not_of(" \t\r\n") == std::string_view::npos ? " (it is empty)" : ""));
@@ -533,6 +596,17 @@ LoadedScenario with_overrides(const LoadedScenario& scenario, const NetworkOverr
   return parse_scenario(printed, scenario.path + " (with command-line network options)");
 }
 
+LoadedScenario with_duration(const LoadedScenario& scenario, double duration_s, std::string* text) {
+  armada::scenario::Scenario proto = scenario.proto;
+  proto.mutable_timing()->set_duration_s(duration_s);
+  std::string printed;
+  pb::TextFormat::PrintToString(proto, &printed);
+  if (text) *text = printed;
+  LoadedScenario out = parse_scenario(printed, scenario.path + " (with --duration " + core::format_number(duration_s) + ")");
+  out.path = scenario.path;
+  return out;
+}
+
 std::string scenario_text(const LoadedScenario& scenario) {
   std::string printed;
   pb::TextFormat::PrintToString(scenario.proto, &printed);
@@ -544,6 +618,10 @@ std::optional<std::string> run_length_problem(const core::SystemSpec& spec, int 
     return "the duration " + core::format_number(spec.duration_s) + " s is not a finite time > 0";
   }
   const double steps = spec.duration_s / spec.control_period_s;
+  if (steps < 1.0) {
+    return "the duration " + core::format_number(spec.duration_s) + " s is shorter than one control period (" +
+           core::format_number(spec.control_period_s) + " s): the run would take no step";
+  }
   if (!(steps <= kMaxSteps)) {
     return "duration " + core::format_number(spec.duration_s) + " s at a control period of " +
            core::format_number(spec.control_period_s) + " s is " + core::format_number(steps) +
@@ -568,19 +646,7 @@ void check_run_length(const core::SystemSpec& spec, int csv_every) {
 }
 
 LoadedScenario load_scenario(const std::string& path, const LoadOptions& options) {
-  std::error_code error;
-  if (std::filesystem::is_directory(path, error)) throw ScenarioError(path + ": is a directory, not a scenario file");
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw ScenarioError(path + ": cannot open scenario file");
-  // Read at most one byte past the limit: /dev/zero or a log given by mistake is refused, not
-  // read until memory runs out.
-  std::string text(kMaxScenarioBytes + 1, '\0');
-  in.read(text.data(), static_cast<std::streamsize>(text.size()));
-  text.resize(static_cast<std::size_t>(in.gcount()));
-  if (text.size() > kMaxScenarioBytes) {
-    throw ScenarioError(path + ": larger than " + std::to_string(kMaxScenarioBytes >> 20) + " MiB, not a scenario file");
-  }
-  return parse_scenario(text, path, options);
+  return parse_scenario(read_input_file(path, "scenario file"), path, options);
 }
 
 }  // namespace armada::io

@@ -69,16 +69,16 @@ std::string_view status_name(SweepStatus status) {
 }
 
 SweepPlan read_sweep(const std::string& sweep_path) {
-  const std::optional<std::string> text = read_text_file(sweep_path);
-  if (!text) throw ScenarioError(sweep_path + ": cannot open sweep file");
-  return parse_sweep(*text, sweep_path);
+  return parse_sweep(read_input_file(sweep_path, "sweep file"), sweep_path);
 }
 
 SweepPlan parse_sweep(const std::string& text, const std::string& sweep_path) {
   SweepPlan plan;
   plan.sweep_path = sweep_path;
   const sweep::Sweep& spec = plan.spec;
-  if (!pb::TextFormat::ParseFromString(text, &plan.spec)) throw ScenarioError(sweep_path + ": not a valid sweep file");
+  if (const auto problem = parse_text_format(text, plan.spec)) {
+    throw ScenarioError(sweep_path + ": not a valid sweep file: " + *problem);
+  }
   if (spec.scenario().empty()) {
     throw ScenarioError(sweep_path + ": no scenario (scenario: \"FILE\", relative to the sweep file)");
   }
@@ -94,6 +94,12 @@ SweepPlan parse_sweep(const std::string& text, const std::string& sweep_path) {
     if (std::find(plan.parameters.begin(), plan.parameters.end(), parameter) != plan.parameters.end()) {
       throw ScenarioError(sweep_path + ": axis " + axis.parameter() + " appears twice (one axis per parameter)");
     }
+    for (const double value : axis.values()) {
+      if (!std::isfinite(value)) {
+        throw ScenarioError(sweep_path + ": axis " + axis.parameter() + " value " + core::format_number(value) +
+                            " is not a finite number");
+      }
+    }
     plan.parameters.push_back(parameter);
     plan.axis_values.emplace_back(axis.values().begin(), axis.values().end());
   }
@@ -105,8 +111,25 @@ SweepPlan parse_sweep(const std::string& text, const std::string& sweep_path) {
       throw ScenarioError(sweep_path + ": axis " + std::string(parameter->name) + " " + *reason);
     }
   }
+  for (std::size_t a = 0; a < plan.parameters.size(); ++a) {
+    if (!plan.parameters[a]->bad_value) continue;
+    for (const double value : plan.axis_values[a]) {
+      if (const auto reason = plan.parameters[a]->bad_value(plan.scenario.proto, value)) {
+        throw ScenarioError(sweep_path + ": axis " + std::string(plan.parameters[a]->name) + " value " +
+                            core::format_number(value) + " " + *reason);
+      }
+    }
+  }
   if (spec.has_basin()) check_basin(spec, sweep_path);
-  plan.runs_per_point = spec.has_basin() ? spec.basin().draws() : (spec.has_seeds() ? std::max(1u, spec.seeds()) : 1);
+  if (spec.has_seeds() && spec.seeds() == 0) throw ScenarioError(sweep_path + ": seeds must be at least 1");
+  plan.runs_per_point = spec.has_basin() ? spec.basin().draws() : (spec.has_seeds() ? spec.seeds() : 1);
+  double runs = plan.runs_per_point;
+  for (const std::vector<double>& values : plan.axis_values) runs *= static_cast<double>(values.size());
+  if (runs > kMaxSweepRuns) {
+    throw ScenarioError(sweep_path + ": the grid is " + core::format_number(runs) + " runs (axes x " +
+                        (spec.has_basin() ? "draws" : "seeds") + "), more than the limit of " +
+                        core::format_number(kMaxSweepRuns) + ": split it into several sweeps");
+  }
   if (spec.has_duration_s()) {
     plan.duration_s = spec.duration_s();
     // An invalid sweep-wide duration is the sweep file's error, not every point's.

@@ -24,11 +24,11 @@ void add_agent_options(CLI::App& app, AgentOptions& options) {
   options::kNeighbourWait.add_to(app, options.neighbour_wait_s);
   app.add_option("--idle-timeout", options.idle_timeout_s, "Stop when no joint state arrives for this long (s)")
       ->capture_default_str()
-      ->check(number_above(0));
+      ->check(number_above_at_most(0, kMaxWaitS));
   app.add_option("--plant-lost-timeout", options.plant_lost_timeout_s,
                  "Stop (exit 3) when the plant has been gone this long (s); until then wait for it, not commanding")
       ->capture_default_str()
-      ->check(number_above(0));
+      ->check(number_above_at_most(0, kMaxWaitS));
   app.add_option("--stats-file", options.stats_file,
                  "Write the agent's link records and rejected-sample counts here at the end (JSON); "
                  "{id} in the path becomes the arm id (required with several ids)");

@@ -50,7 +50,8 @@ void add_run_options(CLI::App& run, RunOptions& o) {
   options::kCommandDeadline.add_to(run, o.command_deadline_fraction);
   options::kLatePolicy.add_to(run, o.late_policy);
   options::kRtPriority.add_to(run, o.rt_priority);
-  run.add_option("--cpu-affinity", o.cpu_affinity, "CPUs every process may run on, e.g. 1 or 0-1 (default: any)");
+  run.add_option("--cpu-affinity", o.cpu_affinity, "CPUs every process may run on, e.g. 1 or 0-1 (default: any)")
+      ->check(cpu_list_check());
   run.add_flag("--quiet", o.quiet, "Print only errors");
   run.add_option("--security", o.security_dir,
                  "Run with DDS Security: the directory deploy/security-init.sh wrote (each process gets its own "
@@ -58,12 +59,21 @@ void add_run_options(CLI::App& run, RunOptions& o) {
   run.add_flag("--record", o.record,
                "Also write OUT/record.mcap from what crosses DDS (a recorder process; Foxglove and PlotJuggler "
                "open it)");
-  run.add_flag("--view", o.view, "Serve the live view beside the run (open the printed http://127.0.0.1 address)");
-  run.add_option("--view-port", o.view_port, "Port of the live view")->capture_default_str()->check(number_in(1, 65535));
+  CLI::Option* view = run.add_flag("--view", o.view, "Serve the live view beside the run (open the printed http://127.0.0.1 address)");
+  run.add_option("--view-port", o.view_port, "Port of the live view")
+      ->capture_default_str()
+      ->check(number_in(1, 65535))
+      ->needs(view);
 }
 
 void check_run(const RunOptions& o, const core::SystemSpec& spec) {
-  if (!o.cpu_affinity.empty()) (void)parse_cpu_list(o.cpu_affinity);  // refused here, not by six children
+  if (o.mode != "realtime") {
+    for (const auto& [given, name] : {std::pair{o.command_deadline_fraction.has_value(), "--command-deadline"},
+                                      {o.late_policy.has_value(), "--late-policy"},
+                                      {o.neighbour_wait_s.has_value(), "--neighbour-wait"}}) {
+      if (given) throw BadInput(std::string(name) + " applies to --mode realtime only: lockstep has no deadline, waits for every message and holds no late command");
+    }
+  }
   if (!o.security_dir.empty() && !spec.faults.processes.empty()) {
     throw BadInput("--security with process faults is not supported: the launcher follows the plant "
                    "over DDS and has no credentials of its own");

@@ -13,6 +13,8 @@ CLI::Validator validator(const Bounds& bounds) {
       return number_above(bounds.low);
     case Bounds::Kind::kIn:
       return number_in(bounds.low, bounds.high);
+    case Bounds::Kind::kAboveAtMost:
+      return number_above_at_most(bounds.low, bounds.high);
   }
   return number_in(bounds.low, bounds.high);  // every kind is handled above
 }

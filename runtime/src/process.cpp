@@ -14,6 +14,19 @@
 
 namespace armada::runtime {
 
+CLI::Validator cpu_list_check() {
+  return CLI::Validator(
+      [](const std::string& text) {
+        try {
+          (void)parse_cpu_list(text);
+          return std::string();
+        } catch (const std::invalid_argument& e) {
+          return std::string(e.what());
+        }
+      },
+      "CPU LIST");
+}
+
 void add_common_options(CLI::App& app, CommonOptions& options) {
   app.add_option("scenario", options.scenario_path, "Scenario file (protobuf text format)")->required();
   options::kDomain.add_to(app, options.domain_id);
@@ -21,14 +34,7 @@ void add_common_options(CLI::App& app, CommonOptions& options) {
   options::kStartTimeout.add_to(app, options.start_timeout_s);
   options::kRtPriority.add_to(app, options.rt_priority);
   app.add_option("--cpu-affinity", options.cpu_affinity, "CPUs this process may run on, e.g. 1 or 0-1 (default: any)")
-      ->check([](const std::string& text) {
-        try {
-          (void)parse_cpu_list(text);
-          return std::string();
-        } catch (const std::invalid_argument& e) {
-          return std::string(e.what());
-        }
-      });
+      ->check(cpu_list_check());
   app.add_option("--log-level", options.log_level, "trace, debug, info, warn, error or off")
       ->capture_default_str()
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "off"}));
@@ -90,6 +96,11 @@ CLI::Validator number_above(double low) {
   return bounded(fmt::format("NUMBER > {:g}", low), [low](double x) { return x > low; }, fmt::format("> {:g}", low));
 }
 
+CLI::Validator number_above_at_most(double low, double high) {
+  return bounded(fmt::format("NUMBER in ({:g}, {:g}]", low, high), [low, high](double x) { return x > low && x <= high; },
+                 fmt::format("in ({:g}, {:g}]", low, high));
+}
+
 CLI::Validator number_in(double low, double high) {
   return bounded(fmt::format("NUMBER in [{:g}, {:g}]", low, high), [low, high](double x) { return x >= low && x <= high; },
                  fmt::format("in [{:g}, {:g}]", low, high));
@@ -118,8 +129,10 @@ int run_process(CLI::App& app, int argc, char** argv, const std::string& name_fo
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    const int code = app.exit(e);
-    return code == 0 ? kExitOk : kExitBadInput;
+    // --help prints the help (exit 0); a mistake is one line, as every other bad input.
+    if (e.get_exit_code() == static_cast<int>(CLI::ExitCodes::Success)) return app.exit(e) == 0 ? kExitOk : kExitBadInput;
+    std::fprintf(stderr, "%s: error: %s (--help lists the options)\n", name_for_errors.c_str(), e.what());
+    return kExitBadInput;
   }
   // Ranges and "positive" checks let NaN through (every comparison with it is false), and an
   // infinite duration or delay would run forever or mean "never": refused for every option.

@@ -18,10 +18,11 @@ const SAMPLE_MS = 100;
 const READY_TIMEOUT_MS = 15000;
 // The page polls /state.json at 25 Hz and draws every answer. Chromium runs at normal priority
 // beside a real-time run whose threads are SCHED_FIFO on two cores: on a quiet host it drew
-// 24.5 frames/s, on a slow shared one 11, and 6.1 with the view's server built with the
-// sanitizers. A floor of 8 (--min-frames-per-s, 3 for a sanitized build) leaves room for that
-// and still fails a page that polls at 5 Hz (2 Hz) or slower.
-const DEFAULT_MIN_FRAMES_PER_S = 8;
+// 24.5 frames/s, on slow shared ones 11 and 7.1 (in CI), and 6.1 with the view's server built
+// with the sanitizers. The check is that the view stays live, not how fast this host draws: a
+// floor of 5 (--min-frames-per-s, 3 for a sanitized build) leaves room for such hosts and still
+// fails a page that polls at 4 Hz (2 Hz) or slower.
+const DEFAULT_MIN_FRAMES_PER_S = 5;
 // trajectory.csv prints about 9 significant digits (|x| < 10 m, |q| < 2π), so its values are
 // within 5e-8 of the doubles the plant had; 1e-6 m and 1e-6 rad stay well above that rounding
 // and well below one control step of motion while the arms move.

@@ -33,6 +33,10 @@ struct ScenarioParameter {
   // Why this scenario cannot take the parameter at any value (`origin` names the scenario in
   // the reason), checked once before any value is applied; null: every scenario can.
   std::optional<std::string> (*unfit)(const armada::scenario::Scenario& scenario, const std::string& origin) = nullptr;
+  // Why `value` means nothing for this scenario (a fractional arm count), for rows whose `set`
+  // turns the value into something else, so the scenario's own checks would not see it; null:
+  // those checks suffice.
+  std::optional<std::string> (*bad_value)(const armada::scenario::Scenario& scenario, double value) = nullptr;
 };
 
 [[nodiscard]] std::span<const ScenarioParameter> scenario_parameters();

@@ -60,6 +60,10 @@ class TrajectoryWriter {
   std::size_t max_edges_ = 0;
 };
 
+// The largest eigenproblem `analyze --delay` solves: 2,500 dimensions (50 MB, tens of seconds);
+// the paper's cases searched to 300 steps of neighbour delay are 2,416.
+inline constexpr int kMaxDelayDimension = 2500;
+
 struct DelayOptions {
   bool enabled = false;
   int max_own_delay_steps = 10;

@@ -20,6 +20,9 @@ namespace armada::io {
 
 // More runs at once than this is a typo, not a machine: each is a process.
 inline constexpr std::uint32_t kMaxSweepJobs = 256;
+// Runs in one sweep (axes × seeds or basin draws): each keeps a directory of its own, and the
+// grid is laid out in memory before the first starts; 1e6 runs are days of CPU already.
+inline constexpr double kMaxSweepRuns = 1e6;
 
 // What a run of the grid came to.
 enum class SweepStatus {

@@ -37,7 +37,7 @@ struct RunOptions {
   double start_timeout_s = options::kStartTimeout.default_value;
   std::optional<double> neighbour_wait_s;          // realtime, passed to the agents
   std::optional<double> command_deadline_fraction;  // realtime, passed to the plant
-  std::string late_policy{options::kLatePolicy.default_value};  // realtime, passed to the plant
+  std::optional<std::string> late_policy;           // realtime, passed to the plant
   int rt_priority = options::kRtPriority.default_value;  // plant and agents: SCHED_FIFO; −1 = the mode's default
   std::string cpu_affinity;  // every child: CPUs it may run on
   bool quiet = false;
@@ -52,9 +52,9 @@ struct RunOptions {
 void add_run_options(CLI::App& run, RunOptions& options);
 
 // What a run cannot do, refused before anything starts (BadInput, one line): DDS Security with
-// process faults or with the observers (neither the launcher nor they have credentials). A bad
-// --cpu-affinity is refused here too, with parse_cpu_list's std::invalid_argument (exit 3, as it
-// always was; the children's own check gives 2).
+// process faults or with the observers (neither the launcher nor they have credentials), and the
+// real-time options (--command-deadline, --late-policy, --neighbour-wait) in lockstep, where
+// they would do nothing. A bad --cpu-affinity is refused by its option's check.
 void check_run(const RunOptions& options, const core::SystemSpec& spec);
 
 // Where a run's pieces are: what every child shares.

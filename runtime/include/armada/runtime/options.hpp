@@ -24,10 +24,10 @@ namespace armada::runtime::options {
 
 // A number's check, refusing with messages as runtime::number_* do ("2 is not in [0.05, 0.95]").
 struct Bounds {
-  enum class Kind { kAtLeast, kAbove, kIn };
+  enum class Kind { kAtLeast, kAbove, kIn, kAboveAtMost };  // kIn: [low, high]; kAboveAtMost: (low, high]
   Kind kind = Kind::kAtLeast;
   double low = 0.0;
-  double high = 0.0;  // kIn only
+  double high = 0.0;  // kIn and kAboveAtMost only
 };
 [[nodiscard]] CLI::Validator validator(const Bounds& bounds);
 
@@ -73,7 +73,15 @@ struct Choice {
         ->capture_default_str()
         ->check(CLI::IsMember(std::vector<std::string>(values.begin(), values.end())));
   }
+  // Unset unless given: a parent passes it on only then, and the child's default applies.
+  CLI::Option* add_to(CLI::App& app, std::optional<std::string>& value) const {
+    return app.add_option(std::string(name), value, std::string(help))
+        ->check(CLI::IsMember(std::vector<std::string>(values.begin(), values.end())));
+  }
   [[nodiscard]] std::vector<std::string> arg(const std::string& value) const { return {std::string(name), value}; }
+  [[nodiscard]] std::vector<std::string> arg(const std::optional<std::string>& value) const {
+    return value ? arg(*value) : std::vector<std::string>{};
+  }
 };
 
 inline constexpr Choice<2> kMode{
@@ -99,7 +107,7 @@ inline constexpr Number<double> kNeighbourWait{
     .name = "--neighbour-wait",
     .default_value = 0.0,
     .show_default = true,
-    .bounds = {.kind = Bounds::Kind::kAtLeast, .low = 0.0},
+    .bounds = {.kind = Bounds::Kind::kIn, .low = 0.0, .high = 1.0},
     .help = "realtime: seconds an agent waits after a joint state for its neighbours' positions of the same "
             "tick before using their latest ones; 0 (default) never waits: the formation loop is slow, a "
             "tick-old neighbour costs little, a late command costs much"};
@@ -123,7 +131,7 @@ inline constexpr Number<double> kStartTimeout{
     .name = "--start-timeout",
     .default_value = 20.0,
     .show_default = true,
-    .bounds = {.kind = Bounds::Kind::kAbove, .low = 0.0},
+    .bounds = {.kind = Bounds::Kind::kAboveAtMost, .low = 0.0, .high = 1e6},  // runtime::kMaxWaitS
     .help = "Seconds the processes wait for each other at start"};
 
 // The plant's run length, which armada run passes on.

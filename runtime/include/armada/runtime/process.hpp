@@ -46,6 +46,13 @@ void setup_logging(const std::string& name, const std::string& level);
 [[nodiscard]] CLI::Validator number_at_least(double low);
 [[nodiscard]] CLI::Validator number_above(double low);
 [[nodiscard]] CLI::Validator number_in(double low, double high);
+[[nodiscard]] CLI::Validator number_above_at_most(double low, double high);  // (low, high]
+// A --cpu-affinity list parse_cpu_list takes ("1", "0-1,3"), refused with its reason.
+[[nodiscard]] CLI::Validator cpu_list_check();
+
+// Waits and timeouts on the command line: up to 1e6 s (11.6 days), longer than any run; beyond
+// ~9e9 s a wait overflows the clocks' nanoseconds.
+inline constexpr double kMaxWaitS = 1e6;
 
 // The first option (of `app` or a parsed subcommand) given a non-finite number, as
 // "--duration nan: not a finite number"; nothing if there is none.
