@@ -445,6 +445,11 @@ TEST(Cli, OptionsThatWouldDoNothingOrOverflowAreRefused) {
   expect_refused("run " + case1 + " --out " + out + " --late-policy hold", "--late-policy applies to --mode realtime only", out);
   expect_refused("run " + case1 + " --out " + out + " --neighbour-wait 0.0002", "--neighbour-wait applies to --mode realtime only", out);
   expect_refused("run " + case1 + " --out " + out + " --view-port 9000", "--view-port requires --view", out);
+  // With a network option the processes' scenario goes to OUT, but only once every check passed.
+  expect_refused("run " + case1 + " --out " + out + " --neighbour-delay 0.01 --late-policy hold",
+                 "--late-policy applies to --mode realtime only", out);
+  expect_refused("sweep " + std::string(ARMADA_SOURCE_DIR) + "/scenarios/sweeps/case1-neighbour-delay.txtpb --out ''",
+                 "the output directory is empty");
   expect_refused("analyze " + case1 + " --motion-points 3", "--motion-points requires --delay");
   expect_refused("analyze " + case1 + " --max-neighbour-delay 3", "--max-neighbour-delay requires --delay");
   expect_refused("run " + case1 + " --out " + out + " --cpu-affinity abc", "--cpu-affinity", out);
@@ -460,24 +465,14 @@ TEST(Cli, OptionsThatWouldDoNothingOrOverflowAreRefused) {
   expect_refused("run " + scenario("paper-case1-resize") + " --out " + out + " --duration 1", "is not inside the run", out);
 }
 
-// The delay analysis solves dense eigenproblems of 4N + 2N·delay dimensions: on many arms its
-// searches stop where that would pass the limit, and say so; beyond 416 arms it refuses.
-TEST(Cli, AnalyzeDelayKeepsItsEigenproblemsBounded) {
+// The delay analysis solves dense eigenproblems of 4N + 2N·delay dimensions: beyond 416 arms
+// (4N + 2N > 2500) it refuses at once, before the reachability search.
+TEST(Cli, AnalyzeDelayRefusesMoreArmsThanItsEigenproblemsHold) {
   const std::string work = temp_dir("delay-size");
   std::filesystem::create_directories(work);
-  ASSERT_EQ(run("scenario --arms 8 --out " + work + "/strip8.txtpb").exit_code, 0);
-  const Result r = run("analyze " + work + "/strip8.txtpb --delay --json --max-neighbour-delay 1000 --motion-points 0 "
-                       "--set-points 0");
-  armada::record::Analysis analysis;
-  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(r.output, &analysis).ok()) << r.output;
-  const std::string warnings = [&] {
-    std::string all;
-    for (const std::string& w : analysis.warnings()) all += w + "\n";
-    return all;
-  }();
-  // (2500 - 4·8) / (2·8) = 154 steps.
-  EXPECT_NE(warnings.find("the neighbour-delay search stops at 154 steps, not 1000"), std::string::npos) << warnings;
-  for (const auto& rate : analysis.delay().rates()) EXPECT_LE(rate.critical_neighbour_delay_steps(), 154u);
+  ASSERT_EQ(run("scenario --arms 417 --out " + work + "/strip417.txtpb").exit_code, 0);
+  expect_refused("analyze " + work + "/strip417.txtpb --delay", "--delay handles up to 416 arms");
+  EXPECT_EQ(run("analyze " + work + "/strip417.txtpb").exit_code, 0);  // without --delay it analyses
 }
 
 }  // namespace

@@ -254,8 +254,7 @@ TEST(View, BrowserFollowsARealTimeRun) {
   std::this_thread::sleep_for(std::chrono::seconds(3));  // processes start, discover, begin ticking
   const std::string screenshot = dir + "/view.png";
   const Result page = shell("node " + js("view_check.mjs") + " --url http://127.0.0.1:" + std::to_string(port) +
-                            "/ --arms 4 --seconds 3 --samples " + dir + "/samples.json --screenshot " + screenshot +
-                            (armada::test::kSanitized ? " --min-frames-per-s 3" : ""));
+                            "/ --arms 4 --seconds 3 --samples " + dir + "/samples.json --screenshot " + screenshot);
   const int status = armada::test::wait_for(run, std::chrono::seconds(60));
   ASSERT_EQ(page.exit_code, 0) << page.output << slurp(dir + "/logs/view.log");
   EXPECT_TRUE(std::filesystem::exists(screenshot));

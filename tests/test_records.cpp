@@ -95,6 +95,27 @@ TEST(TrajectoryWriter, CellsAreExactlyWhatPrintfPrints) {
   std::filesystem::remove(path);
 }
 
+// analyze --delay's searches stop before an eigenproblem passes 2,500 dimensions.
+TEST(DelayAnalysis, SearchesStopBeforeTheEigenproblemPassesItsLimit) {
+  const DelayOptions asked{.enabled = true, .max_own_delay_steps = 10, .max_neighbour_delay_steps = 1000};
+  const DelaySearchLimits four = delay_search_limits(4, asked);
+  EXPECT_EQ(four.own_steps, 10);              // 16·11 = 176 dimensions: as asked
+  EXPECT_EQ(four.neighbour_steps, 310);       // 16 + 8·310 = 2496 <= 2500 < 16 + 8·311
+  const DelaySearchLimits eight = delay_search_limits(8, asked);
+  EXPECT_EQ(eight.neighbour_steps, 154);      // 32 + 16·154 = 2496
+  const DelaySearchLimits hundred = delay_search_limits(100, asked);
+  EXPECT_EQ(hundred.own_steps, 5);            // 400·6 = 2400 <= 2500 < 400·7
+  EXPECT_EQ(hundred.neighbour_steps, 10);     // 400 + 200·10 = 2400 (2500 - 400) / 200 = 10.5
+  const DelayOptions small{.enabled = true, .max_own_delay_steps = 2, .max_neighbour_delay_steps = 20};
+  EXPECT_EQ(delay_search_limits(4, small).neighbour_steps, 20);  // below the limit: as asked
+  EXPECT_EQ(delay_search_limits(4, small).own_steps, 2);
+  for (const int n : {2, 3, 4, 8, 32, 100, 416}) {
+    const DelaySearchLimits l = delay_search_limits(n, asked);
+    EXPECT_LE(4 * n * (l.own_steps + 1), kMaxDelayDimension) << n;
+    EXPECT_LE(4 * n + 2 * n * l.neighbour_steps, kMaxDelayDimension) << n;
+  }
+}
+
 TEST(Mcap, FileHasMagicFooterSummaryAndCrcsWhereTheSpecPutsThem) {
   const std::string path = (std::filesystem::temp_directory_path() / ("armada-mcap-" + std::to_string(::getpid()) + ".mcap")).string();
   {

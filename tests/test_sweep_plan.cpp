@@ -60,6 +60,7 @@ std::string temp_dir(const std::string& name) {
   return dir.string();
 }
 
+// Asserts the sweep file body is refused with a message containing `needle`.
 void expect_refused(const std::string& body, const std::string& needle) {
   try {
     (void)plan_of(body);
@@ -263,8 +264,6 @@ TEST(SweepPlan, BasinDrawsTheSameSeededStartsAtEveryGridPoint) {
     }
   }
 }
-
-// Asserts the sweep file body is refused with a message containing `needle`.
 
 TEST(SweepPlan, RefusesBadSweepFiles) {
   const std::string kp = "axes { parameter: \"kp\" values: [800] }\n";

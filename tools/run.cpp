@@ -102,22 +102,19 @@ class ProgressLine {
 
 int run_distributed(const RunOptions& o) {
   // Refuse bad input before starting anything.
+  // Refuse bad input before starting or writing anything.
   io::LoadedScenario scenario = io::load_scenario(o.scenario_path);
-  std::string scenario_path = o.scenario_path;
-  if (o.network.any()) {
-    // Every process reads the same file: the scenario with the command-line network options.
-    std::string text;
-    scenario = io::with_overrides(scenario, o.network, &text);
-    io::ensure_directory(o.out_dir);
-    scenario_path = o.out_dir + "/scenario.txtpb";
-    io::write_text_file(scenario_path, text);
-  }
+  // With command-line network options every process reads the same file: the scenario with them,
+  // written to OUT once every check has passed.
+  std::string overridden_text;
+  if (o.network.any()) scenario = io::with_overrides(scenario, o.network, &overridden_text);
+  const std::string scenario_path = o.network.any() ? o.out_dir + "/scenario.txtpb" : o.scenario_path;
   // The plant runs the file for --duration; the scenario with that duration is checked here (a
   // schedule change or a fault after the new end is refused, as in the file), not by the plant later.
   const io::LoadedScenario as_run = o.duration_s ? io::with_duration(scenario, *o.duration_s) : scenario;
   for (const std::string& w : as_run.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   io::check_run_length(as_run.spec, o.csv_every);
-  runtime::check_run(o, scenario.spec);
+  runtime::check_run(o, as_run.spec);
   // An explicit domain is leased too: a second run on it is refused at once, not let in to
   // destroy the first (and automatic choices skip it).
   const runtime::DomainLease lease = o.domain_id ? runtime::DomainLease(*o.domain_id, runtime::DomainLease::Exactly{})
@@ -131,7 +128,9 @@ int run_distributed(const RunOptions& o) {
                             .security_dir = o.security_dir.empty() ? "" : absolute(o.security_dir),
                             .profile = o.security_dir.empty() ? "" : absolute(o.out_dir) + "/cyclonedds-loopback.xml"};
   io::ensure_directory(o.out_dir);  // named as given when it cannot be made
-  if (!o.network.any()) {
+  if (o.network.any()) {
+    io::write_text_file(scenario_path, overridden_text);
+  } else {
     // The run directory keeps the scenario it ran (armada report reads it).
     const std::string kept = o.out_dir + "/scenario.txtpb";
     std::error_code same_error;

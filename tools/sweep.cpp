@@ -42,6 +42,7 @@ int run_sweep(const SweepOptions& o) {
     // Nothing would run: the grid is the mistake, not each point.
     throw io::ScenarioError(o.sweep_path + ": every point of the grid is refused; the first: " + runs.front().invalid);
   }
+  io::ensure_directory(o.out_dir);  // an empty --out is refused here, not taken as "/runs"
   io::ensure_directory(o.out_dir + "/runs");
 
   std::vector<bool> done(runs.size(), false);  // refused, or finished before: not run

@@ -195,6 +195,11 @@ ReachResult find_reachable_configuration(const SystemSpec& spec, const std::vect
       Eigen::SparseMatrix<double> damped = jtj;
       for (Eigen::Index j = 0; j < total; ++j) damped.coeffRef(j, j) += lambda * std::max(jtj.coeff(j, j), 1e-9);
       const Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> factor(damped);
+      if (factor.info() != Eigen::Success) {  // not positive definite in floating point: damp more
+        lambda *= 10.0;
+        if (lambda > 1e12) break;
+        continue;
+      }
       const Eigen::VectorXd delta = factor.solve(-g);
       const Eigen::VectorXd trial = theta + delta;
       const Eigen::VectorXd r_trial = residual_of(trial);

@@ -296,6 +296,12 @@ void TrajectoryWriter::write(std::int64_t step, double t_s, std::span<const core
   if (rows_.size() >= kRowBufferBytes) flush_rows();
 }
 
+DelaySearchLimits delay_search_limits(int arm_count, const DelayOptions& delay) {
+  const int n = std::max(arm_count, 1);
+  return {.own_steps = std::clamp(kMaxDelayDimension / (4 * n) - 1, 0, delay.max_own_delay_steps),
+          .neighbour_steps = std::clamp((kMaxDelayDimension - 4 * n) / (2 * n), 0, delay.max_neighbour_delay_steps)};
+}
+
 armada::record::Analysis analyze(const LoadedScenario& scenario, const DelayOptions& delay) {
   const core::SystemSpec& spec = scenario.spec;
   if (delay.enabled && 6 * spec.arm_count() > kMaxDelayDimension) {
@@ -371,8 +377,7 @@ armada::record::Analysis analyze(const LoadedScenario& scenario, const DelayOpti
     // dimensions: its memory grows with the square, its time with the cube. The searches stop
     // where it would pass kMaxDelayDimension, and say so.
     const int n = spec.arm_count();
-    const int neighbour_limit = std::min(delay.max_neighbour_delay_steps, (kMaxDelayDimension - 4 * n) / (2 * n));
-    const int own_limit = std::min(delay.max_own_delay_steps, kMaxDelayDimension / (4 * n) - 1);
+    const auto [own_limit, neighbour_limit] = delay_search_limits(n, delay);
     if (neighbour_limit < delay.max_neighbour_delay_steps) {
       a.add_warnings("the neighbour-delay search stops at " + std::to_string(neighbour_limit) + " steps, not " +
                      std::to_string(delay.max_neighbour_delay_steps) + ": with " + std::to_string(n) +

@@ -174,7 +174,7 @@ class Builder {
           fail("convergence_tolerance_m = " + core::format_number(spec.tolerance_m) +
                " m is not below a tenth of the desired distance " + core::format_number(e.distance_m) +
                " m (formation revision " + std::to_string(revision.revision) +
-               "): every run would count as converged");
+               "): a collapsed formation would count as converged");
         }
       }
     }

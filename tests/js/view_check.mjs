@@ -16,13 +16,13 @@ import { chromium } from 'playwright-core';
 
 const SAMPLE_MS = 100;
 const READY_TIMEOUT_MS = 15000;
-// The page polls /state.json at 25 Hz and draws every answer. Chromium runs at normal priority
-// beside a real-time run whose threads are SCHED_FIFO on two cores: on a quiet host it drew
-// 24.5 frames/s, on slow shared ones 11 and 7.1 (in CI), and 6.1 with the view's server built
-// with the sanitizers. The check is that the view stays live, not how fast this host draws: a
-// floor of 5 (--min-frames-per-s, 3 for a sanitized build) leaves room for such hosts and still
-// fails a page that polls at 4 Hz (2 Hz) or slower.
-const DEFAULT_MIN_FRAMES_PER_S = 5;
+// The page polls /state.json every 40 ms (25 Hz) and draws every answer: that it asks this often
+// is checked exactly (window.armadaView.poll_ms). How often it gets to draw is the host's: Chromium
+// runs at normal priority beside a real-time run whose threads are SCHED_FIFO on two cores, and
+// drew 24.5 frames/s on a quiet host, 11 on a slow shared one, 7.1 and 3.7 in CI. So the rate is
+// reported, and what fails is a page that is not live: under 1 frame/s (--min-frames-per-s).
+const MAX_POLL_MS = 40;
+const DEFAULT_MIN_FRAMES_PER_S = 1;
 // trajectory.csv prints about 9 significant digits (|x| < 10 m, |q| < 2π), so its values are
 // within 5e-8 of the doubles the plant had; 1e-6 m and 1e-6 rad stay well above that rounding
 // and well below one control step of motion while the arms move.
@@ -95,6 +95,7 @@ async function watch(args) {
     if (!response || !response.ok()) fail(`GET ${url} answered ${response ? response.status() : 'nothing'}`);
 
     const probe = () => page.evaluate(() => ({
+      poll_ms: window.armadaView ? window.armadaView.poll_ms : -1,
       frames: window.armadaView ? window.armadaView.frames : -1,
       errors: window.armadaView ? window.armadaView.errors : -1,
       rows: document.querySelectorAll('.arm-row').length,
@@ -108,6 +109,9 @@ async function watch(args) {
     }
     if (seen.frames < 0) fail(`no window.armadaView after ${READY_TIMEOUT_MS / 1000} s (is ${url} the view page?)`);
     if (seen.frames === 0) fail(`the page drew no state in ${READY_TIMEOUT_MS / 1000} s (${seen.errors} failed fetches of /state.json)`);
+    if (!(seen.poll_ms > 0 && seen.poll_ms <= MAX_POLL_MS)) {
+      fail(`the page polls every ${seen.poll_ms} ms, expected at most ${MAX_POLL_MS} (25 Hz)`);
+    }
     if (seen.rows !== arms) fail(`the page shows ${seen.rows} arm rows after ${READY_TIMEOUT_MS / 1000} s, expected ${arms}`);
 
     const samples = [];

@@ -72,6 +72,14 @@ struct DelayOptions {
   int set_points = 6;      // other points of the equilibrium set near where it settles
 };
 
+// How far the delay searches go for `arm_count` arms: as asked, but never to an eigenproblem over
+// kMaxDelayDimension (own delay d: 4N(d + 1) dimensions; neighbour delay d: 4N + 2N·d).
+struct DelaySearchLimits {
+  int own_steps;
+  int neighbour_steps;
+};
+[[nodiscard]] DelaySearchLimits delay_search_limits(int arm_count, const DelayOptions& delay);
+
 [[nodiscard]] armada::record::Analysis analyze(const LoadedScenario& scenario, const DelayOptions& delay = {});
 
 // A short human summary of a run for the terminal.

@@ -75,7 +75,7 @@ struct Choice {
   }
   // Unset unless given: a parent passes it on only then, and the child's default applies.
   CLI::Option* add_to(CLI::App& app, std::optional<std::string>& value) const {
-    return app.add_option(std::string(name), value, std::string(help))
+    return app.add_option(std::string(name), value, std::string(help) + " (default " + std::string(default_value) + ")")
         ->check(CLI::IsMember(std::vector<std::string>(values.begin(), values.end())));
   }
   [[nodiscard]] std::vector<std::string> arg(const std::string& value) const { return {std::string(name), value}; }
