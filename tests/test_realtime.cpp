@@ -49,7 +49,11 @@ TEST(Realtime, Case1ConvergesWithSaneTiming) {
   // loops. Where the host itself wakes threads late, no program keeps those deadlines, and the
   // bounds add what the probe saw: 2 x its late fraction, since each tick four agents answer on
   // two CPUs where the probe's one token does (measured on a noisy host: armada's late fraction
-  // 0.9-1.1 x the probe's), and 1.5 x its late timer wake-ups, which the plant's tick meets alike.
+  // 0.8-1.1 x the probe's), and 3 x its late timer wake-ups: the plant's tick meets those alike,
+  // and, at the agents' priority where the probe is above them, also waits behind their backlog
+  // when a stalled vCPU resumes (measured: 0.6-1.6 x the probe's, 2.3 x in a CI run where the
+  // probe saw 124). A regression of the kind these bounds are for (a spin at SCHED_FIFO, a lost
+  // wake-up) costs tens of percent of the ticks, far above them.
   // A probe that could not run above armada measures armada's own load, so it allows nothing; a
   // host that misses over 5 % of deadlines by itself cannot test real time, and says so.
   // Under AddressSanitizer every step's work (the agents' commands, DDS's copies) is 2-3 x slower,
@@ -69,7 +73,7 @@ TEST(Realtime, Case1ConvergesWithSaneTiming) {
   EXPECT_LT(missed, allowed_missed) << (fifo ? "at SCHED_FIFO; " : "at normal priority; ") << floor.describe();
   const std::uint64_t quiet_overruns = kSanitized ? 60u : 20u;
   const std::uint64_t allowed_overruns =
-      (fifo ? quiet_overruns : 400u) + (floor_measured ? floor.late_over_period_in(t.ticks()) * 3 / 2 : 0u);
+      (fifo ? quiet_overruns : 400u) + (floor_measured ? floor.late_over_period_in(t.ticks()) * 3 : 0u);
   EXPECT_LT(t.tick_overruns(), allowed_overruns) << floor.describe();  // quiet host: ≤ 0.1 % / 2 % of ticks
   std::cout << floor.describe() << "; armada: " << missed * 100 << " % of commands late, " << t.tick_overruns()
             << " overruns\n";
