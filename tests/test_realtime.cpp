@@ -49,7 +49,7 @@ TEST(Realtime, Case1ConvergesWithSaneTiming) {
   // loops. Where the host itself wakes threads late, no program keeps those deadlines, and the
   // bounds add what the probe saw: 2 x its late fraction, since each tick four agents answer on
   // two CPUs where the probe's one token does (measured on a noisy host: armada's late fraction
-  // 0.8-1.1 x the probe's), and 3 x its late timer wake-ups: the plant's tick meets those alike,
+  // 0.7-2.0 x the probe's, docs/performance.md), and 3 x its late timer wake-ups: the plant's tick meets those alike,
   // and, at the agents' priority where the probe is above them, also waits behind their backlog
   // when a stalled vCPU resumes (measured: 0.6-1.6 x the probe's, 2.3 x in a CI run where the
   // probe saw 124). A regression of the kind these bounds are for (a spin at SCHED_FIFO, a lost
