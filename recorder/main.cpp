@@ -271,7 +271,8 @@ int main(int argc, char** argv) {
       {.program = "armada record",
        .about = "armada record: writes record.mcap of a distributed run from what crosses DDS (subscribes only).",
        .log_name = [] { return std::string("recorder"); },
-       .in_the_loop = false},  // an observer: never above the loop
+       .in_the_loop = false,  // an observer: never above the loop
+       .keeps_up_in_lockstep = true},
       [&](CLI::App& app) { app.add_option("--out", out, "MCAP file to write")->capture_default_str(); },
       [&](const armada::runtime::CommonOptions& common, armada::dds::ShutdownSignal& shutdown) {
         const armada::io::LoadedScenario scenario =

@@ -12,6 +12,8 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <pthread.h>
+#include <sched.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -19,6 +21,7 @@
 #include "armada/runtime/launcher.hpp"
 #include "armada/runtime/options.hpp"
 #include "armada/runtime/process.hpp"
+#include "armada/runtime/realtime.hpp"
 
 namespace armada::runtime {
 namespace {
@@ -308,6 +311,34 @@ Child ended(const std::string& name, int status, bool killed_by_fault = false) {
   c.status = status;
   c.killed_by_fault = killed_by_fault;
   return c;
+}
+
+// armada run may run at SCHED_FIFO (it carries out the faults); the coordinator, recorder and
+// view it starts must not inherit that, so each child starts at normal scheduling.
+TEST(Supervision, ChildrenStartAtNormalSchedulingWhateverTheLauncherRunsAt) {
+  if (const auto refusal = realtime_refusal(10)) GTEST_SKIP() << *refusal;
+  const std::string log = ::testing::TempDir() + "armada-child-policy.log";
+  pid_t pid = -1;
+  int launcher_policy = -1;
+  std::thread launcher([&] {  // a thread of its own, so the test process keeps its scheduling
+    sched_param fifo{};
+    fifo.sched_priority = 10;
+    ASSERT_EQ(pthread_setschedparam(pthread_self(), SCHED_FIFO, &fifo), 0);
+    launcher_policy = sched_getscheduler(0);
+    // Field 41 of /proc/PID/stat is the scheduling policy (0 = SCHED_OTHER, 1 = SCHED_FIFO).
+    pid = start_child({.binary = "/bin/sh", .args = {"-c", "cut -d' ' -f41 /proc/$$/stat"}, .env = {},
+                       .log_path = log, .append_log = false});
+  });
+  launcher.join();
+  ASSERT_EQ(launcher_policy, SCHED_FIFO);
+  ASSERT_GT(pid, 0);
+  int status = 0;
+  ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+  std::ifstream in(log);
+  std::string policy;
+  in >> policy;
+  EXPECT_EQ(policy, "0");
 }
 
 TEST(Supervision, HowEachEndCounts) {

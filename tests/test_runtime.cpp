@@ -19,6 +19,7 @@
 #include "armada/runtime/adapters.hpp"
 #include "armada/runtime/domain_lease.hpp"
 #include "armada/runtime/plant_presence.hpp"
+#include "armada/runtime/process.hpp"
 #include "armada/runtime/rejections.hpp"
 #include "armada/runtime/scenario_check.hpp"
 #include "armada/runtime/realtime.hpp"
@@ -50,6 +51,22 @@ TEST(Scheduling, PriorityZeroChangesNothing) {
   EXPECT_FALSE(r.memory_locked);
   EXPECT_TRUE(r.problem.empty()) << r.problem;
   EXPECT_EQ(sched_getscheduler(0), before);
+}
+
+TEST(Scheduling, EachModeHasItsDefaultPriorityAndAnExplicitOneWins) {
+  CommonOptions options;  // --rt-priority not given: the sentinel -1
+  options.mode_name = "realtime";
+  EXPECT_EQ(effective_rt_priority(options), kDefaultRealtimePriority);
+  options.mode_name = "lockstep";
+  EXPECT_EQ(effective_rt_priority(options), kDefaultLockstepPriority);
+  // A lockstep run on the same host must never take the CPU from a real-time one.
+  EXPECT_GT(kDefaultLockstepPriority, 0);
+  EXPECT_LT(kDefaultLockstepPriority, kDefaultRealtimePriority);
+  options.rt_priority = 0;
+  EXPECT_EQ(effective_rt_priority(options), 0);
+  options.rt_priority = 7;
+  options.mode_name = "realtime";
+  EXPECT_EQ(effective_rt_priority(options), 7);
 }
 
 TEST(Scheduling, AnImpossiblePriorityIsRefusedInOneLine) {
@@ -85,6 +102,34 @@ TEST(Scheduling, CycloneRunsItsThreadsAtThePriorityTheOverlayGives) {
   const DomainLease lease(1 + static_cast<int>(::getpid() % 200));
   dds::Participant participant(lease.domain_id(), dds::loopback_config() + "," + thread_scheduling_xml(10));
   EXPECT_GT(participant.handle(), 0);
+}
+
+TEST(Scheduling, TheOverlayAddsToAProfileGivenInCycloneddsUri) {
+  // A host's profile comes in CYCLONEDDS_URI (multi-host, DDS Security, the systemd units); the
+  // real-time overlay is added to it. Cyclone does not expand "${CYCLONEDDS_URI}" in the list
+  // dds_create_domain is given, so such a process could not start at SCHED_FIFO until the value
+  // itself went in.
+  if (const auto refusal = realtime_refusal(10)) GTEST_SKIP() << *refusal;
+  const std::string profile = ::testing::TempDir() + "armada-overlay-profile.xml";
+  std::ofstream(profile) << dds::loopback_config();
+  const char* before = std::getenv("CYCLONEDDS_URI");
+  const std::optional<std::string> saved = before ? std::optional<std::string>(before) : std::nullopt;
+  ::setenv("CYCLONEDDS_URI", ("file://" + profile).c_str(), 1);
+  dds::set_config_overlay(thread_scheduling_xml(10));
+  const std::optional<std::string> config = dds::default_config();
+  ASSERT_TRUE(config.has_value());
+  EXPECT_EQ(config->find("${"), std::string::npos) << *config;
+  {
+    const DomainLease lease(1 + static_cast<int>(::getpid() % 200));
+    dds::Participant participant(lease.domain_id());
+    EXPECT_GT(participant.handle(), 0);
+  }
+  dds::set_config_overlay("");
+  if (saved) {
+    ::setenv("CYCLONEDDS_URI", saved->c_str(), 1);
+  } else {
+    ::unsetenv("CYCLONEDDS_URI");
+  }
 }
 
 TEST(WatchTopic, SamplesEveryTwentyMillisecondsOfSimulatedTime) {

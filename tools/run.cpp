@@ -157,9 +157,18 @@ int run_distributed(const RunOptions& o) {
   as_child.mode_name = o.mode;
   as_child.rt_priority = o.rt_priority;
   const int rt_priority = runtime::effective_rt_priority(as_child);
-  if (rt_priority > 0 && !o.quiet) {
+  if (rt_priority > 0) {
     if (const auto refusal = runtime::realtime_refusal(rt_priority)) {
-      std::fprintf(stderr, "armada run: %s: the plant and agents run at normal priority\n", refusal->c_str());
+      if (!o.quiet) {
+        std::fprintf(stderr, "armada run: %s: the plant and agents run at normal priority%s\n", refusal->c_str(),
+                     as_child.mode() == runtime::Mode::kLockstep ? " (lockstep keeps its result, only slower)" : "");
+      }
+    } else {
+      // This process carries out the scenario's faults when the plant's heartbeat reaches their
+      // time; below the loop's priority it waits for a CPU while the loop runs on, and a kill at
+      // 3.0 s landed at 3.45 s. It mostly sleeps, so at the loop's priority it costs nothing;
+      // its children start at normal scheduling (start_child) and take their own.
+      (void)runtime::apply_scheduling({.priority = rt_priority, .cpus = {}, .lock_memory = false});
     }
   }
   if (!layout.profile.empty()) io::write_text_file(layout.profile, dds::loopback_config());

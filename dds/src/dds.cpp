@@ -165,8 +165,10 @@ std::optional<std::string> default_config() {
   const char* uri = std::getenv("CYCLONEDDS_URI");
   if (uri != nullptr && uri[0] != '\0') {
     if (overlay.empty()) return std::nullopt;
-    // dds_create_domain reads no environment of its own; Cyclone expands the reference.
-    return "${CYCLONEDDS_URI}," + overlay;
+    // dds_create_domain reads no environment of its own and does not expand "${CYCLONEDDS_URI}"
+    // in the list it is given ("can't open configuration file ${CYCLONEDDS_URI}"), so the
+    // variable's value goes in as it is: a list of file URIs and XML, to which the overlay adds.
+    return std::string(uri) + "," + overlay;
   }
   return overlay.empty() ? loopback_config() : loopback_config() + "," + overlay;
 }

@@ -7,6 +7,7 @@
 #include <stdexcept>
 
 #include <fcntl.h>
+#include <sched.h>
 #include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -45,6 +46,10 @@ pid_t start_child(const ChildSpec& spec) {
     sigset_t none;
     sigemptyset(&none);
     ::sigprocmask(SIG_SETMASK, &none, nullptr);
+    // Every child starts at normal scheduling and takes its own (--rt-priority): the launcher
+    // may run at SCHED_FIFO, and the coordinator, recorder and view must not inherit that.
+    const sched_param normal{};
+    ::sched_setscheduler(0, SCHED_OTHER, &normal);
     const int fd = spec.log_path.empty() ? -1 : ::open(spec.log_path.c_str(), flags, 0644);
     if (fd >= 0) {
       ::dup2(fd, STDOUT_FILENO);

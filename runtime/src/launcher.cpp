@@ -124,7 +124,10 @@ std::vector<ChildPlan> plan_children(const RunOptions& o, const core::SystemSpec
   for (const core::ArmSpec& arm : spec.arms) agent_env.push_back(env_of("agent-" + std::to_string(arm.id)));
 
   std::vector<ChildPlan> plans;
-  if (o.record) plans.push_back(child("recorder", "armada-recorder", "recorder", with({"--out", layout.out_dir + "/record.mcap"}), {}));
+  std::vector<std::string> recorder = {"--out", layout.out_dir + "/record.mcap"};
+  // In lockstep the recorder keeps the loop's pace at the loop's priority (ProcessInfo).
+  if (o.rt_priority >= 0 && o.mode == "lockstep") append(recorder, options::kRtPriority.arg(o.rt_priority));
+  if (o.record) plans.push_back(child("recorder", "armada-recorder", "recorder", with(recorder), {}));
   if (o.view) plans.push_back(child("view", "armada-view", "view", with({"--port", std::to_string(o.view_port)}), {}));
   plans.push_back(child("coordinator", "armada-coordinator", "coordinator", common, coordinator_env));
 

@@ -42,7 +42,7 @@ void add_common_options(CLI::App& app, CommonOptions& options) {
 
 int effective_rt_priority(const CommonOptions& options) {
   if (options.rt_priority >= 0) return options.rt_priority;
-  return options.mode() == Mode::kRealtime ? kDefaultRealtimePriority : 0;
+  return options.mode() == Mode::kRealtime ? kDefaultRealtimePriority : kDefaultLockstepPriority;
 }
 
 void apply_scheduling(const CommonOptions& options) {
@@ -163,7 +163,9 @@ int process_main(int argc, char** argv, const ProcessInfo& info, const std::func
   if (add_options) add_options(app);
   return run_process(app, argc, argv, info.program, [&] {
     setup_logging(info.log_name(), common.log_level);
-    if (!info.in_the_loop && common.rt_priority < 0) common.rt_priority = 0;
+    const bool takes_the_loop_priority =
+        info.in_the_loop || (info.keeps_up_in_lockstep && common.mode() == Mode::kLockstep);
+    if (!takes_the_loop_priority && common.rt_priority < 0) common.rt_priority = 0;
     apply_scheduling(common);
     return body(common, shutdown);
   });

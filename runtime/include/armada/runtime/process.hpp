@@ -30,8 +30,12 @@ void add_common_options(CLI::App& app, CommonOptions& options);
 
 // The real-time priority a mode runs at unless told otherwise: real time holds deadlines at
 // SCHED_FIFO 50 (ros2_control's default; above the kernel's threaded IRQs' 50 would starve
-// them); lockstep does not need it.
+// them). Lockstep has no deadlines, but at SCHED_FIFO each woken thread runs at once instead of
+// waiting for the scheduler's fair share: Case 1 runs 15 % faster, 32 arms 30 % (measured side
+// by side, docs/performance.md). It sits at 40, below real time's 50, so a lockstep run never
+// competes with a real-time one on the same host.
 inline constexpr int kDefaultRealtimePriority = 50;
+inline constexpr int kDefaultLockstepPriority = 40;
 [[nodiscard]] int effective_rt_priority(const CommonOptions& options);
 
 // Applies --rt-priority / --cpu-affinity to this process (before any DDS entity exists) and
@@ -75,10 +79,14 @@ struct ProcessInfo {
   std::string program;  // in error lines: "armada-plant"
   std::string about;    // the first line of --help
   std::function<std::string()> log_name;  // "plant"; a function, since an agent names its arms
-  // The plant and agents take real-time scheduling by default in realtime mode; every other
+  // The plant and agents take real-time scheduling by default (the mode's priority); every other
   // process runs at normal priority unless --rt-priority says otherwise, so it never competes
   // with the step threads.
   bool in_the_loop = false;
+  // The recorder in lockstep: it must take every sample of a run that goes as fast as the loop
+  // can, and below the loop's priority it falls behind and loses them (a reliable writer keeps
+  // only its last sample), so there it takes the loop's priority. In real time it stays below.
+  bool keeps_up_in_lockstep = false;
 };
 
 // The whole start of a process's main: the shutdown signal first (its mask must reach
