@@ -117,8 +117,8 @@ class Agent {
   }
 
   // Every caller takes the formation too: the waitset triggers while any attached reader has
-  // data not yet taken, so a loop that left the formation in its reader would spin, and in real
-  // time, at SCHED_FIFO, hold a core from the running arms' threads for the whole start-up.
+  // data not yet taken, so a loop that left the formation in its reader would spin, and at
+  // SCHED_FIFO hold a core from the running arms' threads for the whole start-up.
   void pump(dds_duration_t wait) {
     (void)node_.waitset.wait(wait);
     node_.pump_status();

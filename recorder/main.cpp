@@ -178,7 +178,7 @@ class Recorder {
         links_.observe(w.arm_id, static_cast<std::int64_t>(w.step), ages, changes);
         for (tm::Event& e : changes) {
           e.set_stamp_ns(w.stamp_ns);
-          record_.write(e);
+          write_in_order(e, events_t_s_);
         }
       });
     }
@@ -202,7 +202,7 @@ class Recorder {
     while (next_event_ < scheduled_.size() && scheduled_[next_event_].t_s() <= plant_t_s_) {
       tm::Event e = scheduled_[next_event_++];
       e.set_stamp_ns(wall_ns());
-      record_.write(e);
+      write_in_order(e, events_t_s_);
     }
   }
 
@@ -230,14 +230,26 @@ class Recorder {
     m.set_host(std::string(s.host, strnlen(s.host, sizeof s.host)));
     m.set_t_s(t);
     m.set_stamp_ns(s.stamp_ns);
-    record_.write(m);
+    write_in_order(m, status_t_s_);
     tm::Event e;
     e.set_t_s(t);
     e.set_kind("process");
     e.set_subject(runtime::role_name(s.role, s.arm_id));
     e.set_text(runtime::role_name(s.role, s.arm_id) + " " + runtime::state_name(s.state) + (text.empty() ? "" : ": " + text));
     e.set_stamp_ns(s.stamp_ns);
-    record_.write(e);
+    write_in_order(e, events_t_s_);
+  }
+
+  // The status and events channels gather what several processes said in the order it was heard,
+  // not in step order (an agent's DONE of step 1980 came after the plant's of step 2000), and a
+  // record's channel runs forward in log time, as players stream it. So what is heard late is
+  // shown when it was heard: at the time its channel has reached (a status's step still says
+  // when it was said).
+  template <typename Message>
+  void write_in_order(Message& m, double& channel_t_s) {
+    channel_t_s = std::max(channel_t_s, m.t_s());
+    m.set_t_s(channel_t_s);
+    record_.write(m);
   }
 
   const core::SystemSpec& spec_;
@@ -256,6 +268,8 @@ class Recorder {
   io::LinkEvents links_{spec_};
   std::map<std::tuple<std::uint32_t, std::uint32_t, std::uint64_t>, std::tuple<std::uint32_t, std::string>> last_status_;
   double plant_t_s_ = 0.0;
+  double status_t_s_ = 0.0;  // the latest log time of each channel write_in_order keeps forward
+  double events_t_s_ = 0.0;
   bool plant_seen_ = false;
   bool plant_finished_ = false;
   std::uint64_t rejected_ = 0;

@@ -148,8 +148,8 @@ TEST_F(Distributed, DuplicateAgentIdIsRefused) {
 
 // The start-up waits (the plant's for another plant and for its peers, the agent's for a
 // duplicate and for the formation) block on the waitset. A loop that left the coordinator's
-// formation in its reader spun instead, a core for a second per process; in real time, at
-// SCHED_FIFO, a restarted agent's spin kept the running arms' threads off that core long enough
+// formation in its reader spun instead, a core for a second per process; at SCHED_FIFO
+// (real time, as the test showed first, and now lockstep too), a restarted agent's spin kept the running arms' threads off that core long enough
 // for the plant's watchdog to engage on arms whose agents never left.
 TEST_F(Distributed, StartUpWaitsBlockInsteadOfSpinning) {
   const std::string dir = fresh_dir("start-up-cpu");

@@ -182,6 +182,24 @@ TEST(Launcher, WhatWasGivenReachesTheChildrenThatUseIt) {
   EXPECT_EQ(common_options.rt_priority, 0);
 }
 
+// The recorder keeps the loop's pace in lockstep at the loop's priority: an explicit one reaches
+// it there, never in real time (where it stays below the loop).
+TEST(Launcher, TheRecorderGetsAnExplicitPriorityInLockstepOnly) {
+  const auto recorder_args = [](const Args& given) {
+    const std::vector<ChildPlan> plans = plan_children(parse_run(given), three_arms(), layout_for_tests());
+    return plan_named(plans, "recorder").spec.args;
+  };
+  const Args common = {"s.txtpb", "--domain", "7", "--mode", "lockstep", "--start-timeout", "20"};
+  EXPECT_EQ(recorder_args({"s.txtpb", "--record"}), concat(common, {"--out", "o/record.mcap"}));
+  EXPECT_EQ(recorder_args({"s.txtpb", "--record", "--rt-priority", "30"}),
+            concat(common, {"--out", "o/record.mcap", "--rt-priority", "30"}));
+  EXPECT_EQ(recorder_args({"s.txtpb", "--record", "--rt-priority", "0"}),
+            concat(common, {"--out", "o/record.mcap", "--rt-priority", "0"}));
+  const Args realtime = {"s.txtpb", "--domain", "7", "--mode", "realtime", "--start-timeout", "20"};
+  EXPECT_EQ(recorder_args({"s.txtpb", "--mode", "realtime", "--record", "--rt-priority", "30"}),
+            concat(realtime, {"--out", "o/record.mcap"}));
+}
+
 TEST(Launcher, RefusalsAreOneLineBadInput) {
   core::SystemSpec spec = three_arms();
   RunOptions o;

@@ -2,7 +2,9 @@
 // DDS profile overlay, and readers whose listeners deliver on Cyclone's thread.
 #include <algorithm>
 #include <atomic>
+#include <cstdio>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <limits>
 #include <chrono>
@@ -69,6 +71,19 @@ TEST(Scheduling, EachModeHasItsDefaultPriorityAndAnExplicitOneWins) {
   EXPECT_EQ(effective_rt_priority(options), 7);
 }
 
+TEST(Scheduling, TheLoopsProcessesTakeTheModesPriorityTheRecorderInLockstepOnly) {
+  const ProcessInfo plant{.program = "armada-plant", .about = "", .log_name = {}, .in_the_loop = true};
+  const ProcessInfo recorder{
+      .program = "armada record", .about = "", .log_name = {}, .in_the_loop = false, .keeps_up_in_lockstep = true};
+  const ProcessInfo coordinator{.program = "armada-coordinator", .about = "", .log_name = {}};
+  EXPECT_TRUE(takes_the_loop_priority(plant, Mode::kLockstep));
+  EXPECT_TRUE(takes_the_loop_priority(plant, Mode::kRealtime));
+  EXPECT_TRUE(takes_the_loop_priority(recorder, Mode::kLockstep));
+  EXPECT_FALSE(takes_the_loop_priority(recorder, Mode::kRealtime));  // an observer below a real-time loop
+  EXPECT_FALSE(takes_the_loop_priority(coordinator, Mode::kLockstep));
+  EXPECT_FALSE(takes_the_loop_priority(coordinator, Mode::kRealtime));
+}
+
 TEST(Scheduling, AnImpossiblePriorityIsRefusedInOneLine) {
   const auto refusal = realtime_refusal(200);
   ASSERT_TRUE(refusal.has_value());
@@ -104,32 +119,47 @@ TEST(Scheduling, CycloneRunsItsThreadsAtThePriorityTheOverlayGives) {
   EXPECT_GT(participant.handle(), 0);
 }
 
+// Restores CYCLONEDDS_URI and the config overlay, and removes the profile, however the test ends.
+class ProfileInCycloneddsUri {
+ public:
+  explicit ProfileInCycloneddsUri(const std::string& path) : path_(path) {
+    if (const char* before = std::getenv("CYCLONEDDS_URI")) saved_ = before;
+    std::ofstream(path_) << dds::loopback_config();
+    ::setenv("CYCLONEDDS_URI", ("file://" + path_).c_str(), 1);
+  }
+  ~ProfileInCycloneddsUri() {
+    dds::set_config_overlay("");
+    if (saved_) {
+      ::setenv("CYCLONEDDS_URI", saved_->c_str(), 1);
+    } else {
+      ::unsetenv("CYCLONEDDS_URI");
+    }
+    std::remove(path_.c_str());
+  }
+  ProfileInCycloneddsUri(const ProfileInCycloneddsUri&) = delete;
+  ProfileInCycloneddsUri& operator=(const ProfileInCycloneddsUri&) = delete;
+
+ private:
+  std::string path_;
+  std::optional<std::string> saved_;
+};
+
 TEST(Scheduling, TheOverlayAddsToAProfileGivenInCycloneddsUri) {
   // A host's profile comes in CYCLONEDDS_URI (multi-host, DDS Security, the systemd units); the
   // real-time overlay is added to it. Cyclone does not expand "${CYCLONEDDS_URI}" in the list
   // dds_create_domain is given, so such a process could not start at SCHED_FIFO until the value
-  // itself went in.
-  if (const auto refusal = realtime_refusal(10)) GTEST_SKIP() << *refusal;
-  const std::string profile = ::testing::TempDir() + "armada-overlay-profile.xml";
-  std::ofstream(profile) << dds::loopback_config();
-  const char* before = std::getenv("CYCLONEDDS_URI");
-  const std::optional<std::string> saved = before ? std::optional<std::string>(before) : std::nullopt;
-  ::setenv("CYCLONEDDS_URI", ("file://" + profile).c_str(), 1);
-  dds::set_config_overlay(thread_scheduling_xml(10));
+  // itself went in. The overlay here asks for default scheduling: it needs no privilege.
+  const ProfileInCycloneddsUri profile(::testing::TempDir() + "armada-overlay-profile.xml");
+  dds::set_config_overlay(
+      "<CycloneDDS xmlns=\"https://cdds.io/config\"><Domain id=\"any\"><Threads><Thread Name=\"tev\"><Scheduling>"
+      "<Class>default</Class></Scheduling></Thread></Threads></Domain></CycloneDDS>");
   const std::optional<std::string> config = dds::default_config();
   ASSERT_TRUE(config.has_value());
   EXPECT_EQ(config->find("${"), std::string::npos) << *config;
-  {
-    const DomainLease lease(1 + static_cast<int>(::getpid() % 200));
-    dds::Participant participant(lease.domain_id());
-    EXPECT_GT(participant.handle(), 0);
-  }
-  dds::set_config_overlay("");
-  if (saved) {
-    ::setenv("CYCLONEDDS_URI", saved->c_str(), 1);
-  } else {
-    ::unsetenv("CYCLONEDDS_URI");
-  }
+  EXPECT_EQ(config->rfind("file://", 0), 0u) << *config;
+  const DomainLease lease(1 + static_cast<int>(::getpid() % 200));
+  dds::Participant participant(lease.domain_id());  // throws, naming dds_create_domain, if refused
+  EXPECT_GT(participant.handle(), 0);
 }
 
 TEST(WatchTopic, SamplesEveryTwentyMillisecondsOfSimulatedTime) {

@@ -158,16 +158,19 @@ int run_distributed(const RunOptions& o) {
   as_child.rt_priority = o.rt_priority;
   const int rt_priority = runtime::effective_rt_priority(as_child);
   if (rt_priority > 0) {
+    const bool lockstep = as_child.mode() == runtime::Mode::kLockstep;
     if (const auto refusal = runtime::realtime_refusal(rt_priority)) {
       if (!o.quiet) {
         std::fprintf(stderr, "armada run: %s: the plant and agents run at normal priority%s\n", refusal->c_str(),
-                     as_child.mode() == runtime::Mode::kLockstep ? " (lockstep keeps its result, only slower)" : "");
+                     lockstep ? " (lockstep keeps its result, only slower)" : "");
       }
-    } else {
+    } else if (lockstep) {
       // This process carries out the scenario's faults when the plant's heartbeat reaches their
-      // time; below the loop's priority it waits for a CPU while the loop runs on, and a kill at
-      // 3.0 s landed at 3.45 s. It mostly sleeps, so at the loop's priority it costs nothing;
-      // its children start at normal scheduling (start_child) and take their own.
+      // time; below a lockstep loop at SCHED_FIFO it waited for a CPU while the loop ran on, and
+      // a kill due at 3.0 s landed at 3.45 s. It mostly sleeps; its children start at normal
+      // scheduling (start_child) and take their own. In real time the loop keeps its wall-clock
+      // pace whatever this process does, and the loop's threads must not share their priority
+      // with its progress line, so there it stays at normal priority.
       (void)runtime::apply_scheduling({.priority = rt_priority, .cpus = {}, .lock_memory = false});
     }
   }

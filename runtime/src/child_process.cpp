@@ -38,6 +38,7 @@ pid_t start_child(const ChildSpec& spec) {
   const std::string exec_failed = "cannot start " + spec.binary + "\n";
   const int flags = O_WRONLY | O_CREAT | O_CLOEXEC | (spec.append_log ? O_APPEND : O_TRUNC);
   const pid_t parent = ::getpid();
+  const int inherited_policy = ::sched_getscheduler(0);  // the forking thread's, which the child gets
   const pid_t pid = ::fork();
   if (pid < 0) throw std::runtime_error("fork failed: " + std::string(std::strerror(errno)));
   if (pid == 0) {
@@ -46,10 +47,13 @@ pid_t start_child(const ChildSpec& spec) {
     sigset_t none;
     sigemptyset(&none);
     ::sigprocmask(SIG_SETMASK, &none, nullptr);
-    // Every child starts at normal scheduling and takes its own (--rt-priority): the launcher
-    // may run at SCHED_FIFO, and the coordinator, recorder and view must not inherit that.
-    const sched_param normal{};
-    ::sched_setscheduler(0, SCHED_OTHER, &normal);
+    // A child of a launcher at a real-time policy starts at normal scheduling and takes its own
+    // (--rt-priority): the coordinator, recorder and view must not inherit SCHED_FIFO. Any other
+    // policy (a user's SCHED_BATCH or SCHED_IDLE) is passed on as it is.
+    if (inherited_policy == SCHED_FIFO || inherited_policy == SCHED_RR) {
+      const sched_param normal{};
+      ::sched_setscheduler(0, SCHED_OTHER, &normal);
+    }
     const int fd = spec.log_path.empty() ? -1 : ::open(spec.log_path.c_str(), flags, 0644);
     if (fd >= 0) {
       ::dup2(fd, STDOUT_FILENO);

@@ -40,14 +40,19 @@ void add_common_options(CLI::App& app, CommonOptions& options) {
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "off"}));
 }
 
+bool takes_the_loop_priority(const ProcessInfo& info, Mode mode) {
+  return info.in_the_loop || (info.keeps_up_in_lockstep && mode == Mode::kLockstep);
+}
+
 int effective_rt_priority(const CommonOptions& options) {
   if (options.rt_priority >= 0) return options.rt_priority;
   return options.mode() == Mode::kRealtime ? kDefaultRealtimePriority : kDefaultLockstepPriority;
 }
 
-void apply_scheduling(const CommonOptions& options) {
+void apply_scheduling(const CommonOptions& options, bool lock_memory) {
   SchedulingRequest request;
   request.priority = effective_rt_priority(options);
+  request.lock_memory = lock_memory;
   if (!options.cpu_affinity.empty()) request.cpus = parse_cpu_list(options.cpu_affinity);
   const SchedulingResult result = apply_scheduling(request);
   if (!result.problem.empty()) {
@@ -163,10 +168,8 @@ int process_main(int argc, char** argv, const ProcessInfo& info, const std::func
   if (add_options) add_options(app);
   return run_process(app, argc, argv, info.program, [&] {
     setup_logging(info.log_name(), common.log_level);
-    const bool takes_the_loop_priority =
-        info.in_the_loop || (info.keeps_up_in_lockstep && common.mode() == Mode::kLockstep);
-    if (!takes_the_loop_priority && common.rt_priority < 0) common.rt_priority = 0;
-    apply_scheduling(common);
+    if (!takes_the_loop_priority(info, common.mode()) && common.rt_priority < 0) common.rt_priority = 0;
+    apply_scheduling(common, info.in_the_loop);
     return body(common, shutdown);
   });
 }

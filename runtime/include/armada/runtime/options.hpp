@@ -125,7 +125,8 @@ inline constexpr Number<int> kRtPriority{
     .show_default = false,
     .bounds = {.kind = Bounds::Kind::kIn, .low = 0, .high = 98},
     .help = "SCHED_FIFO priority of the plant's and agents' step and DDS threads, memory locked; 0 = normal "
-            "scheduling; default (where permitted) 50 in realtime, 40 in lockstep (below any real-time run)"};
+            "scheduling; default for the plant and agents (where permitted) 50 in realtime, 40 in lockstep (below any "
+            "real-time run), for the recorder 40 in lockstep, for other processes 0"};
 
 inline constexpr Number<double> kStartTimeout{
     .name = "--start-timeout",

@@ -31,7 +31,7 @@ void add_common_options(CLI::App& app, CommonOptions& options);
 // The real-time priority a mode runs at unless told otherwise: real time holds deadlines at
 // SCHED_FIFO 50 (ros2_control's default; above the kernel's threaded IRQs' 50 would starve
 // them). Lockstep has no deadlines, but at SCHED_FIFO each woken thread runs at once instead of
-// waiting for the scheduler's fair share: Case 1 runs 15 % faster, 32 arms 30 % (measured side
+// waiting for the scheduler's fair share: Case 1 ran 35 % faster, 32 arms 21 % (measured side
 // by side, docs/performance.md). It sits at 40, below real time's 50, so a lockstep run never
 // competes with a real-time one on the same host.
 inline constexpr int kDefaultRealtimePriority = 50;
@@ -39,8 +39,10 @@ inline constexpr int kDefaultLockstepPriority = 40;
 [[nodiscard]] int effective_rt_priority(const CommonOptions& options);
 
 // Applies --rt-priority / --cpu-affinity to this process (before any DDS entity exists) and
-// logs what is in force, or in one warning line why real-time scheduling is not.
-void apply_scheduling(const CommonOptions& options);
+// logs what is in force, or in one warning line why real-time scheduling is not. Memory is
+// locked with real-time priority only where lock_memory says (the loop's processes: a process
+// whose memory grows through a run, the recorder, would fail mid-run at RLIMIT_MEMLOCK).
+void apply_scheduling(const CommonOptions& options, bool lock_memory = true);
 
 // stderr logger named after the process ("agent 3"); level one of trace..off.
 void setup_logging(const std::string& name, const std::string& level);
@@ -88,6 +90,10 @@ struct ProcessInfo {
   // only its last sample), so there it takes the loop's priority. In real time it stays below.
   bool keeps_up_in_lockstep = false;
 };
+
+// Whether a process without --rt-priority takes its mode's priority (effective_rt_priority)
+// rather than normal scheduling.
+[[nodiscard]] bool takes_the_loop_priority(const ProcessInfo& info, Mode mode);
 
 // The whole start of a process's main: the shutdown signal first (its mask must reach
 // Cyclone's threads), the common options and then add_options's, parsing (run_process's
