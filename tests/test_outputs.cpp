@@ -19,6 +19,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include "armada/runtime/realtime.hpp"
 #include "process_helpers.hpp"
 
 namespace {
@@ -113,12 +114,15 @@ TEST(Record, EventsAndRevisionsAreRecorded) {
 
 // The distributed run's recorder hears every step of every arm over DDS, and in lockstep what
 // it heard is exactly what the simulator computed (the same channels, the same numbers).
-TEST(Record, LockstepRunRecordEqualsSimRecord) {
+void expect_lockstep_record_equals_sim(const std::string& name, const std::string& run_options,
+                                       std::string* run_dir = nullptr) {
   require_js_tools();
-  const std::string sim = fresh_dir("record-lockstep-sim");
-  const std::string run = fresh_dir("record-lockstep-run");
+  const std::string sim = fresh_dir(name + "-sim");
+  const std::string run = fresh_dir(name + "-run");
+  if (run_dir != nullptr) *run_dir = run;
   ASSERT_EQ(armada("sim " + scenario_file("paper-case1") + " --duration 2 --record --quiet --out " + sim).exit_code, 1);
-  const Result r = armada("run " + scenario_file("paper-case1") + " --duration 2 --record --quiet --out " + run);
+  const Result r =
+      armada("run " + scenario_file("paper-case1") + " --duration 2 --record --quiet --out " + run + run_options);
   ASSERT_EQ(r.exit_code, 1) << r.output << slurp(run + "/logs/recorder.log");
   // Status and events count what the processes said (start-up, running, done): at least one
   // change each of the six processes and the recorder.
@@ -127,6 +131,19 @@ TEST(Record, LockstepRunRecordEqualsSimRecord) {
                              "/expect.json --same-as " + sim + "/record.mcap");
   EXPECT_EQ(check.exit_code, 0) << check.output;
   EXPECT_NE(check.output.find("\"same_as\""), std::string::npos) << check.output;
+}
+
+TEST(Record, LockstepRunRecordEqualsSimRecord) { expect_lockstep_record_equals_sim("record-lockstep", ""); }
+
+// At SCHED_FIFO the loop runs faster than a recorder below it could follow (it lost three
+// quarters of the samples), so in lockstep the recorder takes the loop's priority: the record
+// is still complete and equal to sim's.
+TEST(Record, LockstepRunAtRealTimePriorityIsRecordedInFull) {
+  if (const auto refusal = armada::runtime::realtime_refusal(40)) GTEST_SKIP() << *refusal;
+  std::string run;
+  expect_lockstep_record_equals_sim("record-lockstep-fifo", " --rt-priority 40", &run);
+  const std::string log = slurp(run + "/logs/recorder.log");
+  EXPECT_NE(log.find("SCHED_FIFO"), std::string::npos) << log;
 }
 
 // Reads series.csv (t, V, U, kinetic, f(q2) per PA arm) into columns.

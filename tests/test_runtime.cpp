@@ -60,10 +60,12 @@ TEST(Scheduling, EachModeHasItsDefaultPriorityAndAnExplicitOneWins) {
   options.mode_name = "realtime";
   EXPECT_EQ(effective_rt_priority(options), kDefaultRealtimePriority);
   options.mode_name = "lockstep";
-  EXPECT_EQ(effective_rt_priority(options), kDefaultLockstepPriority);
-  // A lockstep run on the same host must never take the CPU from a real-time one.
-  EXPECT_GT(kDefaultLockstepPriority, 0);
-  EXPECT_LT(kDefaultLockstepPriority, kDefaultRealtimePriority);
+  // Lockstep is CPU-bound: at SCHED_FIFO by default it would starve the host's normal work.
+  EXPECT_EQ(effective_rt_priority(options), 0);
+  EXPECT_EQ(kDefaultLockstepPriority, 0);
+  // The priority the docs suggest for a faster lockstep run never takes the CPU from a real-time one.
+  EXPECT_GT(kSuggestedLockstepPriority, 0);
+  EXPECT_LT(kSuggestedLockstepPriority, kDefaultRealtimePriority);
   options.rt_priority = 0;
   EXPECT_EQ(effective_rt_priority(options), 0);
   options.rt_priority = 7;

@@ -125,8 +125,8 @@ inline constexpr Number<int> kRtPriority{
     .show_default = false,
     .bounds = {.kind = Bounds::Kind::kIn, .low = 0, .high = 98},
     .help = "SCHED_FIFO priority of the plant's and agents' step and DDS threads, memory locked; 0 = normal "
-            "scheduling; default for the plant and agents (where permitted) 50 in realtime, 40 in lockstep (below any "
-            "real-time run), for the recorder 40 in lockstep, for other processes 0"};
+            "scheduling; default 50 in realtime (where permitted), 0 in lockstep (40 runs it faster, at the cost of "
+            "the host's other work); the recorder takes it in lockstep only"};
 
 inline constexpr Number<double> kStartTimeout{
     .name = "--start-timeout",

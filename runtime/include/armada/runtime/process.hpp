@@ -30,12 +30,15 @@ void add_common_options(CLI::App& app, CommonOptions& options);
 
 // The real-time priority a mode runs at unless told otherwise: real time holds deadlines at
 // SCHED_FIFO 50 (ros2_control's default; above the kernel's threaded IRQs' 50 would starve
-// them). Lockstep has no deadlines, but at SCHED_FIFO each woken thread runs at once instead of
-// waiting for the scheduler's fair share: Case 1 ran 35 % faster, 32 arms 21 % (measured side
-// by side, docs/performance.md). It sits at 40, below real time's 50, so a lockstep run never
-// competes with a real-time one on the same host.
+// them). Lockstep runs at normal priority unless asked: it is CPU-bound (it runs as fast as the
+// loop can), and at SCHED_FIFO it takes precedence over all normal work on the host; two such
+// runs on 2 CPUs leave it the kernel's 5 % (a coordinator beside them never heard its plant).
+// Asked (--rt-priority), it runs faster: each woken thread runs at once instead of waiting for
+// the fair scheduler (Case 1 35 %, 32 arms 21 %, docs/performance.md). kSuggestedLockstepPriority
+// is the value the docs give: below real time's 50, so it never competes with a real-time run.
 inline constexpr int kDefaultRealtimePriority = 50;
-inline constexpr int kDefaultLockstepPriority = 40;
+inline constexpr int kDefaultLockstepPriority = 0;
+inline constexpr int kSuggestedLockstepPriority = 40;
 [[nodiscard]] int effective_rt_priority(const CommonOptions& options);
 
 // Applies --rt-priority / --cpu-affinity to this process (before any DDS entity exists) and
