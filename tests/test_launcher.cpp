@@ -338,6 +338,7 @@ TEST(Supervision, ChildrenStartAtNormalSchedulingWhateverTheLauncherRunsAt) {
   const std::string log = ::testing::TempDir() + "armada-child-policy.log";
   pid_t pid = -1;
   int launcher_policy = -1;
+  int status = -1;
   std::thread launcher([&] {  // a thread of its own, so the test process keeps its scheduling
     sched_param fifo{};
     fifo.sched_priority = 10;
@@ -346,13 +347,14 @@ TEST(Supervision, ChildrenStartAtNormalSchedulingWhateverTheLauncherRunsAt) {
     // Field 41 of /proc/PID/stat is the scheduling policy (0 = SCHED_OTHER, 1 = SCHED_FIFO).
     pid = start_child({.binary = "/bin/sh", .args = {"-c", "cut -d' ' -f41 /proc/$$/stat"}, .env = {},
                        .log_path = log, .append_log = false});
+    // Waited for on this thread: a child's parent-death signal (SIGTERM) fires when the thread
+    // that forked it ends, which would kill a slow child before it answered.
+    if (pid > 0) (void)::waitpid(pid, &status, 0);
   });
   launcher.join();
   ASSERT_EQ(launcher_policy, SCHED_FIFO);
   ASSERT_GT(pid, 0);
-  int status = 0;
-  ASSERT_EQ(::waitpid(pid, &status, 0), pid);
-  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << status;
   std::ifstream in(log);
   std::string policy;
   in >> policy;
