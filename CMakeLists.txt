@@ -77,7 +77,7 @@ target_compile_options(armada_io PRIVATE ${ARMADA_WARNINGS})
 
 # DDS: wire types, the RAII layer, and what the three processes share.
 add_subdirectory(dds)
-add_library(armada_runtime STATIC runtime/src/wire.cpp runtime/src/status.cpp runtime/src/process.cpp
+add_library(armada_runtime STATIC runtime/src/wire.cpp runtime/src/status.cpp runtime/src/topic_owner.cpp runtime/src/process.cpp
             runtime/src/domain_lease.cpp runtime/src/node.cpp runtime/src/rejections.cpp
             runtime/src/realtime.cpp runtime/src/adapters.cpp runtime/src/plant_presence.cpp
             runtime/src/scenario_check.cpp runtime/src/agent_step.cpp runtime/src/agent_node.cpp

@@ -23,6 +23,7 @@
 #include "armada/runtime/agent_node.hpp"
 #include "armada/runtime/node.hpp"
 #include "armada/runtime/process.hpp"
+#include "armada/runtime/topic_owner.hpp"
 
 namespace armada {
 namespace {
@@ -32,6 +33,7 @@ using runtime::SteadyClock;
 struct NeighbourLink {
   std::unique_ptr<dds::Topic<armada_wire_EePosition>> topic;
   std::unique_ptr<dds::Reader<armada_wire_EePosition>> reader;
+  std::unique_ptr<runtime::TopicOwner> owner;  // the neighbour's agent: the only writer used
 };
 
 class Agent {
@@ -61,10 +63,10 @@ class Agent {
                      runtime::watch_qos()),
         state_reader_(node_.participant, state_topic_, runtime::per_step_reader_qos(mode_),
                       [this] { on_sample([this] { take_state(); }); }),
-        command_writer_(node_.participant, command_topic_),
-        ee_writer_(node_.participant, ee_topic_),
-        watch_writer_(node_.participant, watch_topic_),
-        formation_reader_(node_.participant, node_.formation_topic) {
+        command_writer_(node_.participant, command_topic_, runtime::owner_qos(armada_wire_ROLE_AGENT, options.arm_id)),
+        ee_writer_(node_.participant, ee_topic_, runtime::owner_qos(armada_wire_ROLE_AGENT, options.arm_id)),
+        watch_writer_(node_.participant, watch_topic_, runtime::owner_qos(armada_wire_ROLE_AGENT, options.arm_id)),
+        formation_reader_(node_.participant, node_.formation_topic, runtime::formation_reader_qos()) {
     formation_reader_.set_status_mask(DDS_DATA_AVAILABLE_STATUS);
     node_.waitset.attach(formation_reader_.handle(), 0);
     // What this agent depends on of the scenario: the plant refuses to run with another file's.
@@ -128,7 +130,14 @@ class Agent {
   // them and creates the readers of the neighbours they add. The duplicate listen only holds
   // them: a duplicate about to be refused must not subscribe to a running run's positions.
   void take_formation(bool offer = true) {
-    (void)formation_reader_.take_with([&](const armada_wire_Formation& f) { held_.push_back(runtime::from_wire(f)); });
+    (void)formation_reader_.take_with([&](const armada_wire_Formation& f, const dds_sample_info_t& info) {
+      if (formation_owner_.wrote(formation_reader_.handle(), info)) {
+        held_.push_back(runtime::from_wire(f));
+      } else {
+        rejections_.count(runtime::kForeignWriter,
+                          fmt::format("formation revision {} from a writer not of the coordinator", f.revision), *log_);
+      }
+    });
     if (!offer) return;
     for (const runtime::WireRevision& revision : held_) {
       for (std::uint32_t neighbour : formation_.offer(revision, rejections_, *log_)) {
@@ -136,6 +145,7 @@ class Agent {
         link.topic = std::make_unique<dds::Topic<armada_wire_EePosition>>(
             node_.participant, armada_wire_EePosition_desc, runtime::ee_topic(neighbour),
             runtime::per_step_qos(mode_));
+        link.owner = std::make_unique<runtime::TopicOwner>(armada_wire_ROLE_AGENT, neighbour);
         link.reader = std::make_unique<dds::Reader<armada_wire_EePosition>>(
             node_.participant, *link.topic, runtime::per_step_reader_qos(mode_),
             [this, neighbour] { on_sample([this, neighbour] { take_neighbour(neighbour); }); });
@@ -175,13 +185,25 @@ class Agent {
   }
 
   void take_state() {
-    (void)state_reader_.take_with([&](const armada_wire_JointState& s) {
+    (void)state_reader_.take_with([&](const armada_wire_JointState& s, const dds_sample_info_t& info) {
+      if (!state_owner_.wrote(state_reader_.handle(), info)) {
+        rejections_.count(runtime::kForeignWriter,
+                          fmt::format("joint state step {} from a writer not of the plant", s.step), *log_);
+        return;
+      }
       runtime::take_checked_state(*step_, s, options_.arm_id, runtime::steady_now_ns(), rejections_, *log_);
     });
   }
 
   void take_neighbour(std::uint32_t id) {
-    (void)links_.at(id).reader->take_with([&](const armada_wire_EePosition& p) {
+    NeighbourLink& link = links_.at(id);
+    (void)link.reader->take_with([&](const armada_wire_EePosition& p, const dds_sample_info_t& info) {
+      if (!link.owner->wrote(link.reader->handle(), info)) {
+        rejections_.count(runtime::kForeignWriter,
+                          fmt::format("position of arm {} step {} from a writer not of agent {}", id, p.step, id),
+                          *log_);
+        return;
+      }
       runtime::take_checked_neighbour(*step_, id, p, runtime::steady_now_ns(), rejections_, *log_);
     });
   }
@@ -254,11 +276,13 @@ class Agent {
   dds::Topic<armada_wire_TorqueCommand> command_topic_;
   dds::Topic<armada_wire_EePosition> ee_topic_;
   dds::Topic<armada_wire_ArmWatch> watch_topic_;
+  runtime::TopicOwner state_owner_{armada_wire_ROLE_PLANT, 0};  // before its reader, whose listener uses it
   dds::Reader<armada_wire_JointState> state_reader_;
   dds::Writer<armada_wire_TorqueCommand> command_writer_;
   dds::Writer<armada_wire_EePosition> ee_writer_;
   dds::Writer<armada_wire_ArmWatch> watch_writer_;
   dds::Reader<armada_wire_Formation> formation_reader_;
+  runtime::TopicOwner formation_owner_{armada_wire_ROLE_COORDINATOR, 0};
   std::vector<runtime::WireRevision> held_;  // taken during the duplicate listen, offered after it
   std::map<std::uint32_t, NeighbourLink> links_;
 };

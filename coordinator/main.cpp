@@ -15,6 +15,7 @@
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/node.hpp"
 #include "armada/runtime/scenario_check.hpp"
+#include "armada/runtime/topic_owner.hpp"
 
 namespace armada {
 namespace {
@@ -29,6 +30,7 @@ constexpr std::chrono::seconds kPlantGoneAfter{5};
 struct Watch {
   std::unique_ptr<dds::Topic<armada_wire_ArmWatch>> topic;
   std::unique_ptr<dds::Reader<armada_wire_ArmWatch>> reader;
+  std::unique_ptr<runtime::TopicOwner> owner;  // the arm's agent
 };
 
 struct RevisionProgress {
@@ -44,13 +46,14 @@ class Coordinator {
         spec_(scenario.spec),
         shutdown_(shutdown),
         node_(common.domain_id, armada_wire_ROLE_COORDINATOR, 0, shutdown),
-        formation_writer_(node_.participant, node_.formation_topic),
+        formation_writer_(node_.participant, node_.formation_topic, runtime::owner_qos(armada_wire_ROLE_COORDINATOR, 0)),
         latest_(spec_.arms.size()) {
     for (const core::ArmSpec& arm : spec_.arms) {
       Watch w;
       w.topic = std::make_unique<dds::Topic<armada_wire_ArmWatch>>(
           node_.participant, armada_wire_ArmWatch_desc, runtime::watch_topic(arm.id), runtime::watch_qos());
       w.reader = std::make_unique<dds::Reader<armada_wire_ArmWatch>>(node_.participant, *w.topic, runtime::watch_qos());
+      w.owner = std::make_unique<runtime::TopicOwner>(armada_wire_ROLE_AGENT, arm.id);
       watches_.push_back(std::move(w));
     }
     progress_.resize(spec_.formations.size());
@@ -124,7 +127,9 @@ class Coordinator {
     while (!shutdown_.requested()) {
       (void)node_.waitset.wait(DDS_MSECS(100));
       for (std::size_t i = 0; i < watches_.size(); ++i) {
-        (void)watches_[i].reader->take_with([&](const armada_wire_ArmWatch& w) {
+        Watch& watch = watches_[i];
+        (void)watch.reader->take_with([&](const armada_wire_ArmWatch& w, const dds_sample_info_t& info) {
+          if (!watch.owner->wrote(watch.reader->handle(), info)) return;  // an observer's view: dropped, not counted
           if (w.arm_id != spec_.arms[i].id || !runtime::all_finite(w.p_world_m, 2)) return;
           if (latest_[i] && w.step < latest_[i]->step) return;
           armada_wire_EePosition e{};  // the position only: the sample's sequence is not kept

@@ -23,6 +23,7 @@
 #include "armada/runtime/plant_driver.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/scenario_check.hpp"
+#include "armada/runtime/topic_owner.hpp"
 
 namespace armada {
 namespace {
@@ -48,6 +49,7 @@ struct ArmLink {
   std::unique_ptr<dds::Topic<armada_wire_TorqueCommand>> command_topic;
   std::unique_ptr<dds::Writer<armada_wire_JointState>> state_writer;
   std::unique_ptr<dds::Reader<armada_wire_TorqueCommand>> command_reader;
+  std::unique_ptr<runtime::TopicOwner> command_owner;  // agent id: the only writer it uses
 };
 
 // The plant's DDS side: topics per arm, the status node, the formation reader. The run itself
@@ -70,7 +72,7 @@ class Plant final : public runtime::PlantPorts {
                  .csv_every = options.csv_every},
                 *this),
         node_(common.domain_id, armada_wire_ROLE_PLANT, 0, shutdown),
-        formation_reader_(node_.participant, node_.formation_topic) {
+        formation_reader_(node_.participant, node_.formation_topic, runtime::formation_reader_qos()) {
     for (std::size_t i = 0; i < spec_.arms.size(); ++i) {
       const std::uint32_t id = spec_.arms[i].id;
       ArmLink link;
@@ -79,7 +81,9 @@ class Plant final : public runtime::PlantPorts {
       link.command_topic = std::make_unique<dds::Topic<armada_wire_TorqueCommand>>(
           node_.participant, armada_wire_TorqueCommand_desc, runtime::command_topic(id),
           runtime::per_step_qos(common.mode()));
-      link.state_writer = std::make_unique<dds::Writer<armada_wire_JointState>>(node_.participant, *link.state_topic);
+      link.state_writer = std::make_unique<dds::Writer<armada_wire_JointState>>(
+          node_.participant, *link.state_topic, runtime::owner_qos(armada_wire_ROLE_PLANT, 0));
+      link.command_owner = std::make_unique<runtime::TopicOwner>(armada_wire_ROLE_AGENT, id);
       link.command_reader = std::make_unique<dds::Reader<armada_wire_TorqueCommand>>(
           node_.participant, *link.command_topic, runtime::per_step_reader_qos(common.mode()),
           [this, i] { take_commands(i); });
@@ -138,19 +142,36 @@ class Plant final : public runtime::PlantPorts {
   }
   void housekeeping(std::vector<runtime::WireRevision>& revisions) override {
     node_.board.poll();
-    (void)formation_reader_.take_with([&](const armada_wire_Formation& f) { revisions.push_back(runtime::from_wire(f)); });
+    (void)formation_reader_.take_with([&](const armada_wire_Formation& f, const dds_sample_info_t& info) {
+      if (from_coordinator(f, info)) revisions.push_back(runtime::from_wire(f));
+    });
     node_.status.heartbeat();  // rate-limited to one per 200 ms: at any control period
   }
 
  private:
   // Cyclone's receive thread (a listener), or take_pending.
   void take_commands(std::size_t i) {
-    driver_.on_commands(i, [&](auto&& visit) { (void)links_[i].command_reader->take_with(visit); });
+    ArmLink& link = links_[i];
+    driver_.on_commands(i, [&](auto&& visit) {
+      (void)link.command_reader->take_with([&](const armada_wire_TorqueCommand& c, const dds_sample_info_t& info) {
+        visit(c, link.command_owner->wrote(link.command_reader->handle(), info));
+      });
+    });
   }
 
   void take_formation() {
-    (void)formation_reader_.take_with(
-        [&](const armada_wire_Formation& f) { driver_.offer_revision(runtime::from_wire(f)); });
+    (void)formation_reader_.take_with([&](const armada_wire_Formation& f, const dds_sample_info_t& info) {
+      if (from_coordinator(f, info)) driver_.offer_revision(runtime::from_wire(f));
+    });
+  }
+
+  // A revision written by anyone but the coordinator is counted, never offered.
+  bool from_coordinator(const armada_wire_Formation& f, const dds_sample_info_t& info) {
+    if (formation_owner_.wrote(formation_reader_.handle(), info)) return true;
+    driver_.rejections().count(runtime::kForeignWriter,
+                               fmt::format("formation revision {} from a writer not of the coordinator", f.revision),
+                               *spdlog::default_logger_raw());
+    return false;
   }
 
   // Another run's plant on this domain: its agents would take this one for a new run and stop.
@@ -218,6 +239,7 @@ class Plant final : public runtime::PlantPorts {
   runtime::PlantDriver driver_;
   runtime::Node node_;
   dds::Reader<armada_wire_Formation> formation_reader_;
+  runtime::TopicOwner formation_owner_{armada_wire_ROLE_COORDINATOR, 0};
   std::vector<ArmLink> links_;
   std::vector<std::uint32_t> ids_;
   const std::vector<std::uint64_t> fault_steps_ = core::process_fault_steps(spec_);

@@ -4,6 +4,12 @@
 // backwards or from the future, a formation revision that is not rigid and one that rewrites
 // revision 1. A correct run rejects and counts every one and is otherwise unchanged.
 //
+// By default its writers say nothing of whose they are, so every sample is refused as a foreign
+// writer's (runtime/topic_owner.hpp), whenever it comes. --as-owner makes each writer claim to be
+// the topic's process, as an impersonator would, so the samples reach the checks of their
+// content; such a rogue must start once the run is past step 0, whose well-formed samples it
+// also writes.
+//
 // --try-writer TOPIC only tries to create a writer on one armada topic and exits 0 if DDS let it,
 // 4 if DDS refused (e.g. DDS Security: NOT_ALLOWED_BY_SECURITY), printing the error.
 #include <chrono>
@@ -15,6 +21,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "armada/runtime/topic_owner.hpp"
 #include "armada/runtime/wire.hpp"
 
 int main(int argc, char** argv) {
@@ -28,6 +35,8 @@ int main(int argc, char** argv) {
   app.add_option("--for", for_s);
   std::string try_writer;
   app.add_option("--try-writer", try_writer);
+  bool as_owner = false;
+  app.add_flag("--as-owner", as_owner);
   CLI11_PARSE(app, argc, argv);
   using namespace armada;
   const runtime::Mode m = mode == "realtime" ? runtime::Mode::kRealtime : runtime::Mode::kLockstep;
@@ -60,10 +69,13 @@ int main(int argc, char** argv) {
                                          runtime::per_step_qos(m));
   dds::Topic<armada_wire_Formation> formation(participant, armada_wire_Formation_desc, runtime::kFormationTopic,
                                               runtime::formation_qos());
-  dds::Writer<armada_wire_JointState> state_writer(participant, state1);
-  dds::Writer<armada_wire_TorqueCommand> command_writer(participant, command1);
-  dds::Writer<armada_wire_EePosition> ee_writer(participant, ee2);
-  dds::Writer<armada_wire_Formation> formation_writer(participant, formation);
+  const auto claim = [&](std::uint32_t role, std::uint32_t arm_id) {
+    return as_owner ? runtime::owner_qos(role, arm_id) : dds::Qos{};
+  };
+  dds::Writer<armada_wire_JointState> state_writer(participant, state1, claim(armada_wire_ROLE_PLANT, 0));
+  dds::Writer<armada_wire_TorqueCommand> command_writer(participant, command1, claim(armada_wire_ROLE_AGENT, 1));
+  dds::Writer<armada_wire_EePosition> ee_writer(participant, ee2, claim(armada_wire_ROLE_AGENT, 2));
+  dds::Writer<armada_wire_Formation> formation_writer(participant, formation, claim(armada_wire_ROLE_COORDINATOR, 0));
 
   std::this_thread::sleep_for(std::chrono::duration<double>(after_s));
   const double nan = std::numeric_limits<double>::quiet_NaN();

@@ -7,6 +7,7 @@
 #include <functional>
 #include <map>
 #include <sstream>
+#include <thread>
 
 #include <google/protobuf/util/json_util.h>
 #include <google/protobuf/util/message_differencer.h>
@@ -14,6 +15,7 @@
 #include <gtest/gtest.h>
 
 #include "armada/runtime/domain_lease.hpp"
+#include "armada/runtime/rejections.hpp"
 #include "process_helpers.hpp"
 #include "record.pb.h"
 
@@ -337,18 +339,35 @@ TEST_F(Distributed, LargeTorquesOfTheLawAreAppliedAndTheRunEqualsSim) {
   EXPECT_EQ(s.timing().rejected_samples(), 0u);
 }
 
-// A rogue participant writes malformed samples on the plant's, agent 1's and agent 2's topics and
-// the formation topic for 3 s of the run: each is rejected and counted by reason, and none is
-// used — the run still equals armada sim bit for bit.
+// Two rogue participants write malformed samples on the plant's, agent 1's and agent 2's topics
+// and the formation topic. One writes from the moment the run starts, through its start-up, with
+// writers that say nothing of whose they are: every sample is refused as a foreign writer's, even
+// the well-formed ones of step 0 that step order alone would have used. The other claims to be
+// each topic's process and starts once the run is under way: its samples reach the content
+// checks, each is rejected and counted by reason. Nothing of either is used — the run still
+// equals armada sim bit for bit.
 TEST_F(Distributed, RogueSamplesAreRejectedCountedAndNeverUsed) {
   record::RunSummary s;
-  Process rogue;
+  Process foreign, impersonator;
   expect_run_equals_sim("paper-case1", seconds(120), &s, {}, [&](const std::string& dir) {
-    rogue = spawn(ARMADA_INJECT, {"--domain", domain_arg(), "--after", "3", "--for", "3"}, dir + "/inject.log");
+    // 8 s: past a slow start-up (sanitizers, a loaded host) into the run.
+    foreign = spawn(ARMADA_INJECT, {"--domain", domain_arg(), "--after", "0", "--for", "8"}, dir + "/foreign.log");
+    const auto until = std::chrono::steady_clock::now() + seconds(60);
+    while (!std::filesystem::exists(dir + "/run/trajectory.csv.partial") && std::chrono::steady_clock::now() < until) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    // The plant writes the file before step 0; 0.3 s more is hundreds of steps at any speed seen.
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    impersonator = spawn(ARMADA_INJECT, {"--domain", domain_arg(), "--as-owner", "--after", "0", "--for", "2"},
+                         dir + "/impersonator.log");
   });
-  EXPECT_EQ(exit_code(wait_for(rogue, seconds(30))), 0);
+  EXPECT_EQ(exit_code(wait_for(foreign, seconds(30))), 0);
+  EXPECT_EQ(exit_code(wait_for(impersonator, seconds(30))), 0);
   std::map<std::string, std::map<std::string, std::uint64_t>> counts;  // process → reason → count
   for (const auto& r : s.rejections()) counts[r.process()][r.reason()] += r.count();
+  for (const char* process : {"plant", "agent 1", "agent 3"}) {  // commands 1; states 1; positions 2 (agents 1, 3)
+    EXPECT_GT(counts[process][runtime::kForeignWriter], 0u) << process;
+  }
   // No "value out of range": a torque is never refused for its size, which the same law in
   // `armada sim` may compute (a limit, if any, would come from the scenario).
   for (const char* reason : {"non-finite value", "claims another arm's id",

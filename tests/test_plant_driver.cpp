@@ -69,6 +69,11 @@ class InProcessAgents final : public PlantPorts {
           to_wire(id, k, agents_[i].command(k, core::incident_edges(spec_, revision, id)), revision.revision, 0, 0);
       if (corrupt_arm && *corrupt_arm == i && k == 3) c.tau_nm[0] = std::nan("");
       driver_->on_commands(i, [&](auto&& visit) {
+        if (foreign_first) {  // the same step from a writer not of the arm's agent, first
+          armada_wire_TorqueCommand forged = c;
+          forged.tau_nm[0] += 1.0;
+          visit(forged, false);
+        }
         visit(c);
         if (duplicate) visit(c);  // a repeat is taken once, never stepped twice
       });
@@ -81,6 +86,7 @@ class InProcessAgents final : public PlantPorts {
   std::optional<std::int64_t> silent_from;  // no answers from this step on
   std::optional<std::size_t> corrupt_arm;   // this arm's step-3 command is NaN
   bool duplicate = false;
+  bool foreign_first = false;  // a foreign writer's command of each step comes before the agent's
   int states_sent = 0, housekeeping_calls = 0;
 
  private:
@@ -162,6 +168,30 @@ TEST_F(PlantDriverTest, LockstepRepeatedCommandsAreTakenOnceAndStepNothingTwice)
   EXPECT_EQ(agents.states_sent, scenario_.spec.step_count() + 1);
   EXPECT_EQ(driver.rejections().total(), 0u);  // a repeat is not malformed
   EXPECT_NE(read_file(out_ + "/summary.json").find("\"ticks\": \"201\""), std::string::npos);
+}
+
+// A well-formed command of the very step the plant waits at, from a writer not of the arm's
+// agent (TopicOwner), arriving before the agent's: counted, and the run is the clean run's.
+TEST_F(PlantDriverTest, LockstepCommandsOfAForeignWriterAreCountedAndNeverUsed) {
+  std::string clean;
+  {
+    InProcessAgents agents(scenario_.spec);
+    PlantDriver driver(scenario_, options(false), agents);
+    listen(driver, agents);
+    ASSERT_EQ(driver.run([] { return false; }), std::nullopt);
+    (void)driver.write_outputs(0.0);
+    clean = read_file(out_ + "/trajectory.csv");
+  }
+  InProcessAgents agents(scenario_.spec);
+  agents.foreign_first = true;
+  PlantDriver driver(scenario_, options(false), agents);
+  listen(driver, agents);
+  ASSERT_EQ(driver.run([] { return false; }), std::nullopt);
+  (void)driver.write_outputs(0.0);
+  EXPECT_EQ(read_file(out_ + "/trajectory.csv"), clean);
+  const auto forged = static_cast<std::uint64_t>((scenario_.spec.step_count() + 1)) * scenario_.spec.arms.size();
+  EXPECT_EQ(driver.rejections().of(kForeignWriter), forged);
+  EXPECT_EQ(driver.rejections().total(), forged);
 }
 
 TEST_F(PlantDriverTest, LockstepNamesTheSilentAgentsAfterTheStepTimeout) {

@@ -4,6 +4,7 @@
 #include <atomic>
 #include <cstdio>
 #include <fstream>
+#include <map>
 #include <optional>
 #include <sstream>
 #include <limits>
@@ -26,6 +27,7 @@
 #include "armada/runtime/scenario_check.hpp"
 #include "armada/runtime/realtime.hpp"
 #include "armada/runtime/view_state.hpp"
+#include "armada/runtime/topic_owner.hpp"
 #include "armada/runtime/wire.hpp"
 
 namespace armada::runtime {
@@ -207,6 +209,57 @@ TEST(Listener, DeliversEverySampleAndNoneAfterClose) {
   writer.write(p);
   std::this_thread::sleep_for(std::chrono::milliseconds(50));
   EXPECT_EQ(received.load(), after_close);  // closed: no callback any more
+}
+
+// A reader uses only the samples of the topic's own process: a writer that says (user_data) it
+// is agent 2's, on agent 2's topic. An untagged writer and one claiming agent 3 are foreign,
+// in this participant (local delivery) and in another one (Cyclone's receive path alike), and
+// a writer is told apart by its own handle, not by its participant.
+TEST(TopicOwner, OnlyTheWriterOfTheTopicsProcessIsUsed) {
+  const DomainLease lease(1 + static_cast<int>(::getpid() % 200));
+  dds::Participant participant(lease.domain_id());
+  dds::Participant other(lease.domain_id());
+  dds::Topic<armada_wire_EePosition> topic(participant, armada_wire_EePosition_desc, "armada_test_owner",
+                                           per_step_qos(Mode::kLockstep));
+  dds::Topic<armada_wire_EePosition> other_topic(other, armada_wire_EePosition_desc, "armada_test_owner",
+                                                 per_step_qos(Mode::kLockstep));
+  dds::Reader<armada_wire_EePosition> reader(participant, topic, per_step_reader_qos(Mode::kLockstep));
+  EXPECT_EQ(owner_tag(armada_wire_ROLE_AGENT, 2), "armada agent 2");
+  // step: which writer wrote it.
+  const dds::Writer<armada_wire_EePosition> own(participant, topic, owner_qos(armada_wire_ROLE_AGENT, 2));
+  const dds::Writer<armada_wire_EePosition> untagged(participant, topic);
+  const dds::Writer<armada_wire_EePosition> other_agent(participant, topic, owner_qos(armada_wire_ROLE_AGENT, 3));
+  const dds::Writer<armada_wire_EePosition> remote_own(other, other_topic, owner_qos(armada_wire_ROLE_AGENT, 2));
+  const dds::Writer<armada_wire_EePosition> remote_untagged(other, other_topic);
+  const std::vector<const dds::Writer<armada_wire_EePosition>*> writers = {&own, &untagged, &other_agent, &remote_own,
+                                                                          &remote_untagged};
+  for (const auto* w : writers) ASSERT_TRUE(w->wait_for_readers(1, DDS_SECS(10)));
+  TopicOwner owner(armada_wire_ROLE_AGENT, 2);
+  EXPECT_EQ(owner.name(), "agent 2");
+  std::map<std::uint64_t, int> used, refused;  // by step (writer), twice each: the second from the cache
+  for (int round = 0; round < 2; ++round) {
+    for (std::uint64_t k = 0; k < writers.size(); ++k) {
+      armada_wire_EePosition p{};
+      p.arm_id = 2;
+      p.step = k;
+      writers[k]->write(p);
+    }
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+    int taken = 0;
+    while (taken < static_cast<int>(writers.size()) && std::chrono::steady_clock::now() < until) {
+      taken += reader.take_with([&](const armada_wire_EePosition& p, const dds_sample_info_t& info) {
+        ++(owner.wrote(reader.handle(), info) ? used : refused)[p.step];
+      });
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    ASSERT_EQ(taken, static_cast<int>(writers.size()));
+  }
+  EXPECT_EQ(used, (std::map<std::uint64_t, int>{{0, 2}, {3, 2}}));
+  EXPECT_EQ(refused, (std::map<std::uint64_t, int>{{1, 2}, {2, 2}, {4, 2}}));
+  // A handle no writer has (one gone before it was looked up) is foreign.
+  dds_sample_info_t unknown{};
+  unknown.publication_handle = 12345;
+  EXPECT_FALSE(owner.wrote(reader.handle(), unknown));
 }
 
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();

@@ -135,6 +135,11 @@ Qos& Qos::partition(const std::string& name) {
   return *this;
 }
 
+Qos& Qos::user_data(std::string_view value) {
+  dds_qset_userdata(qos_, value.data(), value.size());
+  return *this;
+}
+
 Qos& Qos::resource_limits(std::int32_t max_samples, std::int32_t max_instances,
                           std::int32_t max_samples_per_instance) {
   dds_qset_resource_limits(qos_, max_samples, max_instances, max_samples_per_instance);
@@ -371,6 +376,20 @@ std::uint32_t subscription_matched_count(dds_entity_t reader) {
   check(dds_get_subscription_matched_status(reader, &status),
         "dds_get_subscription_matched_status");
   return status.current_count;
+}
+
+std::optional<std::string> matched_writer_user_data(dds_entity_t reader, dds_instance_handle_t publication) {
+  dds_builtintopic_endpoint_t* endpoint = dds_get_matched_publication_data(reader, publication);
+  if (endpoint == nullptr) return std::nullopt;
+  void* value = nullptr;
+  std::size_t size = 0;
+  std::string user_data;
+  if (dds_qget_userdata(endpoint->qos, &value, &size) && value != nullptr) {
+    user_data.assign(static_cast<const char*>(value), size);
+  }
+  dds_free(value);
+  dds_builtintopic_free_endpoint(endpoint);
+  return user_data;
 }
 
 std::uint32_t alive_writer_count(dds_entity_t reader) {

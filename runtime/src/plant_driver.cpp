@@ -135,7 +135,14 @@ void PlantDriver::start_listening() {
   listening_ = true;
 }
 
-void PlantDriver::receive_locked(std::size_t i, const armada_wire_TorqueCommand& c) {
+void PlantDriver::receive_locked(std::size_t i, const armada_wire_TorqueCommand& c, bool from_owner) {
+  if (!from_owner) {
+    rejections_.count(kForeignWriter,
+                      fmt::format("command on arm {}'s topic (step {}) from a writer not of agent {}", ids_[i], c.step,
+                                  ids_[i]),
+                      log());
+    return;
+  }
   if (const char* reason = check(c, ids_[i])) {
     rejections_.count(reason, fmt::format("command for arm {} step {} claiming arm {}", ids_[i], c.step, c.arm_id),
                       log());

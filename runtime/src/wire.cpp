@@ -52,6 +52,16 @@ dds::Qos formation_qos() {
   return q;
 }
 
+dds::Qos formation_reader_qos() {
+  dds::Qos q = formation_qos();
+  // KEEP_ALL, as per_step_reader_qos: a stray writer's revision 1 is the same instance as the
+  // coordinator's, and with KEEP_LAST 1 it replaced the coordinator's before it was taken (an
+  // agent then never had the formation). The limit bounds memory under a flood; past it a
+  // reliable sample is refused and resent, never lost.
+  q.keep_all().resource_limits(4096, DDS_LENGTH_UNLIMITED, 64);
+  return q;
+}
+
 dds::Qos status_writer_qos() {
   dds::Qos q;
   q.reliable(DDS_SECS(1)).keep_last(1).transient_local().liveliness_automatic(DDS_MSECS(1000));

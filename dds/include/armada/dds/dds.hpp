@@ -121,6 +121,9 @@ class Qos {
   // Only writes (or dds_assert_liveliness) count as signs of life: detects a stuck loop.
   Qos& liveliness_manual_by_topic(dds_duration_t lease);
   Qos& partition(const std::string& name);
+  // Free bytes that travel with the entity's discovery data: armada's writers say whose they are
+  // (runtime::TopicOwner), so a reader can tell them from a stray writer on the same topic.
+  Qos& user_data(std::string_view value);
   // DDS_LENGTH_UNLIMITED (-1) for no limit.
   Qos& resource_limits(std::int32_t max_samples, std::int32_t max_instances,
                        std::int32_t max_samples_per_instance);
@@ -280,6 +283,10 @@ class WaitSet {
 std::uint32_t publication_matched_count(dds_entity_t writer);
 std::uint32_t subscription_matched_count(dds_entity_t reader);
 std::uint32_t alive_writer_count(dds_entity_t reader);
+// The user_data QoS of `publication`, a writer matched with `reader` (a sample's
+// dds_sample_info_t::publication_handle, local or remote): "" if it has none, std::nullopt if
+// no such writer is matched (any more). Takes Cyclone's reader locks briefly; safe in a listener.
+std::optional<std::string> matched_writer_user_data(dds_entity_t reader, dds_instance_handle_t publication);
 
 namespace detail {
 

@@ -114,14 +114,16 @@ class PlantDriver {
 
   // From here on commands are taken; before, they stay in the readers for the first step.
   void start_listening();
-  // A listener's delivery for arm index i: `take(visit)` calls visit for every new command.
+  // A listener's delivery for arm index i: `take(visit)` calls visit(command, from_owner) for
+  // every new command; from_owner false (a writer not of the arm's agent, TopicOwner) counts it
+  // and uses nothing of it.
   template <class Take>
   void on_commands(std::size_t arm, Take&& take) {
     bool step_here = false, wake = false;
     {
       const std::lock_guard lock(mutex_);
       if (!listening_) return;
-      take([&](const armada_wire_TorqueCommand& c) { receive_locked(arm, c); });
+      take([&](const armada_wire_TorqueCommand& c, bool from_owner = true) { receive_locked(arm, c, from_owner); });
       decide_locked(step_here, wake);
     }
     after_commands(step_here, wake);
@@ -136,9 +138,11 @@ class PlantDriver {
 
   [[nodiscard]] std::uint64_t step() const { return step_; }
   [[nodiscard]] const Rejections& rejections() const { return rejections_; }
+  // For what the ports refuse themselves (a formation sample of a foreign writer); thread-safe.
+  [[nodiscard]] Rejections& rejections() { return rejections_; }
 
  private:
-  void receive_locked(std::size_t arm, const armada_wire_TorqueCommand& c);
+  void receive_locked(std::size_t arm, const armada_wire_TorqueCommand& c, bool from_owner);
   void decide_locked(bool& step_here, bool& wake);
   void after_commands(bool step_here, bool wake);
   void continue_lockstep();

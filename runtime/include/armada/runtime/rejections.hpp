@@ -1,10 +1,12 @@
 // Received samples a process refused to use, counted by reason. The first few of each reason are
 // logged in full; after that only the count grows, so a flood of bad data cannot flood the log.
-// The counts go into the run record (summary.json: rejections).
+// The counts go into the run record (summary.json: rejections). Thread-safe: rejections are
+// rare, and a process counts them on Cyclone's threads and its own.
 #pragma once
 
 #include <cstdint>
 #include <map>
+#include <mutex>
 #include <string>
 
 #include <spdlog/logger.h>
@@ -19,6 +21,8 @@ inline constexpr const char* kWrongId = "claims another arm's id";
 inline constexpr const char* kStepBackwards = "step went backwards";
 inline constexpr const char* kStepAhead = "step ahead of the plant";
 inline constexpr const char* kBadRevision = "formation revision refused";
+// A sample of a writer that is not the topic's process (runtime/topic_owner.hpp).
+inline constexpr const char* kForeignWriter = "from a writer not the topic's owner";
 
 class Rejections {
  public:
@@ -34,6 +38,7 @@ class Rejections {
 
  private:
   std::string process_;
+  mutable std::mutex mutex_;
   std::map<std::string, std::uint64_t> counts_;
 };
 

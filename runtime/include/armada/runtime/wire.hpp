@@ -23,7 +23,8 @@
 //   watch: BEST_EFFORT, VOLATILE, KEEP_LAST 1: observers follow the formation at 50 Hz
 //     of simulated time without adding a message per agent per step to the loop.
 //   formation: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1 per revision instance: every revision
-//     reaches late and restarted agents while the coordinator lives.
+//     reaches late and restarted agents while the coordinator lives; readers keep all until
+//     taken (formation_reader_qos), so another writer's sample cannot replace the coordinator's.
 //   status: RELIABLE, TRANSIENT_LOCAL, liveliness AUTOMATIC with a short lease, readers keep 16
 //     per instance: a dead process's instance turns not-alive within about a lease, and two
 //     agents claiming one id both get seen.
@@ -62,6 +63,8 @@ enum class Mode { kLockstep, kRealtime };
 // Liveliness lease of per-step writers: a reader sees a writer's process gone within about this.
 inline constexpr dds_duration_t kPerStepLease = DDS_MSECS(1000);
 [[nodiscard]] dds::Qos formation_qos();
+// For the agents' and the plant's formation readers: every writer's revisions kept until taken.
+[[nodiscard]] dds::Qos formation_reader_qos();
 [[nodiscard]] dds::Qos status_writer_qos();
 [[nodiscard]] dds::Qos status_reader_qos();
 

@@ -1,0 +1,50 @@
+// Whose samples a reader uses. Every per-arm topic and the formation have one writing process:
+// the plant writes the joint states, agent N its commands, positions and watch, the coordinator
+// the formation. Each of armada's writers says whose it is in its user_data QoS (owner_qos),
+// which travels with its discovery data; a reader takes samples from other writers (a stray or
+// hostile participant on the domain, a tool writing on the wrong topic) only to count them
+// (kForeignWriter in the record). Step order alone cannot do this: a well-formed sample of the
+// step the plant waits at, written by anyone, would be used if it came first — at start-up,
+// say, before any step had gone by.
+//
+// This is not authentication: a participant may claim any user_data. DDS Security is that
+// (deploy/security-init.sh, docs/operations.md), and with it a stray writer never matches.
+#pragma once
+
+#include <cstdint>
+#include <mutex>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "armada/dds/dds.hpp"
+
+namespace armada::runtime {
+
+// "armada plant", "armada agent 2", "armada coordinator": what a writer's user_data says.
+[[nodiscard]] std::string owner_tag(std::uint32_t role, std::uint32_t arm_id);
+// The QoS of a writer of that process (user_data only; the topic gives the rest).
+[[nodiscard]] dds::Qos owner_qos(std::uint32_t role, std::uint32_t arm_id);
+
+class TopicOwner {
+ public:
+  TopicOwner(std::uint32_t role, std::uint32_t arm_id);
+  TopicOwner(const TopicOwner&) = delete;
+  TopicOwner& operator=(const TopicOwner&) = delete;
+
+  // Whether the writer of a sample `reader` took (info.publication_handle) is the owner's. A
+  // writer is looked up once and remembered; one no longer matched (gone since it wrote) cannot
+  // be told and counts as foreign. Thread-safe: a reader may be served by several of Cyclone's
+  // threads (its receive thread, and a local writer's own thread).
+  [[nodiscard]] bool wrote(dds_entity_t reader, const dds_sample_info_t& info);
+  // "plant", "agent 2", "coordinator": for messages.
+  [[nodiscard]] const std::string& name() const { return name_; }
+
+ private:
+  std::string tag_;
+  std::string name_;
+  std::mutex mutex_;
+  std::vector<std::pair<dds_instance_handle_t, bool>> writers_;  // decided, by publication handle
+};
+
+}  // namespace armada::runtime

@@ -1,0 +1,33 @@
+#include "armada/runtime/topic_owner.hpp"
+
+#include <algorithm>
+
+#include "armada/runtime/status.hpp"
+
+namespace armada::runtime {
+
+std::string owner_tag(std::uint32_t role, std::uint32_t arm_id) { return "armada " + role_name(role, arm_id); }
+
+dds::Qos owner_qos(std::uint32_t role, std::uint32_t arm_id) {
+  dds::Qos qos;
+  qos.user_data(owner_tag(role, arm_id));
+  return qos;
+}
+
+TopicOwner::TopicOwner(std::uint32_t role, std::uint32_t arm_id)
+    : tag_(owner_tag(role, arm_id)), name_(role_name(role, arm_id)) {}
+
+bool TopicOwner::wrote(dds_entity_t reader, const dds_sample_info_t& info) {
+  const std::lock_guard lock(mutex_);
+  const auto known = std::find_if(writers_.begin(), writers_.end(),
+                                  [&](const auto& w) { return w.first == info.publication_handle; });
+  if (known != writers_.end()) return known->second;
+  const std::optional<std::string> user_data = dds::matched_writer_user_data(reader, info.publication_handle);
+  const bool owner = user_data == tag_;
+  // A writer gone before it was looked up is not remembered: its handle is not reused, and a
+  // flood of short-lived writers must not grow the list.
+  if (user_data) writers_.emplace_back(info.publication_handle, owner);
+  return owner;
+}
+
+}  // namespace armada::runtime
