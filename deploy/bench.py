@@ -10,7 +10,8 @@ Anchors, measured in the same run because this machine is shared and its speed d
   - optionally the same runs with another build (--compare BUILD_DIR, e.g. a build of the
     commit before a change), one after the other, so a change is judged against itself.
 
-Measured: lockstep steps/s for 4, 6, 8, 16, 32 arms (Case 1, hexa6-mixed, generated strips);
+Measured: lockstep steps/s for 4, 6, 8, 16, 32 arms (Case 1, hexa6-mixed, generated strips), and
+Case 1 again at --rt-priority 40 (SCHED_FIFO, an option of lockstep);
 real time at 1 kHz and 2 kHz, idle and beside two busy loops (late / held / overrun fractions,
 command round trip p50 / p99 / max, convergence); resident memory per process; `armada sim`
 simulated seconds per wall second; `armada sweep` runs per second.
@@ -41,6 +42,7 @@ PROFILE = os.path.join(ROOT, "deploy", "cyclonedds-loopback.xml")
 # (command_deadline_fraction in plant/main.cpp). The cyclictest anchor uses the same.
 PLANT_RT_PRIORITY = 50
 COMMAND_DEADLINE_FRACTION = 0.6
+LOCKSTEP_FIFO_KEY = "4 at --rt-priority 40"  # Case 1 lockstep at SCHED_FIFO 40, in bench.json's lockstep
 CYCLICTEST_HISTOGRAM_US = 5000  # 1 us bins up to 5 ms; later wake-ups are counted as overflows
 
 
@@ -242,11 +244,11 @@ def scenario_with_period(src, period_s, duration_s, work):
     return path
 
 
-def lockstep(build, scenario, steps, work, label, domain):
+def lockstep(build, scenario, steps, work, label, domain, extra=()):
     out = os.path.join(work, f"lockstep-{label}")
     period = 0.001
     proc, _ = run_armada(build, ["run", scenario, "--duration", f"{steps * period:g}", "--out", out, "--csv-every",
-                                 "1000"], timeout=600)
+                                 "1000", *extra], timeout=600)
     if proc.returncode not in (0, 1):
         return {"error": f"armada run exited {proc.returncode}: {proc.stderr.strip().splitlines()[-1:]}"}
     s = read_summary(out)
@@ -335,29 +337,35 @@ def lockstep_interleaved(builds, args, shared_work, domain, primary):
     faster). Per build and size: the run with the median rate, with every run's rate beside it."""
     quick = args.quick
     scen = os.path.join(ROOT, "scenarios")
-    sizes = [(4, os.path.join(scen, "paper-case1.txtpb")), (6, os.path.join(scen, "hexa6-mixed.txtpb"))]
-    sizes += [(n, generated(primary, n, 0, shared_work)) for n in (8, 16, 32)]
+    case1 = os.path.join(scen, "paper-case1.txtpb")
+    # (key in bench.json, arms, scenario, extra arguments of armada run)
+    sizes = [("4", 4, case1, ()), ("6", 6, os.path.join(scen, "hexa6-mixed.txtpb"), ())]
+    sizes += [(str(n), n, generated(primary, n, 0, shared_work), ()) for n in (8, 16, 32)]
+    # Case 1 at SCHED_FIFO 40 (kSuggestedLockstepPriority): an option, not the default
+    # (docs/operations.md). Where SCHED_FIFO is refused, the run says so and goes on at normal
+    # priority, and this row is the default's.
+    sizes.append((LOCKSTEP_FIFO_KEY, 4, case1, ("--rt-priority", "40")))
     repeats = 1 if quick else args.lockstep_repeats
-    runs = {b: {n: [] for n, _ in sizes} for b in builds}
+    runs = {b: {key: [] for key, *_ in sizes} for b in builds}
     for rep in range(repeats):
-        for n, path in sizes:
+        for key, n, path, extra in sizes:
             steps = (300 if quick else 10000) if n <= 8 else (200 if quick else 3000)
             for b in builds:
-                r = lockstep(b, path, steps, work_dir(shared_work, b), f"{n}", domain)
-                runs[b][n].append(r)
-                log(f"  [{b}] lockstep {n} arms, run {rep + 1} of {repeats}: {r}")
+                r = lockstep(b, path, steps, work_dir(shared_work, b), key.replace(" ", "-"), domain, extra)
+                runs[b][key].append(r)
+                log(f"  [{b}] lockstep {key} arms, run {rep + 1} of {repeats}: {r}")
     result = {}
     for b in builds:
         result[b] = {}
-        for n, _ in sizes:
-            failed = [r for r in runs[b][n] if "error" in r]
+        for key, *_ in sizes:
+            failed = [r for r in runs[b][key] if "error" in r]
             if failed:
-                result[b][str(n)] = failed[0]
+                result[b][key] = failed[0]
                 continue
-            ordered = sorted(runs[b][n], key=lambda r: r["steps_per_s"])
+            ordered = sorted(runs[b][key], key=lambda r: r["steps_per_s"])
             median = dict(ordered[len(ordered) // 2])
-            median["steps_per_s_runs"] = [r["steps_per_s"] for r in runs[b][n]]
-            result[b][str(n)] = median
+            median["steps_per_s_runs"] = [r["steps_per_s"] for r in runs[b][key]]
+            result[b][key] = median
     return result
 
 
@@ -444,6 +452,9 @@ def print_table(result):
     chain = chain_rate(floor)
     if chain and lk.get("steps_per_s"):
         print(f"lockstep Case 1 / 3-hop chain at the floor's latency: {lk['steps_per_s'] / chain:.2f}")
+    fifo = builds[0]["lockstep"].get(LOCKSTEP_FIFO_KEY, {})
+    if chain and fifo.get("steps_per_s"):
+        print(f"lockstep Case 1 at --rt-priority 40 / 3-hop chain: {fifo['steps_per_s'] / chain:.2f}")
     n4, n32 = builds[0]["lockstep"].get("4", {}), builds[0]["lockstep"].get("32", {})
     if n4.get("arm_steps_per_s") and n32.get("arm_steps_per_s"):
         print(f"arm-steps/s, N = 4 over N = 32: {n4['arm_steps_per_s'] / n32['arm_steps_per_s']:.2f}")
@@ -484,6 +495,9 @@ def main():
     floor = result["floor"]
     result["lockstep_case1_over_chain"] = (result["runs"][0]["lockstep"]["4"].get("steps_per_s", 0) /
                                            chain_rate(floor)) if chain_rate(floor) else None
+    result["lockstep_case1_fifo40_over_chain"] = (
+        result["runs"][0]["lockstep"][LOCKSTEP_FIFO_KEY].get("steps_per_s", 0) / chain_rate(floor)
+    ) if chain_rate(floor) else None
     os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
     with open(args.json, "w") as f:
         json.dump(result, f, indent=2)
