@@ -210,7 +210,7 @@ class Plant final : public runtime::PlantPorts {
                                    .recorder_ready = node_.board.recorder_ready()};
       for (const ArmLink& link : links_) {
         view.topics_matched = view.topics_matched && link.state_writer->matched_readers() >= state_readers &&
-                              link.command_reader->matched_writers() > 0;
+                              link.command_owner->matched(link.command_reader->handle());
       }
       const std::optional<std::string> blocker = runtime::plant_start_blocker(view);
       if (!blocker) return;

@@ -22,6 +22,7 @@
 #include "armada/runtime/adapters.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/status.hpp"
+#include "armada/runtime/topic_owner.hpp"
 #include "armada/runtime/wire.hpp"
 
 namespace armada {
@@ -39,18 +40,24 @@ std::int64_t wall_ns() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
 }
 
+// The record holds what the processes could use: samples of the topic's own process only
+// (runtime/topic_owner.hpp), checked as they check them; others are counted as rejected.
 template <typename T>
 struct Subscription {
   std::unique_ptr<dds::Topic<T>> topic;
   std::unique_ptr<dds::Reader<T>> reader;
+  std::unique_ptr<runtime::TopicOwner> owner;
+  [[nodiscard]] bool from_owner(const dds_sample_info_t& info) const { return owner->wrote(reader->handle(), info); }
 };
 
 template <typename T>
 Subscription<T> subscribe(const dds::Participant& p, const dds_topic_descriptor_t& desc, const std::string& name,
-                          runtime::Mode mode) {
+                          const dds::Qos& topic_qos, const dds::Qos& reader_qos, std::uint32_t owner_role,
+                          std::uint32_t owner_arm) {
   Subscription<T> s;
-  s.topic = std::make_unique<dds::Topic<T>>(p, desc, name, runtime::per_step_qos(mode));
-  s.reader = std::make_unique<dds::Reader<T>>(p, *s.topic, runtime::per_step_reader_qos(mode));
+  s.topic = std::make_unique<dds::Topic<T>>(p, desc, name, topic_qos);
+  s.reader = std::make_unique<dds::Reader<T>>(p, *s.topic, reader_qos);
+  s.owner = std::make_unique<runtime::TopicOwner>(owner_role, owner_arm);
   return s;
 }
 
@@ -63,20 +70,24 @@ class Recorder {
         participant_(common.domain_id),
         formation_topic_(participant_, armada_wire_Formation_desc, runtime::kFormationTopic, runtime::formation_qos()),
         status_topic_(participant_, armada_wire_Status_desc, runtime::kStatusTopic, runtime::status_writer_qos()),
-        formation_reader_(participant_, formation_topic_),
+        formation_reader_(participant_, formation_topic_, runtime::formation_reader_qos()),
         status_reader_(participant_, status_topic_, runtime::status_reader_qos()),
         status_(participant_, status_topic_, runtime::make_identity(armada_wire_ROLE_RECORDER, 0)) {
     const runtime::Mode mode = common.mode();
     for (const core::ArmSpec& arm : spec_.arms) {
       Arm a;
       a.id = arm.id;
-      a.state = subscribe<armada_wire_JointState>(participant_, armada_wire_JointState_desc, runtime::state_topic(arm.id), mode);
+      const dds::Qos per_step = runtime::per_step_qos(mode), per_step_reader = runtime::per_step_reader_qos(mode);
+      a.state = subscribe<armada_wire_JointState>(participant_, armada_wire_JointState_desc, runtime::state_topic(arm.id),
+                                                  per_step, per_step_reader, armada_wire_ROLE_PLANT, 0);
       a.command = subscribe<armada_wire_TorqueCommand>(participant_, armada_wire_TorqueCommand_desc,
-                                                       runtime::command_topic(arm.id), mode);
-      a.ee = subscribe<armada_wire_EePosition>(participant_, armada_wire_EePosition_desc, runtime::ee_topic(arm.id), mode);
-      a.watch_topic = std::make_unique<dds::Topic<armada_wire_ArmWatch>>(
-          participant_, armada_wire_ArmWatch_desc, runtime::watch_topic(arm.id), runtime::watch_qos());
-      a.watch = std::make_unique<dds::Reader<armada_wire_ArmWatch>>(participant_, *a.watch_topic, runtime::watch_qos());
+                                                       runtime::command_topic(arm.id), per_step, per_step_reader,
+                                                       armada_wire_ROLE_AGENT, arm.id);
+      a.ee = subscribe<armada_wire_EePosition>(participant_, armada_wire_EePosition_desc, runtime::ee_topic(arm.id),
+                                               per_step, per_step_reader, armada_wire_ROLE_AGENT, arm.id);
+      a.watch = subscribe<armada_wire_ArmWatch>(participant_, armada_wire_ArmWatch_desc, runtime::watch_topic(arm.id),
+                                                runtime::watch_qos(), runtime::watch_qos(), armada_wire_ROLE_AGENT,
+                                                arm.id);
       arms_.push_back(std::move(a));
     }
     (void)status_.publish(armada_wire_STATE_STARTING, 0, 0, "waiting for every writer");
@@ -115,23 +126,22 @@ class Recorder {
     Subscription<armada_wire_JointState> state;
     Subscription<armada_wire_TorqueCommand> command;
     Subscription<armada_wire_EePosition> ee;
-    std::unique_ptr<dds::Topic<armada_wire_ArmWatch>> watch_topic;
-    std::unique_ptr<dds::Reader<armada_wire_ArmWatch>> watch;
+    Subscription<armada_wire_ArmWatch> watch;
   };
 
   // Every arm's joint-state, command and position writer is matched (the plant waits for this
   // when the run is recorded, so step 0 is in the record).
   [[nodiscard]] bool hears_every_writer() const {
     return std::all_of(arms_.begin(), arms_.end(), [](const Arm& a) {
-      return a.state.reader->matched_writers() > 0 && a.command.reader->matched_writers() > 0 &&
-             a.ee.reader->matched_writers() > 0;
+      return a.state.owner->matched(a.state.reader->handle()) && a.command.owner->matched(a.command.reader->handle()) &&
+             a.ee.owner->matched(a.ee.reader->handle());
     });
   }
 
   void poll() {
     for (Arm& a : arms_) {
-      (void)a.state.reader->take_with([&](const armada_wire_JointState& s) {
-        if (runtime::check(s, a.id) != nullptr) return (void)++rejected_;
+      (void)a.state.reader->take_with([&](const armada_wire_JointState& s, const dds_sample_info_t& info) {
+        if (!a.state.from_owner(info) || runtime::check(s, a.id) != nullptr) return (void)++rejected_;
         tm::JointState m;
         m.set_arm_id(s.arm_id);
         m.set_step(s.step);
@@ -144,8 +154,8 @@ class Recorder {
         record_.write(m);
         plant_t_s_ = std::max(plant_t_s_, s.t_s);
       });
-      (void)a.command.reader->take_with([&](const armada_wire_TorqueCommand& c) {
-        if (runtime::check(c, a.id) != nullptr) return (void)++rejected_;
+      (void)a.command.reader->take_with([&](const armada_wire_TorqueCommand& c, const dds_sample_info_t& info) {
+        if (!a.command.from_owner(info) || runtime::check(c, a.id) != nullptr) return (void)++rejected_;
         tm::TorqueCommand m;
         m.set_arm_id(c.arm_id);
         m.set_step(c.step);
@@ -156,8 +166,8 @@ class Recorder {
         m.set_stamp_ns(c.stamp_ns);
         record_.write(m);
       });
-      (void)a.ee.reader->take_with([&](const armada_wire_EePosition& p) {
-        if (runtime::check(p, a.id) != nullptr) return (void)++rejected_;
+      (void)a.ee.reader->take_with([&](const armada_wire_EePosition& p, const dds_sample_info_t& info) {
+        if (!a.ee.from_owner(info) || runtime::check(p, a.id) != nullptr) return (void)++rejected_;
         tm::EePosition m;
         m.set_arm_id(p.arm_id);
         m.set_step(p.step);
@@ -168,8 +178,8 @@ class Recorder {
         record_.write(m);
       });
       // Link health from the watch samples (best effort: a lost sample only delays an event).
-      (void)a.watch->take_with([&](const armada_wire_ArmWatch& w) {
-        if (runtime::check(w, a.id) != nullptr) return (void)++rejected_;
+      (void)a.watch.reader->take_with([&](const armada_wire_ArmWatch& w, const dds_sample_info_t& info) {
+        if (!a.watch.from_owner(info) || runtime::check(w, a.id) != nullptr) return (void)++rejected_;
         core::NeighbourAges ages;
         for (std::uint32_t i = 0; i < w.neighbours._length; ++i) {
           ages.emplace_back(w.neighbours._buffer[i].arm_id, w.neighbours._buffer[i].steps_behind);
@@ -182,7 +192,8 @@ class Recorder {
         }
       });
     }
-    (void)formation_reader_.take_with([&](const armada_wire_Formation& f) {
+    (void)formation_reader_.take_with([&](const armada_wire_Formation& f, const dds_sample_info_t& info) {
+      if (!formation_owner_.wrote(formation_reader_.handle(), info)) return (void)++rejected_;
       const runtime::WireRevision r = runtime::from_wire(f);
       if (runtime::revision_problem(r) || !revisions_seen_.insert(r.revision).second) return;
       tm::Formation m;
@@ -260,6 +271,7 @@ class Recorder {
   dds::Topic<armada_wire_Formation> formation_topic_;
   dds::Topic<armada_wire_Status> status_topic_;
   dds::Reader<armada_wire_Formation> formation_reader_;
+  runtime::TopicOwner formation_owner_{armada_wire_ROLE_COORDINATOR, 0};
   dds::Reader<armada_wire_Status> status_reader_;
   runtime::StatusPublisher status_;
   bool ready_ = false;

@@ -256,6 +256,8 @@ TEST(TopicOwner, OnlyTheWriterOfTheTopicsProcessIsUsed) {
   }
   EXPECT_EQ(used, (std::map<std::uint64_t, int>{{0, 2}, {3, 2}}));
   EXPECT_EQ(refused, (std::map<std::uint64_t, int>{{1, 2}, {2, 2}, {4, 2}}));
+  EXPECT_TRUE(owner.matched(reader.handle()));
+  EXPECT_FALSE(TopicOwner(armada_wire_ROLE_AGENT, 5).matched(reader.handle()));  // stray writers are not its
   // A handle no writer has (one gone before it was looked up) is foreign.
   dds_sample_info_t unknown{};
   unknown.publication_handle = 12345;

@@ -392,6 +392,19 @@ std::optional<std::string> matched_writer_user_data(dds_entity_t reader, dds_ins
   return user_data;
 }
 
+std::vector<dds_instance_handle_t> matched_publications(dds_entity_t reader) {
+  std::vector<dds_instance_handle_t> handles(16);
+  for (;;) {
+    const dds_return_t n = dds_get_matched_publications(reader, handles.data(), handles.size());
+    check(n, "dds_get_matched_publications");
+    if (static_cast<std::size_t>(n) <= handles.size()) {
+      handles.resize(static_cast<std::size_t>(n));
+      return handles;
+    }
+    handles.resize(static_cast<std::size_t>(n));  // more than room for: again, with room for all
+  }
+}
+
 std::uint32_t alive_writer_count(dds_entity_t reader) {
   dds_liveliness_changed_status_t status{};
   check(dds_get_liveliness_changed_status(reader, &status), "dds_get_liveliness_changed_status");

@@ -30,4 +30,11 @@ bool TopicOwner::wrote(dds_entity_t reader, const dds_sample_info_t& info) {
   return owner;
 }
 
+bool TopicOwner::matched(dds_entity_t reader) const {
+  for (const dds_instance_handle_t publication : dds::matched_publications(reader)) {
+    if (dds::matched_writer_user_data(reader, publication) == tag_) return true;
+  }
+  return false;
+}
+
 }  // namespace armada::runtime

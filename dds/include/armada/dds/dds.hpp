@@ -287,6 +287,8 @@ std::uint32_t alive_writer_count(dds_entity_t reader);
 // dds_sample_info_t::publication_handle, local or remote): "" if it has none, std::nullopt if
 // no such writer is matched (any more). Takes Cyclone's reader locks briefly; safe in a listener.
 std::optional<std::string> matched_writer_user_data(dds_entity_t reader, dds_instance_handle_t publication);
+// The handles of the writers matched with `reader` now.
+std::vector<dds_instance_handle_t> matched_publications(dds_entity_t reader);
 
 namespace detail {
 

@@ -37,6 +37,8 @@ class TopicOwner {
   // be told and counts as foreign. Thread-safe: a reader may be served by several of Cyclone's
   // threads (its receive thread, and a local writer's own thread).
   [[nodiscard]] bool wrote(dds_entity_t reader, const dds_sample_info_t& info);
+  // Whether a writer of the owner is matched with `reader` now (a stray writer does not count).
+  [[nodiscard]] bool matched(dds_entity_t reader) const;
   // "plant", "agent 2", "coordinator": for messages.
   [[nodiscard]] const std::string& name() const { return name_; }
 

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "armada/runtime/status.hpp"
+#include "armada/runtime/topic_owner.hpp"
 #include "armada/runtime/view_state.hpp"
 #include "armada/runtime/wire.hpp"
 
@@ -33,6 +34,7 @@ class Watcher {
     std::uint32_t id = 0;
     std::unique_ptr<dds::Topic<armada_wire_ArmWatch>> topic;
     std::unique_ptr<dds::Reader<armada_wire_ArmWatch>> reader;
+    std::unique_ptr<TopicOwner> owner;  // the arm's agent: others' samples are only counted
   };
 
   std::mutex mutex_;
@@ -41,6 +43,7 @@ class Watcher {
   dds::Topic<armada_wire_Formation> formation_topic_;
   dds::Topic<armada_wire_Status> status_topic_;
   dds::Reader<armada_wire_Formation> formation_reader_;
+  TopicOwner formation_owner_{armada_wire_ROLE_COORDINATOR, 0};
   StatusBoard board_;
   std::vector<Watch> watches_;
   std::uint64_t rejected_ = 0;
