@@ -32,8 +32,8 @@ using runtime::SteadyClock;
 
 struct NeighbourLink {
   std::unique_ptr<dds::Topic<armada_wire_EePosition>> topic;
+  std::unique_ptr<runtime::TopicOwner> owner;  // the neighbour's agent: the only writer used (outlives the reader)
   std::unique_ptr<dds::Reader<armada_wire_EePosition>> reader;
-  std::unique_ptr<runtime::TopicOwner> owner;  // the neighbour's agent: the only writer used
 };
 
 class Agent {

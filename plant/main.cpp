@@ -48,8 +48,8 @@ struct ArmLink {
   std::unique_ptr<dds::Topic<armada_wire_JointState>> state_topic;
   std::unique_ptr<dds::Topic<armada_wire_TorqueCommand>> command_topic;
   std::unique_ptr<dds::Writer<armada_wire_JointState>> state_writer;
+  std::unique_ptr<runtime::TopicOwner> command_owner;  // agent id: the only writer used (outlives the reader)
   std::unique_ptr<dds::Reader<armada_wire_TorqueCommand>> command_reader;
-  std::unique_ptr<runtime::TopicOwner> command_owner;  // agent id: the only writer it uses
 };
 
 // The plant's DDS side: topics per arm, the status node, the formation reader. The run itself

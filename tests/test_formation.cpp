@@ -103,5 +103,76 @@ TEST(Formation, RejectsEdgesThatDoNotJoinTwoArms) {
   EXPECT_THROW(Formation(3, {{1, 1, 1.0}}), std::invalid_argument);
 }
 
+
+// The pebble game against its definition: the rank of the rigidity matrix at a random
+// placement, which equals the generic rank with probability 1. Random graphs of 2–10 arms,
+// sparse to dense, duplicate edges included; every one must agree.
+TEST(GenericRigidity, PebbleGameEqualsTheRankAtRandomPlacements) {
+  std::mt19937 rng(7);
+  int rigid = 0, flexible = 0;
+  for (int trial = 0; trial < 400; ++trial) {
+    const int n = 2 + trial % 9;
+    std::uniform_int_distribution<int> arm(0, n - 1);
+    std::uniform_int_distribution<int> count(1, 3 * n);
+    std::vector<Edge> edges;
+    for (int k = count(rng); k > 0; --k) {
+      const int a = arm(rng), b = arm(rng);
+      if (a != b) edges.push_back({a, b, 1.0});
+    }
+    if (edges.empty()) continue;
+    const Formation f(n, edges);
+    ASSERT_EQ(f.generic_rigidity_rank(), f.rigidity_rank(random_positions(n, 1000 + trial))) << "trial " << trial;
+    (f.generically_rigid() ? rigid : flexible) += 1;
+  }
+  EXPECT_GT(rigid, 50);  // both kinds were tried, not only one
+  EXPECT_GT(flexible, 50);
+}
+
+// 2N − 3 edges are not enough when some of them are wasted: K4 (6 edges, one redundant) with a
+// fifth arm hanging on one edge has 7 = 2·5 − 3 edges and flexes. Counting edges would call it
+// minimally rigid; the pebble game finds rank 6.
+TEST(GenericRigidity, EnoughEdgesInTheWrongPlaceFlex) {
+  const Formation f(5, {{0, 1, 1}, {1, 2, 1}, {2, 3, 1}, {3, 0, 1}, {0, 2, 1.4}, {1, 3, 1.4}, {3, 4, 1}});
+  EXPECT_EQ(f.generic_rigidity_rank(), 6);
+  EXPECT_FALSE(f.generically_rigid());
+  EXPECT_FALSE(f.minimally_rigid());
+  // Two triangles sharing an arm turn about it.
+  const Formation bowtie(5, {{0, 1, 1}, {1, 2, 1}, {2, 0, 1}, {2, 3, 1}, {3, 4, 1}, {4, 2, 1}});
+  EXPECT_EQ(bowtie.generic_rigidity_rank(), 6);
+  EXPECT_FALSE(bowtie.generically_rigid());
+}
+
+// A triangulated strip of 1000 arms (each arm tied to the two before it: 2N − 3 edges) is
+// minimally rigid; without one edge it flexes. At this size the rank of a random placement was
+// a dense SVD of a 1997 × 2000 matrix (seconds); the game is immediate.
+TEST(GenericRigidity, ALargeTriangulatedStripIsMinimallyRigidAndFlexesWithoutAnEdge) {
+  constexpr int n = 1000;
+  std::vector<Edge> edges{{0, 1, 1}};
+  for (int i = 2; i < n; ++i) {
+    edges.push_back({i - 2, i, 1});
+    edges.push_back({i - 1, i, 1});
+  }
+  ASSERT_EQ(static_cast<int>(edges.size()), 2 * n - 3);
+  EXPECT_TRUE(Formation(n, edges).minimally_rigid());
+  edges.erase(edges.begin() + n);
+  EXPECT_EQ(Formation(n, edges).generic_rigidity_rank(), 2 * n - 4);
+  EXPECT_FALSE(Formation(n, edges).generically_rigid());
+}
+
+// Rank and margin from one decomposition agree with the separate calls.
+TEST(GenericRigidity, RigidityAtGivesTheRankAndTheMarginOfOneDecomposition) {
+  const Formation triangle(3, {{0, 1, 1.0}, {1, 2, 1.0}, {0, 2, 1.0}});
+  Eigen::VectorXd x(6);
+  x << 0, 0, 1, 0, 0.5, 0.8;
+  const Formation::RigidityAt at = triangle.rigidity_at(x);
+  EXPECT_EQ(at.rank, 3);
+  EXPECT_TRUE(at.infinitesimally_rigid);
+  EXPECT_EQ(at.margin, triangle.rigidity_margin(x));
+  EXPECT_GT(at.margin, 0.1);  // a well-shaped triangle: far from degenerate
+  x << 0, 0, 1, 0, 2, 0;     // collinear
+  EXPECT_FALSE(triangle.rigidity_at(x).infinitesimally_rigid);
+  EXPECT_LT(triangle.rigidity_at(x).margin, 1e-12);  // the third singular value is 0 up to round-off
+}
+
 }  // namespace
 }  // namespace armada::core

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include "armada/core/analysis.hpp"
 #include "armada/core/closed_loop.hpp"
 #include "armada/io/generate.hpp"
 #include "armada/io/scenario.hpp"
@@ -299,6 +300,17 @@ TEST(StripScenario, LoadsWithNArmsKPaAnd2NMinus3Edges) {
     EXPECT_EQ(pa, k) << n;
     EXPECT_EQ(s.spec.formations.front().edges.size(), static_cast<std::size_t>(2 * n - 3));
   }
+}
+
+// Size alone is not degeneracy: 600 arms (100 PA) load, though their rigidity margin (4.9e-5)
+// is below the bound of small formations, which once refused every strip past 450 arms as "a
+// degenerate shape". A collinear triangle is still refused (test_cli.cpp, collinear.txtpb).
+TEST(StripScenario, ALongStripIsNotTakenForADegenerateShape) {
+  const LoadedScenario s = parse_scenario(strip_scenario_text({.arms = 600, .passive_active = 100}), "strip");
+  EXPECT_EQ(s.spec.arm_count(), 600);
+  EXPECT_EQ(core::min_rigidity_margin(4), core::kMinRigidityMargin);
+  EXPECT_EQ(core::min_rigidity_margin(16), core::kMinRigidityMargin);
+  EXPECT_DOUBLE_EQ(core::min_rigidity_margin(32), core::kMinRigidityMargin / 4);  // (16/32)²
 }
 
 TEST(StripScenario, SixArmsTwoPassiveActiveConverge) {

@@ -225,8 +225,9 @@ ReachResult find_reachable_configuration(const SystemSpec& spec, const std::vect
   result.residual_max_m = residual.size() ? residual.cwiseAbs().maxCoeff() : 0.0;
   for (int i = 0; i < n; ++i) result.q_solution.push_back(joints_of(best, i));
   result.p_world_solution = positions_of(best);
-  result.rigid_at_solution = graph.infinitesimally_rigid(result.p_world_solution);
-  result.rigidity_margin = graph.rigidity_margin(result.p_world_solution);
+  const Formation::RigidityAt at_solution = graph.rigidity_at(result.p_world_solution);  // one SVD for both
+  result.rigid_at_solution = at_solution.infinitesimally_rigid;
+  result.rigidity_margin = at_solution.margin;
   // Reachable when the distances are met well inside the run's convergence tolerance.
   result.reachable = result.residual_max_m < 0.1 * tolerance_m;
   if (!result.reachable) {
@@ -234,6 +235,12 @@ ReachResult find_reachable_configuration(const SystemSpec& spec, const std::vect
                     "residual " + format_number(result.residual_max_m) + " m)";
   }
   return result;
+}
+
+double min_rigidity_margin(int arms) {
+  constexpr double kFullBoundUpTo = 16.0;
+  const double n = std::max(1.0, static_cast<double>(arms));
+  return kMinRigidityMargin * std::min(1.0, (kFullBoundUpTo / n) * (kFullBoundUpTo / n));
 }
 
 }  // namespace armada::core

@@ -1,6 +1,6 @@
 #include "armada/core/formation.hpp"
 
-#include <random>
+#include <algorithm>
 #include <stdexcept>
 #include <string>
 
@@ -117,47 +117,115 @@ Eigen::MatrixXd Formation::rigidity_matrix(const Eigen::VectorXd& x) const {
   return r;
 }
 
+namespace {
+
 // Singular values only, by divide and conquer (BDCSVD): Jacobi's SVD took 21 s for the rigidity
-// matrix of 400 arms, which every scenario of that size is checked with.
-int Formation::rigidity_rank(const Eigen::VectorXd& x) const {
-  if (edges_.empty()) return 0;
-  Eigen::BDCSVD<Eigen::MatrixXd> svd(rigidity_matrix(x));
+// matrix of 400 arms.
+Eigen::VectorXd singular_values(const Eigen::MatrixXd& m) {
+  Eigen::BDCSVD<Eigen::MatrixXd> svd(m);
+  return svd.singularValues();
+}
+
+int needed_rank(int arm_count) { return arm_count == 2 ? 1 : 2 * arm_count - 3; }
+
+}  // namespace
+
+Formation::RigidityAt Formation::rigidity_at(const Eigen::VectorXd& x) const {
+  RigidityAt r;
+  if (edges_.empty()) return r;
+  const Eigen::VectorXd sigma = singular_values(rigidity_matrix(x));
+  const double largest = sigma[0];
+  if (largest == 0.0) return r;
   // Relative threshold: entries scale with the formation size, rank must not.
-  const double largest = svd.singularValues()[0];
-  if (largest == 0.0) return 0;
-  int rank = 0;
-  for (Eigen::Index i = 0; i < svd.singularValues().size(); ++i) {
-    if (svd.singularValues()[i] > 1e-9 * largest) ++rank;
+  for (Eigen::Index i = 0; i < sigma.size(); ++i) {
+    if (sigma[i] > 1e-9 * largest) ++r.rank;
   }
-  return rank;
+  if (arm_count_ < 2) return r;
+  const int needed = needed_rank(arm_count_);
+  r.infinitesimally_rigid = r.rank == needed;
+  if (sigma.size() >= needed) r.margin = sigma[needed - 1] / largest;
+  return r;
 }
 
-double Formation::rigidity_margin(const Eigen::VectorXd& x) const {
-  if (edges_.empty() || arm_count_ < 2) return 0.0;
-  const Eigen::Index needed = arm_count_ == 2 ? 1 : 2 * arm_count_ - 3;
-  Eigen::BDCSVD<Eigen::MatrixXd> svd(rigidity_matrix(x));
-  const Eigen::VectorXd& sigma = svd.singularValues();
-  if (sigma.size() < needed || sigma[0] == 0.0) return 0.0;
-  return sigma[needed - 1] / sigma[0];
+int Formation::rigidity_rank(const Eigen::VectorXd& x) const { return rigidity_at(x).rank; }
+
+double Formation::rigidity_margin(const Eigen::VectorXd& x) const { return rigidity_at(x).margin; }
+
+bool Formation::infinitesimally_rigid(const Eigen::VectorXd& x) const { return rigidity_at(x).infinitesimally_rigid; }
+
+// The (2, 3) pebble game (Jacobs and Hendrickson, J. Comput. Phys. 137, 1997; Lee and Streinu,
+// Discrete Math. 308, 2008). Every vertex holds 2 pebbles; an accepted edge is directed away
+// from a vertex and covered by one of its pebbles, so a vertex's free pebbles plus its
+// out-degree is always 2. An edge (u, v) is independent of those accepted iff 4 pebbles can be
+// gathered on u and v, moving free pebbles towards them by reversing directed paths; if not,
+// the vertices reachable from u and v span as many accepted edges as 2k − 3 allows, and the
+// edge would break (2, 3)-sparsity. Laman: the accepted count is the generic rank. This replaced
+// the rank of a random placement's rigidity matrix, a dense SVD that took seconds at 1000 arms
+// for every scenario check and every revision an agent received.
+int Formation::generic_rigidity_rank() const {
+  const auto n = static_cast<std::size_t>(arm_count_);
+  std::vector<int> free_pebbles(n, 2);
+  std::vector<std::vector<int>> out(n);  // out[a]: heads of the accepted edges directed a → head
+  std::vector<int> parent(n);
+  std::vector<char> seen(n);
+  std::vector<int> stack;
+  // Moves one free pebble to `from` along a directed path avoiding u and v (both marked seen);
+  // false if none is reachable.
+  const auto fetch_pebble = [&](int from, int u, int v) {
+    std::fill(seen.begin(), seen.end(), 0);
+    seen[static_cast<std::size_t>(u)] = seen[static_cast<std::size_t>(v)] = 1;
+    stack.assign(1, from);
+    while (!stack.empty()) {
+      const int a = stack.back();
+      stack.pop_back();
+      for (const int b : out[static_cast<std::size_t>(a)]) {
+        if (seen[static_cast<std::size_t>(b)]) continue;
+        seen[static_cast<std::size_t>(b)] = 1;
+        parent[static_cast<std::size_t>(b)] = a;
+        if (free_pebbles[static_cast<std::size_t>(b)] > 0) {
+          // b covers the last edge of the path with its pebble; every edge on the path turns
+          // round, and `from` gets back the pebble of its first one.
+          --free_pebbles[static_cast<std::size_t>(b)];
+          for (int head = b; head != from;) {
+            const int tail = parent[static_cast<std::size_t>(head)];
+            auto& edges = out[static_cast<std::size_t>(tail)];
+            edges.erase(std::find(edges.begin(), edges.end(), head));
+            out[static_cast<std::size_t>(head)].push_back(tail);
+            head = tail;
+          }
+          ++free_pebbles[static_cast<std::size_t>(from)];
+          return true;
+        }
+        stack.push_back(b);
+      }
+    }
+    return false;
+  };
+  int accepted = 0;
+  for (const Edge& e : edges_) {
+    const int u = e.tail, v = e.head;
+    if (u == v) continue;  // a loop constrains nothing
+    for (;;) {
+      const auto pu = static_cast<std::size_t>(u), pv = static_cast<std::size_t>(v);
+      if (free_pebbles[pu] + free_pebbles[pv] == 4) break;
+      if (free_pebbles[pu] < 2 && fetch_pebble(u, u, v)) continue;
+      if (free_pebbles[pv] < 2 && fetch_pebble(v, u, v)) continue;
+      break;
+    }
+    if (free_pebbles[static_cast<std::size_t>(u)] + free_pebbles[static_cast<std::size_t>(v)] < 4) continue;
+    --free_pebbles[static_cast<std::size_t>(u)];
+    out[static_cast<std::size_t>(u)].push_back(v);
+    ++accepted;
+  }
+  return accepted;
 }
 
-bool Formation::infinitesimally_rigid(const Eigen::VectorXd& x) const {
-  if (arm_count_ < 2) return false;
-  if (arm_count_ == 2) return rigidity_rank(x) == 1;
-  return rigidity_rank(x) == 2 * arm_count_ - 3;
+bool Formation::generically_rigid() const {
+  return arm_count_ >= 2 && generic_rigidity_rank() == needed_rank(arm_count_);
 }
 
-bool Formation::generically_rigid(unsigned seed) const {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> coord(-1.0, 1.0);
-  Eigen::VectorXd x(2 * arm_count_);
-  for (Eigen::Index i = 0; i < x.size(); ++i) x[i] = coord(rng);
-  return infinitesimally_rigid(x);
-}
-
-bool Formation::minimally_rigid(unsigned seed) const {
-  const int needed = arm_count_ == 2 ? 1 : 2 * arm_count_ - 3;
-  return static_cast<int>(edges_.size()) == needed && generically_rigid(seed);
+bool Formation::minimally_rigid() const {
+  return static_cast<int>(edges_.size()) == needed_rank(std::max(arm_count_, 2)) && generically_rigid();
 }
 
 }  // namespace armada::core

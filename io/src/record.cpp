@@ -30,7 +30,6 @@ namespace armada::io {
 
 namespace {
 
-using core::kMinRigidityMargin;
 
 template <typename Repeated>
 void put2(Repeated* field, const core::Vec2& v) {
@@ -316,8 +315,8 @@ armada::record::Analysis analyze(const LoadedScenario& scenario, const DelayOpti
   a.set_edge_count(static_cast<std::uint32_t>(edges.size()));
   const core::Formation graph(spec.arm_count(), edges);
   const auto seed = static_cast<unsigned>(scenario.seed);
-  a.set_generically_rigid(graph.generically_rigid(seed));
-  a.set_minimally_rigid(graph.minimally_rigid(seed));
+  a.set_generically_rigid(graph.generically_rigid());
+  a.set_minimally_rigid(graph.minimally_rigid());
   Eigen::VectorXd p0(2 * spec.arm_count());
   for (int i = 0; i < spec.arm_count(); ++i) {
     const core::ArmSpec& arm = spec.arms[static_cast<std::size_t>(i)];
@@ -332,10 +331,11 @@ armada::record::Analysis analyze(const LoadedScenario& scenario, const DelayOpti
   a.set_infinitesimally_rigid_target(reach.rigid_at_solution);
   a.set_rigidity_margin_target(reach.rigidity_margin);
   bool ok = a.generically_rigid() && reach.reachable && reach.rigid_at_solution;
-  if (reach.reachable && reach.rigidity_margin < kMinRigidityMargin) {
+  const double min_margin = core::min_rigidity_margin(spec.arm_count());
+  if (reach.reachable && reach.rigidity_margin < min_margin) {
     ok = false;
     a.add_problems("the formation is degenerate where it is reached (rigidity margin " +
-                   core::format_number(reach.rigidity_margin) + " < " + core::format_number(kMinRigidityMargin) +
+                   core::format_number(reach.rigidity_margin) + " < " + core::format_number(min_margin) +
                    ", e.g. a triangle close to collinear): not infinitesimally rigid in practice, the law cannot hold it");
   }
   if (!a.minimally_rigid()) a.add_problems("graph is not minimally rigid");

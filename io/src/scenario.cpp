@@ -477,12 +477,12 @@ class Builder {
                                    ? std::string("formation")
                                    : "formation revision " + std::to_string(revision.revision);
       const core::Formation graph(spec.arm_count(), revision.edges);
-      if (!graph.generically_rigid(static_cast<unsigned>(seed))) {
+      if (!graph.generically_rigid()) {
         fail(what + " graph is not rigid: " + std::to_string(revision.edges.size()) +
              " edges on " + std::to_string(spec.arm_count()) + " arms leave it free to flex (need rank " +
              std::to_string(2 * spec.arm_count() - 3) + ")");
       }
-      if (!graph.minimally_rigid(static_cast<unsigned>(seed))) {
+      if (!graph.minimally_rigid()) {
         warnings.push_back(what + " is rigid but not minimally rigid (" +
                            std::to_string(revision.edges.size()) + " edges, minimal is " +
                            std::to_string(2 * spec.arm_count() - 3) +
@@ -492,7 +492,7 @@ class Builder {
       const core::ReachResult reach = core::find_reachable_configuration(
           spec, revision.edges, spec.tolerance_m, static_cast<unsigned>(seed));
       if (!reach.reachable) fail(what + " is unreachable: " + reach.reason);
-      if (!reach.rigid_at_solution || reach.rigidity_margin < core::kMinRigidityMargin) {
+      if (!reach.rigid_at_solution || reach.rigidity_margin < core::min_rigidity_margin(spec.arm_count())) {
         fail(what + " is not infinitesimally rigid at the reachable configuration found "
                     "(a degenerate shape, e.g. collinear points: rigidity margin " +
              core::format_number(reach.rigidity_margin) + ")");

@@ -24,9 +24,21 @@ bool TopicOwner::wrote(dds_entity_t reader, const dds_sample_info_t& info) {
   if (known != writers_.end()) return known->second;
   const std::optional<std::string> user_data = dds::matched_writer_user_data(reader, info.publication_handle);
   const bool owner = user_data == tag_;
-  // A writer gone before it was looked up is not remembered: its handle is not reused, and a
-  // flood of short-lived writers must not grow the list.
-  if (user_data) writers_.emplace_back(info.publication_handle, owner);
+  if (!user_data) return false;  // gone before it was looked up: nothing to remember
+  if (writers_.size() >= kRemembered) {
+    // Many writers came and went (a rogue making short-lived ones): forget those no longer
+    // matched, so the list stays as long as the writers there are.
+    try {
+      const std::vector<dds_instance_handle_t> matched = dds::matched_publications(reader);
+      std::erase_if(writers_, [&](const auto& w) {
+        return std::find(matched.begin(), matched.end(), w.first) == matched.end();
+      });
+    } catch (const dds::DdsError&) {
+      // Not out of a listener (Cyclone's C frames): the list is only longer until the next try.
+    }
+  }
+  // The owner's writer first: it is the one every step looks up.
+  writers_.emplace(owner ? writers_.begin() : writers_.end(), info.publication_handle, owner);
   return owner;
 }
 

@@ -18,11 +18,16 @@ namespace armada::core {
 // A2 margin: |J̄1 J̄2| / ‖J̄‖² = |sin 2φ|/2 for J̄ at angle φ; 0 at a singular point.
 [[nodiscard]] double pa_singularity_margin(const ArmModel& arm, const Vec2& q);
 
-// Below this rigidity margin (Formation::rigidity_margin) a target counts as degenerate:
-// exactly degenerate shapes (a collinear triangle) reached within the search's tolerance come out
-// near 1e-7; every shipped scenario and generated strip up to 32 arms is at 0.016 or more (a
-// long chain is less stiff, so its margin falls with N: that is why the bound sits far below).
+// Below this rigidity margin (Formation::rigidity_margin) a target of up to 16 arms counts as
+// degenerate: exactly degenerate shapes (a collinear triangle) reached within the search's
+// tolerance come out near 1e-7; every shipped scenario and generated strip up to 32 arms is at
+// 0.016 or more.
 inline constexpr double kMinRigidityMargin = 1e-4;
+// The bound for `arms` arms: kMinRigidityMargin up to 16, then falling as 1/N². A long formation
+// is soft however well shaped: its softest mode bends like a beam, and its margin falls as 1/N²
+// (the generated strips': 17.8/N², 1.8e-5 at 1000 arms, which the fixed bound refused as "a
+// degenerate shape"). At any N the bound stays 700 times below a strip's margin.
+[[nodiscard]] double min_rigidity_margin(int arms);
 
 struct ReachResult {
   bool reachable = false;

@@ -79,10 +79,21 @@ class Formation {
   // rigidity matrix over the largest, in [0, 1]. Near 0 the configuration is nearly degenerate
   // (e.g. a triangle close to collinear): rank tests pass, but the law can barely hold it.
   [[nodiscard]] double rigidity_margin(const Eigen::VectorXd& x) const;
-  // Rigid at a generic (seeded random) placement: a property of the graph alone.
-  [[nodiscard]] bool generically_rigid(unsigned seed = 1) const;
+  // Both of the above from one singular value decomposition (the costly part at many arms).
+  struct RigidityAt {
+    int rank = 0;
+    bool infinitesimally_rigid = false;
+    double margin = 0.0;
+  };
+  [[nodiscard]] RigidityAt rigidity_at(const Eigen::VectorXd& x) const;
+  // The rank of the graph's generic rigidity matroid (what rank R(x) is at almost every x): the
+  // size of its largest (2, 3)-sparse edge set, by the pebble game. Exact, a property of the
+  // graph alone, O(N·|E|).
+  [[nodiscard]] int generic_rigidity_rank() const;
+  // Rigid at a generic placement (Laman): generic_rigidity_rank() = 2N − 3, N ≥ 2.
+  [[nodiscard]] bool generically_rigid() const;
   // Generically rigid and |E| = 2N − 3.
-  [[nodiscard]] bool minimally_rigid(unsigned seed = 1) const;
+  [[nodiscard]] bool minimally_rigid() const;
 
  private:
   int arm_count_;

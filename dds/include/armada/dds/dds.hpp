@@ -285,7 +285,12 @@ std::uint32_t subscription_matched_count(dds_entity_t reader);
 std::uint32_t alive_writer_count(dds_entity_t reader);
 // The user_data QoS of `publication`, a writer matched with `reader` (a sample's
 // dds_sample_info_t::publication_handle, local or remote): "" if it has none, std::nullopt if
-// no such writer is matched (any more). Takes Cyclone's reader locks briefly; safe in a listener.
+// no such writer is matched (any more). Takes the reader's entity lock briefly: safe in its
+// listener, except while another thread sets that reader's status mask (Cyclone 0.10's
+// dds_set_status_mask holds the lock while it waits for the listener: a deadlock), which armada
+// never does to a reader with a listener. A writer changing its user_data at the moment of the
+// lookup races inside Cyclone (it copies the QoS without the lock that guards its update);
+// armada's writers never change theirs.
 std::optional<std::string> matched_writer_user_data(dds_entity_t reader, dds_instance_handle_t publication);
 // The handles of the writers matched with `reader` now.
 std::vector<dds_instance_handle_t> matched_publications(dds_entity_t reader);

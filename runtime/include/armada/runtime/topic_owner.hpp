@@ -35,7 +35,8 @@ class TopicOwner {
   // Whether the writer of a sample `reader` took (info.publication_handle) is the owner's. A
   // writer is looked up once and remembered; one no longer matched (gone since it wrote) cannot
   // be told and counts as foreign. Thread-safe: a reader may be served by several of Cyclone's
-  // threads (its receive thread, and a local writer's own thread).
+  // threads (its receive thread, and a local writer's own thread). May be called in the
+  // reader's listener (dds::matched_writer_user_data says when not).
   [[nodiscard]] bool wrote(dds_entity_t reader, const dds_sample_info_t& info);
   // Whether a writer of the owner is matched with `reader` now (a stray writer does not count).
   [[nodiscard]] bool matched(dds_entity_t reader) const;
@@ -46,6 +47,7 @@ class TopicOwner {
   std::string tag_;
   std::string name_;
   std::mutex mutex_;
+  static constexpr std::size_t kRemembered = 64;  // past this, writers no longer matched are forgotten
   std::vector<std::pair<dds_instance_handle_t, bool>> writers_;  // decided, by publication handle
 };
 

@@ -63,7 +63,7 @@ enum class Mode { kLockstep, kRealtime };
 // Liveliness lease of per-step writers: a reader sees a writer's process gone within about this.
 inline constexpr dds_duration_t kPerStepLease = DDS_MSECS(1000);
 [[nodiscard]] dds::Qos formation_qos();
-// For the agents' and the plant's formation readers: every writer's revisions kept until taken.
+// For formation readers (agents, plant, recorder, view): every writer's revisions kept until taken.
 [[nodiscard]] dds::Qos formation_reader_qos();
 [[nodiscard]] dds::Qos status_writer_qos();
 [[nodiscard]] dds::Qos status_reader_qos();
