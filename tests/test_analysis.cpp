@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include <stdexcept>
+
 #include "armada/core/analysis.hpp"
 #include "paper_model.hpp"
 
@@ -55,6 +57,45 @@ TEST(Analysis, ReachabilityFindsAConfigurationOrSaysWhyNot) {
   const ReachResult far = find_reachable_configuration(two_fa_arms(11.0), {{0, 1, 11.0}}, 1e-3, 1);
   EXPECT_FALSE(far.reachable);
   EXPECT_NE(far.reason.find("workspaces only allow"), std::string::npos) << far.reason;
+}
+
+TEST(Analysis, AGivenFirstTryIsSearchedFirst) {
+  const SystemSpec spec = two_fa_arms(1.0);
+  const ReachResult solved = find_reachable_configuration(spec, {{0, 1, 1.0}}, 1e-3, 1);
+  ASSERT_TRUE(solved.reachable);
+  // From a solution, the first start already meets the distances: no other start is tried, and
+  // the search stays there (Levenberg-Marquardt refuses every step that does not lower the cost).
+  const ReachResult again = find_reachable_configuration(spec, {{0, 1, 1.0}}, 1e-3, 1, solved.q_solution);
+  EXPECT_TRUE(again.reachable);
+  EXPECT_EQ(again.starts, 1);
+  for (std::size_t i = 0; i < again.q_solution.size(); ++i) {
+    EXPECT_LT((again.q_solution[i] - solved.q_solution[i]).norm(), 1e-9) << "arm " << i;  // a few ulps of steps
+  }
+  EXPECT_THROW((void)find_reachable_configuration(spec, {{0, 1, 1.0}}, 1e-3, 1, {Vec2(0.0, 1.0)}),
+               std::invalid_argument);  // one joint pair for two arms
+}
+
+TEST(Analysis, AnUnreachableTriangleIsDecidedWithoutRunningEveryStartToItsLimit) {
+  // Each pair of distances is within the two workspaces, but 3 m > 1 m + 1 m: no triangle in the
+  // plane has these sides, so only the numerical search can say so, and every start fails.
+  SystemSpec spec;
+  const Vec2 bases[] = {Vec2(0.0, 0.0), Vec2(4.0, 0.0), Vec2(2.0, 3.0)};
+  for (int i = 0; i < 3; ++i) {
+    ArmSpec arm;
+    arm.id = static_cast<std::uint32_t>(i + 1);
+    arm.model = test::paper_arm(bases[i]);
+    arm.initial.q = Vec2(0.3 * i, 1.0);
+    spec.arms.push_back(arm);
+  }
+  const std::vector<Edge> edges = {{0, 1, 1.0}, {1, 2, 1.0}, {0, 2, 3.0}};
+  const ReachResult reach = find_reachable_configuration(spec, edges, 1e-3, 1);
+  EXPECT_FALSE(reach.reachable);
+  EXPECT_GT(reach.residual_max_m, 0.1);  // the best triangle misses a side by a good part of 1 m
+  EXPECT_EQ(reach.starts, 24);
+  // A start in a local minimum gains under 5 % in 20 iterations and is left for the next one.
+  // Without that rule 1,889 iterations (most starts end when the damping passes 1e12), with it
+  // about a thousand: the bound lies between.
+  EXPECT_LT(reach.iterations, 1400) << reach.iterations << " iterations";
 }
 
 }  // namespace

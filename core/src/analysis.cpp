@@ -4,7 +4,9 @@
 #include <algorithm>
 #include <cmath>
 #include <numbers>
+#include <optional>
 #include <random>
+#include <stdexcept>
 #include <string>
 
 #include <Eigen/Cholesky>
@@ -78,9 +80,14 @@ Annulus workspace_annulus(const ArmModel& arm) {
 }
 
 ReachResult find_reachable_configuration(const SystemSpec& spec, const std::vector<Edge>& edges,
-                                         double tolerance_m, unsigned seed) {
+                                         double tolerance_m, unsigned seed,
+                                         const std::vector<Vec2>& first_try) {
   ReachResult result;
   const int n = spec.arm_count();
+  if (!first_try.empty() && first_try.size() != static_cast<std::size_t>(n)) {
+    throw std::invalid_argument("find_reachable_configuration: first_try has " + std::to_string(first_try.size()) +
+                                " joint pairs for " + std::to_string(n) + " arms");
+  }
 
   // Necessary condition per edge: the distance lies between the closest and farthest points of
   // the two workspace annuli.
@@ -164,43 +171,92 @@ ReachResult find_reachable_configuration(const SystemSpec& spec, const std::vect
     return jac;
   };
 
-  Eigen::VectorXd start(total);
-  for (int i = 0; i < n; ++i) {
-    const ArmUnknowns& u = unknowns[static_cast<std::size_t>(i)];
-    const Vec2 q0 = spec.arms[static_cast<std::size_t>(i)].initial.q;
-    if (u.count == 1) {
-      start[u.offset] = q0[1];
-    } else {
-      start.segment<2>(u.offset) = q0;
+  auto unknowns_of = [&](auto joints_of_arm) {
+    Eigen::VectorXd theta(total);
+    for (int i = 0; i < n; ++i) {
+      const ArmUnknowns& u = unknowns[static_cast<std::size_t>(i)];
+      const Vec2 q = joints_of_arm(static_cast<std::size_t>(i));
+      if (u.count == 1) {
+        theta[u.offset] = q[1];
+      } else {
+        theta.segment<2>(u.offset) = q;
+      }
     }
-  }
+    return theta;
+  };
+  const Eigen::VectorXd start = unknowns_of([&](std::size_t i) { return spec.arms[i].initial.q; });
+
+  // The Levenberg-Marquardt step: (JᵀJ + λ diag(JᵀJ)) δ = −g, or nothing when that is not
+  // positive definite in floating point. Up to kDenseUpTo unknowns (32 FA arms) a dense Cholesky
+  // factorisation costs less than the sparse one, whose ordering and symbolic analysis are done
+  // again for every factorisation (an unreachable 6-arm formation: 0.9 s under the fuzzer's
+  // sanitizers, most of it in the sparse machinery); past it only the sparse one scales.
+  constexpr Eigen::Index kDenseUpTo = 64;
+  auto damped_step = [&](const Eigen::SparseMatrix<double>& jtj, const Eigen::VectorXd& g,
+                         double lambda) -> std::optional<Eigen::VectorXd> {
+    if (total <= kDenseUpTo) {
+      Eigen::MatrixXd damped = Eigen::MatrixXd(jtj);
+      for (Eigen::Index j = 0; j < total; ++j) damped(j, j) += lambda * std::max(damped(j, j), 1e-9);
+      const Eigen::LLT<Eigen::MatrixXd> factor(damped);
+      if (factor.info() != Eigen::Success) return std::nullopt;
+      return factor.solve(-g);
+    }
+    Eigen::SparseMatrix<double> damped = jtj;
+    for (Eigen::Index j = 0; j < total; ++j) damped.coeffRef(j, j) += lambda * std::max(jtj.coeff(j, j), 1e-9);
+    const Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> factor(damped);
+    if (factor.info() != Eigen::Success) return std::nullopt;
+    return factor.solve(-g);
+  };
 
   std::mt19937 rng(seed);
   std::uniform_real_distribution<double> angle(-std::numbers::pi, std::numbers::pi);
   constexpr int kStarts = 24;
+  constexpr int kMaxIterations = 300;
+  constexpr int kWindow = 20;
+  constexpr double kMinWindowGain = 0.05;
   Eigen::VectorXd best = start;
   double best_cost = residual_of(start).squaredNorm();
+  // Attempts: first_try if given, the initial state, then random starts (the same sequence for a
+  // seed whether or not first_try was given).
+  const int fixed_starts = first_try.empty() ? 1 : 2;
   for (int attempt = 0; attempt < kStarts && std::sqrt(best_cost) >= 0.1 * tolerance_m; ++attempt) {
     Eigen::VectorXd theta = start;
-    if (attempt > 0) {
+    if (attempt == 0 && fixed_starts == 2) {
+      theta = unknowns_of([&](std::size_t i) { return first_try[i]; });
+    } else if (attempt >= fixed_starts) {
       for (Eigen::Index j = 0; j < theta.size(); ++j) theta[j] = angle(rng);
     }
     double lambda = 1e-3;
     Eigen::VectorXd r = residual_of(theta);
     double cost = r.squaredNorm();
-    for (int it = 0; it < 300; ++it) {
-      const Eigen::SparseMatrix<double> jac = jacobian_of(theta);
-      const Eigen::SparseMatrix<double> jtj = jac.transpose() * jac;
-      const Eigen::VectorXd g = jac.transpose() * r;
-      Eigen::SparseMatrix<double> damped = jtj;
-      for (Eigen::Index j = 0; j < total; ++j) damped.coeffRef(j, j) += lambda * std::max(jtj.coeff(j, j), 1e-9);
-      const Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> factor(damped);
-      if (factor.info() != Eigen::Success) {  // not positive definite in floating point: damp more
+    // The normal equations change only when a step is taken; a refused step only damps more.
+    Eigen::SparseMatrix<double> jtj;
+    Eigen::VectorXd g;
+    bool moved = true;
+    double window_cost = cost;
+    ++result.starts;
+    for (int it = 0; it < kMaxIterations; ++it) {
+      ++result.iterations;
+      // A start that has not cut its cost by kMinWindowGain in kWindow iterations sits in a local
+      // minimum or crawls along a curved valley (seen: 2.28 -> 2.15 over 270 iterations); a fresh
+      // random start does better. A start that converges gains orders of magnitude per window.
+      if (it > 0 && it % kWindow == 0) {
+        if (cost > (1.0 - kMinWindowGain) * window_cost) break;
+        window_cost = cost;
+      }
+      if (moved) {
+        const Eigen::SparseMatrix<double> jac = jacobian_of(theta);
+        jtj = jac.transpose() * jac;
+        g = jac.transpose() * r;
+        moved = false;
+      }
+      const std::optional<Eigen::VectorXd> step = damped_step(jtj, g, lambda);
+      if (!step) {  // not positive definite in floating point: damp more
         lambda *= 10.0;
         if (lambda > 1e12) break;
         continue;
       }
-      const Eigen::VectorXd delta = factor.solve(-g);
+      const Eigen::VectorXd& delta = *step;
       const Eigen::VectorXd trial = theta + delta;
       const Eigen::VectorXd r_trial = residual_of(trial);
       const double trial_cost = r_trial.squaredNorm();
@@ -208,6 +264,7 @@ ReachResult find_reachable_configuration(const SystemSpec& spec, const std::vect
         theta = trial;
         r = r_trial;
         cost = trial_cost;
+        moved = true;
         lambda = std::max(lambda * 0.3, 1e-12);
         if (cost < 1e-26) break;
       } else {

@@ -472,6 +472,7 @@ class Builder {
   void check_rigidity_and_reach(const core::SystemSpec& spec, const LoadOptions& options,
                                 std::vector<std::string>& warnings) const {
     const std::uint64_t seed = proto_.has_seed() ? proto_.seed() : 1;
+    std::vector<core::Vec2> previous_solution;  // where the arms are when the next revision takes effect
     for (const core::FormationRevision& revision : spec.formations) {
       const std::string what = revision.revision == 1
                                    ? std::string("formation")
@@ -490,13 +491,14 @@ class Builder {
       }
       if (!options.check_reachability) continue;
       const core::ReachResult reach = core::find_reachable_configuration(
-          spec, revision.edges, spec.tolerance_m, static_cast<unsigned>(seed));
+          spec, revision.edges, spec.tolerance_m, static_cast<unsigned>(seed), previous_solution);
       if (!reach.reachable) fail(what + " is unreachable: " + reach.reason);
       if (!reach.rigid_at_solution || reach.rigidity_margin < core::min_rigidity_margin(spec.arm_count())) {
         fail(what + " is not infinitesimally rigid at the reachable configuration found "
                     "(a degenerate shape, e.g. collinear points: rigidity margin " +
              core::format_number(reach.rigidity_margin) + ")");
       }
+      previous_solution = reach.q_solution;
     }
   }
 

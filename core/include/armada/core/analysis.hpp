@@ -39,13 +39,19 @@ struct ReachResult {
   Eigen::VectorXd p_world_solution;   // stacked end-effector positions there
   bool rigid_at_solution = false;     // infinitesimal rigidity at that configuration
   double rigidity_margin = 0.0;       // Formation::rigidity_margin there
+  int starts = 0;                     // Levenberg–Marquardt starts tried
+  int iterations = 0;                 // iterations over all starts: the search's cost
 };
 
 // Searches joint space (FA: q1, q2; PA: q2 with q1 = f(q2)) for a configuration that realises
 // the distances, by Levenberg–Marquardt from the initial state and from seeded random starts.
+// `first_try` (one joint pair per arm, PA arms' q1 ignored: they stay on their lemma curve), when
+// given, is tried before the initial state: the solution of the formation before a scheduled
+// change is where the arms will be, and usually one short search away from the new one.
 [[nodiscard]] ReachResult find_reachable_configuration(const SystemSpec& spec,
                                                        const std::vector<Edge>& edges,
-                                                       double tolerance_m, unsigned seed);
+                                                       double tolerance_m, unsigned seed,
+                                                       const std::vector<Vec2>& first_try = {});
 
 // Workspace radii of a two-link arm: |L1 − L2| ≤ ‖h‖ ≤ L1 + L2.
 struct Annulus {
