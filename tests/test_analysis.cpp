@@ -63,13 +63,18 @@ TEST(Analysis, AGivenFirstTryIsSearchedFirst) {
   const SystemSpec spec = two_fa_arms(1.0);
   const ReachResult solved = find_reachable_configuration(spec, {{0, 1, 1.0}}, 1e-3, 1);
   ASSERT_TRUE(solved.reachable);
-  // From a solution, the first start already meets the distances: no other start is tried, and
-  // the search stays there (Levenberg-Marquardt refuses every step that does not lower the cost).
-  const ReachResult again = find_reachable_configuration(spec, {{0, 1, 1.0}}, 1e-3, 1, solved.q_solution);
+  // The paper's links are equally long, so (q1 + q2, −q2) puts the end-effector where (q1, q2)
+  // does with the elbow on the other side: another exact solution, which a search from the
+  // initial state would not return. Given as first_try, it is where the search stays (a step
+  // from a solution lowers nothing, so Levenberg–Marquardt refuses it) and no other start runs.
+  std::vector<Vec2> other_elbow;
+  for (const Vec2& q : solved.q_solution) other_elbow.emplace_back(q[0] + q[1], -q[1]);
+  const ReachResult again = find_reachable_configuration(spec, {{0, 1, 1.0}}, 1e-3, 1, other_elbow);
   EXPECT_TRUE(again.reachable);
   EXPECT_EQ(again.starts, 1);
   for (std::size_t i = 0; i < again.q_solution.size(); ++i) {
-    EXPECT_LT((again.q_solution[i] - solved.q_solution[i]).norm(), 1e-9) << "arm " << i;  // a few ulps of steps
+    EXPECT_LT((again.q_solution[i] - other_elbow[i]).norm(), 1e-9) << "arm " << i;  // a few ulps of steps
+    EXPECT_GT((again.q_solution[i] - solved.q_solution[i]).norm(), 0.5) << "arm " << i;  // 2|q2|, q2 near 1 rad
   }
   EXPECT_THROW((void)find_reachable_configuration(spec, {{0, 1, 1.0}}, 1e-3, 1, {Vec2(0.0, 1.0)}),
                std::invalid_argument);  // one joint pair for two arms
@@ -93,8 +98,8 @@ TEST(Analysis, AnUnreachableTriangleIsDecidedWithoutRunningEveryStartToItsLimit)
   EXPECT_GT(reach.residual_max_m, 0.1);  // the best triangle misses a side by a good part of 1 m
   EXPECT_EQ(reach.starts, 24);
   // A start in a local minimum gains under 5 % in 20 iterations and is left for the next one.
-  // Without that rule 1,889 iterations (most starts end when the damping passes 1e12), with it
-  // about a thousand: the bound lies between.
+  // Without that rule 1,881 iterations (most starts end when the damping passes 1e12), with it
+  // 1,058: the bound lies between.
   EXPECT_LT(reach.iterations, 1400) << reach.iterations << " iterations";
 }
 

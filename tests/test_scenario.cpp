@@ -126,41 +126,44 @@ TEST(ScenarioValidation, UnreachableDistances) {
 }
 
 // Found by the fuzzer: hexa6-mixed with arm 3's q2 at 81.459 rad (13 turns). The formation is
-// reachable, but from most random starts Levenberg-Marquardt crawls along a curved valley (cost
+// reachable, but from most random starts Levenberg–Marquardt crawls along a curved valley (cost
 // 2.28 -> 2.15 in 270 iterations) until the 300-iteration limit: 23 such starts made one load
 // 1.2 s under the fuzzer's sanitizers, and a few revisions of 8 arms over its 10 s limit.
-TEST(ScenarioReach, AStartThatCrawlsIsLeftForTheNextOne) {
+std::string hexa6_crawling(const std::string& schedule = "") {
   std::string text = read_file(source_path("scenarios/hexa6-mixed.txtpb"));
   const std::string from = "q0_rad: [0.287069, 1.459190]";
-  ASSERT_NE(text.find(from), std::string::npos);
-  text.replace(text.find(from), from.size(), "q0_rad: [0.287069, 81.459190]");
-  const LoadedScenario loaded = parse_scenario(text, "crawl.txtpb", {.check_reachability = false});
-  const core::SystemSpec& spec = loaded.spec;
+  EXPECT_NE(text.find(from), std::string::npos);
+  if (text.find(from) != std::string::npos) text.replace(text.find(from), from.size(), "q0_rad: [0.287069, 81.459190]");
+  return text + schedule;
+}
+
+TEST(ScenarioReach, AStartThatCrawlsIsLeftForTheNextOne) {
+  const core::SystemSpec spec = parse_scenario(hexa6_crawling(), "crawl.txtpb", {.check_reachability = false}).spec;
   const core::ReachResult reach = core::find_reachable_configuration(
       spec, spec.formations.front().edges, spec.tolerance_m, 1);  // the loader's seed when none is given
   EXPECT_TRUE(reach.reachable) << reach.reason;
-  // Without the rule that leaves a start gaining under 5 % in 20 iterations: 23 starts, 6,800
-  // iterations; with it 1,811. A third of 6,800 is the bound: a regression to the old crawl fails
-  // it, a change of the search's arithmetic (another start converging) does not.
-  EXPECT_LT(reach.iterations, 6800 / 3) << reach.starts << " starts, " << reach.iterations << " iterations";
+  // Without the rule that leaves a start gaining under 5 % in 20 iterations: 23 starts, 6,464
+  // iterations; with it 1,868. 3,000 is the bound: a regression to the old crawl fails it, a change
+  // of the search's arithmetic (another start converging) does not.
+  EXPECT_LT(reach.iterations, 3000) << reach.starts << " starts, " << reach.iterations << " iterations";
 }
 
-// A schedule of changes is searched from the solution of the formation before each change (where
-// the arms will be), so a revision that differs little costs a short search.
-TEST(ScenarioReach, EachScheduledRevisionStartsFromThePreviousSolution) {
-  const core::SystemSpec spec = parse_scenario(read_file(source_path("scenarios/paper-case1-resize.txtpb")),
-                                               "resize.txtpb", {.check_reachability = false}).spec;
+// The loader searches a scheduled revision first from the solution found for the one before: for
+// the crawling formation grown by 2 %, one start instead of the many a search from q(0) needs.
+TEST(ScenarioReach, AScheduledRevisionIsSearchedFirstFromThePreviousSolution) {
+  const core::SystemSpec spec = parse_scenario(hexa6_crawling("schedule { t_s: 10 scale: 1.02 }\n"), "crawl.txtpb",
+                                               {.check_reachability = false}).spec;
   ASSERT_EQ(spec.formations.size(), 2u);
   const core::ReachResult first = core::find_reachable_configuration(spec, spec.formations[0].edges, spec.tolerance_m, 1);
   ASSERT_TRUE(first.reachable);
+  const core::ReachResult cold = core::find_reachable_configuration(spec, spec.formations[1].edges, spec.tolerance_m, 1);
   const core::ReachResult warm =
       core::find_reachable_configuration(spec, spec.formations[1].edges, spec.tolerance_m, 1, first.q_solution);
   EXPECT_TRUE(warm.reachable);
-  EXPECT_EQ(warm.starts, 1);  // the grown square is found from the small one
-  // Its solution lies near the small square's, not somewhere a random start fell.
-  for (std::size_t i = 0; i < warm.q_solution.size(); ++i) {
-    EXPECT_LT((warm.q_solution[i] - first.q_solution[i]).norm(), 0.5) << "arm " << i;  // a 25 % larger square: a few tenths of a radian
-  }
+  EXPECT_EQ(warm.starts, 1);
+  EXPECT_GT(cold.starts, 1);  // the control: from q(0) the first start does not find it
+  // And the loader itself passes the solution on: the scenario loads (both revisions searched).
+  EXPECT_NO_THROW((void)parse_scenario(hexa6_crawling("schedule { t_s: 10 scale: 1.02 }\n"), "crawl.txtpb"));
 }
 
 TEST(ScenarioValidation, PaNotAtRestRefusedUnlessAllowed) {

@@ -186,26 +186,39 @@ ReachResult find_reachable_configuration(const SystemSpec& spec, const std::vect
   };
   const Eigen::VectorXd start = unknowns_of([&](std::size_t i) { return spec.arms[i].initial.q; });
 
-  // The Levenberg-Marquardt step: (JᵀJ + λ diag(JᵀJ)) δ = −g, or nothing when that is not
-  // positive definite in floating point. Up to kDenseUpTo unknowns (32 FA arms) a dense Cholesky
+  // The Levenberg–Marquardt step: (JᵀJ + λ diag(JᵀJ)) δ = −g by Cholesky, or nothing when that is
+  // not positive definite in floating point. Up to kDenseUpTo unknowns (32 FA arms) a dense
   // factorisation costs less than the sparse one, whose ordering and symbolic analysis are done
   // again for every factorisation (an unreachable 6-arm formation: 0.9 s under the fuzzer's
   // sanitizers, most of it in the sparse machinery); past it only the sparse one scales.
   constexpr Eigen::Index kDenseUpTo = 64;
-  auto damped_step = [&](const Eigen::SparseMatrix<double>& jtj, const Eigen::VectorXd& g,
-                         double lambda) -> std::optional<Eigen::VectorXd> {
-    if (total <= kDenseUpTo) {
-      Eigen::MatrixXd damped = Eigen::MatrixXd(jtj);
-      for (Eigen::Index j = 0; j < total; ++j) damped(j, j) += lambda * std::max(damped(j, j), 1e-9);
+  const bool dense = total <= kDenseUpTo;
+  struct NormalEquations {
+    Eigen::SparseMatrix<double> jtj;
+    Eigen::MatrixXd jtj_dense;  // the same, when the step is solved densely
+    Eigen::VectorXd g;          // Jᵀ r
+  };
+  auto normal_equations_at = [&](const Eigen::VectorXd& theta, const Eigen::VectorXd& r) {
+    NormalEquations eq;
+    const Eigen::SparseMatrix<double> jac = jacobian_of(theta);
+    eq.jtj = jac.transpose() * jac;
+    if (dense) eq.jtj_dense = Eigen::MatrixXd(eq.jtj);
+    eq.g = jac.transpose() * r;
+    return eq;
+  };
+  auto damped_step = [&](const NormalEquations& eq, double lambda) -> std::optional<Eigen::VectorXd> {
+    if (dense) {
+      Eigen::MatrixXd damped = eq.jtj_dense;
+      for (Eigen::Index j = 0; j < total; ++j) damped(j, j) += lambda * std::max(eq.jtj_dense(j, j), 1e-9);
       const Eigen::LLT<Eigen::MatrixXd> factor(damped);
       if (factor.info() != Eigen::Success) return std::nullopt;
-      return factor.solve(-g);
+      return factor.solve(-eq.g);
     }
-    Eigen::SparseMatrix<double> damped = jtj;
-    for (Eigen::Index j = 0; j < total; ++j) damped.coeffRef(j, j) += lambda * std::max(jtj.coeff(j, j), 1e-9);
-    const Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> factor(damped);
+    Eigen::SparseMatrix<double> damped = eq.jtj;
+    for (Eigen::Index j = 0; j < total; ++j) damped.coeffRef(j, j) += lambda * std::max(eq.jtj.coeff(j, j), 1e-9);
+    const Eigen::SimplicialLLT<Eigen::SparseMatrix<double>> factor(damped);
     if (factor.info() != Eigen::Success) return std::nullopt;
-    return factor.solve(-g);
+    return factor.solve(-eq.g);
   };
 
   std::mt19937 rng(seed);
@@ -216,10 +229,11 @@ ReachResult find_reachable_configuration(const SystemSpec& spec, const std::vect
   constexpr double kMinWindowGain = 0.05;
   Eigen::VectorXd best = start;
   double best_cost = residual_of(start).squaredNorm();
-  // Attempts: first_try if given, the initial state, then random starts (the same sequence for a
-  // seed whether or not first_try was given).
+  // Attempts: first_try if given, the initial state, then kStarts − 1 random starts (the same
+  // ones for a seed whether or not first_try was given).
   const int fixed_starts = first_try.empty() ? 1 : 2;
-  for (int attempt = 0; attempt < kStarts && std::sqrt(best_cost) >= 0.1 * tolerance_m; ++attempt) {
+  for (int attempt = 0; attempt < kStarts + fixed_starts - 1 && std::sqrt(best_cost) >= 0.1 * tolerance_m;
+       ++attempt) {
     Eigen::VectorXd theta = start;
     if (attempt == 0 && fixed_starts == 2) {
       theta = unknowns_of([&](std::size_t i) { return first_try[i]; });
@@ -230,27 +244,24 @@ ReachResult find_reachable_configuration(const SystemSpec& spec, const std::vect
     Eigen::VectorXd r = residual_of(theta);
     double cost = r.squaredNorm();
     // The normal equations change only when a step is taken; a refused step only damps more.
-    Eigen::SparseMatrix<double> jtj;
-    Eigen::VectorXd g;
+    NormalEquations eq;
     bool moved = true;
     double window_cost = cost;
     ++result.starts;
     for (int it = 0; it < kMaxIterations; ++it) {
       ++result.iterations;
       // A start that has not cut its cost by kMinWindowGain in kWindow iterations sits in a local
-      // minimum or crawls along a curved valley (seen: 2.28 -> 2.15 over 270 iterations); a fresh
+      // minimum or crawls along a curved valley (seen: 2.28 → 2.15 over 270 iterations); a fresh
       // random start does better. A start that converges gains orders of magnitude per window.
       if (it > 0 && it % kWindow == 0) {
         if (cost > (1.0 - kMinWindowGain) * window_cost) break;
         window_cost = cost;
       }
       if (moved) {
-        const Eigen::SparseMatrix<double> jac = jacobian_of(theta);
-        jtj = jac.transpose() * jac;
-        g = jac.transpose() * r;
+        eq = normal_equations_at(theta, r);
         moved = false;
       }
-      const std::optional<Eigen::VectorXd> step = damped_step(jtj, g, lambda);
+      const std::optional<Eigen::VectorXd> step = damped_step(eq, lambda);
       if (!step) {  // not positive definite in floating point: damp more
         lambda *= 10.0;
         if (lambda > 1e12) break;

@@ -472,7 +472,7 @@ class Builder {
   void check_rigidity_and_reach(const core::SystemSpec& spec, const LoadOptions& options,
                                 std::vector<std::string>& warnings) const {
     const std::uint64_t seed = proto_.has_seed() ? proto_.seed() : 1;
-    std::vector<core::Vec2> previous_solution;  // where the arms are when the next revision takes effect
+    std::vector<core::Vec2> previous_solution;  // the last revision's: a warm start for the next
     for (const core::FormationRevision& revision : spec.formations) {
       const std::string what = revision.revision == 1
                                    ? std::string("formation")

@@ -10,15 +10,15 @@
 // Each input is loaded without the reachability search first, so that every check before it,
 // and the rigidity checks of every formation revision, are reached even when an earlier
 // revision would be unreachable. Only an input that passes is loaded again with the search, and
-// only when its arms times its formation revisions are at most kMaxArmRevisionsForReachability:
-// the loader searches every revision (up to 24 starts of Levenberg-Marquardt, dense in 2 unknowns
-// per arm), and a start costs about the cube of the arm count. Measured under ASan/UBSan before
-// starts that stop improving were cut short: an unreachable 6-arm formation 0.5 s, 24 arms 5 s,
-// 48 arms (8 KB of text) 39 s; and one CI run timed out (27 s) on an input of a few revisions,
-// each reachable only from a late random start. Scenarios of the size the project uses (2 to 6
-// arms, a schedule of a few changes) still go through the search. ARMADA_FUZZ_REACHABILITY=0
-// in the environment skips the search altogether: about 18 times the executions per second,
-// for the validation code alone.
+// only when it has at most kMaxArmsForReachability arms and kMaxRevisionsForReachability
+// formation revisions: the loader searches every revision (up to 24 starts of Levenberg–Marquardt
+// in 2 unknowns per arm), and a start costs about the cube of the arm count when it fails.
+// Measured under ASan/UBSan before starts that stop improving were cut short: an unreachable
+// 6-arm formation 0.5 s, 24 arms 5 s, 48 arms (8 KB of text) 39 s; and one CI run timed out
+// (27 s) on an input of a few revisions, each found only by a late random start. Scenarios of the
+// size the project uses (2 to 8 arms, up to 3 scheduled changes) still go through the search.
+// ARMADA_FUZZ_REACHABILITY=0 in the environment skips the search altogether: about 18 times the
+// executions per second, for the validation code alone.
 #include <cstddef>
 #include <cstdint>
 #include <cstdlib>
@@ -28,7 +28,8 @@
 #include "armada/io/scenario.hpp"
 
 namespace {
-constexpr int kMaxArmRevisionsForReachability = 16;
+constexpr int kMaxArmsForReachability = 8;
+constexpr std::size_t kMaxRevisionsForReachability = 4;
 
 bool reachability_wanted() {
   const char* value = std::getenv("ARMADA_FUZZ_REACHABILITY");
@@ -38,16 +39,18 @@ bool reachability_wanted() {
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string text(reinterpret_cast<const char*>(data), size);
-  std::size_t arm_revisions = 0;
+  int arms = 0;
+  std::size_t revisions = 0;
   try {
     const armada::core::SystemSpec spec =
         armada::io::parse_scenario(text, "fuzz-input", {.check_reachability = false}).spec;
-    arm_revisions = static_cast<std::size_t>(spec.arm_count()) * spec.formations.size();
+    arms = spec.arm_count();
+    revisions = spec.formations.size();
   } catch (const armada::io::ScenarioError&) {
     return 0;
   }
   static const bool reachability = reachability_wanted();
-  if (!reachability || arm_revisions > kMaxArmRevisionsForReachability) return 0;
+  if (!reachability || arms > kMaxArmsForReachability || revisions > kMaxRevisionsForReachability) return 0;
   try {
     (void)armada::io::parse_scenario(text, "fuzz-input", {.check_reachability = true});
   } catch (const armada::io::ScenarioError&) {

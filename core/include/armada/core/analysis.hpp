@@ -46,8 +46,9 @@ struct ReachResult {
 // Searches joint space (FA: q1, q2; PA: q2 with q1 = f(q2)) for a configuration that realises
 // the distances, by Levenberg–Marquardt from the initial state and from seeded random starts.
 // `first_try` (one joint pair per arm, PA arms' q1 ignored: they stay on their lemma curve), when
-// given, is tried before the initial state: the solution of the formation before a scheduled
-// change is where the arms will be, and usually one short search away from the new one.
+// given, is tried before the initial state (a warm start): for a scheduled change, the solution
+// found for the formation before it, usually one short search away from the new one. The random
+// starts are the seed's either way.
 [[nodiscard]] ReachResult find_reachable_configuration(const SystemSpec& spec,
                                                        const std::vector<Edge>& edges,
                                                        double tolerance_m, unsigned seed,
