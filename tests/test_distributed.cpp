@@ -90,8 +90,8 @@ TEST_F(Distributed, LockstepWithImpairedLinksEqualsSim) {
   // 10 ms and 20 % loss on neighbour links, 10 % loss on commands: the same
   // seeded decisions in every process as in the simulator.
   record::RunSummary s;
-  expect_run_equals_sim("paper-case1", seconds(120), &s,
-                        {"--neighbour-delay", "0.01", "--neighbour-loss", "0.2", "--command-loss", "0.1"});
+  ASSERT_NO_FATAL_FAILURE(expect_run_equals_sim("paper-case1", seconds(120), &s,
+                                                 {"--neighbour-delay", "0.01", "--neighbour-loss", "0.2", "--command-loss", "0.1"}));
   ASSERT_EQ(s.links_size(), 18);
   std::uint64_t dropped = 0;
   for (const auto& l : s.links()) dropped += l.dropped();
@@ -100,7 +100,7 @@ TEST_F(Distributed, LockstepWithImpairedLinksEqualsSim) {
 
 TEST_F(Distributed, FormationChangeMidRunIsFollowed) {
   record::RunSummary s;
-  expect_run_equals_sim("paper-case1-resize", seconds(240), &s);
+  ASSERT_NO_FATAL_FAILURE(expect_run_equals_sim("paper-case1-resize", seconds(240), &s));
   ASSERT_EQ(s.revisions_size(), 2);
   EXPECT_TRUE(s.revisions(0).converged());
   EXPECT_TRUE(s.revisions(1).converged());
@@ -334,7 +334,7 @@ TEST_F(Distributed, LargeTorquesOfTheLawAreAppliedAndTheRunEqualsSim) {
   }
   std::ofstream(dir + "/heavy.txtpb") << text;
   record::RunSummary s;
-  expect_run_equals_sim(dir + "/heavy.txtpb", seconds(120), &s);
+  ASSERT_NO_FATAL_FAILURE(expect_run_equals_sim(dir + "/heavy.txtpb", seconds(120), &s));
   EXPECT_TRUE(s.converged());
   EXPECT_EQ(s.timing().rejected_samples(), 0u);
 }
@@ -349,7 +349,7 @@ TEST_F(Distributed, LargeTorquesOfTheLawAreAppliedAndTheRunEqualsSim) {
 TEST_F(Distributed, RogueSamplesAreRejectedCountedAndNeverUsed) {
   record::RunSummary s;
   Process foreign, impersonator;
-  expect_run_equals_sim("paper-case1", seconds(120), &s, {}, [&](const std::string& dir) {
+  ASSERT_NO_FATAL_FAILURE(expect_run_equals_sim("paper-case1", seconds(120), &s, {}, [&](const std::string& dir) {
     // 8 s: past a slow start-up (sanitizers, a loaded host) into the run.
     foreign = spawn(ARMADA_INJECT, {"--domain", domain_arg(), "--after", "0", "--for", "8"}, dir + "/foreign.log");
     const auto until = std::chrono::steady_clock::now() + seconds(60);
@@ -360,7 +360,7 @@ TEST_F(Distributed, RogueSamplesAreRejectedCountedAndNeverUsed) {
     std::this_thread::sleep_for(std::chrono::milliseconds(300));
     impersonator = spawn(ARMADA_INJECT, {"--domain", domain_arg(), "--as-owner", "--after", "0", "--for", "2"},
                          dir + "/impersonator.log");
-  });
+  }));
   EXPECT_EQ(exit_code(wait_for(foreign, seconds(30))), 0);
   EXPECT_EQ(exit_code(wait_for(impersonator, seconds(30))), 0);
   std::map<std::string, std::map<std::string, std::uint64_t>> counts;  // process → reason → count
@@ -395,7 +395,7 @@ TEST_F(Distributed, RogueSamplesAreRejectedCountedAndNeverUsed) {
 TEST_F(Distributed, KilledAndRestartedProcessesRejoinAndTheRunEqualsSim) {
   record::RunSummary s;
   compare_links_ = false;
-  expect_run_equals_sim("faults/case1-restarts", seconds(180), &s);
+  ASSERT_NO_FATAL_FAILURE(expect_run_equals_sim("faults/case1-restarts", seconds(180), &s));
   ASSERT_EQ(s.process_events_size(), 6) << s.DebugString();
   EXPECT_EQ(s.process_events(0).process(), "agent 2");
   EXPECT_EQ(s.process_events(1).event(), "restarted");
@@ -420,14 +420,14 @@ TEST_F(Distributed, AgentRestartedAtOnceIsNotTakenForADuplicate) {
   }
   record::RunSummary s;
   compare_links_ = false;
-  expect_run_equals_sim(path, seconds(120), &s);
+  ASSERT_NO_FATAL_FAILURE(expect_run_equals_sim(path, seconds(120), &s));
   ASSERT_EQ(s.process_events_size(), 2);
   EXPECT_EQ(s.process_events(1).event(), "restarted");
 }
 
 TEST_F(Distributed, ActuatorFaultAtRestConvergesOverDdsAsInSim) {
   record::RunSummary s;
-  expect_run_equals_sim("faults/case1-actuator-at-rest", seconds(180), &s);
+  ASSERT_NO_FATAL_FAILURE(expect_run_equals_sim("faults/case1-actuator-at-rest", seconds(180), &s));
   EXPECT_TRUE(s.arms(1).has_joint1_failed_at_s());
   EXPECT_LT(std::abs(s.arms(1).joint1_momentum_final()), 1e-12);  // started at rest: stays 0
 }

@@ -337,6 +337,25 @@ TEST(PlantPresence, LostByLivelinessBackByHeartbeatGoneAfterTheTimeout) {
 namespace armada::runtime {
 namespace {
 
+// A chosen domain's ports lie outside the kernel's ephemeral range, where another program's
+// outgoing socket could hold one (CI: a plant failed to bind 42151 on domain 139).
+TEST(DomainLease, AChosenDomainsPortsAreClearOfTheEphemeralRange) {
+  for (const int first : {139, 150, 214}) {  // inside the default range (102-214)
+    const DomainLease lease(first);
+    EXPECT_TRUE(domain_ports_clear_of_ephemeral_range(lease.domain_id())) << "from " << first << ": " << lease.domain_id();
+  }
+  std::ifstream range_file("/proc/sys/net/ipv4/ip_local_port_range");
+  int low = 0, high = 0;
+  if (!(range_file >> low >> high) || low != 32768 || high != 60999) GTEST_SKIP() << "not the kernel's default range";
+  EXPECT_TRUE(domain_ports_clear_of_ephemeral_range(100));   // 32400-32649
+  EXPECT_FALSE(domain_ports_clear_of_ephemeral_range(101));  // 32650-32899
+  EXPECT_FALSE(domain_ports_clear_of_ephemeral_range(214));  // 60900-61149
+  EXPECT_TRUE(domain_ports_clear_of_ephemeral_range(215));   // 61150-61399
+  const std::string why = domain_ports_conflict(139);
+  EXPECT_NE(why.find("ports 42150-42399 lie in this host's ephemeral port range 32768-60999"), std::string::npos) << why;
+  EXPECT_NE(why.find("domains 1-100 avoid it"), std::string::npos) << why;
+}
+
 TEST(DomainLease, AnExplicitDomainHeldElsewhereIsRefusedNamingTheHolder) {
   const DomainLease first(1 + static_cast<int>(::getpid() % 200));
   // A second lease of the same id (another open file: flock conflicts even within a process).

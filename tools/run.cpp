@@ -119,6 +119,9 @@ int run_distributed(const RunOptions& o) {
   // destroy the first (and automatic choices skip it).
   const runtime::DomainLease lease = o.domain_id ? runtime::DomainLease(*o.domain_id, runtime::DomainLease::Exactly{})
                                                  : runtime::DomainLease(1 + static_cast<int>(::getpid() % 200));
+  if (!runtime::domain_ports_clear_of_ephemeral_range(lease.domain_id())) {
+    std::fprintf(stderr, "warning: %s\n", runtime::domain_ports_conflict(lease.domain_id()).c_str());
+  }
   runtime::RunLayout layout{.bin_dir = runtime::executable_dir(),
                             .scenario_path = scenario_path,
                             .out_dir = o.out_dir,

@@ -12,6 +12,28 @@ namespace armada::runtime {
 
 namespace {
 constexpr int kFirstDomain = 1;
+// Cyclone DDS 0.10's defaults (Discovery/Ports: Base 7400, DomainGain 250), which armada's
+// profiles keep.
+constexpr int kPortBase = 7400;
+constexpr int kDomainGain = 250;
+
+struct PortRange {
+  int low = 32768;  // the kernel's default when /proc does not say
+  int high = 60999;
+};
+
+PortRange ephemeral_ports() {
+  PortRange range;
+  std::ifstream in("/proc/sys/net/ipv4/ip_local_port_range");
+  int low = 0, high = 0;
+  if (in >> low >> high && low > 0 && low <= high) range = {low, high};
+  return range;
+}
+
+int first_port(int domain_id) { return kPortBase + kDomainGain * domain_id; }
+int last_port(int domain_id) { return first_port(domain_id) + kDomainGain - 1; }
+// The highest domain whose whole block lies below the range (100 for the kernel's default).
+int highest_clear_below(const PortRange& range) { return (range.low - 1 - kPortBase - (kDomainGain - 1)) / kDomainGain; }
 
 // The domain's lock; ".run": the one a run takes inside a lease its parent holds (so that of
 // two runs a test starts on its own leased domain, the second is refused too).
@@ -71,14 +93,33 @@ DomainLease::DomainLease(int domain_id, Exactly) {
   domain_id_ = domain_id;
 }
 
+bool domain_ports_clear_of_ephemeral_range(int domain_id) {
+  const PortRange ephemeral = ephemeral_ports();
+  return last_port(domain_id) < ephemeral.low || first_port(domain_id) > ephemeral.high;
+}
+
+std::string domain_ports_conflict(int domain_id) {
+  const PortRange ephemeral = ephemeral_ports();
+  return "DDS domain " + std::to_string(domain_id) + "'s ports " + std::to_string(first_port(domain_id)) + "-" +
+         std::to_string(last_port(domain_id)) + " lie in this host's ephemeral port range " +
+         std::to_string(ephemeral.low) + "-" + std::to_string(ephemeral.high) +
+         ": another program's socket may hold one, and a process then fails to start ('address in use')" +
+         (highest_clear_below(ephemeral) >= kFirstDomain ? "; domains " + std::to_string(kFirstDomain) + "-" +
+                                                               std::to_string(highest_clear_below(ephemeral)) + " avoid it"
+                                                         : std::string());
+}
+
 DomainLease::DomainLease(int first) {
   const int span = kLastDomainId - kFirstDomain + 1;
-  for (int i = 0; i < span; ++i) {
-    const int id = kFirstDomain + ((first - kFirstDomain + i) % span + span) % span;
-    if (const int fd = try_lock(lock_path(id)); fd >= 0) {
-      domain_id_ = id;
-      fd_ = fd;
-      return;
+  for (const bool clear : {true, false}) {  // a domain clear of the ephemeral ports first
+    for (int i = 0; i < span; ++i) {
+      const int id = kFirstDomain + ((first - kFirstDomain + i) % span + span) % span;
+      if (domain_ports_clear_of_ephemeral_range(id) != clear) continue;
+      if (const int fd = try_lock(lock_path(id)); fd >= 0) {
+        domain_id_ = id;
+        fd_ = fd;
+        return;
+      }
     }
   }
   throw std::runtime_error("every DDS domain id 1..230 is in use by another armada run on this host");
