@@ -238,7 +238,7 @@ class Agent {
       const runtime::AgentHousekeeping::Verdict verdict = housekeeping_.update(
           SteadyClock::now(),
           {.plant = node_.board.plant(),
-           .plant_writer_alive = state_reader_.alive_writers() > 0,
+           .plant_writer_alive = state_owner_.alive(state_reader_.handle(), state_reader_.alive_writer_handles()),
            .older_agent = node_.board.older_agent_with_same_id(node_.status.identity()) != nullptr},
           progress.last_progress_ns);
       if (verdict.plant != runtime::AgentHousekeeping::PlantChange::kNone) {

@@ -264,6 +264,55 @@ TEST(TopicOwner, OnlyTheWriterOfTheTopicsProcessIsUsed) {
   EXPECT_FALSE(owner.wrote(reader.handle(), unknown));
 }
 
+// An agent tells a lost plant by its joint-state writer's liveliness. A stray participant's live
+// writer on the same topic must not keep a dead plant alive: Cyclone's status counts every
+// writer, the reader's WriterLiveliness says which. Here the plant's writer goes both ways a
+// writer stops being alive: deleted (a plant ended), and silent past its lease (a plant killed
+// or stuck, whose participant Cyclone still lists).
+TEST(TopicOwner, AStrayWritersLivelinessDoesNotKeepADeadOwnerAlive) {
+  const DomainLease lease(1 + static_cast<int>(::getpid() % 200));
+  dds::Participant participant(lease.domain_id());
+  dds::Participant stray_participant(lease.domain_id());
+  dds::Participant plant_participant(lease.domain_id());
+  const auto topic_in = [](dds::Participant& p) {
+    return dds::Topic<armada_wire_JointState>(p, armada_wire_JointState_desc, "armada_test_liveliness",
+                                              per_step_qos(Mode::kLockstep));
+  };
+  auto topic = topic_in(participant);
+  auto stray_topic = topic_in(stray_participant);
+  auto plant_topic = topic_in(plant_participant);
+  dds::Reader<armada_wire_JointState> reader(participant, topic, per_step_reader_qos(Mode::kLockstep), [] {});
+  TopicOwner plant(armada_wire_ROLE_PLANT, 0);
+  const auto wait_for = [&](auto&& done) {
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+    while (!done() && std::chrono::steady_clock::now() < until) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    return done();
+  };
+  const dds::Writer<armada_wire_JointState> stray(stray_participant, stray_topic);
+  auto own = std::make_unique<dds::Writer<armada_wire_JointState>>(plant_participant, plant_topic,
+                                                                   owner_qos(armada_wire_ROLE_PLANT, 0));
+  ASSERT_TRUE(wait_for([&] { return reader.alive_writer_handles().size() == 2; }));
+  EXPECT_EQ(reader.alive_writers(), 2u);
+  EXPECT_TRUE(plant.alive(reader.handle(), reader.alive_writer_handles()));
+
+  own.reset();  // the plant's writer deleted: the stray one lives on
+  ASSERT_TRUE(wait_for([&] { return reader.alive_writer_handles().size() == 1; }));
+  EXPECT_EQ(reader.alive_writers(), 1u);  // what the agent asked before: "alive"
+  EXPECT_FALSE(plant.alive(reader.handle(), reader.alive_writer_handles()));
+
+  // A plant's writer whose liveliness is asserted only by writing, silent after one sample.
+  dds::Qos silent_qos = owner_qos(armada_wire_ROLE_PLANT, 0);
+  silent_qos.liveliness_manual_by_topic(DDS_MSECS(200));
+  const dds::Writer<armada_wire_JointState> silent(plant_participant, plant_topic, silent_qos);
+  ASSERT_TRUE(silent.wait_for_readers(1, DDS_SECS(10)));
+  silent.write(armada_wire_JointState{});
+  ASSERT_TRUE(wait_for([&] { return plant.alive(reader.handle(), reader.alive_writer_handles()); }));
+  // Its 200 ms lease runs out while it stays matched.
+  ASSERT_TRUE(wait_for([&] { return !plant.alive(reader.handle(), reader.alive_writer_handles()); }));
+  EXPECT_TRUE(plant.matched(reader.handle()));
+  EXPECT_EQ(reader.alive_writers(), 1u);  // the stray one
+}
+
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
 
 TEST(Adapters, JointStateRoundTripsAndIsCheckedForIdAndFiniteness) {

@@ -4,6 +4,7 @@
 #include <pthread.h>
 #include <time.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <cstring>
 #include <map>
@@ -405,6 +406,19 @@ std::vector<dds_instance_handle_t> matched_publications(dds_entity_t reader) {
   }
 }
 
+void WriterLiveliness::update(dds_instance_handle_t writer, std::int32_t alive_change) {
+  if (alive_change == 0) return;
+  const std::lock_guard lock(mutex_);
+  const auto known = std::find(alive_.begin(), alive_.end(), writer);
+  if (alive_change > 0 && known == alive_.end()) alive_.push_back(writer);
+  if (alive_change < 0 && known != alive_.end()) alive_.erase(known);
+}
+
+std::vector<dds_instance_handle_t> WriterLiveliness::alive() const {
+  const std::lock_guard lock(mutex_);
+  return alive_;
+}
+
 std::uint32_t alive_writer_count(dds_entity_t reader) {
   dds_liveliness_changed_status_t status{};
   check(dds_get_liveliness_changed_status(reader, &status), "dds_get_liveliness_changed_status");
@@ -433,18 +447,24 @@ dds_entity_t create_writer(dds_entity_t participant, dds_entity_t topic,
 
 namespace {
 void call_data_available(dds_entity_t /*reader*/, void* arg) { (*static_cast<std::function<void()>*>(arg))(); }
+// Cyclone calls this once per writer's change (its status then names that writer), and resets
+// the change fields after each call.
+void call_liveliness_changed(dds_entity_t /*reader*/, const dds_liveliness_changed_status_t status, void* arg) {
+  static_cast<WriterLiveliness*>(arg)->update(status.last_publication_handle, status.alive_count_change);
+}
 }  // namespace
 
 dds_entity_t create_reader(dds_entity_t participant, dds_entity_t topic,
-                           const std::string& topic_name, const Qos& qos,
+                           const std::string& topic_name, const Qos& qos, WriterLiveliness* liveliness,
                            std::function<void()>* on_data_available) {
-  dds_listener_t* listener = nullptr;
+  dds_listener_t* listener = dds_create_listener(nullptr);
+  if (listener == nullptr) throw DdsError("dds_create_listener(" + topic_name + ")", DDS_RETCODE_OUT_OF_RESOURCES);
+  if (liveliness != nullptr) dds_lset_liveliness_changed_arg(listener, &call_liveliness_changed, liveliness, true);
   if (on_data_available != nullptr) {
-    listener = dds_create_listener(on_data_available);
-    dds_lset_data_available(listener, &call_data_available);
+    dds_lset_data_available_arg(listener, &call_data_available, on_data_available, true);
   }
   const dds_entity_t reader = dds_create_reader(participant, topic, qos.get(), listener);
-  if (listener != nullptr) dds_delete_listener(listener);  // the reader keeps a copy
+  dds_delete_listener(listener);  // the reader keeps a copy
   return check(reader, "dds_create_reader(" + topic_name + ")");
 }
 

@@ -19,10 +19,20 @@ TopicOwner::TopicOwner(std::uint32_t role, std::uint32_t arm_id)
 
 bool TopicOwner::wrote(dds_entity_t reader, const dds_sample_info_t& info) {
   const std::lock_guard lock(mutex_);
-  const auto known = std::find_if(writers_.begin(), writers_.end(),
-                                  [&](const auto& w) { return w.first == info.publication_handle; });
+  return owns(reader, info.publication_handle);
+}
+
+bool TopicOwner::alive(dds_entity_t reader, const std::vector<dds_instance_handle_t>& alive_writers) {
+  const std::lock_guard lock(mutex_);
+  return std::any_of(alive_writers.begin(), alive_writers.end(),
+                     [&](dds_instance_handle_t writer) { return owns(reader, writer); });
+}
+
+bool TopicOwner::owns(dds_entity_t reader, dds_instance_handle_t publication) {
+  const auto known =
+      std::find_if(writers_.begin(), writers_.end(), [&](const auto& w) { return w.first == publication; });
   if (known != writers_.end()) return known->second;
-  const std::optional<std::string> user_data = dds::matched_writer_user_data(reader, info.publication_handle);
+  const std::optional<std::string> user_data = dds::matched_writer_user_data(reader, publication);
   const bool owner = user_data == tag_;
   if (!user_data) return false;  // gone before it was looked up: nothing to remember
   if (writers_.size() >= kRemembered) {
@@ -38,7 +48,7 @@ bool TopicOwner::wrote(dds_entity_t reader, const dds_sample_info_t& info) {
     }
   }
   // The owner's writer first: it is the one every step looks up.
-  writers_.emplace(owner ? writers_.begin() : writers_.end(), info.publication_handle, owner);
+  writers_.emplace(owner ? writers_.begin() : writers_.end(), publication, owner);
   return owner;
 }
 

@@ -295,6 +295,22 @@ std::optional<std::string> matched_writer_user_data(dds_entity_t reader, dds_ins
 // The handles of the writers matched with `reader` now.
 std::vector<dds_instance_handle_t> matched_publications(dds_entity_t reader);
 
+// Which of a reader's matched writers are alive, by publication handle. Cyclone's
+// LIVELINESS_CHANGED status holds only counts and the last writer that changed, so a caller
+// asking about one writer (the plant's, among strays on its topic) cannot read it there; every
+// Reader keeps one of these, fed one change at a time by a listener on that status. Thread-safe.
+class WriterLiveliness {
+ public:
+  // One LIVELINESS_CHANGED event: `alive_change` > 0 the writer became alive (matched alive or
+  // back), < 0 it stopped being alive (lease out, deleted, unmatched), 0 no change of aliveness.
+  void update(dds_instance_handle_t writer, std::int32_t alive_change);
+  [[nodiscard]] std::vector<dds_instance_handle_t> alive() const;
+
+ private:
+  mutable std::mutex mutex_;
+  std::vector<dds_instance_handle_t> alive_;
+};
+
 namespace detail {
 
 dds_entity_t create_topic(dds_entity_t participant, const dds_topic_descriptor_t& descriptor,
@@ -302,8 +318,9 @@ dds_entity_t create_topic(dds_entity_t participant, const dds_topic_descriptor_t
 dds_entity_t create_writer(dds_entity_t participant, dds_entity_t topic,
                            const std::string& topic_name, const Qos& qos);
 // on_data_available: called (from Cyclone's thread) when samples arrive; may be null.
+// liveliness: kept up to date from the reader's creation on (the writers matched during it too).
 dds_entity_t create_reader(dds_entity_t participant, dds_entity_t topic,
-                           const std::string& topic_name, const Qos& qos,
+                           const std::string& topic_name, const Qos& qos, WriterLiveliness* liveliness,
                            std::function<void()>* on_data_available = nullptr);
 void set_status_mask(dds_entity_t entity, std::uint32_t mask);
 // Polls `count(entity)` until it reaches `at_least`; false on timeout or shutdown.
@@ -384,7 +401,8 @@ class Reader {
         fixed_size_((topic.descriptor().m_flagset & DDS_TOPIC_FIXED_SIZE) != 0),
         loans_(max_batch == 0 ? 1 : max_batch, nullptr),
         infos_(loans_.size()),
-        reader_(detail::create_reader(participant.handle(), topic.handle(), topic_name_, qos)) {}
+        liveliness_(std::make_unique<WriterLiveliness>()),
+        reader_(detail::create_reader(participant.handle(), topic.handle(), topic_name_, qos, liveliness_.get())) {}
 
   // With on_data_available called on Cyclone's delivering thread (its receive thread, for data
   // from other processes; the writer's thread for a writer in this process) as samples arrive:
@@ -400,7 +418,9 @@ class Reader {
         loans_(max_batch == 0 ? 1 : max_batch, nullptr),
         infos_(loans_.size()),
         callback_(std::make_unique<std::function<void()>>(std::move(on_data_available))),
-        reader_(detail::create_reader(participant.handle(), topic.handle(), topic_name_, qos, callback_.get())) {}
+        liveliness_(std::make_unique<WriterLiveliness>()),
+        reader_(detail::create_reader(participant.handle(), topic.handle(), topic_name_, qos, liveliness_.get(),
+                                      callback_.get())) {}
 
   // Deletes the reader now (its callback is not called again once this returns).
   void close() { reader_.reset(); }
@@ -430,6 +450,8 @@ class Reader {
   // Matched writers whose liveliness holds (LIVELINESS_CHANGED alive_count): a writer whose
   // process died drops out within its lease, a deleted one at once.
   std::uint32_t alive_writers() const { return alive_writer_count(reader_.handle()); }
+  // The publication handles of those writers (which of them is whose: matched_writer_user_data).
+  std::vector<dds_instance_handle_t> alive_writer_handles() const { return liveliness_->alive(); }
   // Waits until at least n writers match; false on timeout or when shutdown is requested.
   bool wait_for_writers(std::uint32_t n, dds_duration_t timeout,
                         const ShutdownSignal* shutdown = nullptr) const {
@@ -449,6 +471,7 @@ class Reader {
   std::vector<void*> loans_;
   std::vector<dds_sample_info_t> infos_;
   std::unique_ptr<std::function<void()>> callback_;  // outlives reader_ (declared before it)
+  std::unique_ptr<WriterLiveliness> liveliness_;      // likewise; a pointer, so the Reader may move
   Entity reader_;
 };
 

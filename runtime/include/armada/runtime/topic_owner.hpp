@@ -40,10 +40,15 @@ class TopicOwner {
   [[nodiscard]] bool wrote(dds_entity_t reader, const dds_sample_info_t& info);
   // Whether a writer of the owner is matched with `reader` now (a stray writer does not count).
   [[nodiscard]] bool matched(dds_entity_t reader) const;
+  // Whether one of `alive_writers` (a reader's alive_writer_handles()) is the owner's: a live
+  // stray writer on the topic does not make a dead owner look alive.
+  [[nodiscard]] bool alive(dds_entity_t reader, const std::vector<dds_instance_handle_t>& alive_writers);
   // "plant", "agent 2", "coordinator": for messages.
   [[nodiscard]] const std::string& name() const { return name_; }
 
  private:
+  [[nodiscard]] bool owns(dds_entity_t reader, dds_instance_handle_t publication);  // mutex_ held
+
   std::string tag_;
   std::string name_;
   std::mutex mutex_;
