@@ -107,8 +107,8 @@ class Recorder {
       if (plant_finished_ && !plant_done) plant_done = SteadyClock::now();
       if (plant_done && SteadyClock::now() - *plant_done > kDrain) break;
       if (!plant_seen_ && SteadyClock::now() - started > std::chrono::duration<double>(start_timeout_s)) {
-        spdlog::error("no plant on this domain within {} s: nothing to record", start_timeout_s);
-        record_.finish();
+        spdlog::error("no plant on this domain within {} s: nothing to record (nothing written)", start_timeout_s);
+        record_.abandon();  // an earlier record at this path stays as it was
         return kExitRuntime;
       }
       std::this_thread::sleep_for(kPollPeriod);
@@ -303,6 +303,7 @@ int main(int argc, char** argv) {
       [&](const armada::runtime::CommonOptions& common, armada::dds::ShutdownSignal& shutdown) {
         const armada::io::LoadedScenario scenario =
             armada::io::load_scenario(common.scenario_path, {.check_reachability = false});
+        armada::io::check_record_destination(out, common.scenario_path);
         armada::Recorder recorder(common, scenario, out);
         return recorder.run(shutdown, common.start_timeout_s);
       });

@@ -375,6 +375,39 @@ TEST(Cli, AnOutputDirectoryThatCannotBeMadeIsBadInput) {
   std::filesystem::remove(file);
 }
 
+// --out naming the scenario's own directory: the copy a run keeps there is the user's file, left
+// as it is when the run changes nothing in it, and a run that would change it is refused before
+// anything is written (it had been replaced by the normalised, overridden copy).
+TEST(Cli, ARunNeverOverwritesTheScenarioItWasGiven) {
+  const std::string dir = temp_dir("same-dir");
+  std::filesystem::create_directories(dir);
+  const std::string file = dir + "/scenario.txtpb";
+  const std::string text = "# the user's comment\n" + slurp(scenario("paper-case1"));
+  std::ofstream(file) << text;
+  expect_refused("sim " + file + " --out " + dir + " --duration 0.5", "holds the scenario file itself");
+  expect_refused("sim " + file + " --out " + dir + " --neighbour-delay 0.01", "holds the scenario file itself");
+  expect_refused("run " + file + " --out " + dir + " --neighbour-delay 0.01", "holds the scenario file itself");
+  EXPECT_EQ(slurp(file), text);
+  EXPECT_FALSE(std::filesystem::exists(dir + "/trajectory.csv"));
+  const Result same = run("sim " + file + " --out " + dir + " --duration 20 --quiet");  // its own duration: no change
+  EXPECT_EQ(same.exit_code, 0) << same.output;
+  EXPECT_EQ(slurp(file), text);
+  EXPECT_TRUE(std::filesystem::exists(dir + "/summary.json"));
+  // The recorder's --out: checked before it opens anything.
+  std::ofstream(dir + "/notes.txt") << "precious";
+  for (const auto& [out, message] : std::vector<std::pair<std::string, std::string>>{
+           {file, "is the scenario file itself"},
+           {dir + "/notes.txt", "exists and is not an MCAP record"},
+           {dir, "is a directory"},
+           {"''", "--out is empty"}}) {
+    expect_refused("record " + file + " --domain 7 --start-timeout 1 --out " + out, message);
+  }
+  EXPECT_EQ(slurp(file), text);
+  EXPECT_EQ(slurp(dir + "/notes.txt"), "precious");
+  EXPECT_FALSE(std::filesystem::exists(dir + ".partial"));
+  std::filesystem::remove_all(dir);
+}
+
 TEST(Cli, StaleOutputsOfAnEarlierRunAreNotLeftBesideNewOnes) {
   const std::string out = temp_dir("stale");
   std::filesystem::create_directories(out);

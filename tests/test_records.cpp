@@ -179,6 +179,50 @@ TEST(Mcap, AnUnwritableFileIsNamedInTheError) {
   }
 }
 
+// A recorder that heard nothing (no plant on its domain) abandons its record: an earlier record
+// at that path is kept as it was, and no .partial is left. And --out is checked before anything
+// is opened: a slip never replaces the scenario or a file that is not a record.
+TEST(Mcap, AnAbandonedRecordLeavesAnEarlierOneAndRefusesToReplaceOtherFiles) {
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / ("armada-mcap-out-" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const std::string path = (dir / "record.mcap").string();
+  {
+    McapWriter earlier(path);
+    earlier.finish();
+  }
+  const std::string before = slurp(path);
+  ASSERT_EQ(before.substr(0, 8), kMagic);
+  {
+    McapWriter nothing(path);
+    EXPECT_EQ(slurp(path), before);  // untouched while the new one is .partial
+    nothing.abandon();
+  }
+  EXPECT_EQ(slurp(path), before);
+  EXPECT_FALSE(std::filesystem::exists(path + ".partial"));
+
+  check_record_destination(path, "");  // an earlier record may be replaced
+  check_record_destination((dir / "new.mcap").string(), "");
+  std::ofstream(dir / "notes.txt") << "precious";
+  std::ofstream(dir / "scenario.txtpb") << "arms { id: 1 }";
+  const auto refused = [](const std::string& out, const std::string& scenario, const std::string& message) {
+    try {
+      check_record_destination(out, scenario);
+      ADD_FAILURE() << out << " accepted";
+    } catch (const armada::BadInput& e) {
+      EXPECT_NE(std::string(e.what()).find(message), std::string::npos) << e.what();
+    }
+  };
+  refused("", "", "--out is empty");
+  refused(dir.string(), "", "is a directory: give a file name, e.g. --out " + (dir / "record.mcap").string());
+  refused(dir.string() + "/", "", "is a directory");
+  refused((dir / "notes.txt").string(), "", "exists and is not an MCAP record: not replacing it");
+  refused((dir / "scenario.txtpb").string(), (dir / "scenario.txtpb").string(), "is the scenario file itself");
+  refused((dir / "missing" / "r.mcap").string(), "", "missing does not exist");
+  EXPECT_EQ(slurp((dir / "notes.txt").string()), "precious");
+  std::filesystem::remove_all(dir);
+}
+
 TEST(Report, TheDesiredFormationIsRealisedBesideTheArms) {
   // A unit square with a diagonal, slightly wrong and shifted: the realisation has the exact
   // distances and stays where the points were (no drift of the whole shape).

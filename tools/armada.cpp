@@ -35,6 +35,7 @@ int run_sim(const std::string& scenario_path, std::optional<double> duration,
             const std::string& out_dir, int csv_every, bool quiet, bool record,
             const armada::io::NetworkOverrides& network) {
   armada::io::LoadedScenario scenario = armada::io::load_scenario(scenario_path);
+  const std::string as_given = armada::io::scenario_text(scenario);
   if (network.any()) scenario = armada::io::with_overrides(scenario, network);
   if (duration) scenario = armada::io::with_duration(scenario, *duration);
   for (const std::string& w : scenario.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
@@ -49,15 +50,13 @@ int run_sim(const std::string& scenario_path, std::optional<double> duration,
   }
   armada::io::check_run_length(scenario.spec, csv_every);
   armada::io::ensure_directory(out_dir);
+  const std::string as_run = armada::io::scenario_text(scenario);
+  armada::io::keep_scenario_copy(out_dir, scenario_path, as_run, as_run != as_given);
   std::filesystem::remove(out_dir + "/summary.json");  // never left from an earlier run beside a new trajectory
-  armada::io::write_text_file(out_dir + "/scenario.txtpb", armada::io::scenario_text(scenario));
   armada::io::TrajectoryWriter trajectory(out_dir + "/trajectory.csv", scenario.spec, csv_every);
+  std::filesystem::remove(out_dir + "/record.mcap");  // never one of an earlier run beside this one
   std::optional<armada::io::SimRecorder> recorder;
-  if (record) {
-    recorder.emplace(out_dir + "/record.mcap", scenario.spec);
-  } else {
-    std::filesystem::remove(out_dir + "/record.mcap");  // never one of an earlier run
-  }
+  if (record) recorder.emplace(out_dir + "/record.mcap", scenario.spec);
   // Progress on a terminal only (a pipe or a log gets none): simulated and wall time, ETA and the
   // largest distance error now, at most 5 times a second.
   const bool show_progress = !quiet && ::isatty(STDERR_FILENO) == 1;

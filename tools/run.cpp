@@ -131,16 +131,9 @@ int run_distributed(const RunOptions& o) {
                             .security_dir = o.security_dir.empty() ? "" : absolute(o.security_dir),
                             .profile = o.security_dir.empty() ? "" : absolute(o.out_dir) + "/cyclonedds-loopback.xml"};
   io::ensure_directory(o.out_dir);  // named as given when it cannot be made
-  if (o.network.any()) {
-    io::write_text_file(scenario_path, overridden_text);
-  } else {
-    // The run directory keeps the scenario it ran (armada report reads it).
-    const std::string kept = o.out_dir + "/scenario.txtpb";
-    std::error_code same_error;
-    if (!std::filesystem::exists(kept) || !std::filesystem::equivalent(kept, o.scenario_path, same_error)) {
-      io::write_text_file(kept, io::scenario_text(scenario));
-    }
-  }
+  // The run directory keeps the scenario it ran (armada report reads it); never over the given file.
+  io::keep_scenario_copy(o.out_dir, o.scenario_path, o.network.any() ? overridden_text : io::scenario_text(scenario),
+                         o.network.any());
   io::ensure_directory(layout.logs_dir);
   io::ensure_directory(layout.links_dir);
   // Nothing of an earlier run in the same --out may pass for this one's.

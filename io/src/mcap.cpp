@@ -3,8 +3,12 @@
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
+#include <fstream>
 #include <set>
 #include <stdexcept>
+
+#include "armada/io/exit_codes.hpp"
 
 #include <fcntl.h>
 #include <google/protobuf/descriptor.h>
@@ -66,9 +70,32 @@ void add_file(const google::protobuf::FileDescriptor* file, std::set<std::string
 
 }  // namespace
 
+void check_record_destination(const std::string& path, const std::string& protected_path) {
+  namespace fs = std::filesystem;
+  if (path.empty()) throw BadInput("--out is empty: give the record's file name, e.g. --out record.mcap");
+  std::error_code ec;
+  if (path.back() == '/' || fs::is_directory(path, ec)) {
+    throw BadInput("--out " + path + " is a directory: give a file name, e.g. --out " +
+                   (fs::path(path) / "record.mcap").lexically_normal().string());
+  }
+  const fs::path parent = fs::path(path).parent_path().empty() ? fs::path(".") : fs::path(path).parent_path();
+  if (!fs::is_directory(parent, ec)) throw BadInput("--out " + path + ": directory " + parent.string() + " does not exist");
+  if (::access(parent.c_str(), W_OK | X_OK) != 0) {
+    throw BadInput("--out " + path + ": directory " + parent.string() + " is not writable: " + std::strerror(errno));
+  }
+  if (!fs::exists(path, ec)) return;
+  if (!protected_path.empty() && fs::equivalent(path, protected_path, ec)) {
+    throw BadInput("--out " + path + " is the scenario file itself: give the record another name");
+  }
+  std::ifstream in(path, std::ios::binary);
+  char magic[8] = {};
+  if (!in.read(magic, sizeof magic) || std::string(magic, 8) != std::string(kMagic, 8)) {
+    throw BadInput("--out " + path + " exists and is not an MCAP record: not replacing it (remove it, or give another name)");
+  }
+}
+
 McapWriter::McapWriter(const std::string& path, std::size_t chunk_bytes)
     : path_(path), partial_(path + ".partial"), chunk_bytes_(chunk_bytes) {
-  std::remove(path_.c_str());  // an old record is never left beside a new run
   fd_ = ::open(partial_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd_ < 0) throw std::runtime_error("cannot write " + partial_ + ": " + std::strerror(errno));
   std::string header;
@@ -79,6 +106,13 @@ McapWriter::McapWriter(const std::string& path, std::size_t chunk_bytes)
 
 McapWriter::~McapWriter() {
   if (fd_ >= 0) ::close(fd_);
+}
+
+void McapWriter::abandon() {
+  if (fd_ >= 0) ::close(fd_);
+  fd_ = -1;
+  finished_ = true;
+  std::remove(partial_.c_str());
 }
 
 void McapWriter::write_out(const std::string& bytes) {

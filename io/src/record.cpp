@@ -173,6 +173,18 @@ void ensure_directory(const std::string& dir) {
   }
 }
 
+void keep_scenario_copy(const std::string& out_dir, const std::string& scenario_path, const std::string& text,
+                        bool changed) {
+  const std::string kept = out_dir + "/scenario.txtpb";
+  std::error_code ec;
+  if (std::filesystem::exists(kept, ec) && std::filesystem::equivalent(kept, scenario_path, ec)) {
+    if (!changed) return;  // it is the scenario this run ran
+    throw ScenarioError("--out " + out_dir + " holds the scenario file itself, which this run would overwrite with the "
+                        "changed scenario it runs (--duration, network options): give another --out");
+  }
+  write_text_file(kept, text);
+}
+
 void write_text_file(const std::string& path, const std::string& text) {
   std::ofstream out(path, std::ios::trunc | std::ios::binary);
   if (!out) throw std::runtime_error(path + ": cannot write: " + std::strerror(errno));

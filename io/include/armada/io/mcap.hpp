@@ -21,9 +21,16 @@ class Message;
 
 namespace armada::io {
 
+// Refuses (armada::BadInput, one line naming the problem) a record file that is not a file one
+// may write: empty, a directory, in a directory that does not exist or cannot be written, the
+// scenario `protected_path` itself, or an existing file that is not an MCAP record (so a slip in
+// --out never replaces the user's notes or scenario).
+void check_record_destination(const std::string& path, const std::string& protected_path);
+
 class McapWriter {
  public:
   // Opens `path`.partial for writing; throws std::runtime_error naming the file if it cannot.
+  // `path` itself is left alone until finish() (an earlier record there survives abandon()).
   explicit McapWriter(const std::string& path, std::size_t chunk_bytes = 1u << 20);
   ~McapWriter();  // closes without finishing: the .partial file says the record is incomplete
   McapWriter(const McapWriter&) = delete;
@@ -41,6 +48,8 @@ class McapWriter {
   // Writes the last chunk, the summary and the footer, and renames the file to its final name.
   // Throws std::runtime_error if any write failed.
   void finish();
+  // Closes and deletes `path`.partial: nothing was recorded worth keeping.
+  void abandon();
 
   [[nodiscard]] std::uint64_t message_count() const { return message_count_; }
   [[nodiscard]] const std::string& path() const { return path_; }

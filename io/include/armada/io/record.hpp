@@ -26,6 +26,12 @@ void write_text_file(const std::string& path, const std::string& text);
 [[nodiscard]] std::optional<armada::record::RunSummary> read_summary(const std::string& run_dir);
 // Creates DIR (and parents) if needed.
 void ensure_directory(const std::string& dir);
+// Writes OUT/scenario.txtpb, the scenario a run ran (`text`), unless that file is the scenario
+// the run was given (`scenario_path`): then it is left as it is when the run changes nothing in
+// it (`changed` false), and refused (ScenarioError, before anything is written) when the run
+// would replace the user's file by another scenario (--duration, network options).
+void keep_scenario_copy(const std::string& out_dir, const std::string& scenario_path, const std::string& text,
+                        bool changed);
 
 // trajectory.csv: t; per arm q1, q2, q̇1, q̇2, τ1, τ2, x, y; per edge the distance error.
 // Rows are buffered and written whole (64 kB at a time), so a run that ends early — a killed

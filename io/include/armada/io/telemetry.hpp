@@ -33,6 +33,7 @@ class TelemetryRecord {
   void write(const armada::telemetry::Status& m);
   void write(const armada::telemetry::Event& m);
   void finish() { mcap_.finish(); }
+  void abandon() { mcap_.abandon(); }
 
   // Samples on an arm id the scenario does not have are not written; counted here.
   [[nodiscard]] std::uint64_t unknown_arm_samples() const { return unknown_arm_; }
