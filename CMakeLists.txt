@@ -83,7 +83,7 @@ add_library(armada_runtime STATIC runtime/src/wire.cpp runtime/src/status.cpp ru
             runtime/src/scenario_check.cpp runtime/src/agent_step.cpp runtime/src/agent_node.cpp
             runtime/src/child_process.cpp runtime/src/view_state.cpp
             runtime/src/watcher.cpp runtime/src/plant_driver.cpp runtime/src/options.cpp
-            runtime/src/launcher.cpp)
+            runtime/src/launcher.cpp runtime/src/tcp_listen.cpp)
 target_include_directories(armada_runtime PUBLIC runtime/include)
 target_link_libraries(armada_runtime PUBLIC armada_io armada_dds CLI11::CLI11 spdlog::spdlog
                       PRIVATE nlohmann_json::nlohmann_json)

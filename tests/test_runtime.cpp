@@ -16,7 +16,11 @@
 #include <gtest/gtest.h>
 #include <spdlog/sinks/ostream_sink.h>
 #include <spdlog/spdlog.h>
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <sched.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
 #include "armada/io/scenario.hpp"
 #include "armada/runtime/adapters.hpp"
@@ -26,6 +30,7 @@
 #include "armada/runtime/rejections.hpp"
 #include "armada/runtime/scenario_check.hpp"
 #include "armada/runtime/realtime.hpp"
+#include "armada/runtime/tcp_listen.hpp"
 #include "armada/runtime/view_state.hpp"
 #include "armada/runtime/topic_owner.hpp"
 #include "armada/runtime/wire.hpp"
@@ -311,6 +316,31 @@ TEST(TopicOwner, AStrayWritersLivelinessDoesNotKeepADeadOwnerAlive) {
   ASSERT_TRUE(wait_for([&] { return !plant.alive(reader.handle(), reader.alive_writer_handles()); }));
   EXPECT_TRUE(plant.matched(reader.handle()));
   EXPECT_EQ(reader.alive_writers(), 1u);  // the stray one
+}
+
+// The live view's address and port are checked before it (or a run with --view) starts: each
+// refusal names its cause. Only loopback is bound; 10.255.255.1 is refused by bind() itself (no
+// traffic), and a malformed numeric address is never looked up over DNS.
+TEST(TcpListen, SaysWhyAServerCouldNotListen) {
+  EXPECT_EQ(tcp_listen_problem("127.0.0.1", 0), std::nullopt);
+  const int held = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  ASSERT_GE(held, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(::bind(held, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
+  ASSERT_EQ(::listen(held, 1), 0);
+  socklen_t length = sizeof addr;
+  ASSERT_EQ(::getsockname(held, reinterpret_cast<sockaddr*>(&addr), &length), 0);
+  const int port = ntohs(addr.sin_port);
+  EXPECT_EQ(tcp_listen_problem("127.0.0.1", port),
+            "port " + std::to_string(port) + " on 127.0.0.1 is in use: choose another");
+  ::close(held);
+  EXPECT_EQ(tcp_listen_problem("", 8765), "--bind is empty: give an address, e.g. 127.0.0.1 (0.0.0.0 for every interface)");
+  EXPECT_EQ(tcp_listen_problem("10.255.255.1", 8765), "--bind 10.255.255.1 is not an address of this host");
+  const std::optional<std::string> malformed = tcp_listen_problem("999.1.1.1", 8765);
+  ASSERT_TRUE(malformed.has_value());
+  EXPECT_EQ(malformed->rfind("--bind 999.1.1.1 is not an address: ", 0), 0u) << *malformed;
 }
 
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();

@@ -11,6 +11,7 @@
 
 #include "armada/io/scenario.hpp"
 #include "armada/runtime/process.hpp"
+#include "armada/runtime/tcp_listen.hpp"
 #include "armada/runtime/watcher.hpp"
 #include "view_page.hpp"  // kViewPage: view/web/index.html, embedded by the build
 
@@ -25,6 +26,7 @@ constexpr std::chrono::milliseconds kPollPeriod{20};
 
 int run_view(const runtime::CommonOptions& common, const std::string& bind, int port, dds::ShutdownSignal& shutdown) {
   const io::LoadedScenario scenario = io::load_scenario(common.scenario_path, {.check_reachability = false});
+  if (const std::optional<std::string> problem = runtime::tcp_listen_problem(bind, port)) throw BadInput(*problem);
   runtime::Watcher viewer(scenario.spec, scenario.proto.name(), common.domain_id);
   httplib::Server server;
   // Without it, Nagle's algorithm and the browser's delayed ACK hold each kept-alive answer for
@@ -37,7 +39,7 @@ int run_view(const runtime::CommonOptions& common, const std::string& bind, int 
   });
   const int bound = port == 0 ? server.bind_to_any_port(bind) : (server.bind_to_port(bind, port) ? port : -1);
   if (bound < 0) {
-    spdlog::error("cannot listen on {}:{} (in use? choose another with --port)", bind, port);
+    spdlog::error("cannot listen on {}:{} (taken since it was checked? choose another with --port)", bind, port);
     return kExitBadInput;
   }
   std::thread http([&] { server.listen_after_bind(); });

@@ -14,6 +14,7 @@
 #include "armada/io/record.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/realtime.hpp"
+#include "armada/runtime/tcp_listen.hpp"
 #include "armada/runtime/wire.hpp"
 
 namespace armada::runtime {
@@ -81,6 +82,12 @@ void check_run(const RunOptions& o, const core::SystemSpec& spec) {
   if (!o.security_dir.empty() && (o.record || o.view)) {
     throw BadInput("--security with --record or --view is not supported: the recorder and the view "
                    "have no credentials of their own");
+  }
+  // Found here, not as the view's exit after the plant has started (which read as the plant's failure).
+  if (o.view) {
+    if (const std::optional<std::string> problem = tcp_listen_problem("127.0.0.1", o.view_port)) {
+      throw BadInput("--view-port " + std::to_string(o.view_port) + ": " + *problem);
+    }
   }
 }
 
