@@ -220,7 +220,7 @@ TEST(Launcher, RefusalsAreOneLineBadInput) {
   o.record = true;
   EXPECT_NE(message(o).find("--security with --record or --view"), std::string::npos);
   o.record = false;
-  spec.faults.processes.push_back({.kind = core::ProcessFaultKind::kKillAgent, .arm_id = 2, .t_s = 1.0, .restart_after_s = {}});
+  spec.faults.processes.push_back({.kind = core::ProcessFaultKind::kKillAgent, .arm_id = 2, .t_s = 1.0, .restart_after_s = 0.5});
   EXPECT_EQ(message(o), "--security with process faults is not supported: the launcher follows the plant over DDS "
                         "and has no credentials of its own");
   o.security_dir.clear();
@@ -233,6 +233,13 @@ TEST(Launcher, RefusalsAreOneLineBadInput) {
                         "message and holds no late command");
   o.mode = "realtime";
   EXPECT_NO_THROW(check_run(o, spec));
+  // An agent killed for good: real time goes on without it, lockstep would wait for it for ever.
+  o.late_policy.reset();
+  spec.faults.processes[0].restart_after_s.reset();
+  EXPECT_NO_THROW(check_run(o, spec));
+  o.mode = "lockstep";
+  EXPECT_EQ(message(o), "faults: agent 2 is killed at t = 1 s and never restarted, and a lockstep run cannot step "
+                        "without it (every step waits for every agent): give restart_after_s, or run --mode realtime");
 }
 
 TEST(Launcher, UnderSecurityEachChildGetsItsOwnIdentityAndAMissingOneIsRefusedFirst) {

@@ -36,6 +36,7 @@
 #include "armada/runtime/launcher.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/realtime.hpp"
+#include "armada/runtime/tcp_listen.hpp"
 #include "armada/runtime/watcher.hpp"
 #include "tools/commands.hpp"
 
@@ -115,6 +116,12 @@ int run_distributed(const RunOptions& o) {
   for (const std::string& w : as_run.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
   io::check_run_length(as_run.spec, o.csv_every);
   runtime::check_run(o, as_run.spec);
+  // Found here, not as the view's exit after the plant has started (which read as the plant's failure).
+  if (o.view) {
+    if (const std::optional<std::string> problem = runtime::tcp_listen_problem("127.0.0.1", o.view_port)) {
+      throw BadInput("--view-port " + std::to_string(o.view_port) + ": " + *problem);
+    }
+  }
   // An explicit domain is leased too: a second run on it is refused at once, not let in to
   // destroy the first (and automatic choices skip it).
   const runtime::DomainLease lease = o.domain_id ? runtime::DomainLease(*o.domain_id, runtime::DomainLease::Exactly{})

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <set>
 #include <sstream>
@@ -426,6 +427,23 @@ class Builder {
       }
       fault.arm_id = p.arm();
       fault.t_s = p.t_s();
+      // A process is killed only while it runs: not twice at once, not after a kill it never came
+      // back from. (restart_after_s is wall time and t_s simulated time, so how far apart two kills
+      // must be depends on the run's pace; the launcher carries them out in order.)
+      for (const core::ProcessFault& earlier : out.processes) {
+        if (earlier.kind != fault.kind || earlier.arm_id != fault.arm_id) continue;
+        if (fault.t_s == earlier.t_s || (fault.t_s > earlier.t_s && !earlier.restart_after_s)) {
+          fail(what + " kills " +
+               (fault.kind == core::ProcessFaultKind::kKillAgent ? "agent " + std::to_string(p.arm())
+                                                                 : std::string("the coordinator")) +
+               " at t = " + core::format_number(fault.t_s) + " s, when an earlier fault has it down (killed at " +
+               core::format_number(earlier.t_s) + " s" + (earlier.restart_after_s ? ")" : ", never restarted)"));
+        }
+        if (fault.t_s < earlier.t_s) {
+          fail(what + " at t = " + core::format_number(fault.t_s) + " s comes before an earlier-listed kill of the same "
+               "process (t = " + core::format_number(earlier.t_s) + " s): list each process's kills in time order");
+        }
+      }
       out.processes.push_back(fault);
     }
   }

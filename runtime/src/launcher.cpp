@@ -10,11 +10,11 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "armada/core/format.hpp"
 #include "armada/dds/dds.hpp"
 #include "armada/io/record.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/realtime.hpp"
-#include "armada/runtime/tcp_listen.hpp"
 #include "armada/runtime/wire.hpp"
 
 namespace armada::runtime {
@@ -75,6 +75,15 @@ void check_run(const RunOptions& o, const core::SystemSpec& spec) {
       if (given) throw BadInput(std::string(name) + " applies to --mode realtime only: lockstep has no deadline, waits for every message and holds no late command");
     }
   }
+  if (o.mode != "realtime") {
+    for (const core::ProcessFault& f : spec.faults.processes) {
+      if (f.kind == core::ProcessFaultKind::kKillAgent && !f.restart_after_s) {
+        throw BadInput("faults: agent " + std::to_string(f.arm_id) + " is killed at t = " + core::format_number(f.t_s) +
+                       " s and never restarted, and a lockstep run cannot step without it (every step waits for "
+                       "every agent): give restart_after_s, or run --mode realtime");
+      }
+    }
+  }
   if (!o.security_dir.empty() && !spec.faults.processes.empty()) {
     throw BadInput("--security with process faults is not supported: the launcher follows the plant "
                    "over DDS and has no credentials of its own");
@@ -82,12 +91,6 @@ void check_run(const RunOptions& o, const core::SystemSpec& spec) {
   if (!o.security_dir.empty() && (o.record || o.view)) {
     throw BadInput("--security with --record or --view is not supported: the recorder and the view "
                    "have no credentials of their own");
-  }
-  // Found here, not as the view's exit after the plant has started (which read as the plant's failure).
-  if (o.view) {
-    if (const std::optional<std::string> problem = tcp_listen_problem("127.0.0.1", o.view_port)) {
-      throw BadInput("--view-port " + std::to_string(o.view_port) + ": " + *problem);
-    }
   }
 }
 

@@ -345,13 +345,22 @@ std::optional<std::string> PlantDriver::collect_all_commands(std::int64_t k, con
 
 std::string PlantDriver::missing_commands_message(std::int64_t k) const {
   std::string missing;
+  std::size_t missing_count = 0;
   for (std::size_t i = 0; i < ids_.size(); ++i) {
-    if (!core_.arrived(i)) missing += (missing.empty() ? "" : ", ") + std::to_string(ids_[i]);
+    if (core_.arrived(i)) continue;
+    missing += (missing.empty() ? "" : ", ") + std::to_string(ids_[i]);
+    ++missing_count;
   }
   std::string invalid;
   if (const std::uint64_t n = rejections_.total()) invalid = " (" + std::to_string(n) + " samples rejected so far)";
+  // In lockstep an agent answers only once its neighbours' positions are in, so one agent gone
+  // silences every agent that waits for it: the list is not all gone.
+  const std::string waiting = !options_.realtime && missing_count > 1
+                                  ? "; in lockstep an agent waits for its neighbours' positions, so one silent "
+                                    "agent stalls the others (its log says which)"
+                                  : "";
   return "no command for step " + std::to_string(k) + " from agent(s) " + missing + " within " +
-         fmt::format("{:g}", options_.step_timeout_s) + " s" + invalid;
+         fmt::format("{:g}", options_.step_timeout_s) + " s" + invalid + waiting;
 }
 
 std::optional<std::string> PlantDriver::run_realtime(const std::function<bool()>& stop) {
