@@ -467,6 +467,14 @@ TEST(Cli, MisleadingInputsGetMessagesThatSayWhatTheyAre) {
   text.replace(text.find("name: \"paper-case1\""), 19, "name: \"paper\\000case1\"");
   std::ofstream(work + "/nul.txtpb") << text;
   expect_refused("sim " + work + "/nul.txtpb", "name contains a control character");
+  text = slurp(scenario("paper-case1"));
+  text.replace(text.find("name: \"paper-case1\""), 19, "name: \"paper\\377case1\"");  // a lone 0xFF byte
+  std::ofstream(work + "/latin1.txtpb") << text;
+  expect_refused("sim " + work + "/latin1.txtpb", "name is not valid UTF-8 text");
+  text = slurp(scenario("paper-case1"));
+  text.replace(text.find("name: \"paper-case1\""), 19, "name: \"Fall 1 \xC3\xA4 \xE2\x82\xAC\"");  // ä, €: fine
+  std::ofstream(work + "/utf8.txtpb") << text;
+  EXPECT_EQ(run("analyze " + work + "/utf8.txtpb").exit_code, 0);
 }
 
 // Options that would do nothing where they were given, or whose values mean nothing: refused
@@ -490,6 +498,12 @@ TEST(Cli, OptionsThatWouldDoNothingOrOverflowAreRefused) {
   expect_refused("run " + case1 + " --out " + out + " --start-timeout 1e10", "1e10 is not in (0, 1e+06]", out);
   expect_refused("sim " + case1 + " --out " + out + " --network-seed -1", "-1 is not >= 0", out);
   expect_refused("scenario --arms 4 --seed -1", "-1 is not >= 0");
+  // A seed past 2^64 - 1 had become 2^64 - 1, and hex had been read as a number.
+  expect_refused("scenario --arms 4 --seed 99999999999999999999999", "is larger than 18446744073709551615");
+  expect_refused("sim " + case1 + " --out " + out + " --network-seed 18446744073709551616", "is larger than", out);
+  expect_refused("scenario --arms 4 --seed 0x10", "--seed: 0x10 is not a whole number");
+  expect_refused("scenario --arms 0x10", "--arms 0x10: not a decimal number");
+  expect_refused("sim " + case1 + " --out " + out + " --duration 0x1", "--duration 0x1: not a decimal number", out);
   expect_refused("sim " + case1 + " --out ''", "the output directory is empty");
   expect_refused("sim " + case1 + " --out " + out + " --duration 1e-9", "shorter than one control period", out);
   // --duration is checked as the scenario's own duration: a schedule change after the end is refused.

@@ -125,7 +125,7 @@ void add_network_options(CLI::App& command, io::NetworkOverrides& o) {
   }
   command.add_option("--network-seed", o.seed, "Seed of the link decisions")
       ->group(group)
-      ->check(armada::runtime::number_at_least(0));  // an unsigned option would take -1 as 2^64 - 1
+      ->check(armada::runtime::whole_number_at_least(0));  // an unsigned option would take -1 as 2^64 - 1
 }
 
 }  // namespace armada::tools
@@ -224,7 +224,7 @@ int main(int argc, char** argv) {
   generate->add_option("--side", strip.side_m, "Side of the strip's triangles, m")->capture_default_str();
   generate->add_option("--seed", strip.seed, "Seed of the start offsets")
       ->capture_default_str()
-      ->check(armada::runtime::number_at_least(0));  // an unsigned option would take -1 as 2^64 - 1
+      ->check(armada::runtime::whole_number_at_least(0));  // an unsigned option would take -1 as 2^64 - 1
   generate->add_option("--duration", strip.duration_s, "Simulated time, s")->capture_default_str();
   generate->add_option("--out", scenario_out, "File to write (default: standard output)");
 

@@ -566,6 +566,34 @@ std::string read_input_file(const std::string& path, std::string_view what) {
   return text;
 }
 
+namespace {
+// Well-formed UTF-8 (RFC 3629): no overlong forms, no surrogates, nothing past U+10FFFF.
+bool valid_utf8(std::string_view text) {
+  std::size_t i = 0;
+  while (i < text.size()) {
+    const auto byte = [&](std::size_t k) { return static_cast<unsigned char>(text[k]); };
+    const unsigned char c = byte(i);
+    std::size_t length = 0;
+    std::uint32_t code = 0;
+    if (c < 0x80) { ++i; continue; }
+    if (c >= 0xC2 && c <= 0xDF) { length = 2; code = c & 0x1Fu; }
+    else if (c >= 0xE0 && c <= 0xEF) { length = 3; code = c & 0x0Fu; }
+    else if (c >= 0xF0 && c <= 0xF4) { length = 4; code = c & 0x07u; }
+    else return false;
+    if (i + length > text.size()) return false;
+    for (std::size_t k = 1; k < length; ++k) {
+      if ((byte(i + k) & 0xC0u) != 0x80u) return false;
+      code = (code << 6) | (byte(i + k) & 0x3Fu);
+    }
+    if ((length == 3 && (code < 0x800 || (code >= 0xD800 && code <= 0xDFFF))) || (length == 4 && (code < 0x10000 || code > 0x10FFFF))) {
+      return false;
+    }
+    i += length;
+  }
+  return true;
+}
+}  // namespace
+
 LoadedScenario parse_scenario(const std::string& text, const std::string& origin,
                               const LoadOptions& options) {
   LoadedScenario out;
@@ -583,6 +611,9 @@ LoadedScenario parse_scenario(const std::string& text, const std::string& origin
     if (std::any_of(value->begin(), value->end(), [](char c) { return static_cast<unsigned char>(c) < 0x20 && c != '\t'; })) {
       throw ScenarioError(origin + ": " + field + " contains a control character (NUL, newline, ...)");
     }
+    // The summary's and the wire's string fields are UTF-8: protobuf would log an error and
+    // write the name as "".
+    if (!valid_utf8(*value)) throw ScenarioError(origin + ": " + field + " is not valid UTF-8 text");
   }
   require_finite(out.proto, "", origin);
   Builder builder(out.proto, origin);

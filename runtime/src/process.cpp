@@ -1,6 +1,9 @@
 #include "armada/runtime/process.hpp"
 
+#include <charconv>
 #include <cmath>
+#include <cstdint>
+#include <limits>
 #include <cstdio>
 #include <cstdlib>
 #include <optional>
@@ -74,6 +77,8 @@ namespace {
 
 // The value as a finite double, or the reason it is not one.
 std::optional<std::string> not_finite(const std::string& value, double* out) {
+  // strtod (and CLI11 after it) reads "0x10" as 16: a slip, not what a person writes for a number.
+  if (value.find_first_of("xX") != std::string::npos) return value + " is not a decimal number";
   char* end = nullptr;
   *out = std::strtod(value.c_str(), &end);
   if (end == value.c_str() || *end != '\0') return value + " is not a number";
@@ -92,6 +97,23 @@ CLI::Validator bounded(const std::string& description, std::function<bool(double
 }
 
 }  // namespace
+
+CLI::Validator whole_number_at_least(std::uint64_t low) {
+  return CLI::Validator(
+      [low](std::string& value) -> std::string {
+        if (!value.empty() && value.front() == '-') return value + " is not >= " + std::to_string(low);
+        std::uint64_t x = 0;
+        const auto [end, error] = std::from_chars(value.data(), value.data() + value.size(), x);
+        if (error == std::errc::result_out_of_range) {
+          return value + " is larger than " + std::to_string(std::numeric_limits<std::uint64_t>::max());
+        }
+        if (value.empty() || error != std::errc() || end != value.data() + value.size()) {
+          return value + " is not a whole number";
+        }
+        return x >= low ? std::string() : value + " is not >= " + std::to_string(low);
+      },
+      "INTEGER >= " + std::to_string(low));
+}
 
 CLI::Validator number_at_least(double low) {
   return bounded(fmt::format("NUMBER >= {:g}", low), [low](double x) { return x >= low; }, fmt::format(">= {:g}", low));
@@ -120,6 +142,12 @@ std::optional<std::string> non_finite_option(const CLI::App& app) {
       const bool numeric = end != value.c_str() && *end == '\0';
       if (numeric && !std::isfinite(x)) {
         return option->get_name() + " " + value + ": not a finite number";
+      }
+      // strtod and CLI11 read "0x10" as 16; in a number option (not a file name) it is a slip.
+      const std::string type = option->get_type_name();
+      const bool number_option = type.find("FLOAT") != std::string::npos || type.find("INT") != std::string::npos;
+      if (numeric && number_option && value.find_first_of("xX") != std::string::npos) {
+        return option->get_name() + " " + value + ": not a decimal number";
       }
     }
   }

@@ -2,6 +2,7 @@
 // wrapper that turns exceptions into one error line and an exit code.
 #pragma once
 
+#include <cstdint>
 #include <functional>
 #include <optional>
 #include <string>
@@ -53,6 +54,8 @@ void setup_logging(const std::string& name, const std::string& level);
 // CLI11 checks with messages a person reads: finite numbers only, bounds as written
 // ("--neighbour-delay: -1 is not >= 0"), not CLI11's ranges printed to 309 digits.
 [[nodiscard]] CLI::Validator number_at_least(double low);
+// Decimal digits only, up to 2^64 - 1 (CLI11 would make a larger one 2^64 - 1, and take hex).
+[[nodiscard]] CLI::Validator whole_number_at_least(std::uint64_t low);
 [[nodiscard]] CLI::Validator number_above(double low);
 [[nodiscard]] CLI::Validator number_in(double low, double high);
 [[nodiscard]] CLI::Validator number_above_at_most(double low, double high);  // (low, high]
