@@ -434,6 +434,13 @@ TEST(Cli, SweepsResumeWhatTheyCannotReadAndRefuseBadFiles) {
   EXPECT_NE(again.output.find("2 runs (1 resumed)"), std::string::npos) << again.output;  // the torn one ran again
   const std::string csv = slurp(work + "/out/results.csv");
   EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 3) << csv;  // header and both rows
+  // JSON that parses but that no run wrote is not a result either.
+  for (const char* fake : {"{}", "{\"scenario\": \"x\", \"steps\": 5, \"verdict\": \"converged\", \"converged\": true, "
+                           "\"max_distance_error_m\": \"NaN\"}"}) {
+    std::ofstream(work + "/out/runs/0000/summary.json") << fake;
+    const Result rerun = run("sweep " + work + "/s.txtpb --out " + work + "/out --quiet");
+    EXPECT_NE(rerun.output.find("2 runs (1 resumed)"), std::string::npos) << fake << "\n" << rerun.output;
+  }
 
   std::ofstream(work + "/dup.txtpb") << "scenario: \"x\"\naxes { parameter: \"kp\" values: [1] }\n"
                                         "axes { parameter: \"kp\" values: [2] }\n";

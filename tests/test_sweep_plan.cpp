@@ -330,6 +330,8 @@ SweepRun run_at(std::uint32_t index, std::vector<double> values, std::uint32_t s
 
 record::RunSummary summary_of(bool converged, double error_m, const std::string& verdict) {
   record::RunSummary s;
+  s.set_scenario("paper-case1");
+  s.set_steps(20001);
   s.set_converged(converged);
   s.set_max_distance_error_m(error_m);
   s.set_settle_time_s(12.5);
@@ -387,7 +389,7 @@ TEST(SweepPlan, ResultRowsSayWhatEachRunCameTo) {
             "0,800,1,converged,12.5,0.0004,7,\"\",converged,0\n"
             "1,800,1,not-converged,,0.05,7,\"\",still-converging,0\n"
             "2,800,1,diverged,,1e+300,7,\"\",diverged,0\n"
-            "3,-5,1,invalid,,0,0,\"grid point: kp must be > 0\",refused,0\n"
+            "3,-5,1,invalid,,1e+300,0,\"grid point: kp must be > 0\",refused,0\n"
             "4,800,2,failed,,1e+300,0,\"no readable summary: see out/runs/0004/sim.log\",,0\n");
 }
 
@@ -401,6 +403,12 @@ TEST(SweepPlan, ResumesOnlyARunWithTheSameScenarioAndAReadableSummary) {
   write_text_file(r.dir + "/summary.json", "{ torn");
   EXPECT_FALSE(done_before(r));
   EXPECT_FALSE(read_summary(r.dir).has_value());
+  // JSON that parses, but no run's: no scenario, steps or verdict; converged with no finite error.
+  write_text_file(r.dir + "/summary.json", "{}");
+  EXPECT_FALSE(done_before(r));
+  record::RunSummary impossible = summary_of(true, std::numeric_limits<double>::quiet_NaN(), "converged");
+  write_text_file(r.dir + "/summary.json", to_json(impossible));
+  EXPECT_FALSE(done_before(r));
   write_text_file(r.dir + "/summary.json", to_json(summary_of(true, 4e-4, "converged")));
   EXPECT_TRUE(done_before(r));
   ASSERT_TRUE(read_summary(r.dir).has_value());

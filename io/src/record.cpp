@@ -199,6 +199,10 @@ std::optional<record::RunSummary> read_summary(const std::string& run_dir) {
   const std::optional<std::string> text = read_text_file(run_dir + "/summary.json");
   record::RunSummary summary;
   if (!text || !google::protobuf::util::JsonStringToMessage(*text, &summary).ok()) return std::nullopt;
+  // JSON that parses but no run wrote ("{}", a hand edit): every run names its scenario, its
+  // steps and a verdict, and a converged one has a finite error.
+  if (summary.scenario().empty() || summary.verdict().empty() || summary.steps() == 0) return std::nullopt;
+  if (summary.converged() && !std::isfinite(summary.max_distance_error_m())) return std::nullopt;
   return summary;
 }
 

@@ -233,6 +233,7 @@ SweepResult result_of(const SweepRun& run, const std::optional<record::RunSummar
     result.status = SweepStatus::kInvalid;
     row.set_verdict("refused");  // the scenario checks refused it: counted apart
     row.set_error(run.invalid);
+    row.set_max_distance_error_m(kNoDistanceM);  // not 0, which would read as a perfect run
   } else if (!summary) {
     result.status = SweepStatus::kFailed;  // the row stays, saying so: a sweep never loses a point
     row.set_error("no readable summary: see " + run.dir + "/sim.log");
