@@ -452,6 +452,15 @@ TEST(AgentLaunch, IdsTwiceAStatsFileWithoutIdAndAnUnknownArmAreRefused) {
   EXPECT_THROW(check_agent_ids(options), StartRefused);
   options.arm_ids = {1};
   EXPECT_NO_THROW(check_agent_ids(options));  // one agent: one file
+  // Written at the run's end: a file that cannot be written is refused at the start.
+  options.stats_file = "/nonexistent-dir/agent-{id}.json";
+  try {
+    check_agent_ids(options);
+    ADD_FAILURE() << "a stats file in a missing directory was accepted";
+  } catch (const BadInput& e) {
+    EXPECT_STREQ(e.what(), "--stats-file /nonexistent-dir/agent-1.json: directory /nonexistent-dir does not exist");
+  }
+  options.stats_file = "agent.json";
   options.arm_ids = {1, 3, 1};
   try {
     check_agent_ids(options);

@@ -510,6 +510,7 @@ TEST(Cli, OptionsThatWouldDoNothingOrOverflowAreRefused) {
   expect_refused("sim " + case1 + " --out " + out + " --network-seed 18446744073709551616", "is larger than", out);
   expect_refused("scenario --arms 4 --seed 0x10", "--seed: 0x10 is not a whole number");
   expect_refused("scenario --arms 0x10", "--arms 0x10: not a decimal number");
+  expect_refused("scenario --arms 4 --out /nonexistent-dir/s.txtpb", "--out /nonexistent-dir/s.txtpb: directory /nonexistent-dir does not exist");
   expect_refused("sim " + case1 + " --out " + out + " --duration 0x1", "--duration 0x1: not a decimal number", out);
   expect_refused("sim " + case1 + " --out ''", "the output directory is empty");
   expect_refused("sim " + case1 + " --out " + out + " --duration 1e-9", "shorter than one control period", out);

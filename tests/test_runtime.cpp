@@ -46,11 +46,17 @@ TEST(CpuList, ParsesNumbersAndRangesAndNamesWhatIsWrong) {
   for (const char* bad : {"", "a", "1-", "-1", "0,,1", "1-0", "999"}) {
     EXPECT_THROW((void)parse_cpu_list(bad), std::invalid_argument) << bad;
   }
-  try {
-    (void)parse_cpu_list("0,x");
-  } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("'x'"), std::string::npos) << e.what();
-  }
+  const auto message = [](const char* list) {
+    try {
+      (void)parse_cpu_list(list);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_NE(message("0,x").find("'x'"), std::string::npos) << message("0,x");
+  EXPECT_EQ(message("1-0"), "CPU list '1-0': '1-0' runs backwards: write the range low to high, 0-1");
+  EXPECT_NE(message("999").find("outside this host's CPUs"), std::string::npos) << message("999");
 }
 
 TEST(Scheduling, PriorityZeroChangesNothing) {

@@ -140,6 +140,7 @@ int run_generate(const armada::io::StripOptions& options, const std::string& out
     throw armada::io::ScenarioError(std::string("scenario: ") + e.what());
   }
   (void)armada::io::parse_scenario(text, "the generated scenario");
+  if (!out_path.empty()) armada::io::check_output_file(out_path, "--out");
   if (out_path.empty()) {
     std::fputs(text.c_str(), stdout);
   } else {

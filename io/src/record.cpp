@@ -173,6 +173,18 @@ void ensure_directory(const std::string& dir) {
   }
 }
 
+void check_output_file(const std::string& path, const std::string& option) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (path.empty()) throw ScenarioError(option + " is empty: give a file name");
+  if (path.back() == '/' || fs::is_directory(path, ec)) throw ScenarioError(option + " " + path + " is a directory: give a file name");
+  const fs::path parent = fs::path(path).parent_path().empty() ? fs::path(".") : fs::path(path).parent_path();
+  if (!fs::is_directory(parent, ec)) throw ScenarioError(option + " " + path + ": directory " + parent.string() + " does not exist");
+  if (::access(parent.c_str(), W_OK | X_OK) != 0) {
+    throw ScenarioError(option + " " + path + ": directory " + parent.string() + " is not writable: " + std::strerror(errno));
+  }
+}
+
 void keep_scenario_copy(const std::string& out_dir, const std::string& scenario_path, const std::string& text,
                         bool changed) {
   const std::string kept = out_dir + "/scenario.txtpb";

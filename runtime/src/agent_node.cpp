@@ -49,6 +49,13 @@ void check_agent_ids(const AgentOptions& options) {
   if (options.arm_ids.size() > 1 && !options.stats_file.empty() && options.stats_file.find("{id}") == std::string::npos) {
     throw StartRefused("--stats-file needs {id} in its path when the process runs several agents");
   }
+  // Written at the end of the run: a path that cannot be written is found now, not then.
+  for (std::uint32_t id : options.arm_ids) {
+    if (options.stats_file.empty()) break;
+    std::string path = options.stats_file;
+    if (const auto at = path.find("{id}"); at != std::string::npos) path.replace(at, 4, std::to_string(id));
+    io::check_output_file(path, "--stats-file");
+  }
 }
 
 void check_agent_arms(const AgentOptions& options, const core::SystemSpec& spec, const std::string& scenario_path) {

@@ -92,7 +92,11 @@ std::vector<int> parse_cpu_list(const std::string& text) {
     } else if (!(n == 3 && dash == '-')) {
       throw std::invalid_argument("CPU list '" + text + "': '" + part + "' is not a CPU number or a range A-B");
     }
-    if (first < 0 || last < first || last >= count) {
+    if (first >= 0 && last >= 0 && last < first) {
+      throw std::invalid_argument(fmt::format("CPU list '{}': '{}' runs backwards: write the range low to high, {}-{}",
+                                              text, part, last, first));
+    }
+    if (first < 0 || last >= count) {
       throw std::invalid_argument(fmt::format("CPU list '{}': '{}' is outside this host's CPUs 0..{}", text, part, count - 1));
     }
     for (int c = first; c <= last; ++c) cpus.push_back(c);

@@ -26,6 +26,9 @@ void write_text_file(const std::string& path, const std::string& text);
 [[nodiscard]] std::optional<armada::record::RunSummary> read_summary(const std::string& run_dir);
 // Creates DIR (and parents) if needed.
 void ensure_directory(const std::string& dir);
+// Refuses (ScenarioError naming `option`) a file to be written later that cannot be: a directory,
+// or one whose directory does not exist or is not writable. Found before a run, not at its end.
+void check_output_file(const std::string& path, const std::string& option);
 // Writes OUT/scenario.txtpb, the scenario a run ran (`text`), unless that file is the scenario
 // the run was given (`scenario_path`): then it is left as it is when the run changes nothing in
 // it (`changed` false), and refused (ScenarioError, before anything is written) when the run
