@@ -93,6 +93,32 @@ TEST(Verdict, InaccurateIntegrationNamesTheArmAndTheDrift) {
   EXPECT_NE(converged.warnings.front().find("joint-1 momentum"), std::string::npos) << converged.warnings.front();
 }
 
+// Links that carry nothing the control law can use: every position lost, every command delayed
+// past the run's end, every state lost. The arms then stall, spin or pump energy, but the cause
+// is the network, and the verdict names the kind of link and why (they had read as "stalled at an
+// equilibrium" or "pumps energy: try a shorter period").
+TEST(Verdict, NoDataWhenAKindOfLinkDeliversNothing) {
+  const std::string base = std::regex_replace(text_of("scenarios/paper-case1.txtpb"), std::regex("timing \\{[^}]*\\}"),
+                                              "timing { control_period_s: 0.001 substeps: 4 integrator: RK4 duration_s: 0.5 }");
+  for (const auto& [network, says] : std::vector<std::pair<std::string, std::string>>{
+           {"network { neighbour { loss: 1 } }", "not one position between neighbours was delivered in the run, on any of the 10 links (agent 2 -> agent 1: all 501 lost)"},
+           {"network { agent_to_plant { delay_s: 100 } }", "not one command from an agent to the plant was delivered in the run, on any of the 4 links (agent 1 -> plant: in flight at the end: a delay longer than the run)"},
+           {"network { plant_to_agent { loss: 1 } }", "not one joint state from the plant to an agent was delivered"}}) {
+    const SystemSpec spec = io::parse_scenario(base + "\n" + network + "\n", "cut off").spec;
+    const VerdictReport r = judged(spec);
+    EXPECT_EQ(r.verdict, Verdict::kNoData) << network << ": " << r.text;
+    EXPECT_NE(r.text.find(says), std::string::npos) << r.text;
+    EXPECT_STREQ(verdict_name(r.verdict), "no-data");
+  }
+  // One neighbour link cut, the others through: judged as before, with the silent link named.
+  const SystemSpec one = io::parse_scenario(base + "\nnetwork { links { kind: NEIGHBOUR from: 2 to: 1 impairment { loss: 1 } } }\n", "one cut").spec;
+  const VerdictReport r = judged(one);
+  EXPECT_NE(r.verdict, Verdict::kNoData) << r.text;
+  ASSERT_FALSE(r.warnings.empty());
+  EXPECT_NE(r.warnings.back().find("1 link(s) delivered nothing in the run: agent 2 -> agent 1 (all 501 lost)"), std::string::npos)
+      << r.warnings.back();
+}
+
 TEST(Verdict, StalledAtAnEquilibriumThatIsNotTheFormation) {
   const SystemSpec spec = io::load_scenario(source("scenarios/verdicts/stalled-collinear.txtpb")).spec;
   const RunStats stats = simulate(spec);

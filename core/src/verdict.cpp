@@ -89,6 +89,56 @@ std::pair<const TrendSample*, const TrendSample*> last_fifth(const RunStats& sta
   return {start, &last};
 }
 
+const char* kind_phrase(LinkKind kind) {
+  switch (kind) {
+    case LinkKind::kPlantToAgent: return "joint state from the plant to an agent";
+    case LinkKind::kNeighbour: return "position between neighbours";
+    case LinkKind::kAgentToPlant: return "command from an agent to the plant";
+  }
+  return "message";
+}
+
+// The links that carried messages and delivered none, and why: "(all 501 lost)", "(in flight at
+// the end: a delay longer than the run)".
+std::string why_nothing(const LinkStats& l) {
+  if (l.in_flight_at_end > 0) return "in flight at the end: a delay longer than the run";
+  return "all " + std::to_string(l.dropped) + " lost";
+}
+
+// A kind of link of which every one sent and none delivered, or nothing.
+std::optional<std::string> data_never_came(const RunStats& stats) {
+  for (const LinkKind kind : {LinkKind::kPlantToAgent, LinkKind::kNeighbour, LinkKind::kAgentToPlant}) {
+    std::size_t links = 0, silent = 0;
+    const LinkStats* example = nullptr;
+    for (const LinkStats& l : stats.links) {
+      if (l.link.kind != kind) continue;
+      ++links;
+      if (l.sent > 0 && l.delivered == 0) {
+        ++silent;
+        if (example == nullptr) example = &l;
+      }
+    }
+    if (links > 0 && silent == links) {
+      return std::string("no data: not one ") + kind_phrase(kind) + " was delivered in the run, on any of the " +
+             std::to_string(links) + " links (" + example->link.name() + ": " + why_nothing(*example) +
+             "); the control law never got what it acts on";
+    }
+  }
+  return std::nullopt;
+}
+
+// Single links that delivered nothing (when others of their kind did): worth a warning.
+std::optional<std::string> silent_links(const RunStats& stats) {
+  std::string names;
+  std::size_t count = 0;
+  for (const LinkStats& l : stats.links) {
+    if (l.sent == 0 || l.delivered > 0) continue;
+    if (++count <= 3) names += (names.empty() ? "" : ", ") + l.link.name() + " (" + why_nothing(l) + ")";
+  }
+  if (count == 0) return std::nullopt;
+  return std::to_string(count) + " link(s) delivered nothing in the run: " + names + (count > 3 ? ", ..." : "");
+}
+
 }  // namespace
 
 const char* verdict_name(Verdict verdict) {
@@ -100,6 +150,7 @@ const char* verdict_name(Verdict verdict) {
     case Verdict::kInaccurate: return "inaccurate";
     case Verdict::kDiverged: return "diverged";
     case Verdict::kNotConverged: return "not-converged";
+    case Verdict::kNoData: return "no-data";
   }
   return "not-converged";
 }
@@ -116,6 +167,13 @@ VerdictReport judge(const SystemSpec& spec, const RunStats& stats, std::optional
     if (energy_rose(stats)) r.warnings.push_back(pumping_text(spec, stats, critical_period_s));
     return r;
   }
+  // Nothing ever came on one kind of link: that, not what the arms then did, is why.
+  if (const std::optional<std::string> cut = data_never_came(stats)) {
+    r.verdict = Verdict::kNoData;
+    r.text = *cut;
+    return r;
+  }
+  if (const std::optional<std::string> silent = silent_links(stats)) r.warnings.push_back(*silent);
   // A rise that did not stay: said, and the run judged on what followed.
   if (!blown_up && energy_rose(stats) && !pumping(stats)) {
     r.warnings.push_back("a transient energy rise: " + pumping_text(spec, stats, critical_period_s));

@@ -50,7 +50,7 @@ KNOWN_FIGURES = ("trajectories", "distance_errors", "joints", "lemma", "energy",
 # Verdicts (docs/verdicts.md) in the order the verdict figure stacks them, with their colours.
 VERDICT_COLOURS = (("converged", "tab:green"), ("still-converging", "yellowgreen"), ("stalled", "tab:purple"),
                    ("energy-pumping", "tab:red"), ("inaccurate", "tab:orange"), ("diverged", "black"),
-                   ("not-converged", "tab:brown"), ("refused", "0.75"), ("failed", "0.45"))
+                   ("not-converged", "tab:brown"), ("no-data", "tab:cyan"), ("refused", "0.75"), ("failed", "0.45"))
 
 plt.rcParams.update({
     "svg.hashsalt": "armada-report",  # stable ids: the same data gives byte-identical SVG

@@ -17,6 +17,10 @@
 // A converged run is `converged`; an inaccurate integration or an energy rise then is a warning.
 // Thresholds and their reasons are in docs/verdicts.md; the paper's cases sit orders of
 // magnitude inside each.
+// Before all of these, `no data`: every link of one kind (the states to the agents, the
+// positions between neighbours, or the commands to the plant) delivered nothing in the run
+// (all lost, or a delay longer than the run): the control law never got what it acts on, and
+// whatever the arms did follows from that.
 #pragma once
 
 #include <optional>
@@ -28,10 +32,10 @@
 
 namespace armada::core {
 
-enum class Verdict { kConverged, kStillConverging, kStalled, kEnergyPumping, kInaccurate, kDiverged, kNotConverged };
+enum class Verdict { kConverged, kStillConverging, kStalled, kEnergyPumping, kInaccurate, kDiverged, kNotConverged, kNoData };
 
 // "converged", "still-converging", "stalled", "energy-pumping", "inaccurate", "diverged",
-// "not-converged": what summary.json and sweep rows carry.
+// "not-converged", "no-data": what summary.json and sweep rows carry.
 [[nodiscard]] const char* verdict_name(Verdict verdict);
 
 inline constexpr double kPumpingRise = 0.01;      // paper cases: ≤ 1e-5 of U(0) (the zero-order hold)
