@@ -252,6 +252,7 @@ class Plant final : public runtime::PlantPorts {
 int main(int argc, char** argv) {
   namespace options = armada::runtime::options;
   armada::PlantOptions plant_options;
+  std::vector<const CLI::Option*> realtime_only, lockstep_only;  // to refuse the other mode's
   return armada::runtime::process_main(
       argc, argv,
       {.program = "armada-plant",
@@ -263,11 +264,23 @@ int main(int argc, char** argv) {
         app.add_option("--out", o.out_dir, "Directory for summary.json and trajectory.csv")->capture_default_str();
         options::kCsvEvery.add_to(app, o.csv_every);
         options::kDuration.add_to(app, o.duration_s);
-        options::kCommandDeadline.add_to(app, o.command_deadline_fraction);
-        options::kLatePolicy.add_to(app, o.late_policy);
-        app.add_option("--step-timeout", o.step_timeout_s, "lockstep: fail when a step's commands take longer (s)")
-            ->capture_default_str()
-            ->check(armada::runtime::number_above_at_most(0, armada::runtime::kMaxWaitS));
+        realtime_only = {options::kCommandDeadline.add_to(app, o.command_deadline_fraction),
+                         options::kLatePolicy.add_to(app, o.late_policy)};
+        lockstep_only = {app.add_option("--step-timeout", o.step_timeout_s, "lockstep: fail when a step's commands take longer (s)")
+                             ->capture_default_str()
+                             ->check(armada::runtime::number_above_at_most(0, armada::runtime::kMaxWaitS))};
+        // An option of the other mode would do nothing: refused as armada run refuses it, while
+        // parsing (before the process takes its scheduling and says so).
+        app.parse_complete_callback([&app, &realtime_only, &lockstep_only] {
+          const CLI::Option* mode = app.get_option("--mode");
+          const bool realtime = mode->count() > 0 && mode->as<std::string>() == "realtime";
+          for (const CLI::Option* option : realtime ? lockstep_only : realtime_only) {
+            if (option->count() > 0) {
+              throw CLI::ValidationError(option->get_name(),
+                                         std::string("applies to --mode ") + (realtime ? "lockstep" : "realtime") + " only");
+            }
+          }
+        });
         app.add_flag("--wait-for-recorder", o.wait_for_recorder,
                      "Start stepping only once an armada-recorder on the domain hears every writer (armada run "
                      "--record)");

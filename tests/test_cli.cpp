@@ -510,6 +510,19 @@ TEST(Cli, OptionsThatWouldDoNothingOrOverflowAreRefused) {
   expect_refused("sim " + case1 + " --out " + out + " --network-seed 18446744073709551616", "is larger than", out);
   expect_refused("scenario --arms 4 --seed 0x10", "--seed: 0x10 is not a whole number");
   expect_refused("scenario --arms 0x10", "--arms 0x10: not a decimal number");
+  expect_refused("bogus " + case1, "unknown command 'bogus': one of sim, analyze, scenario, run, sweep, view, record, report");
+  expect_refused("report " + out + " --out ''", "the output directory is empty");
+  // The plant started by hand refuses the other mode's options as armada run does, while parsing.
+  const std::string plant = (std::filesystem::path(ARMADA_BINARY).parent_path() / "armada-plant").string();
+  for (const auto& [args, message] : std::vector<std::pair<std::string, std::string>>{
+           {"--mode lockstep --late-policy hold", "--late-policy: applies to --mode realtime only"},
+           {"--command-deadline 0.5", "--command-deadline: applies to --mode realtime only"},
+           {"--mode realtime --step-timeout 3", "--step-timeout: applies to --mode lockstep only"}}) {
+    const Result r = armada::test::shell(plant + " " + case1 + " --domain 7 --out " + out + " " + args);
+    EXPECT_EQ(r.exit_code, 2) << args << "\n" << r.output;
+    EXPECT_EQ(r.output.rfind("armada-plant: error: " + message, 0), 0u) << r.output;  // the first and only line
+    EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
+  }
   expect_refused("scenario --arms 4 --out /nonexistent-dir/s.txtpb", "--out /nonexistent-dir/s.txtpb: directory /nonexistent-dir does not exist");
   expect_refused("sim " + case1 + " --out " + out + " --duration 0x1", "--duration 0x1: not a decimal number", out);
   expect_refused("sim " + case1 + " --out ''", "the output directory is empty");

@@ -229,6 +229,40 @@ TEST(Report, DrawsARunThatDiverged) {
   EXPECT_TRUE(std::filesystem::exists(dir + "/run/report/trajectories.png"));
 }
 
+// A run directory whose files are of different runs is refused, naming what does not match,
+// instead of being drawn (a 3-arm scenario beside a 4-arm trajectory had been drawn as if one).
+TEST(Report, RefusesFilesOfDifferentRuns) {
+  const std::string dir = fresh_dir("report-mixed");
+  ASSERT_EQ(armada("sim " + scenario_file("paper-case1") + " --quiet --duration 0.2 --out " + dir).exit_code, 1);
+  const std::string case1 = slurp(dir + "/scenario.txtpb");
+  const std::string trajectory = slurp(dir + "/trajectory.csv");
+  const auto refused = [&](const std::string& message) {
+    const Result r = armada("report " + dir);
+    EXPECT_EQ(r.exit_code, 2) << r.output;
+    EXPECT_NE(r.output.find(message), std::string::npos) << r.output;
+    EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
+  };
+  std::string triangle = slurp(scenario_file("triangle3"));
+  std::ofstream(dir + "/scenario.txtpb") << triangle;
+  refused("summary.json is of scenario paper-case1, " + dir + "/scenario.txtpb is triangle3: files of different runs");
+  const std::string name = "name: \"triangle3\"";
+  triangle.replace(triangle.find(name), name.size(), "name: \"paper-case1\"");
+  std::ofstream(dir + "/scenario.txtpb") << triangle;
+  refused("trajectory.csv: has the columns of 4 arms, the scenario 3");
+  std::ofstream(dir + "/scenario.txtpb") << case1;
+  // Two rows swapped: time goes back.
+  std::vector<std::string> lines;
+  std::stringstream in(trajectory);
+  for (std::string line; std::getline(in, line);) lines.push_back(line);
+  std::swap(lines[5], lines[6]);
+  std::ofstream out(dir + "/trajectory.csv");
+  for (const std::string& line : lines) out << line << "\n";
+  out.close();
+  refused("trajectory.csv: row 7's time 0.004000 is before the row above it");
+  std::ofstream(dir + "/trajectory.csv") << trajectory;
+  EXPECT_EQ(armada("report " + dir).exit_code, 0);  // the files of one run again
+}
+
 TEST(Report, RefusesADirectoryThatHoldsNoRun) {
   const std::string dir = fresh_dir("report-empty");
   const Result r = armada("report " + dir);

@@ -201,7 +201,8 @@ TEST_F(PlantDriverTest, LockstepNamesTheSilentAgentsAfterTheStepTimeout) {
   listen(driver, agents);
   const std::optional<std::string> failure = driver.run([] { return false; });
   ASSERT_TRUE(failure.has_value());
-  EXPECT_EQ(*failure, "no command for step 5 from agent(s) 1, 2, 3, 4 within 0.3 s");
+  EXPECT_EQ(*failure, "no command for step 5 from agent(s) 1, 2, 3, 4 within 0.3 s; in lockstep an agent waits for its "
+                      "neighbours' positions, so one silent agent stalls the others (its log says which)");
   EXPECT_GE(agents.housekeeping_calls, 2);  // it looked after status while it waited (every 100 ms)
 }
 

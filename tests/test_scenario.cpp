@@ -232,6 +232,24 @@ TEST(ScenarioValidation, BadNetwork) {
                   "needs stale_timeout_s in (0, 1e6] s");
   expect_rejected(case1_text() + "\nnetwork { neighbour { outages { t_start_s: 2 t_end_s: 1 } } }\n",
                   "outage [2, 1) is empty or negative");
+  // Fields that would do nothing where they are: refused, not ignored.
+  expect_rejected(case1_text() + "\nnetwork { neighbour { jitter: EXPONENTIAL } }\n",
+                  "network.neighbour has a jitter distribution but no jitter_s");
+  expect_rejected(case1_text() + "\nnetwork { links { kind: NEIGHBOUR from: 2 to: 4 impairment { loss: 0.5 } } }\n",
+                  "network.links[0] agent 2 -> agent 4 is not an edge of any formation revision");
+  expect_rejected(case1_text() + "\nnetwork { links { kind: NEIGHBOUR from: 1 to: 2 impairment { loss: 0.5 } } "
+                                 "links { kind: NEIGHBOUR from: 1 to: 2 impairment { loss: 0.1 } } }\n",
+                  "network.links[1] overrides agent 1 -> agent 2 again (network.links[0] did)");
+  expect_rejected(case1_text() + "\nnetwork { links { kind: PLANT_TO_AGENT from: 2 to: 3 } }\n",
+                  "PLANT_TO_AGENT takes no from");
+  expect_rejected(case1_text() + "\nnetwork { links { kind: AGENT_TO_PLANT from: 2 to: 3 } }\n",
+                  "AGENT_TO_PLANT takes no to");
+  expect_rejected(case1_text() + "\nnetwork { stale_timeout_s: 0.1 }\n",
+                  "network.stale_timeout_s applies to stale_policy DROP_AFTER_TIMEOUT only");
+  // Both directions of an edge may be overridden, each once.
+  EXPECT_NO_THROW(parse_scenario(case1_text() + "\nnetwork { links { kind: NEIGHBOUR from: 1 to: 2 impairment { loss: 0.5 } } "
+                                                "links { kind: NEIGHBOUR from: 2 to: 1 impairment { loss: 0.5 } } }\n",
+                                 "both.txtpb"));
 }
 
 TEST(ScenarioValidation, BadFaults) {

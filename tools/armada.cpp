@@ -239,6 +239,20 @@ int main(int argc, char** argv) {
   armada::tools::ReportOptions report_options;
   CLI::App* report = armada::tools::add_report_command(app, report_options);
 
+  // A word that is no command: say so (CLI11 says only that a subcommand is required).
+  if (argc >= 2 && argv[1][0] != '-') {
+    std::string names;
+    bool known = false;
+    for (const CLI::App* command : app.get_subcommands([](CLI::App*) { return true; })) {
+      known = known || command->get_name() == argv[1];
+      names += (names.empty() ? "" : ", ") + command->get_name();
+    }
+    if (!known) {
+      std::fprintf(stderr, "armada: error: unknown command '%s': one of %s (--help lists them)\n", argv[1],
+                   names.c_str());
+      return kExitBadInput;
+    }
+  }
   return armada::runtime::run_process(app, argc, argv, "armada", [&] {
     if (sim->parsed()) return run_sim(scenario_path, duration, out_dir, csv_every, quiet, record, sim_network);
     if (analyze->parsed()) return run_analyze(scenario_path, json, delay);

@@ -36,7 +36,8 @@ CLI::App* add_report_command(CLI::App& app, ReportOptions& o) {
                 "sweep's heatmaps, as PNG and SVG, with one self-contained report.html");
   report->add_option("dir", o.dir, "Directory of a run (armada sim / run --out) or of a sweep (armada sweep --out)")
       ->required();
-  report->add_option("--out", o.out_dir, "Where to write the figures (default: DIR/report)");
+  report->add_option("--out", o.out_dir, "Where to write the figures (default: DIR/report)")
+      ->check(CLI::Validator([](const std::string& dir) { return dir.empty() ? std::string("the output directory is empty: give a directory, or leave --out out for DIR/report") : std::string(); }, "DIR"));
   report->add_flag("--quiet", o.quiet, "Print nothing on success");
   return report;
 }

@@ -576,16 +576,18 @@ std::string describe(const armada::record::RunSummary& s) {
           << "\n";
     }
   }
-  std::uint64_t dropped = 0, sent = 0;
+  std::uint64_t dropped = 0, sent = 0, in_flight = 0;
   double worst_age = 0.0;
   for (const auto& l : s.links()) {
     dropped += l.dropped();
     sent += l.sent();
+    in_flight += l.in_flight_at_end();
     worst_age = std::max(worst_age, l.max_age_used_s());
   }
-  if (dropped > 0 || worst_age > 0.0) {
-    out << "  network: " << dropped << " of " << sent << " messages dropped on " << s.links_size()
-        << " links; oldest data used " << format_double(worst_age * 1e3, 4) << " ms; "
+  if (dropped > 0 || worst_age > 0.0 || in_flight > 0) {
+    out << "  network: " << dropped << " of " << sent << " messages dropped";
+    if (in_flight > 0) out << ", " << in_flight << " still in flight at the end";
+    out << " on " << s.links_size() << " links; oldest data used " << format_double(worst_age * 1e3, 4) << " ms; "
         << s.edge_terms_dropped() << " edge terms left out\n";
   }
   if (s.has_timing()) {
@@ -596,6 +598,12 @@ std::string describe(const armada::record::RunSummary& s) {
         << " us, p99 " << format_double(t.command_round_trip().p99_us(), 3) << " us, max "
         << format_double(t.command_round_trip().max_us(), 3) << " us; wall time "
         << format_double(t.wall_time_s(), 4) << " s\n";
+    // Real time on a host that does not keep the period: the run is not the one asked for.
+    if (t.ticks() > 0 && t.mode() == "realtime" && t.tick_overruns() * 10 > t.ticks()) {
+      out << "  warning: " << format_double(100.0 * static_cast<double>(t.tick_overruns()) / static_cast<double>(t.ticks()), 3)
+          << " % of ticks overran: this host did not keep a " << format_double(s.control_period_s() * 1e3, 4)
+          << " ms period in real time (docs/performance.md has what it keeps); use a longer period or --mode lockstep\n";
+    }
   }
   if (s.rejections_size() > 0) {
     out << "  rejected samples:";

@@ -67,6 +67,14 @@ Trajectory read_trajectory(const std::string& path, const core::SystemSpec& spec
     return it->second;
   };
   const std::size_t t_col = index("t_s"), revision_col = index("revision");
+  // Every arm's columns and no others: a trajectory of another run beside this scenario (with an
+  // arm more, say) would otherwise be drawn as if it were this one's.
+  std::size_t arms_in_file = 0;
+  for (const auto& [name, at] : column) arms_in_file += name.starts_with("arm") && name.ends_with("_q1_rad");
+  if (arms_in_file != spec.arms.size()) {
+    throw ReportError(path + ": has the columns of " + std::to_string(arms_in_file) + " arms, the scenario " +
+                      std::to_string(spec.arms.size()) + " (not this scenario's trajectory?)");
+  }
   std::vector<std::array<std::size_t, 4>> arm_cols;
   for (const core::ArmSpec& a : spec.arms) {
     const std::string p = "arm" + std::to_string(a.id) + "_";
@@ -89,6 +97,10 @@ Trajectory read_trajectory(const std::string& path, const core::SystemSpec& spec
     if (fields.size() < column.size()) {
       throw ReportError(path + ": row " + std::to_string(row) + " has " + std::to_string(fields.size()) +
                         " fields, the header " + std::to_string(column.size()));
+    }
+    if (!std::isfinite(fields[t_col]) || (!out.t_s.empty() && fields[t_col] < out.t_s.back())) {
+      throw ReportError(path + ": row " + std::to_string(row) + "'s time " + line.substr(0, line.find(',')) +
+                        " is before the row above it (a trajectory's time never goes back)");
     }
     out.t_s.push_back(fields[t_col]);
     out.revision.push_back(static_cast<std::uint32_t>(fields[revision_col]));
@@ -214,6 +226,10 @@ std::string prepare_run_report(const std::string& run_dir, const std::string& ou
     throw ReportError(e.what());
   }
   const core::SystemSpec& spec = scenario.spec;
+  if (summary.contains("scenario") && summary["scenario"].is_string() && summary["scenario"] != scenario.proto.name()) {
+    throw ReportError(run_dir + "/summary.json is of scenario " + summary["scenario"].get<std::string>() + ", " +
+                      scenario_path + " is " + scenario.proto.name() + ": files of different runs");
+  }
   const Trajectory trajectory = read_trajectory(run_dir + "/trajectory.csv", spec);
   ensure_directory(out_dir);
   write_series(out_dir + "/series.csv", spec, trajectory);

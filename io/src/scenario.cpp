@@ -343,6 +343,9 @@ class Builder {
     if (out.jitter_s > 0.0 && out.jitter == core::JitterKind::kNone) {
       fail(what + " has jitter_s but no jitter distribution (UNIFORM or EXPONENTIAL)");
     }
+    if (out.jitter_s == 0.0 && out.jitter != core::JitterKind::kNone) {
+      fail(what + " has a jitter distribution but no jitter_s (its spread, s > 0)");
+    }
     if (out.loss < 0.0 || out.loss > 1.0) fail(what + " loss must be in [0, 1]");
     if (l.has_p_good_to_bad() || l.has_p_bad_to_good() || l.has_loss_bad()) {
       out.bursty = true;
@@ -466,18 +469,31 @@ class Builder {
             fail(what + " must join two different known arms, not " + std::to_string(o.from()) + " -> " +
                  std::to_string(o.to()));
           }
+          if (!neighbours_in_some_revision(spec, o.from(), o.to())) {
+            fail(what + " " + link.name() + " is not an edge of any formation revision: no position goes that way");
+          }
           break;
         case armada::scenario::PLANT_TO_AGENT:
           link = {core::LinkKind::kPlantToAgent, 0, o.to()};
           if (!ids_.count(o.to())) fail(what + " names unknown arm " + std::to_string(o.to()));
+          if (o.from() != 0) fail(what + " PLANT_TO_AGENT takes no from (the plant sends): only to, the agent's arm");
           break;
         case armada::scenario::AGENT_TO_PLANT:
           link = {core::LinkKind::kAgentToPlant, o.from(), 0};
           if (!ids_.count(o.from())) fail(what + " names unknown arm " + std::to_string(o.from()));
+          if (o.to() != 0) fail(what + " AGENT_TO_PLANT takes no to (the plant receives): only from, the agent's arm");
           break;
         default: fail(what + " needs kind NEIGHBOUR, PLANT_TO_AGENT or AGENT_TO_PLANT");
       }
+      for (std::size_t j = 0; j < net.overrides.size(); ++j) {
+        if (net.overrides[j].link.key() == link.key()) {
+          fail(what + " overrides " + link.name() + " again (network.links[" + std::to_string(j) + "] did): one override per link");
+        }
+      }
       net.overrides.push_back({link, build_impairment(o.impairment(), what)});
+    }
+    if (n.stale_policy() != armada::scenario::DROP_AFTER_TIMEOUT && n.has_stale_timeout_s()) {
+      fail("network.stale_timeout_s applies to stale_policy DROP_AFTER_TIMEOUT only (HOLD_LAST keeps any age)");
     }
     if (n.stale_policy() == armada::scenario::DROP_AFTER_TIMEOUT) {
       if (!n.has_stale_timeout_s() || !(n.stale_timeout_s() > 0.0 && n.stale_timeout_s() <= kMaxWaitS)) {
@@ -485,6 +501,18 @@ class Builder {
       }
       net.stale = {core::StalePolicy::Kind::kDropAfterTimeout, n.stale_timeout_s()};
     }
+  }
+
+  // Whether arms `a` and `b` (ids) are joined by an edge in some formation revision.
+  static bool neighbours_in_some_revision(const core::SystemSpec& spec, std::uint32_t a, std::uint32_t b) {
+    for (const core::FormationRevision& revision : spec.formations) {
+      for (const core::Edge& e : revision.edges) {
+        const std::uint32_t tail = spec.arms[static_cast<std::size_t>(e.tail)].id;
+        const std::uint32_t head = spec.arms[static_cast<std::size_t>(e.head)].id;
+        if ((tail == a && head == b) || (tail == b && head == a)) return true;
+      }
+    }
+    return false;
   }
 
   void check_rigidity_and_reach(const core::SystemSpec& spec, const LoadOptions& options,

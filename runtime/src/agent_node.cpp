@@ -20,7 +20,8 @@ void add_agent_options(CLI::App& app, AgentOptions& options) {
   app.add_option("--id", options.arm_ids,
                  "Arm id(s) this process controls, as in the scenario: 3, or 1,3 for several agents in one process")
       ->required()
-      ->delimiter(',');
+      ->delimiter(',')
+      ->check(whole_number_at_least(0));  // each id: "" or "x" is not arm 0
   options::kNeighbourWait.add_to(app, options.neighbour_wait_s);
   app.add_option("--idle-timeout", options.idle_timeout_s, "Stop when no joint state arrives for this long (s)")
       ->capture_default_str()

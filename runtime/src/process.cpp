@@ -101,7 +101,8 @@ CLI::Validator bounded(const std::string& description, std::function<bool(double
 CLI::Validator whole_number_at_least(std::uint64_t low) {
   return CLI::Validator(
       [low](std::string& value) -> std::string {
-        if (!value.empty() && value.front() == '-') return value + " is not >= " + std::to_string(low);
+        if (value.empty()) return "an empty value is not a whole number";
+        if (value.front() == '-') return value + " is not >= " + std::to_string(low);
         std::uint64_t x = 0;
         const auto [end, error] = std::from_chars(value.data(), value.data() + value.size(), x);
         if (error == std::errc::result_out_of_range) {
