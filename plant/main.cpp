@@ -289,6 +289,7 @@ int main(int argc, char** argv) {
         armada::io::LoadedScenario scenario = armada::io::load_scenario(common.scenario_path);
         if (plant_options.duration_s) scenario.spec.duration_s = *plant_options.duration_s;
         armada::io::check_run_length(scenario.spec, plant_options.csv_every);
+        armada::io::ensure_directory(plant_options.out_dir);  // before waiting for agents, not after
         armada::Plant plant(common, plant_options, scenario, shutdown);
         return plant.run();
       });

@@ -445,6 +445,8 @@ TEST(Cli, SweepsResumeWhatTheyCannotReadAndRefuseBadFiles) {
   std::ofstream(work + "/dup.txtpb") << "scenario: \"x\"\naxes { parameter: \"kp\" values: [1] }\n"
                                         "axes { parameter: \"kp\" values: [2] }\n";
   expect_refused("sweep " + work + "/dup.txtpb", "axis kp appears twice");
+  std::ofstream(work + "/twice.txtpb") << "scenario: \"x\"\naxes { parameter: \"kp\" values: [800, 900, 800] }\n";
+  expect_refused("sweep " + work + "/twice.txtpb", "axis kp lists 800 twice (each value once)");
   std::ofstream(work + "/none.txtpb") << "axes { parameter: \"kp\" values: [1] }\n";
   expect_refused("sweep " + work + "/none.txtpb", "no scenario (scenario: \"FILE\"");
   std::ofstream(work + "/long.txtpb") << "scenario: \"" << scenario("paper-case1")

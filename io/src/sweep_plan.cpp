@@ -94,10 +94,16 @@ SweepPlan parse_sweep(const std::string& text, const std::string& sweep_path) {
     if (std::find(plan.parameters.begin(), plan.parameters.end(), parameter) != plan.parameters.end()) {
       throw ScenarioError(sweep_path + ": axis " + axis.parameter() + " appears twice (one axis per parameter)");
     }
-    for (const double value : axis.values()) {
+    for (int i = 0; i < axis.values_size(); ++i) {
+      const double value = axis.values(i);
       if (!std::isfinite(value)) {
         throw ScenarioError(sweep_path + ": axis " + axis.parameter() + " value " + core::format_number(value) +
                             " is not a finite number");
+      }
+      // The same point twice would run twice and count twice in every tally and heatmap.
+      if (std::find(axis.values().begin(), axis.values().begin() + i, value) != axis.values().begin() + i) {
+        throw ScenarioError(sweep_path + ": axis " + axis.parameter() + " lists " + core::format_number(value) +
+                            " twice (each value once)");
       }
     }
     plan.parameters.push_back(parameter);

@@ -67,6 +67,15 @@ class InputError(Exception):
     """Input the user (or the C++ side) got wrong: one line and exit 2, never a traceback."""
 
 
+def user_words(message):
+    """DATA_JSON is this script's input, made by armada from the run's files: name those instead."""
+    for internal, theirs in (("DATA_JSON summary", "summary.json"), ("DATA_JSON results", "results.json"),
+                             ("DATA_JSON revisions", "the scenario's formation revisions"),
+                             ("DATA_JSON", "the report's data (from summary.json and scenario.txtpb)")):
+        message = message.replace(internal, theirs)
+    return message
+
+
 # ---- reading DATA_JSON -------------------------------------------------------------------------
 
 _REQUIRED = object()
@@ -1084,7 +1093,7 @@ def main(argv):
         except OSError as e:
             raise InputError(f"{e.filename or args.out_dir}: {e.strerror}") from None
     except InputError as e:
-        print(f"armada report: error: {e}", file=sys.stderr)
+        print(f"armada report: error: {user_words(str(e))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     return 0
 
