@@ -404,7 +404,9 @@ TEST(Cli, ARunNeverOverwritesTheScenarioItWasGiven) {
   }
   EXPECT_EQ(slurp(file), text);
   EXPECT_EQ(slurp(dir + "/notes.txt"), "precious");
-  EXPECT_FALSE(std::filesystem::exists(dir + ".partial"));
+  EXPECT_FALSE(std::filesystem::exists(file + ".partial"));
+  EXPECT_FALSE(std::filesystem::exists(dir + "/notes.txt.partial"));
+  EXPECT_FALSE(std::filesystem::exists(dir + "/scenario.txtpb.partial"));
   std::filesystem::remove_all(dir);
 }
 
@@ -511,6 +513,8 @@ TEST(Cli, OptionsThatWouldDoNothingOrOverflowAreRefused) {
   expect_refused("scenario --arms 4 --seed 99999999999999999999999", "is larger than 18446744073709551615");
   expect_refused("sim " + case1 + " --out " + out + " --network-seed 18446744073709551616", "is larger than", out);
   expect_refused("scenario --arms 4 --seed 0x10", "--seed: 0x10 is not a whole number");
+  expect_refused("scenario --arms 4 --seed 010", "--seed: 010 has a leading zero");  // CLI11: octal 8
+  expect_refused("scenario --arms 010", "--arms 010: has a leading zero (read as octal)");
   expect_refused("scenario --arms 0x10", "--arms 0x10: not a decimal number");
   expect_refused("bogus " + case1, "unknown command 'bogus': one of sim, analyze, scenario, run, sweep, view, record, report");
   expect_refused("report " + out + " --out ''", "the output directory is empty");

@@ -82,6 +82,25 @@ class Distributed : public ::testing::Test {
 
 // Horizons: the scenario files' durations (Case 1 and 2: 20 s, Case 3: 200 s, see
 // test_scenario.cpp); a lockstep step costs ≈ 0.5 ms of wall time here, so the limits leave 3×.
+// The plant judges with the links into it; the agents keep the others. Once armada run has merged
+// their records, the verdict is judged on every link again: positions that never arrive make a
+// run no-data in sim and in run alike (the plant alone had called it stalled).
+TEST_F(Distributed, ARunWhoseNeighbourLinksDeliverNothingIsJudgedAsInSim) {
+  const std::string dir = fresh_dir("no-data");
+  const std::vector<std::string> extra = {"--duration", "0.3", "--neighbour-loss", "1"};
+  const Process sim = spawn(binary("armada"), concat({"sim", scenario_file("paper-case1"), "--out", dir + "/sim", "--quiet"}, extra),
+                            dir + "/sim.log");
+  ASSERT_EQ(exit_code(wait_for(sim, seconds(60))), 1) << slurp(dir + "/sim.log");
+  const Process run = spawn(binary("armada"),
+                            concat({"run", scenario_file("paper-case1"), "--out", dir + "/run", "--domain", domain_arg()}, extra),
+                            dir + "/run.log");
+  ASSERT_EQ(exit_code(wait_for(run, seconds(120))), 1) << slurp(dir + "/run.log");
+  const record::RunSummary from_sim = read_summary(dir + "/sim"), from_run = read_summary(dir + "/run");
+  EXPECT_EQ(from_sim.verdict(), "no-data") << from_sim.verdict_text();
+  EXPECT_EQ(from_run.verdict(), from_sim.verdict()) << from_run.verdict_text();
+  EXPECT_EQ(from_run.verdict_text(), from_sim.verdict_text());
+}
+
 TEST_F(Distributed, LockstepCase1EqualsSimBitForBit) { expect_run_equals_sim("paper-case1", seconds(120)); }
 TEST_F(Distributed, LockstepCase2EqualsSimBitForBit) { expect_run_equals_sim("paper-case2", seconds(120)); }
 TEST_F(Distributed, LockstepCase3EqualsSimBitForBit) { expect_run_equals_sim("paper-case3", seconds(600)); }

@@ -324,6 +324,23 @@ TEST(TopicOwner, AStrayWritersLivelinessDoesNotKeepADeadOwnerAlive) {
   EXPECT_EQ(reader.alive_writers(), 1u);  // the stray one
 }
 
+// Cyclone calls the liveliness listener after releasing its reader's lock, so a lease running out
+// (-1) and the writer's return (+1) may be delivered swapped: the writer's aliveness is the sum of
+// its changes, whatever their order.
+TEST(WriterLiveliness, ChangesDeliveredOutOfOrderSumToTheWritersState) {
+  dds::WriterLiveliness live;
+  live.update(7, +1);  // matched alive
+  live.update(7, +1);  // back to alive, delivered before ...
+  live.update(7, -1);  // ... the lease that ran out just before it
+  EXPECT_EQ(live.alive(), std::vector<dds_instance_handle_t>{7});
+  live.update(9, -1);  // another writer's loss, delivered before its being matched
+  live.update(9, +1);
+  EXPECT_EQ(live.alive(), std::vector<dds_instance_handle_t>{7});
+  live.update(7, 0);  // matched not alive / unmatched while not alive: no change
+  live.update(7, -1);
+  EXPECT_TRUE(live.alive().empty());
+}
+
 // The live view's address and port are checked before it (or a run with --view) starts: each
 // refusal names its cause. Only loopback is bound; 10.255.255.1 is refused by bind() itself (no
 // traffic), and a malformed numeric address is never looked up over DNS.

@@ -268,13 +268,15 @@ TEST(ScenarioValidation, BadFaults) {
   expect_rejected(with("processes { kind: KILL_AGENT arm: 1 t_s: 1 restart_after_s: 1e300 }"), "restart_after_s must be in [0, 1e6] s");
   // A process is killed only while it runs, and each one's kills come in time order.
   expect_rejected(with("processes { kind: KILL_AGENT arm: 1 t_s: 1 } processes { kind: KILL_AGENT arm: 1 t_s: 1 }"),
-                  "faults.processes[1] kills agent 1 at t = 1 s, when an earlier fault has it down (killed at 1 s, never restarted)");
+                  "faults.processes[1]: agent 1 is killed at t = 1 s while down from a kill at 1 s that is never restarted");
   expect_rejected(with("processes { kind: KILL_AGENT arm: 1 t_s: 1 restart_after_s: 2 } processes { kind: KILL_AGENT arm: 1 t_s: 1 }"),
-                  "kills agent 1 at t = 1 s, when an earlier fault has it down (killed at 1 s)");
+                  "faults.processes[1]: agent 1 is killed at t = 1 s while down from a kill at 1 s");
+  // Listed out of time order, the never-restarted kill first in time: refused all the same.
   expect_rejected(with("processes { kind: KILL_COORDINATOR t_s: 2 } processes { kind: KILL_COORDINATOR t_s: 1 }"),
-                  "faults.processes[1] at t = 1 s comes before an earlier-listed kill of the same process");
+                  "faults.processes[1]: the coordinator is killed at t = 2 s while down from a kill at 1 s that is never restarted");
   EXPECT_NO_THROW(parse_scenario(with("processes { kind: KILL_AGENT arm: 1 t_s: 1 restart_after_s: 2 } "
-                                      "processes { kind: KILL_AGENT arm: 1 t_s: 1.5 } processes { kind: KILL_AGENT arm: 2 t_s: 1 }"),
+                                      "processes { kind: KILL_AGENT arm: 1 t_s: 1.5 } processes { kind: KILL_AGENT arm: 2 t_s: 1 } "
+                                      "processes { kind: KILL_AGENT arm: 3 t_s: 2 } processes { kind: KILL_AGENT arm: 3 t_s: 1 restart_after_s: 0.5 }"),
                                  "kills.txtpb"));
   expect_rejected(with("watchdog { command_timeout_s: 1e300 }"), "command_timeout_s must be <= 1e6 s");
   expect_rejected(with("watchdog { command_timeout_s: 0 }"), "command_timeout_s must be > 0");

@@ -227,6 +227,7 @@ int run_distributed(const RunOptions& o) {
   }
   record::RunSummary& summary = *read;
   runtime::merge_link_reports(summary, scenario.spec, layout.links_dir);
+  io::judge_links_again(summary);
   for (const auto& e : events.process_events()) *summary.add_process_events() = e;
   io::write_text_file(o.out_dir + "/summary.json", io::to_json(summary));
   if (!o.quiet) {

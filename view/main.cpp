@@ -32,6 +32,9 @@ int run_view(const runtime::CommonOptions& common, const std::string& bind, int 
   // Without it, Nagle's algorithm and the browser's delayed ACK hold each kept-alive answer for
   // about 40 ms, which caps the page at about 20 updates a second.
   server.set_tcp_nodelay(true);
+  // SO_REUSEADDR only, as tcp_listen_problem checks: a port a page was just served from binds
+  // again (TIME_WAIT), a port another view serves does not (httplib's SO_REUSEPORT would share it).
+  server.set_socket_options([](int fd) { runtime::reuse_address_only(fd); });
   server.Get("/", [](const httplib::Request&, httplib::Response& res) { res.set_content(kViewPage, "text/html; charset=utf-8"); });
   server.Get("/state.json", [&](const httplib::Request&, httplib::Response& res) {
     res.set_header("Cache-Control", "no-store");

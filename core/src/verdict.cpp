@@ -98,48 +98,55 @@ const char* kind_phrase(LinkKind kind) {
   return "message";
 }
 
-// The links that carried messages and delivered none, and why: "(all 501 lost)", "(in flight at
-// the end: a delay longer than the run)".
-std::string why_nothing(const LinkStats& l) {
+// Why a link delivered nothing: "all 501 lost", "in flight at the end: a delay longer than the run".
+std::string why_nothing(const LinkCount& l) {
   if (l.in_flight_at_end > 0) return "in flight at the end: a delay longer than the run";
   return "all " + std::to_string(l.dropped) + " lost";
 }
 
-// A kind of link of which every one sent and none delivered, or nothing.
-std::optional<std::string> data_never_came(const RunStats& stats) {
+}  // namespace
+
+std::vector<LinkCount> link_counts(const std::vector<LinkStats>& links) {
+  std::vector<LinkCount> out;
+  out.reserve(links.size());
+  for (const LinkStats& l : links) {
+    out.push_back({.kind = l.link.kind, .name = l.link.name(), .sent = l.sent, .delivered = l.delivered,
+                   .dropped = l.dropped, .in_flight_at_end = l.in_flight_at_end});
+  }
+  return out;
+}
+
+std::optional<std::string> no_data_cause(const std::vector<LinkCount>& links) {
   for (const LinkKind kind : {LinkKind::kPlantToAgent, LinkKind::kNeighbour, LinkKind::kAgentToPlant}) {
-    std::size_t links = 0, silent = 0;
-    const LinkStats* example = nullptr;
-    for (const LinkStats& l : stats.links) {
-      if (l.link.kind != kind) continue;
-      ++links;
+    std::size_t of_kind = 0, silent = 0;
+    const LinkCount* example = nullptr;
+    for (const LinkCount& l : links) {
+      if (l.kind != kind) continue;
+      ++of_kind;
       if (l.sent > 0 && l.delivered == 0) {
         ++silent;
         if (example == nullptr) example = &l;
       }
     }
-    if (links > 0 && silent == links) {
+    if (of_kind > 0 && silent == of_kind) {
       return std::string("no data: not one ") + kind_phrase(kind) + " was delivered in the run, on any of the " +
-             std::to_string(links) + " links (" + example->link.name() + ": " + why_nothing(*example) +
+             std::to_string(of_kind) + " links (" + example->name + ": " + why_nothing(*example) +
              "); the control law never got what it acts on";
     }
   }
   return std::nullopt;
 }
 
-// Single links that delivered nothing (when others of their kind did): worth a warning.
-std::optional<std::string> silent_links(const RunStats& stats) {
+std::optional<std::string> silent_links_warning(const std::vector<LinkCount>& links) {
   std::string names;
   std::size_t count = 0;
-  for (const LinkStats& l : stats.links) {
+  for (const LinkCount& l : links) {
     if (l.sent == 0 || l.delivered > 0) continue;
-    if (++count <= 3) names += (names.empty() ? "" : ", ") + l.link.name() + " (" + why_nothing(l) + ")";
+    if (++count <= 3) names += (names.empty() ? "" : ", ") + l.name + " (" + why_nothing(l) + ")";
   }
   if (count == 0) return std::nullopt;
   return std::to_string(count) + " link(s) delivered nothing in the run: " + names + (count > 3 ? ", ..." : "");
 }
-
-}  // namespace
 
 const char* verdict_name(Verdict verdict) {
   switch (verdict) {
@@ -160,7 +167,10 @@ VerdictReport judge(const SystemSpec& spec, const RunStats& stats, std::optional
   const std::optional<std::string> drift = integration_drift(spec, stats);
   const bool blown_up = stats.diverged_at_s || (!stats.trend.empty() && stats.max_joint_speed_rad_s > kDivergedSpeedRadS &&
                                                  stats.trend.back().kinetic_j > stats.energy_initial);
+  const std::vector<LinkCount> links = link_counts(stats.links);
+  const std::optional<std::string> silent = silent_links_warning(links);
   if (stats.converged && !blown_up) {
+    if (silent) r.warnings.push_back(*silent);
     r.verdict = Verdict::kConverged;
     r.text = "converged";
     if (drift) r.warnings.push_back("integration inaccurate: " + *drift);
@@ -168,12 +178,12 @@ VerdictReport judge(const SystemSpec& spec, const RunStats& stats, std::optional
     return r;
   }
   // Nothing ever came on one kind of link: that, not what the arms then did, is why.
-  if (const std::optional<std::string> cut = data_never_came(stats)) {
+  if (const std::optional<std::string> cut = no_data_cause(links)) {
     r.verdict = Verdict::kNoData;
     r.text = *cut;
     return r;
   }
-  if (const std::optional<std::string> silent = silent_links(stats)) r.warnings.push_back(*silent);
+  if (silent) r.warnings.push_back(*silent);
   // A rise that did not stay: said, and the run judged on what followed.
   if (!blown_up && energy_rose(stats) && !pumping(stats)) {
     r.warnings.push_back("a transient energy rise: " + pumping_text(spec, stats, critical_period_s));

@@ -409,14 +409,24 @@ std::vector<dds_instance_handle_t> matched_publications(dds_entity_t reader) {
 void WriterLiveliness::update(dds_instance_handle_t writer, std::int32_t alive_change) {
   if (alive_change == 0) return;
   const std::lock_guard lock(mutex_);
-  const auto known = std::find(alive_.begin(), alive_.end(), writer);
-  if (alive_change > 0 && known == alive_.end()) alive_.push_back(writer);
-  if (alive_change < 0 && known != alive_.end()) alive_.erase(known);
+  // A sum, not a flag: Cyclone calls the listener after releasing its reader's lock, so a lease
+  // running out and the writer's return may come in either order; +1 then -1 and -1 then +1
+  // both leave it alive.
+  const auto known = std::find_if(alive_.begin(), alive_.end(), [&](const auto& w) { return w.first == writer; });
+  if (known == alive_.end()) {
+    alive_.emplace_back(writer, alive_change);
+  } else if ((known->second += alive_change) == 0) {
+    alive_.erase(known);
+  }
 }
 
 std::vector<dds_instance_handle_t> WriterLiveliness::alive() const {
   const std::lock_guard lock(mutex_);
-  return alive_;
+  std::vector<dds_instance_handle_t> out;
+  for (const auto& [writer, count] : alive_) {
+    if (count > 0) out.push_back(writer);
+  }
+  return out;
 }
 
 std::uint32_t alive_writer_count(dds_entity_t reader) {

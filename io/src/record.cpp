@@ -185,6 +185,30 @@ void check_output_file(const std::string& path, const std::string& option) {
   }
 }
 
+void judge_links_again(record::RunSummary& summary) {
+  std::vector<core::LinkCount> links;
+  for (const auto& l : summary.links()) {
+    const std::string& name = l.name();  // "plant -> agent 3", "agent 3 -> plant", "agent 1 -> agent 2"
+    const core::LinkKind kind = name.starts_with("plant ->")  ? core::LinkKind::kPlantToAgent
+                                : name.ends_with("-> plant") ? core::LinkKind::kAgentToPlant
+                                                             : core::LinkKind::kNeighbour;
+    links.push_back({.kind = kind, .name = name, .sent = l.sent(), .delivered = l.delivered(), .dropped = l.dropped(),
+                     .in_flight_at_end = l.in_flight_at_end()});
+  }
+  auto& warnings = *summary.mutable_verdict_warnings();
+  for (int i = warnings.size() - 1; i >= 0; --i) {
+    if (warnings.Get(i).find(" link(s) delivered nothing in the run: ") != std::string::npos) {
+      warnings.erase(warnings.begin() + i);  // the plant's, of its links alone
+    }
+  }
+  if (const std::optional<std::string> silent = core::silent_links_warning(links)) summary.add_verdict_warnings(*silent);
+  if (summary.converged()) return;
+  if (const std::optional<std::string> cause = core::no_data_cause(links)) {
+    summary.set_verdict(core::verdict_name(core::Verdict::kNoData));
+    summary.set_verdict_text(*cause);
+  }
+}
+
 void keep_scenario_copy(const std::string& out_dir, const std::string& scenario_path, const std::string& text,
                         bool changed) {
   const std::string kept = out_dir + "/scenario.txtpb";
@@ -192,7 +216,7 @@ void keep_scenario_copy(const std::string& out_dir, const std::string& scenario_
   if (std::filesystem::exists(kept, ec) && std::filesystem::equivalent(kept, scenario_path, ec)) {
     if (!changed) return;  // it is the scenario this run ran
     throw ScenarioError("--out " + out_dir + " holds the scenario file itself, which this run would overwrite with the "
-                        "changed scenario it runs (--duration, network options): give another --out");
+                        "scenario as changed by its options: give another --out");
   }
   write_text_file(kept, text);
 }

@@ -98,7 +98,10 @@ Trajectory read_trajectory(const std::string& path, const core::SystemSpec& spec
       throw ReportError(path + ": row " + std::to_string(row) + " has " + std::to_string(fields.size()) +
                         " fields, the header " + std::to_string(column.size()));
     }
-    if (!std::isfinite(fields[t_col]) || (!out.t_s.empty() && fields[t_col] < out.t_s.back())) {
+    if (!std::isfinite(fields[t_col])) {
+      throw ReportError(path + ": row " + std::to_string(row) + " has no time (t_s '" + line.substr(0, line.find(',')) + "')");
+    }
+    if (!out.t_s.empty() && fields[t_col] < out.t_s.back()) {
       throw ReportError(path + ": row " + std::to_string(row) + "'s time " + line.substr(0, line.find(',')) +
                         " is before the row above it (a trajectory's time never goes back)");
     }
@@ -226,7 +229,9 @@ std::string prepare_run_report(const std::string& run_dir, const std::string& ou
     throw ReportError(e.what());
   }
   const core::SystemSpec& spec = scenario.spec;
-  if (summary.contains("scenario") && summary["scenario"].is_string() && summary["scenario"] != scenario.proto.name()) {
+  // (A scenario without a name is named by its path in the summary: nothing to compare.)
+  if (!scenario.proto.name().empty() && summary.contains("scenario") && summary["scenario"].is_string() &&
+      summary["scenario"] != scenario.proto.name()) {
     throw ReportError(run_dir + "/summary.json is of scenario " + summary["scenario"].get<std::string>() + ", " +
                       scenario_path + " is " + scenario.proto.name() + ": files of different runs");
   }

@@ -433,18 +433,17 @@ class Builder {
       // A process is killed only while it runs: not twice at once, not after a kill it never came
       // back from. (restart_after_s is wall time and t_s simulated time, so how far apart two kills
       // must be depends on the run's pace; the launcher carries them out in order.)
-      for (const core::ProcessFault& earlier : out.processes) {
-        if (earlier.kind != fault.kind || earlier.arm_id != fault.arm_id) continue;
-        if (fault.t_s == earlier.t_s || (fault.t_s > earlier.t_s && !earlier.restart_after_s)) {
-          fail(what + " kills " +
+      // Whatever the order they are listed in (the launcher carries them out in time order).
+      for (const core::ProcessFault& other : out.processes) {
+        if (other.kind != fault.kind || other.arm_id != fault.arm_id) continue;
+        const core::ProcessFault& first = other.t_s <= fault.t_s ? other : fault;
+        const core::ProcessFault& second = other.t_s <= fault.t_s ? fault : other;
+        if (first.t_s == second.t_s || !first.restart_after_s) {
+          fail(what + ": " +
                (fault.kind == core::ProcessFaultKind::kKillAgent ? "agent " + std::to_string(p.arm())
                                                                  : std::string("the coordinator")) +
-               " at t = " + core::format_number(fault.t_s) + " s, when an earlier fault has it down (killed at " +
-               core::format_number(earlier.t_s) + " s" + (earlier.restart_after_s ? ")" : ", never restarted)"));
-        }
-        if (fault.t_s < earlier.t_s) {
-          fail(what + " at t = " + core::format_number(fault.t_s) + " s comes before an earlier-listed kill of the same "
-               "process (t = " + core::format_number(earlier.t_s) + " s): list each process's kills in time order");
+               " is killed at t = " + core::format_number(second.t_s) + " s while down from a kill at " +
+               core::format_number(first.t_s) + " s" + (first.restart_after_s ? "" : " that is never restarted"));
         }
       }
       out.processes.push_back(fault);

@@ -111,6 +111,8 @@ CLI::Validator whole_number_at_least(std::uint64_t low) {
         if (value.empty() || error != std::errc() || end != value.data() + value.size()) {
           return value + " is not a whole number";
         }
+        // CLI11 reads a leading 0 as octal ("010" is 8): refused, not taken as another number.
+        if (value.size() > 1 && value.front() == '0') return value + " has a leading zero: write it without";
         return x >= low ? std::string() : value + " is not >= " + std::to_string(low);
       },
       "INTEGER >= " + std::to_string(low));
@@ -149,6 +151,12 @@ std::optional<std::string> non_finite_option(const CLI::App& app) {
       const bool number_option = type.find("FLOAT") != std::string::npos || type.find("INT") != std::string::npos;
       if (numeric && number_option && value.find_first_of("xX") != std::string::npos) {
         return option->get_name() + " " + value + ": not a decimal number";
+      }
+      // An integer option reads "010" as octal 8 (CLI11 converts with base 0).
+      const bool integer_option = type.find("INT") != std::string::npos;
+      const std::size_t digits = value.find_first_not_of("+-");
+      if (numeric && integer_option && digits != std::string::npos && value.size() > digits + 1 && value[digits] == '0') {
+        return option->get_name() + " " + value + ": has a leading zero (read as octal): write it without";
       }
     }
   }

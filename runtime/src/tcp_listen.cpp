@@ -9,6 +9,11 @@
 
 namespace armada::runtime {
 
+void reuse_address_only(int socket_fd) {
+  const int yes = 1;
+  (void)::setsockopt(socket_fd, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+}
+
 std::optional<std::string> tcp_listen_problem(const std::string& address, int port) {
   // An empty host is the wildcard for the server library: every interface, which must be asked
   // for by name (0.0.0.0), never reached by leaving the option blank.
@@ -24,18 +29,28 @@ std::optional<std::string> tcp_listen_problem(const std::string& address, int po
   if (const int rc = ::getaddrinfo(address.c_str(), service.c_str(), &hints, &found); rc != 0 || found == nullptr) {
     return "--bind " + address + " is not an address: " + ::gai_strerror(rc);
   }
+  // As the server does: every address the name gives, the first that binds serves; each with
+  // SO_REUSEADDR alone (the view sets its socket so), which binds over connections of an earlier
+  // server in TIME_WAIT but not beside a server listening now.
   int error = 0;
-  const int fd = ::socket(found->ai_family, found->ai_socktype | SOCK_CLOEXEC, found->ai_protocol);
-  if (fd < 0) {
-    error = errno;
-  } else {
+  bool bound = false;
+  for (const addrinfo* candidate = found; candidate != nullptr && !bound; candidate = candidate->ai_next) {
+    const int fd = ::socket(candidate->ai_family, candidate->ai_socktype | SOCK_CLOEXEC, candidate->ai_protocol);
+    if (fd < 0) {
+      if (error == 0) error = errno;
+      continue;
+    }
     const int yes = 1;
-    (void)::setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);  // as the server sets it
-    if (::bind(fd, found->ai_addr, found->ai_addrlen) != 0) error = errno;
+    (void)::setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+    if (::bind(fd, candidate->ai_addr, candidate->ai_addrlen) == 0) {
+      bound = true;
+    } else if (error == 0) {
+      error = errno;
+    }
     ::close(fd);
   }
   ::freeaddrinfo(found);
-  if (error == 0) return std::nullopt;
+  if (bound) return std::nullopt;
   if (error == EADDRINUSE) {
     return "port " + service + " on " + address + " is in use: choose another";
   }

@@ -28,6 +28,7 @@
 #include <vector>
 
 #include "armada/core/monitor.hpp"
+#include "armada/core/network.hpp"
 #include "armada/core/system.hpp"
 
 namespace armada::core {
@@ -54,6 +55,19 @@ struct VerdictReport {
   std::optional<double> suggested_period_s;   // energy pumping: a period that would hold it (if known)
   std::vector<std::string> warnings;          // for a converged run: what still deserves a look
 };
+
+// What the no-data verdict reads of a link: the run's own LinkStats, or the records a distributed
+// run merges from its processes (each agent keeps the links into it).
+struct LinkCount {
+  LinkKind kind = LinkKind::kNeighbour;
+  std::string name;  // "agent 1 -> agent 2"
+  std::uint64_t sent = 0, delivered = 0, dropped = 0, in_flight_at_end = 0;
+};
+[[nodiscard]] std::vector<LinkCount> link_counts(const std::vector<LinkStats>& links);
+// The no-data verdict's line when every link of one kind sent and delivered nothing, else nothing.
+[[nodiscard]] std::optional<std::string> no_data_cause(const std::vector<LinkCount>& links);
+// The warning for single links that delivered nothing, else nothing.
+[[nodiscard]] std::optional<std::string> silent_links_warning(const std::vector<LinkCount>& links);
 
 // `critical_period_s`: the control period below which the loop is stable where a run settles,
 // when the caller computed it (settled_critical_period); the pumping verdict names it.

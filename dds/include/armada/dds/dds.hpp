@@ -308,7 +308,7 @@ class WriterLiveliness {
 
  private:
   mutable std::mutex mutex_;
-  std::vector<dds_instance_handle_t> alive_;
+  std::vector<std::pair<dds_instance_handle_t, std::int32_t>> alive_;  // the sum of its changes, if not 0
 };
 
 namespace detail {

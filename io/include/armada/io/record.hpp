@@ -15,6 +15,10 @@ namespace armada::io {
 [[nodiscard]] armada::record::RunSummary make_summary(const LoadedScenario& scenario,
                                                       const core::RunStats& stats,
                                                       const std::string& source);
+// A distributed run's summary once the agents' link records are merged in (the plant judged with
+// its own links only): the no-data verdict and the silent-links warning from every link, as
+// armada sim judges them.
+void judge_links_again(armada::record::RunSummary& summary);
 // Per-link records: counts, the delay distribution applied, the oldest data used.
 [[nodiscard]] armada::record::LinkSummary summarize_link(const core::LinkStats& stats, double period_s);
 // Pretty JSON with every field present, so scripts need not guess defaults.

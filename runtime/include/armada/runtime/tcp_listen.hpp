@@ -9,7 +9,10 @@
 namespace armada::runtime {
 
 // Nothing if a socket could bind `address`:`port` now (it is closed again at once; port 0 asks
-// for any free port), else one line naming the problem and what to give instead.
+// for any free port), else one line naming the problem and what to give instead. The server must
+// set its sockets as this does: SO_REUSEADDR only (cpp-httplib's default adds SO_REUSEPORT,
+// with which a second server would bind beside a running one).
 [[nodiscard]] std::optional<std::string> tcp_listen_problem(const std::string& address, int port);
+void reuse_address_only(int socket_fd);
 
 }  // namespace armada::runtime
