@@ -126,6 +126,10 @@ find_package(benchmark REQUIRED)
 add_executable(armada_bench bench/bench_core.cpp)
 target_link_libraries(armada_bench PRIVATE armada_core benchmark::benchmark)
 target_compile_options(armada_bench PRIVATE ${ARMADA_WARNINGS})
+# The lockstep message pattern with no work in it: an anchor of deploy/bench.py.
+add_executable(armada_pattern_floor bench/pattern_floor.cpp)
+target_link_libraries(armada_pattern_floor PRIVATE armada_io armada_runtime CLI11::CLI11)
+target_compile_options(armada_pattern_floor PRIVATE ${ARMADA_WARNINGS})
 
 enable_testing()
 add_subdirectory(tests)

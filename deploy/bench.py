@@ -7,6 +7,10 @@ Anchors, measured in the same run because this machine is shared and its speed d
     (SCHED_FIFO 50) and memory locking, for as long, idle or beside the same busy loops: how often
     a bare thread wakes more than a period late on this machine; and the host's steal time
     (/proc/stat) during the armada run itself;
+  - the message pattern's floor: lockstep's messages alone (armada_pattern_floor: the plant's
+    states, the agents' positions to their neighbours and commands back, on armada's topics, QoS
+    and profile, with no work in any process), at every lockstep size, run in turn with armada's
+    lockstep runs: the rate this host allows that pattern, which armada's own work can only lower;
   - optionally the same runs with another build (--compare BUILD_DIR, e.g. a build of the
     commit before a change), one after the other, so a change is judged against itself.
 
@@ -244,6 +248,34 @@ def scenario_with_period(src, period_s, duration_s, work):
     return path
 
 
+def pattern_floor(build, scenario, steps, domain, extra=()):
+    """Lockstep's message pattern of `scenario` with no work in it (armada_pattern_floor)."""
+    exe = os.path.join(build, "armada_pattern_floor")
+    if not os.path.exists(exe):
+        return {"error": f"{exe} not found (build first: bash deploy/build.sh)"}
+    try:
+        proc = subprocess.run([exe, scenario, "--steps", str(steps), "--warmup", str(max(steps // 10, 10)),
+                               "--domain", str(domain), *extra], capture_output=True, text=True, timeout=600)
+    except subprocess.TimeoutExpired:
+        return {"error": "armada_pattern_floor did not finish in 600 s"}
+    if proc.returncode != 0:
+        return {"error": f"armada_pattern_floor exited {proc.returncode}: {proc.stderr.strip().splitlines()[-1:]}"}
+    r = json.loads(proc.stdout.strip().splitlines()[-1])
+    r["arm_steps_per_s"] = r["steps_per_s"] * r["arms"]
+    return r
+
+
+def median_of(runs):
+    """The run with the median rate, with every run's rate beside it; the first failure if any."""
+    failed = [r for r in runs if "error" in r]
+    if failed:
+        return failed[0]
+    ordered = sorted(runs, key=lambda r: r["steps_per_s"])
+    median = dict(ordered[len(ordered) // 2])
+    median["steps_per_s_runs"] = [r["steps_per_s"] for r in runs]
+    return median
+
+
 def lockstep(build, scenario, steps, work, label, domain, extra=()):
     out = os.path.join(work, f"lockstep-{label}")
     period = 0.001
@@ -347,26 +379,19 @@ def lockstep_interleaved(builds, args, shared_work, domain, primary):
     sizes.append((LOCKSTEP_FIFO_KEY, 4, case1, ("--rt-priority", "40")))
     repeats = 1 if quick else args.lockstep_repeats
     runs = {b: {key: [] for key, *_ in sizes} for b in builds}
+    floors = {key: [] for key, *_ in sizes}  # the pattern floor: of the host, not of a build
     for rep in range(repeats):
         for key, n, path, extra in sizes:
             steps = (300 if quick else 10000) if n <= 8 else (200 if quick else 3000)
+            r = pattern_floor(primary, path, steps, domain, extra)
+            floors[key].append(r)
+            log(f"  message pattern alone, {key} arms, run {rep + 1} of {repeats}: {r}")
             for b in builds:
                 r = lockstep(b, path, steps, work_dir(shared_work, b), key.replace(" ", "-"), domain, extra)
                 runs[b][key].append(r)
                 log(f"  [{b}] lockstep {key} arms, run {rep + 1} of {repeats}: {r}")
-    result = {}
-    for b in builds:
-        result[b] = {}
-        for key, *_ in sizes:
-            failed = [r for r in runs[b][key] if "error" in r]
-            if failed:
-                result[b][key] = failed[0]
-                continue
-            ordered = sorted(runs[b][key], key=lambda r: r["steps_per_s"])
-            median = dict(ordered[len(ordered) // 2])
-            median["steps_per_s_runs"] = [r["steps_per_s"] for r in runs[b][key]]
-            result[b][key] = median
-    return result
+    result = {b: {key: median_of(runs[b][key]) for key, *_ in sizes} for b in builds}
+    return result, {key: median_of(floors[key]) for key, *_ in sizes}
 
 
 def measure(build, args, shared_work, domain, lockstep_result):
@@ -411,11 +436,14 @@ def print_table(result):
               f"{chain_rate(floor):.0f} steps/s")
     builds = result["runs"]
     head = "".join(f" | {os.path.basename(os.path.dirname(b['build'] + '/')) or b['build']:>22}" for b in builds)
-    print(f"{'measure':<52}{head}")
+    print(f"{'measure':<58}{head}")
     rows = [("lockstep steps/s, N = " + n, lambda b, n=n: b["lockstep"][n].get("steps_per_s"), "{:.0f}")
             for n in builds[0]["lockstep"]]
     rows += [("lockstep arm-steps/s, N = " + n, lambda b, n=n: b["lockstep"][n].get("arm_steps_per_s"), "{:.0f}")
              for n in builds[0]["lockstep"]]
+    pattern = result["pattern_floor"]
+    rows += [("message pattern alone steps/s, N = " + n, lambda b, n=n: pattern[n].get("steps_per_s"), "{:.0f}")
+             for n in pattern]
     rows.append(("lockstep Case 1 round trip p50 us", lambda b: b["lockstep"]["4"].get("round_trip_p50_us"), "{:.0f}"))
     for key in builds[0]["realtime"]:
         rows += [
@@ -445,7 +473,7 @@ def print_table(result):
                 cells += f" | {fmt(v, spec):>22}"
             except (KeyError, TypeError):
                 cells += f" | {'-':>22}"
-        print(f"{name:<52}{cells}")
+        print(f"{name:<58}{cells}")
     if _anchor_problem:
         print(f"scheduling anchor not measured (cyclictest rows are -): {_anchor_problem[0]}")
     lk = builds[0]["lockstep"].get("4", {})
@@ -455,6 +483,12 @@ def print_table(result):
     fifo = builds[0]["lockstep"].get(LOCKSTEP_FIFO_KEY, {})
     if chain and fifo.get("steps_per_s"):
         print(f"lockstep Case 1 at --rt-priority 40 / 3-hop chain: {fifo['steps_per_s'] / chain:.2f}")
+    for key, label in (("4", "lockstep Case 1"), (LOCKSTEP_FIFO_KEY, "lockstep Case 1 at --rt-priority 40")):
+        if builds[0]["lockstep"][key].get("steps_per_s") and pattern[key].get("steps_per_s"):
+            print(f"{label} / the message pattern alone: "
+                  f"{builds[0]['lockstep'][key]['steps_per_s'] / pattern[key]['steps_per_s']:.2f}")
+    if chain and pattern["4"].get("steps_per_s"):
+        print(f"the message pattern alone, Case 1 / 3-hop chain: {pattern['4']['steps_per_s'] / chain:.2f}")
     n4, n32 = builds[0]["lockstep"].get("4", {}), builds[0]["lockstep"].get("32", {})
     if n4.get("arm_steps_per_s") and n32.get("arm_steps_per_s"):
         print(f"arm-steps/s, N = 4 over N = 32: {n4['arm_steps_per_s'] / n32['arm_steps_per_s']:.2f}")
@@ -490,9 +524,17 @@ def main():
         primary = os.path.abspath(args.build)
         builds = [os.path.abspath(b) for b in [args.build] + args.compare]
         log("lockstep, the builds in turn")
-        steps = lockstep_interleaved(builds, args, work, domain, primary)
+        steps, result["pattern_floor"] = lockstep_interleaved(builds, args, work, domain, primary)
         result["runs"] = [measure(b, args, work, domain, steps[b]) for b in builds]
     floor = result["floor"]
+    pattern = result["pattern_floor"]
+    lk = result["runs"][0]["lockstep"]
+    for key, share in (("4", "lockstep_case1_over_pattern_floor"),
+                       (LOCKSTEP_FIFO_KEY, "lockstep_case1_fifo40_over_pattern_floor")):
+        result[share] = (lk[key]["steps_per_s"] / pattern[key]["steps_per_s"]
+                         if "steps_per_s" in lk[key] and "steps_per_s" in pattern[key] else None)
+    result["pattern_floor_case1_over_chain"] = (pattern["4"]["steps_per_s"] / chain_rate(floor)
+                                                if "steps_per_s" in pattern["4"] and chain_rate(floor) else None)
     result["lockstep_case1_over_chain"] = (result["runs"][0]["lockstep"]["4"].get("steps_per_s", 0) /
                                            chain_rate(floor)) if chain_rate(floor) else None
     result["lockstep_case1_fifo40_over_chain"] = (

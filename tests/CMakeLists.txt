@@ -43,7 +43,7 @@ target_link_libraries(armada_inject PRIVATE armada_runtime)
 target_compile_options(armada_inject PRIVATE ${ARMADA_WARNINGS})
 # Each test runs whole processes for tens of simulated seconds; Case 3 is 200 s of lockstep.
 armada_process_tests(armada_distributed_tests test_distributed.cpp TIMEOUT 900)
-add_dependencies(armada_distributed_tests armada_inject)
+add_dependencies(armada_distributed_tests armada_inject armada_pattern_floor)
 target_compile_definitions(armada_distributed_tests PRIVATE ARMADA_INJECT="$<TARGET_FILE:armada_inject>")
 # Network namespaces as hosts (skips where they cannot be made); the namespaces are per test.
 armada_process_tests(armada_multihost_tests test_multihost.cpp TIMEOUT 300)

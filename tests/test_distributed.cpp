@@ -101,6 +101,27 @@ TEST_F(Distributed, ARunWhoseNeighbourLinksDeliverNothingIsJudgedAsInSim) {
   EXPECT_EQ(from_run.verdict_text(), from_sim.verdict_text());
 }
 
+// The benchmark's anchor (bench/pattern_floor.cpp): lockstep's messages with no work in them.
+// A run that ends has moved every message of every step (a missing one stalls the next step);
+// the count is the pattern's: 3 states, 3 commands and 2 positions per edge of the triangle.
+TEST_F(Distributed, ThePatternFloorMovesLockstepsMessagesAndEnds) {
+  const std::string dir = fresh_dir("pattern-floor");
+  const Process floor = spawn(binary("armada_pattern_floor"),
+                              {scenario_file("triangle3"), "--steps", "300", "--warmup", "30", "--domain", domain_arg()},
+                              dir + "/floor.log");
+  ASSERT_EQ(exit_code(wait_for(floor, seconds(120))), 0) << slurp(dir + "/floor.log");
+  const std::string out = slurp(dir + "/floor.log");
+  EXPECT_NE(out.find("\"arms\": 3, \"edges\": 3, \"messages_per_step\": 12, \"steps\": 300,"), std::string::npos) << out;
+  EXPECT_NE(out.find("\"steps_per_s\": "), std::string::npos) << out;
+  EXPECT_TRUE(processes_on_domain(domain()).empty());
+
+  const Process bad = spawn(binary("armada_pattern_floor"), {dir + "/missing.txtpb", "--domain", domain_arg()},
+                            dir + "/bad.log");
+  EXPECT_EQ(exit_code(wait_for(bad, seconds(30))), 2);
+  EXPECT_NE(slurp(dir + "/bad.log").find("missing.txtpb: cannot open scenario file"), std::string::npos)
+      << slurp(dir + "/bad.log");
+}
+
 TEST_F(Distributed, LockstepCase1EqualsSimBitForBit) { expect_run_equals_sim("paper-case1", seconds(120)); }
 TEST_F(Distributed, LockstepCase2EqualsSimBitForBit) { expect_run_equals_sim("paper-case2", seconds(120)); }
 TEST_F(Distributed, LockstepCase3EqualsSimBitForBit) { expect_run_equals_sim("paper-case3", seconds(600)); }
