@@ -1,6 +1,7 @@
 #include "armada/io/scenario.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -582,10 +583,15 @@ std::string read_input_file(const std::string& path, std::string_view what) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw ScenarioError(path + ": cannot open " + std::string(what));
   // Read at most one byte past the limit: /dev/zero or a log given by mistake is refused, not
-  // read until memory runs out.
-  std::string text(kMaxScenarioBytes + 1, '\0');
-  in.read(text.data(), static_cast<std::streamsize>(text.size()));
-  text.resize(static_cast<std::size_t>(in.gcount()));
+  // read until memory runs out. In blocks, so a 2 kB scenario does not cost a zeroed buffer of
+  // the limit's size (16 MiB, ≈ 50 ms of memset and page faults in every process that loads it).
+  std::string text;
+  std::array<char, 64 * 1024> block{};
+  while (text.size() <= kMaxScenarioBytes && in) {
+    const std::size_t want = std::min(block.size(), kMaxScenarioBytes + 1 - text.size());
+    in.read(block.data(), static_cast<std::streamsize>(want));
+    text.append(block.data(), static_cast<std::size_t>(in.gcount()));
+  }
   if (text.size() > kMaxScenarioBytes) {
     throw ScenarioError(path + ": larger than " + std::to_string(kMaxScenarioBytes >> 20) + " MiB, not a " +
                         std::string(what));
