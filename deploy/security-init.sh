@@ -251,12 +251,24 @@ EOF
 sign "$gov"
 
 # Permissions: one grant per process, default DENY. Topic expressions are fnmatch patterns.
-# No <partitions> element: armada uses only the default partition, and a rule without one
-# covers exactly that.
+# The per-step, watch and formation topics are in the default partition: a rule without a
+# <partitions> element covers exactly that. armada_status is written in a partition per process
+# (armada-plant, armada-agent-3, ...) and read by most processes with the wildcard "*"
+# (runtime/wire.hpp): each process may write its status in its own partition only (an agent's
+# credentials cannot speak as the plant there) and read it in any.
 topics_xml() {  # topic names/patterns -> <topics> block
   echo "          <topics>"
   for t in "$@"; do echo "            <topic>$t</topic>"; done
   echo "          </topics>"
+}
+status_xml() {  # publish or subscribe, partition -> a rule for armada_status in that partition
+  echo "        <$1>"
+  echo "          <topics><topic>armada_status</topic></topics>"
+  echo "          <partitions><partition>$2</partition></partitions>"
+  echo "        </$1>"
+}
+status_partition_of() {  # process -> the partition its status is written in (runtime/wire.cpp)
+  echo "armada-$1"  # armada-plant, armada-coordinator, armada-agent-3
 }
 
 write_permissions() {  # process; publish topics...; "--"; subscribe topics...
@@ -285,9 +297,11 @@ write_permissions() {  # process; publish topics...; "--"; subscribe topics...
         <publish>
 $(topics_xml "${pub[@]}")
         </publish>
+$(status_xml publish "$(status_partition_of "$p")")
         <subscribe>
 $(topics_xml "${sub[@]}")
         </subscribe>
+$(status_xml subscribe '*')
       </allow_rule>
       <default>DENY</default>
     </grant>
@@ -298,16 +312,16 @@ EOF
 }
 
 write_permissions plant \
-  'armada_state_*' armada_status -- \
-  'armada_command_*' armada_formation armada_status
+  'armada_state_*' -- \
+  'armada_command_*' armada_formation
 write_permissions coordinator \
-  armada_formation armada_status -- \
-  'armada_watch_*' armada_status
+  armada_formation -- \
+  'armada_watch_*'
 for a in "${agents[@]}"; do
   # Any agent may read any ee topic: formation revisions change the neighbour sets.
   write_permissions "agent-$a" \
-    "armada_command_$a" "armada_ee_$a" "armada_watch_$a" armada_status -- \
-    "armada_state_$a" 'armada_ee_*' armada_formation armada_status
+    "armada_command_$a" "armada_ee_$a" "armada_watch_$a" -- \
+    "armada_state_$a" 'armada_ee_*' armada_formation
 done
 
 # Cyclone DDS fragments. The plugin libraries are named without a path: Debian's libddsc

@@ -518,6 +518,9 @@ TEST(Cli, OptionsThatWouldDoNothingOrOverflowAreRefused) {
   expect_refused("scenario --arms 0x10", "--arms 0x10: not a decimal number");
   expect_refused("bogus " + case1, "unknown command 'bogus': one of sim, analyze, scenario, run, sweep, view, record, report");
   expect_refused("report " + out + " --out ''", "the output directory is empty");
+  // The view waits for no process and reads either mode: these two did nothing there.
+  expect_refused("view " + case1 + " --mode realtime", "--mode: does nothing for armada view");
+  expect_refused("view " + case1 + " --start-timeout 5", "--start-timeout: does nothing for armada view");
   // The plant started by hand refuses the other mode's options as armada run does, while parsing.
   const std::string plant = (std::filesystem::path(ARMADA_BINARY).parent_path() / "armada-plant").string();
   for (const auto& [args, message] : std::vector<std::pair<std::string, std::string>>{

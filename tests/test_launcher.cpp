@@ -158,7 +158,8 @@ TEST(Launcher, WhatWasGivenReachesTheChildrenThatUseIt) {
   const Args common = {"s.txtpb", "--domain", "7", "--mode", "realtime", "--start-timeout", "7.25",
                        "--cpu-affinity", "0"};
   EXPECT_EQ(plans[0].spec.args, concat(common, {"--out", "o/record.mcap"}));
-  EXPECT_EQ(plans[1].spec.args, concat(common, {"--port", "9000"}));
+  // The view waits for no one and reads either mode: it takes neither --mode nor --start-timeout.
+  EXPECT_EQ(plans[1].spec.args, Args({"s.txtpb", "--domain", "7", "--cpu-affinity", "0", "--port", "9000"}));
   EXPECT_EQ(plan_named(plans, "plant").spec.args,
             concat(common, {"--out", "o", "--csv-every", "1", "--late-policy", "hold", "--wait-for-recorder",
                             "--rt-priority", "0", "--duration", "2.5", "--command-deadline", "0.35"}));

@@ -267,8 +267,14 @@ TEST(Report, RefusesADirectoryThatHoldsNoRun) {
   const std::string dir = fresh_dir("report-empty");
   const Result r = armada("report " + dir);
   EXPECT_EQ(r.exit_code, 2) << r.output;
-  EXPECT_NE(r.output.find("summary.json"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("neither a run's summary.json nor a sweep's results.json"), std::string::npos) << r.output;
   EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
+  // A sweep interrupted before it wrote results.json: named as such, with what to do.
+  std::filesystem::create_directories(dir + "/runs/0000");
+  const Result interrupted = armada("report " + dir);
+  EXPECT_EQ(interrupted.exit_code, 2) << interrupted.output;
+  EXPECT_NE(interrupted.output.find("a sweep without results.json (interrupted?)"), std::string::npos)
+      << interrupted.output;
   const Result missing = armada("report " + dir + "/nothing-here");
   EXPECT_EQ(missing.exit_code, 2) << missing.output;
   EXPECT_NE(missing.output.find("not a directory"), std::string::npos) << missing.output;

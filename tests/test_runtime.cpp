@@ -813,5 +813,34 @@ TEST(StatusBoard, TellsReadinessDuplicatesAndAnotherPlant) {
   EXPECT_FALSE(board.coordinator_ready());
 }
 
+// Statuses travel in a partition per process: an agent's board hears the plant and its own
+// arm's agents (all it decides on) and nobody else, every other board hears everyone — so the
+// heartbeats grow with N, not N².
+TEST(StatusBoard, AnAgentHearsOnlyThePlantAndItsOwnArm) {
+  const DomainLease lease(1 + static_cast<int>(::getpid() % 200));
+  dds::Participant participant(lease.domain_id());
+  dds::Topic<armada_wire_Status> topic(participant, armada_wire_Status_desc, kStatusTopic, status_writer_qos());
+  StatusBoard agent_board(participant, topic, agent_status_reader_qos(1));
+  StatusBoard full_board(participant, topic);
+  StatusPublisher plant(participant, topic, make_identity(armada_wire_ROLE_PLANT, 0));
+  StatusPublisher agent1(participant, topic, make_identity(armada_wire_ROLE_AGENT, 1));
+  StatusPublisher agent2(participant, topic, make_identity(armada_wire_ROLE_AGENT, 2));
+  StatusPublisher coordinator(participant, topic, make_identity(armada_wire_ROLE_COORDINATOR, 0));
+  for (StatusPublisher* p : {&plant, &agent1, &agent2, &coordinator}) ASSERT_TRUE(p->publish(armada_wire_STATE_READY, 0, 0));
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  while (full_board.present().size() < 4 && std::chrono::steady_clock::now() < until) {
+    full_board.poll();
+    agent_board.poll();
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  agent_board.poll();
+  EXPECT_EQ(full_board.present().size(), 4u);
+  ASSERT_EQ(agent_board.present().size(), 2u);
+  EXPECT_NE(agent_board.plant(), nullptr);
+  EXPECT_NE(agent_board.agent(1), nullptr);
+  EXPECT_EQ(agent_board.agent(2), nullptr);
+  EXPECT_EQ(agent_board.coordinator(), nullptr);
+}
+
 }  // namespace
 }  // namespace armada::runtime

@@ -252,6 +252,21 @@ TEST(ScenarioValidation, BadNetwork) {
                                  "both.txtpb"));
 }
 
+// An outage that starts after the run has ended cuts nothing: a warning, as a late fault gets
+// (a --duration shorter than the file's is the usual cause). One within the run gets none.
+TEST(ScenarioValidation, AnOutageAfterTheRunEndsIsWarnedOf) {
+  const LoadedScenario late = parse_scenario(
+      case1_text() + "\nnetwork { links { kind: AGENT_TO_PLANT from: 2 impairment { outages { t_start_s: 30 t_end_s: 31 } } } "
+                     "neighbour { outages { t_start_s: 1 t_end_s: 2 } } }\n",
+      "late.txtpb", {.check_reachability = false});
+  ASSERT_EQ(late.warnings.size(), 1u);
+  EXPECT_EQ(late.warnings[0], "network link agent 2 -> plant outage [30, 31) starts after the run ends (20 s): it cuts nothing");
+  const LoadedScenario within = parse_scenario(
+      case1_text() + "\nnetwork { neighbour { outages { t_start_s: 19.5 t_end_s: 40 } } }\n", "within.txtpb",
+      {.check_reachability = false});
+  EXPECT_TRUE(within.warnings.empty());
+}
+
 TEST(ScenarioValidation, BadFaults) {
   const auto with = [](const std::string& faults) { return case1_text() + "\nfaults { " + faults + " }\n"; };
   expect_rejected(with("actuators { arm: 4 t_s: 1 }"), "arm 4 is PASSIVE_ACTIVE: its joint 1 has no actuator to fail");

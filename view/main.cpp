@@ -77,6 +77,16 @@ int main(int argc, char** argv) {
             ->check(armada::runtime::number_in(0, 65535));
         app.add_option("--bind", bind, "Address to serve on; keep the default unless others must see the page")
             ->capture_default_str();
+        // Options every process shares that mean nothing to an observer which waits for no one and
+        // reads the watch topics of either mode alike: refused, not silently ignored.
+        app.parse_complete_callback([&app] {
+          for (const char* name : {"--mode", "--start-timeout"}) {
+            if (app.get_option(name)->count() > 0) {
+              throw CLI::ValidationError(name, "does nothing for armada view (it follows a run of either mode and "
+                                               "waits for no process)");
+            }
+          }
+        });
       },
       [&](const armada::runtime::CommonOptions& common, armada::dds::ShutdownSignal& shutdown) {
         return armada::run_view(common, bind, port, shutdown);

@@ -136,6 +136,14 @@ Qos& Qos::partition(const std::string& name) {
   return *this;
 }
 
+Qos& Qos::partitions(const std::vector<std::string>& names) {
+  std::vector<const char*> pointers;
+  pointers.reserve(names.size());
+  for (const std::string& name : names) pointers.push_back(name.c_str());
+  dds_qset_partition(qos_, static_cast<std::uint32_t>(pointers.size()), pointers.data());
+  return *this;
+}
+
 Qos& Qos::user_data(std::string_view value) {
   dds_qset_userdata(qos_, value.data(), value.size());
   return *this;

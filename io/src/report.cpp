@@ -214,6 +214,15 @@ bool is_sweep_directory(const std::string& dir) {
 
 std::string prepare_run_report(const std::string& run_dir, const std::string& out_dir) {
   if (!std::filesystem::is_directory(run_dir)) throw ReportError(run_dir + ": not a directory");
+  if (!std::filesystem::exists(run_dir + "/summary.json")) {
+    // A sweep writes results.json when its last run ends: an interrupted one has runs/ only.
+    if (std::filesystem::is_directory(run_dir + "/runs")) {
+      throw ReportError(run_dir + ": a sweep without results.json (interrupted?): run the same armada sweep again "
+                        "to finish it, or report one of its runs, " + run_dir + "/runs/NNNN");
+    }
+    throw ReportError(run_dir + ": neither a run's summary.json nor a sweep's results.json: give the --out "
+                      "directory of armada sim, run or sweep");
+  }
   const json summary = parse_json(run_dir + "/summary.json");
   if (!summary.is_object() || !summary.contains("arms")) throw ReportError(run_dir + "/summary.json: not a run's summary");
   const std::string scenario_path = run_dir + "/scenario.txtpb";

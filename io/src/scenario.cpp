@@ -134,6 +134,7 @@ class Builder {
     build_formations(spec);
     check_tolerance(spec);
     build_network(spec);
+    warn_of_outages_after_the_end(spec, warnings);
     build_faults(spec, warnings);
     check_rigidity_and_reach(spec, options, warnings);
     return spec;
@@ -449,6 +450,25 @@ class Builder {
       }
       out.processes.push_back(fault);
     }
+  }
+
+  // An outage that starts when the run is over cuts nothing: worth saying, as for faults (a
+  // --duration shorter than the file's is the usual cause, and the study then lacks the outage).
+  static void warn_of_outages_after_the_end(const core::SystemSpec& spec, std::vector<std::string>& warnings) {
+    const auto warn = [&](const core::LinkImpairment& impairment, const std::string& what) {
+      for (const auto& o : impairment.outages) {
+        if (o.t_start_s >= spec.duration_s) {
+          warnings.push_back(what + " outage [" + core::format_number(o.t_start_s) + ", " +
+                             core::format_number(o.t_end_s) + ") starts after the run ends (" +
+                             core::format_number(spec.duration_s) + " s): it cuts nothing");
+        }
+      }
+    };
+    const core::NetworkSpec& net = spec.network;
+    warn(net.neighbour, "network.neighbour");
+    warn(net.plant_to_agent, "network.plant_to_agent");
+    warn(net.agent_to_plant, "network.agent_to_plant");
+    for (const auto& o : net.overrides) warn(o.impairment, "network link " + o.link.name());
   }
 
   void build_network(core::SystemSpec& spec) const {

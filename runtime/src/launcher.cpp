@@ -138,7 +138,14 @@ std::vector<ChildPlan> plan_children(const RunOptions& o, const core::SystemSpec
   // In lockstep the recorder keeps the loop's pace at the loop's priority (ProcessInfo).
   if (o.rt_priority >= 0 && o.mode == "lockstep") append(recorder, options::kRtPriority.arg(o.rt_priority));
   if (o.record) plans.push_back(child("recorder", "armada-recorder", "recorder", with(recorder), {}));
-  if (o.view) plans.push_back(child("view", "armada-view", "view", with({"--port", std::to_string(o.view_port)}), {}));
+  if (o.view) {
+    // The view takes neither --mode nor --start-timeout: it waits for no one and reads either mode.
+    std::vector<std::string> view = {layout.scenario_path};
+    append(view, options::kDomain.arg(layout.domain));
+    if (!o.cpu_affinity.empty()) append(view, {"--cpu-affinity", o.cpu_affinity});
+    append(view, {"--port", std::to_string(o.view_port)});
+    plans.push_back(child("view", "armada-view", "view", view, {}));
+  }
   plans.push_back(child("coordinator", "armada-coordinator", "coordinator", common, coordinator_env));
 
   std::vector<std::string> plant = {"--out", layout.out_dir};

@@ -69,7 +69,7 @@ std::string role_name(std::uint32_t role, std::uint32_t arm_id) {
 
 StatusPublisher::StatusPublisher(const dds::Participant& participant,
                                  const dds::Topic<armada_wire_Status>& topic, Identity identity)
-    : writer_(participant, topic, status_writer_qos()), identity_(identity) {
+    : writer_(participant, topic, status_writer_qos(identity.role, identity.arm_id)), identity_(identity) {
   last_.role = identity.role;
   last_.arm_id = identity.arm_id;
   last_.nonce = identity.nonce;
@@ -114,8 +114,8 @@ void StatusPublisher::send_now() {
 }
 
 StatusBoard::StatusBoard(const dds::Participant& participant,
-                         const dds::Topic<armada_wire_Status>& topic)
-    : reader_(participant, topic, status_reader_qos()) {}
+                         const dds::Topic<armada_wire_Status>& topic, const dds::Qos& qos)
+    : reader_(participant, topic, qos) {}
 
 void StatusBoard::attach_to(dds::WaitSet& waitset, dds_attach_t tag) {
   reader_.set_status_mask(DDS_DATA_AVAILABLE_STATUS);

@@ -71,6 +71,29 @@ dds::Qos status_writer_qos() {
 dds::Qos status_reader_qos() {
   dds::Qos q;
   q.reliable(DDS_SECS(1)).keep_last(16).transient_local().liveliness_automatic(DDS_MSECS(1000));
+  q.partition("*");
+  return q;
+}
+
+std::string status_partition(std::uint32_t role, std::uint32_t arm_id) {
+  switch (role) {
+    case armada_wire_ROLE_PLANT: return "armada-plant";
+    case armada_wire_ROLE_AGENT: return "armada-agent-" + std::to_string(arm_id);
+    case armada_wire_ROLE_COORDINATOR: return "armada-coordinator";
+    case armada_wire_ROLE_RECORDER: return "armada-recorder";
+    default: return "armada-role-" + std::to_string(role);
+  }
+}
+
+dds::Qos status_writer_qos(std::uint32_t role, std::uint32_t arm_id) {
+  dds::Qos q = status_writer_qos();
+  q.partition(status_partition(role, arm_id));
+  return q;
+}
+
+dds::Qos agent_status_reader_qos(std::uint32_t arm_id) {
+  dds::Qos q = status_reader_qos();
+  q.partitions({status_partition(armada_wire_ROLE_PLANT, 0), status_partition(armada_wire_ROLE_AGENT, arm_id)});
   return q;
 }
 

@@ -121,6 +121,9 @@ class Qos {
   // Only writes (or dds_assert_liveliness) count as signs of life: detects a stuck loop.
   Qos& liveliness_manual_by_topic(dds_duration_t lease);
   Qos& partition(const std::string& name);
+  // Several partitions: the entity matches the other side's if any of them does. A reader's name
+  // may be a wildcard ("*": every partition, the default one included).
+  Qos& partitions(const std::vector<std::string>& names);
   // Free bytes that travel with the entity's discovery data: armada's writers say whose they are
   // (runtime::TopicOwner), so a reader can tell them from a stray writer on the same topic.
   Qos& user_data(std::string_view value);

@@ -82,7 +82,9 @@ struct PeerStatus {
 
 class StatusBoard {
  public:
-  StatusBoard(const dds::Participant& participant, const dds::Topic<armada_wire_Status>& topic);
+  // qos: status_reader_qos() hears every process, agent_status_reader_qos(id) what an agent needs.
+  StatusBoard(const dds::Participant& participant, const dds::Topic<armada_wire_Status>& topic,
+              const dds::Qos& qos = status_reader_qos());
 
   // Takes what arrived; call regularly.
   void poll();

@@ -65,8 +65,18 @@ inline constexpr dds_duration_t kPerStepLease = DDS_MSECS(1000);
 [[nodiscard]] dds::Qos formation_qos();
 // For formation readers (agents, plant, recorder, view): every writer's revisions kept until taken.
 [[nodiscard]] dds::Qos formation_reader_qos();
+// The status topic's QoS without a partition: for creating the topic.
 [[nodiscard]] dds::Qos status_writer_qos();
-[[nodiscard]] dds::Qos status_reader_qos();
+// Each process writes its status in a partition of its own (status_partition: "armada-plant",
+// "armada-agent-3", ...). An agent reads only the plant's and its own arm's (all it decides on:
+// whether the plant runs, and whether an older agent serves its arm), every other reader all of
+// them ("*"). A status goes only to matched readers, so without this every process heard every
+// other's heartbeat: (N + 2)² samples per heartbeat period, a fifth of all datagrams of a 32-arm
+// lockstep run.
+[[nodiscard]] std::string status_partition(std::uint32_t role, std::uint32_t arm_id);
+[[nodiscard]] dds::Qos status_writer_qos(std::uint32_t role, std::uint32_t arm_id);
+[[nodiscard]] dds::Qos status_reader_qos();                          // every process's status
+[[nodiscard]] dds::Qos agent_status_reader_qos(std::uint32_t arm_id);  // the plant's and arm_id's agents'
 
 // A formation revision as it travels: edges between arm ids.
 struct WireEdge {
