@@ -14,6 +14,7 @@
 // "steps_per_s", "scheduling"}. Exit 0, or 2 for bad input, 3 when a process failed or timed out.
 #include <sched.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -190,6 +191,14 @@ int run_agent(const Pattern& pattern, int index, dds_domainid_t domain) {
 int run_plant(const Pattern& pattern, dds_domainid_t domain, std::int64_t warmup, std::int64_t steps,
               const std::string& scheduling) {
   const std::size_t n = pattern.ids.size();
+  // Before the readers, so they outlive every listener call (the readers are destroyed first).
+  std::mutex mutex;
+  std::vector<std::int64_t> command_step(n, -1);
+  std::int64_t step = 0;  // the step whose states are out
+  Clock::time_point started{}, finished{};
+  std::atomic<bool> done{false};
+  std::mutex done_mutex;
+  std::condition_variable done_cv;
   dds::Participant participant(domain);
   std::vector<std::unique_ptr<dds::Topic<armada_wire_JointState>>> state_topics;
   std::vector<std::unique_ptr<dds::Topic<armada_wire_TorqueCommand>>> command_topics;
@@ -204,13 +213,6 @@ int run_plant(const Pattern& pattern, dds_domainid_t domain, std::int64_t warmup
                                                                                   runtime::per_step_qos(kMode)));
   }
 
-  std::mutex mutex;
-  std::vector<std::int64_t> command_step(n, -1);
-  std::int64_t step = 0;  // the step whose states are out
-  Clock::time_point started{}, finished{};
-  std::atomic<bool> done{false};
-  std::mutex done_mutex;
-  std::condition_variable done_cv;
 
   const auto write_states = [&](std::int64_t k) {
     for (std::size_t i = 0; i < n; ++i) {
@@ -340,9 +342,14 @@ int main(int argc, char** argv) {
   sigemptyset(&stop_set);
   sigaddset(&stop_set, SIGTERM);
   sigprocmask(SIG_BLOCK, &stop_set, nullptr);
+  const pid_t parent = getpid();
   const auto start_role = [&](auto&& role) -> pid_t {
     const pid_t pid = fork();
     if (pid == 0) {
+      // Ends with the parent, whatever ends it (a timeout's SIGKILL included): a role left
+      // running would keep its TRANSIENT_LOCAL samples on the domain for the next run.
+      prctl(PR_SET_PDEATHSIG, SIGKILL);
+      if (getppid() != parent) _exit(3);
       int rc = 3;
       try {
         runtime::SchedulingRequest request;
@@ -370,6 +377,9 @@ int main(int argc, char** argv) {
   const pid_t plant = start_role([&](const std::string& scheduling) {
     return run_plant(pattern, static_cast<dds_domainid_t>(domain), warmup, steps, scheduling);
   });
+  // The children wait for SIGTERM blocked (sigwait); the parent takes it as usual again, so
+  // `kill` or `timeout` end the whole run (the children go with it).
+  sigprocmask(SIG_UNBLOCK, &stop_set, nullptr);
   // The plant ends the run; an agent that ends before it would leave the plant waiting for its
   // commands, so that ends the run too.
   int status = 0;

@@ -85,7 +85,8 @@ inline std::string fresh_dir(const std::string& name) {
   return dir.string();
 }
 
-// pids of armada processes on `domain`, found through /proc (the processes' command lines).
+// pids of armada processes on `domain` (armada's and the benchmark's armada_pattern_floor), found
+// through /proc (the processes' command lines).
 inline std::vector<pid_t> processes_on_domain(int domain) {
   std::vector<pid_t> out;
   const std::string needle = std::string("--domain") + '\0' + std::to_string(domain) + '\0';
@@ -93,7 +94,8 @@ inline std::vector<pid_t> processes_on_domain(int domain) {
     const std::string name = entry.path().filename().string();
     if (name.find_first_not_of("0123456789") != std::string::npos) continue;
     const std::string cmdline = slurp(entry.path().string() + "/cmdline");
-    if (cmdline.find("armada-") != std::string::npos && cmdline.find(needle) != std::string::npos) {
+    const bool armada = cmdline.find("armada-") != std::string::npos || cmdline.find("armada_pattern_floor") != std::string::npos;
+    if (armada && cmdline.find(needle) != std::string::npos) {
       out.push_back(static_cast<pid_t>(std::stoi(name)));
     }
   }

@@ -815,7 +815,7 @@ TEST(StatusBoard, TellsReadinessDuplicatesAndAnotherPlant) {
 
 // Statuses travel in a partition per process: an agent's board hears the plant and its own
 // arm's agents (all it decides on) and nobody else, every other board hears everyone — so the
-// heartbeats grow with N, not N².
+// heartbeats grow with N, not N² — and a status counts only from its own role's partition.
 TEST(StatusBoard, AnAgentHearsOnlyThePlantAndItsOwnArm) {
   const DomainLease lease(1 + static_cast<int>(::getpid() % 200));
   dds::Participant participant(lease.domain_id());
@@ -840,6 +840,24 @@ TEST(StatusBoard, AnAgentHearsOnlyThePlantAndItsOwnArm) {
   EXPECT_NE(agent_board.agent(1), nullptr);
   EXPECT_EQ(agent_board.agent(2), nullptr);
   EXPECT_EQ(agent_board.coordinator(), nullptr);
+
+  // A status whose role is not its writer's partition's is refused by every board: in agent 3's
+  // partition (all an agent's credentials may write in under DDS Security), a "plant" that is done.
+  dds::Writer<armada_wire_Status> forger(participant, topic, status_writer_qos(armada_wire_ROLE_AGENT, 3));
+  armada_wire_Status forged{};
+  forged.role = armada_wire_ROLE_PLANT;
+  forged.nonce = 99;
+  forged.state = armada_wire_STATE_DONE;
+  ASSERT_GE(forger.try_write(forged), 0);
+  const auto forged_until = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  while (full_board.rejected() == 0 && std::chrono::steady_clock::now() < forged_until) {
+    full_board.poll();
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_EQ(full_board.rejected(), 1u);
+  ASSERT_NE(full_board.plant(), nullptr);
+  EXPECT_EQ(full_board.plant()->status.nonce, plant.identity().nonce);  // the real plant, READY
+  EXPECT_EQ(full_board.plant()->status.state, armada_wire_STATE_READY);
 }
 
 }  // namespace

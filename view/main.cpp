@@ -79,6 +79,7 @@ int main(int argc, char** argv) {
             ->capture_default_str();
         // Options every process shares that mean nothing to an observer which waits for no one and
         // reads the watch topics of either mode alike: refused, not silently ignored.
+        for (const char* name : {"--mode", "--start-timeout"}) app.get_option(name)->group("");  // not in --help
         app.parse_complete_callback([&app] {
           for (const char* name : {"--mode", "--start-timeout"}) {
             if (app.get_option(name)->count() > 0) {

@@ -401,6 +401,24 @@ std::optional<std::string> matched_writer_user_data(dds_entity_t reader, dds_ins
   return user_data;
 }
 
+std::optional<std::vector<std::string>> matched_writer_partitions(dds_entity_t reader,
+                                                                 dds_instance_handle_t publication) {
+  dds_builtintopic_endpoint_t* endpoint = dds_get_matched_publication_data(reader, publication);
+  if (endpoint == nullptr) return std::nullopt;
+  std::vector<std::string> names;
+  std::uint32_t n = 0;
+  char** ps = nullptr;
+  if (dds_qget_partition(endpoint->qos, &n, &ps)) {
+    for (std::uint32_t i = 0; i < n; ++i) {
+      names.emplace_back(ps[i] != nullptr ? ps[i] : "");
+      dds_free(ps[i]);
+    }
+    dds_free(ps);
+  }
+  dds_builtintopic_free_endpoint(endpoint);
+  return names;
+}
+
 std::vector<dds_instance_handle_t> matched_publications(dds_entity_t reader) {
   std::vector<dds_instance_handle_t> handles(16);
   for (;;) {

@@ -122,9 +122,28 @@ void StatusBoard::attach_to(dds::WaitSet& waitset, dds_attach_t tag) {
   waitset.attach(reader_.handle(), tag);
 }
 
+bool StatusBoard::from_its_partition(const armada_wire_Status& s, dds_instance_handle_t writer) {
+  auto known = writer_partition_.find(writer);
+  if (known == writer_partition_.end()) {
+    const std::optional<std::vector<std::string>> partitions = dds::matched_writer_partitions(reader_.handle(), writer);
+    // A writer already gone when its last sample is taken (a process's DONE, then its exit) can
+    // no longer be looked up: its sample is taken as it says, as before partitions existed.
+    if (!partitions) return true;
+    known = writer_partition_.emplace(writer, partitions->size() == 1 ? partitions->front() : std::string()).first;
+  }
+  return known->second == status_partition(s.role, s.arm_id);
+}
+
 void StatusBoard::poll() {
   const auto now = SteadyClock::now();
-  (void)reader_.take_with([&](const armada_wire_Status& s) {
+  (void)reader_.take_with([&](const armada_wire_Status& s, const dds_sample_info_t& info) {
+    // A status counts only from its role's own partition: under DDS Security a process may
+    // write only in its own, so an authenticated agent cannot claim to be the plant (or another
+    // arm's agent) to a reader of every partition.
+    if (!from_its_partition(s, info.publication_handle)) {
+      ++rejected_;
+      return;
+    }
     PeerStatus& p = peers_[{s.role, s.arm_id, s.nonce}];
     p.status = s;
     p.heard = now;

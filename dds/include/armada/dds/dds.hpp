@@ -295,6 +295,10 @@ std::uint32_t alive_writer_count(dds_entity_t reader);
 // lookup races inside Cyclone (it copies the QoS without the lock that guards its update);
 // armada's writers never change theirs.
 std::optional<std::string> matched_writer_user_data(dds_entity_t reader, dds_instance_handle_t publication);
+// The partitions of `publication`, a writer matched with `reader` (none: the default partition),
+// or std::nullopt if no such writer is matched (any more). Locking as matched_writer_user_data.
+std::optional<std::vector<std::string>> matched_writer_partitions(dds_entity_t reader,
+                                                                 dds_instance_handle_t publication);
 // The handles of the writers matched with `reader` now.
 std::vector<dds_instance_handle_t> matched_publications(dds_entity_t reader);
 

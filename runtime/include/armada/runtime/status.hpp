@@ -106,9 +106,15 @@ class StatusBoard {
   [[nodiscard]] const PeerStatus* coordinator() const;
   // Wakes `waitset` when status samples arrive.
   void attach_to(dds::WaitSet& waitset, dds_attach_t tag);
+  // Samples refused because their writer's partition is not the one of the role they claim.
+  [[nodiscard]] std::uint64_t rejected() const { return rejected_; }
 
  private:
+  bool from_its_partition(const armada_wire_Status& s, dds_instance_handle_t writer);
+
   dds::Reader<armada_wire_Status> reader_;
+  std::map<dds_instance_handle_t, std::string> writer_partition_;  // its only partition; "" if not one
+  std::uint64_t rejected_ = 0;
   std::map<std::tuple<std::uint32_t, std::uint32_t, std::uint64_t>, PeerStatus> peers_;
 };
 

@@ -8,7 +8,8 @@
 //   armada_watch_<id>    ArmWatch       agent id → observers (the coordinator, armada view),
 //                                       every kWatchPeriodS of simulated time
 //   armada_formation     Formation      coordinator → all, one instance per revision
-//   armada_status        Status         everyone → everyone (life cycle, heartbeats)
+//   armada_status        Status         everyone → the plant, coordinator and observers; an agent
+//                                       hears the plant and its own arm only (life cycle, heartbeats)
 //
 // QoS and why:
 //   per-step topics, KEEP_LAST 1 (only the latest value matters; the step index says which;
