@@ -60,7 +60,7 @@ target_link_libraries(armada_core PUBLIC Eigen3::Eigen)
 target_compile_options(armada_core PRIVATE ${ARMADA_WARNINGS})
 
 # Scenario schema and run records (protobuf), scenario loading and validation, writers.
-add_library(armada_proto STATIC idl/scenario.proto idl/record.proto idl/sweep.proto
+add_library(armada_proto STATIC idl/scenario.proto idl/record.proto idl/sweep.proto idl/hosts.proto
             idl/telemetry.proto)
 protobuf_generate(TARGET armada_proto IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}/idl
                   PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR}/proto)
@@ -68,7 +68,7 @@ target_include_directories(armada_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR}/proto
 target_link_libraries(armada_proto PUBLIC protobuf::libprotobuf)
 
 add_library(armada_io STATIC io/src/scenario.cpp io/src/record.cpp io/src/generate.cpp io/src/mcap.cpp
-            io/src/telemetry.cpp io/src/report.cpp)
+            io/src/telemetry.cpp io/src/report.cpp io/src/hosts.cpp)
 # The table of scenario parameters (sweep axes, command-line overrides) and armada sweep's plan.
 target_sources(armada_io PRIVATE io/src/parameters.cpp io/src/sweep_plan.cpp)
 target_include_directories(armada_io PUBLIC io/include)
@@ -83,7 +83,8 @@ add_library(armada_runtime STATIC runtime/src/wire.cpp runtime/src/status.cpp ru
             runtime/src/scenario_check.cpp runtime/src/agent_step.cpp runtime/src/agent_node.cpp
             runtime/src/child_process.cpp runtime/src/view_state.cpp
             runtime/src/watcher.cpp runtime/src/plant_driver.cpp runtime/src/options.cpp
-            runtime/src/launcher.cpp runtime/src/tcp_listen.cpp)
+            runtime/src/launcher.cpp runtime/src/tcp_listen.cpp
+            runtime/src/remote.cpp runtime/src/hosts_launch.cpp)
 target_include_directories(armada_runtime PUBLIC runtime/include)
 target_link_libraries(armada_runtime PUBLIC armada_io armada_dds CLI11::CLI11 spdlog::spdlog
                       PRIVATE nlohmann_json::nlohmann_json)
@@ -112,7 +113,7 @@ target_include_directories(armada-view PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/gener
 target_link_libraries(armada-view PRIVATE armada_runtime PkgConfig::HTTPLIB)
 target_compile_options(armada-view PRIVATE ${ARMADA_WARNINGS})
 
-add_executable(armada tools/armada.cpp tools/run.cpp tools/sweep.cpp tools/report.cpp)
+add_executable(armada tools/armada.cpp tools/run.cpp tools/run_hosts.cpp tools/sweep.cpp tools/report.cpp)
 target_include_directories(armada PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(armada PRIVATE armada_io armada_runtime CLI11::CLI11)
 target_compile_options(armada PRIVATE ${ARMADA_WARNINGS})

@@ -415,6 +415,80 @@ def measure(build, args, shared_work, domain, lockstep_result):
     return r
 
 
+HOSTS_PREFIX = "armbench"
+HOSTS_SUBNET = "10.203.212.0/24"
+
+
+def hosts_file(fixture, work):
+    """Case 1 over the three namespaced hosts: plant and coordinator on h0, agents 1-2 on h1, 3-4 on h2."""
+    roles = ["plant: true coordinator: true", "agents: [1, 2]", "agents: [3, 4]"]
+    lines = []
+    for i, line in enumerate(open(os.path.join(fixture, "hosts")).read().split("\n")):
+        if not line.strip():
+            continue
+        name, address, _ = line.split()
+        lines.append(f'host {{ name: "{name}" ssh: "{name}" address: "{address}" '
+                     f'ssh_option: ["-F", "{fixture}/ssh_config"] {roles[i]} }}')
+    path = os.path.join(work, "hosts.txtpb")
+    with open(path, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    return path
+
+
+def across_hosts(build, args, work):
+    """Case 1 across three namespaced hosts (deploy/ssh-hosts.sh: real sshd in each, armada run
+    --hosts from inside h0) beside the same on one host, in turn: lockstep steps/s (medians of
+    the rounds) and the real-time late fraction at 1 kHz. Skipped, with the reason, where
+    namespaces or sshd cannot be made."""
+    fixture = os.path.join(work, "ssh-hosts")
+    up = subprocess.run(["bash", os.path.join(ROOT, "deploy", "ssh-hosts.sh"), "up", fixture, "--prefix", HOSTS_PREFIX,
+                         "--subnet", HOSTS_SUBNET, "--hosts", "3"], capture_output=True, text=True, timeout=120)
+    if up.returncode == 77:
+        return {"skipped": up.stderr.strip()}
+    if up.returncode != 0:
+        return {"error": f"ssh-hosts.sh up exited {up.returncode}: {up.stderr.strip()[-300:]}"}
+    try:
+        hosts = hosts_file(fixture, work)
+        case1 = os.path.join(ROOT, "scenarios", "paper-case1.txtpb")
+        in_h0 = ["ip", "netns", "exec", f"{HOSTS_PREFIX}-h0"]
+        steps = 300 if args.quick else 10000
+        one, multi = [], []
+        for rep in range(1 if args.quick else args.lockstep_repeats):
+            for label, runs, prefix, extra in (("one host", one, [], []), ("3 hosts", multi, in_h0, ["--hosts", hosts])):
+                out = os.path.join(work, f"hosts-lockstep-{len(runs)}-{label.replace(' ', '-')}")
+                proc = subprocess.run(prefix + [os.path.join(build, "armada"), "run", case1, "--duration",
+                                                f"{steps * 0.001:g}", "--out", out, "--csv-every", "1000",
+                                                "--quiet", *extra], capture_output=True, text=True, timeout=600)
+                if proc.returncode not in (0, 1):
+                    return {"error": f"lockstep on {label}: exit {proc.returncode}: {proc.stderr.strip()[-300:]}"}
+                t = read_summary(out)["timing"]
+                runs.append({"steps": int(t["ticks"]), "wall_s": float(t["wall_time_s"]),
+                             "steps_per_s": int(t["ticks"]) / float(t["wall_time_s"])})
+                log(f"  lockstep Case 1 on {label}, run {rep + 1}: {runs[-1]}")
+        result = {"lockstep_one_host": median_of(one), "lockstep_three_hosts": median_of(multi)}
+        seconds = 2 if args.quick else args.realtime_duration
+        path = scenario_with_period(case1, 0.001, seconds, work)
+        for key, prefix, extra in (("realtime_one_host", [], []), ("realtime_three_hosts", in_h0, ["--hosts", hosts])):
+            out = os.path.join(work, f"hosts-{key}")
+            proc = subprocess.run(prefix + [os.path.join(build, "armada"), "run", path, "--mode", "realtime", "--out",
+                                            out, "--csv-every", "1000", "--quiet", *extra],
+                                  capture_output=True, text=True, timeout=900)
+            if proc.returncode not in (0, 1):
+                return {"error": f"{key}: exit {proc.returncode}: {proc.stderr.strip()[-300:]}"}
+            s = read_summary(out)
+            t = s["timing"]
+            commands = int(t["ticks"]) * len(s["arms"])
+            result[key] = {"ticks": int(t["ticks"]), "converged": bool(s.get("converged")),
+                           "late_fraction": int(t.get("missing_commands_held", 0)) / commands,
+                           "round_trip_p50_us": t.get("command_round_trip", {}).get("p50_us"),
+                           "round_trip_p99_us": t.get("command_round_trip", {}).get("p99_us")}
+            log(f"  {key}: {result[key]}")
+        return result
+    finally:
+        subprocess.run(["bash", os.path.join(ROOT, "deploy", "ssh-hosts.sh"), "down", fixture, "--prefix",
+                        HOSTS_PREFIX], capture_output=True, timeout=120)
+
+
 def chain_rate(floor):
     """Steps/s of a three-hop causal chain (state → position → command) at ddsperf's one-way latency."""
     one_way = floor.get("one_way_p50_us")
@@ -463,6 +537,19 @@ def print_table(result):
         ]
     rows.append(("resident memory, plant / agent / coord. MB", lambda b: "/".join(
         fmt(b["realtime"]["1000hz-idle"].get("rss_kb", {}).get(n, 0) / 1024, "{:.1f}") for n in Rss.NAMES), "{}"))
+    hosts = result.get("hosts", {})
+    if "skipped" in hosts or "error" in hosts:
+        print(f"across hosts: {hosts.get('skipped') or hosts.get('error')}")
+    else:
+        rows += [
+            ("lockstep Case 1 steps/s, one host (same rounds)", lambda b: hosts["lockstep_one_host"]["steps_per_s"], "{:.0f}"),
+            ("lockstep Case 1 steps/s, 3 namespaced hosts over ssh",
+             lambda b: hosts["lockstep_three_hosts"]["steps_per_s"], "{:.0f}"),
+            ("realtime 1000hz late %, one host (same round)",
+             lambda b: 100 * hosts["realtime_one_host"]["late_fraction"], "{:.3f}"),
+            ("realtime 1000hz late %, 3 namespaced hosts over ssh",
+             lambda b: 100 * hosts["realtime_three_hosts"]["late_fraction"], "{:.3f}"),
+        ]
     rows.append(("sim: simulated s per wall s", lambda b: b["sim"].get("sim_s_per_wall_s"), "{:.1f}"))
     rows.append(("sweep: runs per s", lambda b: b["sweep"].get("runs_per_s"), "{:.2f}"))
     for name, get, spec in rows:
@@ -526,6 +613,8 @@ def main():
         log("lockstep, the builds in turn")
         steps, result["pattern_floor"] = lockstep_interleaved(builds, args, work, domain, primary)
         result["runs"] = [measure(b, args, work, domain, steps[b]) for b in builds]
+        log("across three namespaced hosts, beside one host")
+        result["hosts"] = across_hosts(primary, args, work)
     floor = result["floor"]
     pattern = result["pattern_floor"]
     lk = result["runs"][0]["lockstep"]

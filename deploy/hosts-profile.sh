@@ -119,6 +119,11 @@ profile() {
        DDS) and a diagnostic such as ddsperf join a full host. -->
 <CycloneDDS xmlns="https://cdds.io/config">
   <Domain id="any">
+    <Internal>
+      <!-- A deleted writer waits at most this for acknowledgements (Cyclone: 1 s), as in
+           armada's loopback profile: a reader killed with -9 never acknowledges. -->
+      <WriterLingerDuration>200 ms</WriterLingerDuration>
+    </Internal>
     <General>
       <Interfaces>
         <NetworkInterface $interface_attr/>

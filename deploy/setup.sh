@@ -11,7 +11,8 @@ packages=(
   libspdlog-dev libfmt-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libcli11-dev zlib1g-dev nlohmann-json3-dev libcpp-httplib-dev
-  procps iproute2 openssl
+  procps iproute2 openssl curl
+  openssh-client openssh-server     # armada run --hosts (ssh, tar over it); its tests' sshd per namespace
   python3
   python3-matplotlib python3-numpy  # armada report's figures (/usr/bin/python3)
   chromium                          # the live view's browser test

@@ -114,9 +114,28 @@ class Recorder {
       std::this_thread::sleep_for(kPollPeriod);
     }
     poll();
-    record_.finish();
+    // A record says how its run ended: with the plant's DONE it takes its final name; otherwise
+    // (stopped by a signal, the plant failed or vanished) a last event says so, and it keeps the
+    // .partial name, as the run's trajectory does.
+    const bool whole = plant_finished_ && !plant_failed_;
+    if (!whole) {
+      const std::string why =
+          plant_failed_ ? "the plant FAILED: the run did not finish; this record ends there"
+                        : "recorder stopped" +
+                              (shutdown.signal_number() > 0 ? " by signal " + std::to_string(shutdown.signal_number()) : "") +
+                              " before the plant's end: the run did not finish; this record is cut short";
+      tm::Event e;
+      e.set_t_s(plant_t_s_);
+      e.set_kind("record");
+      e.set_subject("recorder");
+      e.set_text(why);
+      write_in_order(e, events_t_s_);
+      spdlog::warn("{}", why);
+    }
+    record_.finish(whole);
     (void)status_.publish(armada_wire_STATE_DONE, 0, 0, "wrote " + std::to_string(record_.message_count()) + " messages");
-    spdlog::info("wrote {} messages ({} rejected samples)", record_.message_count(), rejected_);
+    spdlog::info("wrote {} messages ({} rejected samples){}", record_.message_count(), rejected_,
+                 whole ? "" : " into the .partial record");
     return kExitOk;
   }
 
@@ -228,6 +247,7 @@ class Recorder {
     if (s.role == armada_wire_ROLE_PLANT) {
       plant_seen_ = true;
       if (s.state == armada_wire_STATE_DONE || s.state == armada_wire_STATE_FAILED) plant_finished_ = true;
+      if (s.state == armada_wire_STATE_FAILED) plant_failed_ = true;
     }
     const double t = spec_.time_of_step(static_cast<std::int64_t>(s.step));
     tm::Status m;
@@ -267,6 +287,7 @@ class Recorder {
   io::TelemetryRecord record_;
   std::vector<tm::Event> scheduled_;
   std::size_t next_event_ = 0;
+  bool plant_failed_ = false;
   dds::Participant participant_;
   dds::Topic<armada_wire_Formation> formation_topic_;
   dds::Topic<armada_wire_Status> status_topic_;

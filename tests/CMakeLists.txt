@@ -47,6 +47,24 @@ add_dependencies(armada_distributed_tests armada_inject armada_pattern_floor)
 target_compile_definitions(armada_distributed_tests PRIVATE ARMADA_INJECT="$<TARGET_FILE:armada_inject>")
 # Network namespaces as hosts (skips where they cannot be made); the namespaces are per test.
 armada_process_tests(armada_multihost_tests test_multihost.cpp TIMEOUT 300)
+# armada run --hosts without ssh (the hosts file, the checks' answers, profiles, credentials per
+# host, command lines) and armada tether run here as a plain process.
+armada_process_tests(armada_hosts_tests test_hosts.cpp TIMEOUT 120)
+# armada run --hosts against real OpenSSH servers in network namespaces: one fixture of three
+# hosts for all of them (deploy/ssh-hosts.sh), made before and removed after; the tests take
+# turns on it. Where namespaces or sshd cannot be made the fixture says why and the tests skip.
+set(ARMADA_SSH_HOSTS_DIR ${CMAKE_BINARY_DIR}/ssh-hosts)
+armada_process_tests(armada_ssh_tests test_ssh_hosts.cpp TIMEOUT 400 FIXTURES_REQUIRED ssh_hosts
+                     RESOURCE_LOCK ssh_hosts)
+target_compile_definitions(armada_ssh_tests PRIVATE ARMADA_SSH_HOSTS_DIR="${ARMADA_SSH_HOSTS_DIR}")
+add_test(NAME ssh_hosts_up
+         COMMAND /bin/bash -c "bash \"$1\" down \"$2\" --prefix armssh >/dev/null 2>&1; rm -rf \"$2\" \"$2.log\"; bash \"$1\" up \"$2\" --prefix armssh --subnet 10.203.211.0/24 --hosts 3 >\"$2.log\" 2>&1; rc=$?; cat \"$2.log\"; if [ $rc -eq 77 ]; then rm -rf \"$2\"; exit 0; fi; exit $rc"
+                 up ${PROJECT_SOURCE_DIR}/deploy/ssh-hosts.sh ${ARMADA_SSH_HOSTS_DIR})
+set_tests_properties(ssh_hosts_up PROPERTIES FIXTURES_SETUP ssh_hosts RESOURCE_LOCK ssh_hosts TIMEOUT 60)
+add_test(NAME ssh_hosts_down COMMAND /bin/bash ${PROJECT_SOURCE_DIR}/deploy/ssh-hosts.sh down ${ARMADA_SSH_HOSTS_DIR} --prefix armssh)
+set_tests_properties(ssh_hosts_down PROPERTIES FIXTURES_CLEANUP ssh_hosts RESOURCE_LOCK ssh_hosts TIMEOUT 60)
+# Unscheduled deaths and signals of a run's processes (agents, observers, Ctrl-C to the group).
+armada_process_tests(armada_death_tests test_deaths.cpp TIMEOUT 300)
 # DDS Security: credentials made by deploy/security-init.sh (openssl) in a temporary directory.
 armada_process_tests(armada_security_tests test_security.cpp TIMEOUT 300)
 add_dependencies(armada_security_tests armada_inject)

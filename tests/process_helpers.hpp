@@ -56,7 +56,11 @@ inline std::string scenario_file(const std::string& name) {
 // The launcher's own way to start a child (runtime/child_process.hpp): it also dies with the test.
 inline Process spawn(const std::string& program, std::vector<std::string> args, const std::string& log_path) {
   return Process{runtime::start_child({.binary = program, .args = std::move(args), .env = {}, .log_path = log_path,
-                                       .append_log = false}),
+                                       .append_log = false,
+                                       .stdin_path = {},
+                                       .control_socket = false,
+                                       .stdout_path = {},
+                                       .own_process_group = false}),
                  log_path};
 }
 

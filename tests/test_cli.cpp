@@ -553,3 +553,46 @@ TEST(Cli, AnalyzeDelayRefusesMoreArmsThanItsEigenproblemsHold) {
 }
 
 }  // namespace
+
+namespace {
+
+// Round two of the hostile user (issue 28): outputs that claimed more than they held.
+TEST(Cli, AFullStandardOutputIsAFailureNotASilentExit0) {
+  // /dev/full takes nothing: the scenario text and the analysis could not be written.
+  // In a group, so that its stderr is the pipe read here while stdout goes to /dev/full.
+  const auto to_full = [](const std::string& args) {
+    return armada::test::shell("{ " + std::string(ARMADA_BINARY) + " " + args + " > /dev/full; }");
+  };
+  const Result scenario_out = to_full("scenario --arms 1000");
+  EXPECT_EQ(scenario_out.exit_code, 3) << scenario_out.output;
+  EXPECT_NE(scenario_out.output.find("cannot write to standard output"), std::string::npos) << scenario_out.output;
+  const Result analysis = to_full("analyze " + scenario("paper-case1") + " --json");
+  EXPECT_EQ(analysis.exit_code, 3) << analysis.output;
+}
+
+TEST(Cli, TheTrajectoryAlwaysEndsAtTheRunsEnd) {
+  const std::string out = temp_dir("csv-every-end");
+  // 2001 steps, every 300th: rows 0 … 1800, and the last, 2000 (t = 2 s), whatever N is.
+  ASSERT_EQ(run("sim " + scenario("paper-case1") + " --duration 2 --csv-every 300 --quiet --out " + out).exit_code, 1);
+  std::stringstream rows(slurp(out + "/trajectory.csv"));
+  std::string line, last;
+  int count = 0;
+  std::getline(rows, line);  // header
+  while (std::getline(rows, line)) {
+    last = line;
+    ++count;
+  }
+  EXPECT_EQ(count, 8);  // 0, 300, …, 1800 and 2000
+  EXPECT_EQ(last.substr(0, last.find(',')), "2.000000");
+}
+
+TEST(Cli, RunReadsAScenarioThatIsNotAFileOnce) {
+  // A pipe can be read once: the processes read the copy armada run kept in --out.
+  const std::string out = temp_dir("run-stdin");
+  const Result r = armada::test::shell(std::string(ARMADA_BINARY) + " scenario --arms 4 --pa 1 | " +
+                                       std::string(ARMADA_BINARY) + " run /dev/stdin --duration 0.2 --quiet --out " + out);
+  EXPECT_EQ(r.exit_code, 1) << r.output;  // 0.2 s: a result, not converged
+  EXPECT_TRUE(std::filesystem::exists(out + "/summary.json")) << r.output;
+}
+
+}  // namespace

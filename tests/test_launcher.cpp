@@ -354,7 +354,8 @@ TEST(Supervision, ChildrenStartAtNormalSchedulingWhateverTheLauncherRunsAt) {
     launcher_policy = sched_getscheduler(0);
     // Field 41 of /proc/PID/stat is the scheduling policy (0 = SCHED_OTHER, 1 = SCHED_FIFO).
     pid = start_child({.binary = "/bin/sh", .args = {"-c", "cut -d' ' -f41 /proc/$$/stat"}, .env = {},
-                       .log_path = log, .append_log = false});
+                       .log_path = log, .append_log = false, .stdin_path = {},
+                       .control_socket = false, .stdout_path = {}, .own_process_group = false});
     // Waited for on this thread: a child's parent-death signal (SIGTERM) fires when the thread
     // that forked it ends, which would kill a slow child before it answered.
     if (pid > 0) (void)::waitpid(pid, &status, 0);
@@ -378,7 +379,12 @@ TEST(Supervision, HowEachEndCounts) {
   EXPECT_EQ(classify_end(ended("agent 2", sigkill, true), false), EndKind::kFaultKill);
   EXPECT_EQ(classify_end(ended("agent 2", exit3, true), false), EndKind::kFailure);  // failed before the kill
   EXPECT_EQ(classify_end(ended("agent 2", sigkill), false), EndKind::kFailure);
-  EXPECT_EQ(classify_end(ended("agent 2", exit0), false), EndKind::kFine);
+  // Exit 0 before the plant's end: it saw the plant's DONE first, or it was stopped mid-run.
+  EXPECT_EQ(classify_end(ended("agent 2", exit0), false), EndKind::kAgentEndedEarly);
+  EXPECT_EQ(classify_end(ended("agent 2", exit0), true), EndKind::kFine);
+  EXPECT_EQ(classify_end(ended("recorder", SIGKILL), false), EndKind::kObserverDown);
+  EXPECT_EQ(classify_end(ended("view", exit0), false), EndKind::kObserverDown);
+  EXPECT_EQ(classify_end(ended("recorder", exit3), true), EndKind::kFine);
   EXPECT_EQ(classify_end(ended("agent 2", exit3), true), EndKind::kFine);  // after the plant's DONE
   EXPECT_EQ(classify_end(ended("coordinator", exit3), false), EndKind::kCoordinatorDown);
   EXPECT_EQ(classify_end(ended("coordinator", exit3), true), EndKind::kFine);
@@ -391,7 +397,9 @@ TEST(Supervision, HowEachEndCounts) {
 ChildPlan shell(const std::string& name, const std::string& script, const std::string& dir) {
   return {.name = name,
           .spec = {.binary = "/bin/sh", .args = {"-c", script}, .env = {}, .log_path = dir + "/" + name + ".log",
-                   .append_log = false}};
+                   .append_log = false, .stdin_path = {}, .control_socket = false, .stdout_path = {},
+                   .own_process_group = false},
+          .host = {}};
 }
 
 SupervisionHooks quick_hooks(const std::string& logs_dir) {

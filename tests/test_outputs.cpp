@@ -227,6 +227,12 @@ TEST(Report, DrawsARunThatDiverged) {
   const Result r = armada("report " + dir + "/run");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_TRUE(std::filesystem::exists(dir + "/run/report/trajectories.png"));
+  // The page says what happened, not only "converged: no".
+  EXPECT_NE(slurp(dir + "/run/report/report.html").find("diverged: diverged at t = "), std::string::npos);
+  // A later run into the same directory takes the old figures with the old summary (they would
+  // describe a run that is no longer there).
+  ASSERT_EQ(armada("sim " + scenario_file("triangle3") + " --quiet --duration 1 --out " + dir + "/run").exit_code, 1);
+  EXPECT_FALSE(std::filesystem::exists(dir + "/run/report"));
 }
 
 // A run directory whose files are of different runs is refused, naming what does not match,
@@ -258,7 +264,7 @@ TEST(Report, RefusesFilesOfDifferentRuns) {
   std::ofstream out(dir + "/trajectory.csv");
   for (const std::string& line : lines) out << line << "\n";
   out.close();
-  refused("trajectory.csv: row 7's time 0.004000 is before the row above it");
+  refused("trajectory.csv: line 7's time 0.004000 is before the line above it");
   std::ofstream(dir + "/trajectory.csv") << trajectory;
   EXPECT_EQ(armada("report " + dir).exit_code, 0);  // the files of one run again
 }
@@ -319,6 +325,105 @@ TEST(View, BrowserFollowsARealTimeRun) {
   const Result compare = shell("node " + js("view_check.mjs") + " --compare " + dir + "/samples.json --trajectory " +
                                dir + "/trajectory.csv --period 0.001");
   EXPECT_EQ(compare.exit_code, 0) << compare.output;
+}
+
+
+// A disk that fills while the figures are drawn: exit 3 (not bad input), the file named, and no
+// torn or empty file under a real name (figures.json had been left at 0 bytes).
+TEST(Report, AFullDiskIsAFailureNamingTheFileAndLeavesNoEmptyFiles) {
+  const std::string dir = fresh_dir("report-full");
+  ASSERT_EQ(armada("sim " + scenario_file("paper-case1") + " --quiet --duration 2 --out " + dir + "/run").exit_code, 1);
+  const std::string full = dir + "/full";
+  std::filesystem::create_directories(full);
+  if (shell("mount -t tmpfs -o size=256k tmpfs " + full).exit_code != 0) GTEST_SKIP() << "cannot mount a small tmpfs here";
+  const Result r = armada("report " + dir + "/run --out " + full + "/report");
+  const std::vector<std::string> left = [&] {
+    std::vector<std::string> files;
+    for (const auto& e : std::filesystem::recursive_directory_iterator(full)) {
+      if (e.is_regular_file() && e.file_size() == 0) files.push_back(e.path().string());
+    }
+    return files;
+  }();
+  const bool figures_json = std::filesystem::exists(full + "/report/figures.json");
+  (void)shell("umount " + full);
+  EXPECT_EQ(r.exit_code, 3) << r.output;
+  EXPECT_NE(r.output.find(full + "/report/"), std::string::npos) << r.output;  // the file, not only the directory
+  EXPECT_NE(r.output.find("No space left on device"), std::string::npos) << r.output;
+  EXPECT_TRUE(left.empty()) << left.front();
+  EXPECT_FALSE(figures_json);
+}
+
+// A trajectory of one row (what a run stopped at once leaves) is drawn without matplotlib's
+// warnings about axes of zero extent reaching the user.
+TEST(Report, AOneRowTrajectoryIsDrawnQuietly) {
+  const std::string dir = fresh_dir("report-one-row");
+  ASSERT_EQ(armada("sim " + scenario_file("paper-case1") + " --quiet --duration 0.001 --out " + dir).exit_code, 1);
+  std::stringstream rows(slurp(dir + "/trajectory.csv"));
+  std::string header, first;
+  std::getline(rows, header);
+  std::getline(rows, first);
+  std::ofstream(dir + "/trajectory.csv") << header << "\n" << first << "\n";
+  const Result r = armada("report " + dir);
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(r.output.find("Warning"), std::string::npos) << r.output;
+}
+
+// What a killed sim or run leaves (its scenario and trajectory.csv.partial) is an output
+// directory of a run that did not finish, and is named so.
+TEST(Report, NamesTheDirectoryOfARunThatDidNotFinish) {
+  const std::string dir = fresh_dir("report-interrupted");
+  std::filesystem::create_directories(dir);
+  std::filesystem::copy_file(scenario_file("paper-case1"), dir + "/scenario.txtpb");
+  std::ofstream(dir + "/trajectory.csv.partial") << "t_s\n0\n";
+  const Result r = armada("report " + dir);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("a run that did not finish (trajectory.csv.partial, no summary.json)"), std::string::npos)
+      << r.output;
+}
+
+// Idle TCP connections (a stuck client, a port scanner, a tab left half-open) must not stall the
+// page of anyone else: 16 of them open, /state.json still answers at once. Before, httplib's 8
+// workers each waited out an idle connection's 5 s read timeout: 4.7 s with 8, 8.7 s with 16.
+TEST(View, IdleConnectionsDoNotStallOtherClients) {
+  const int port = free_port();
+  ASSERT_GT(port, 0);
+  const std::string dir = fresh_dir("view-idle");
+  const armada::test::Process view = armada::test::spawn(
+      binary("armada-view"), {scenario_file("paper-case1"), "--domain", "77", "--port", std::to_string(port)},
+      dir + "/view.log");
+  const auto connect_one = [&] {
+    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_port = htons(static_cast<std::uint16_t>(port));
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    if (::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
+      ::close(fd);
+      return -1;
+    }
+    return fd;
+  };
+  int probe = -1;
+  for (int i = 0; i < 200 && probe < 0; ++i) {  // until the view listens
+    probe = connect_one();
+    if (probe < 0) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  ASSERT_GE(probe, 0) << slurp(dir + "/view.log");
+  ::close(probe);
+  std::vector<int> idle;
+  for (int i = 0; i < 16; ++i) idle.push_back(connect_one());
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));  // every idle one taken by a worker
+  const auto start = std::chrono::steady_clock::now();
+  const Result page = shell("curl -s -m 20 -o /dev/null -w '%{http_code}' http://127.0.0.1:" + std::to_string(port) +
+                            "/state.json");
+  const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  for (const int fd : idle) ::close(fd);
+  ::kill(view.pid, SIGTERM);
+  (void)armada::test::wait_for(view, std::chrono::seconds(20));
+  EXPECT_EQ(page.output, "200") << page.output;
+  // Well under the 5 s an idle connection used to hold a worker; 2.5 s leaves room for a loaded
+  // machine (the answer itself takes milliseconds).
+  EXPECT_LT(took, 2.5);
 }
 
 }  // namespace

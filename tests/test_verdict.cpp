@@ -119,6 +119,34 @@ TEST(Verdict, NoDataWhenAKindOfLinkDeliversNothing) {
       << r.warnings.back();
 }
 
+// An arm whose commands stop coming is held on the watchdog's torque: that is the run's verdict
+// (before, the same run read "still converging", with the time left to go).
+TEST(Verdict, HeldWhenAnArmsCommandsStopComing) {
+  const std::string base = std::regex_replace(text_of("scenarios/paper-case1.txtpb"), std::regex("timing \\{[^}]*\\}"),
+                                              "timing { control_period_s: 0.001 substeps: 4 integrator: RK4 duration_s: 5 }");
+  const SystemSpec spec = io::parse_scenario(
+      base + "\nnetwork { links { kind: AGENT_TO_PLANT from: 2 impairment { outages { t_start_s: 1.5 t_end_s: 100 } } } }\n",
+      "arm 2 cut off").spec;
+  const RunStats stats = simulate(spec);
+  const VerdictReport r = judge(spec, stats);
+  ASSERT_EQ(r.verdict, Verdict::kHeld) << r.text;
+  EXPECT_STREQ(verdict_name(r.verdict), "held");
+  // Cut at 1.5 s, the watchdog takes over 50 ms later: 3,451 of the 5,001 steps (69 %).
+  EXPECT_NE(r.text.find("arm 2 was held on the plant's watchdog torque for 3451 of 5001 steps (69 %"), std::string::npos)
+      << r.text;
+  // A short cut, in a run that converges: a warning, not the verdict (cut at 1.5 s, held from
+  // 1.55 s to 2 s).
+  const std::string long_base = std::regex_replace(base, std::regex("duration_s: 5"), "duration_s: 20");
+  const SystemSpec brief = io::parse_scenario(
+      long_base + "\nnetwork { links { kind: AGENT_TO_PLANT from: 2 impairment { outages { t_start_s: 1.5 t_end_s: 2 } } } }\n",
+      "arm 2 cut briefly").spec;
+  const VerdictReport b = judged(brief);
+  ASSERT_EQ(b.verdict, Verdict::kConverged) << b.text;
+  ASSERT_FALSE(b.warnings.empty());
+  EXPECT_NE(b.warnings.front().find("arm 2 was held on the plant's watchdog torque for 450 of 20001 steps"), std::string::npos)
+      << b.warnings.front();
+}
+
 TEST(Verdict, StalledAtAnEquilibriumThatIsNotTheFormation) {
   const SystemSpec spec = io::load_scenario(source("scenarios/verdicts/stalled-collinear.txtpb")).spec;
   const RunStats stats = simulate(spec);
@@ -164,6 +192,34 @@ formation {
 // The fallback, from statistics built by hand: still moving, the error not falling, no energy
 // rise, nothing drifting (no natural scenario sits there for long: a loop that keeps moving
 // without damping its energy away is pumping it).
+// Early times are given to the millisecond: a rise from 6 to 12 ms had read "from t = 0.01 s to
+// 0.01 s" (rounded to 10 ms).
+TEST(Verdict, EarlyTimesAreNotRoundedIntoOneInstant) {
+  const SystemSpec spec = case1_with("timing { control_period_s: 0.001 substeps: 4 integrator: RK4 duration_s: 10 }");
+  RunStats stats;
+  stats.converged = false;
+  stats.energy_initial = 10.0;
+  stats.energy_rise_base = 10.0;
+  stats.energy_rise = 5.0;  // half of U(0): pumping
+  stats.energy_rise_from_s = 0.006;
+  stats.energy_rise_to_s = 0.012;
+  stats.energy_final = 15.0;
+  stats.energy_min_last = 10.0;
+  stats.kinetic_final_j = 1.0;
+  for (int i = 0; i <= 100; ++i) {
+    stats.trend.push_back({.t_s = 0.1 * i, .potential = 0.01, .energy = 10.0, .kinetic_j = 1.0, .max_error_m = 0.05,
+                           .revision = 1, .q = {}});
+  }
+  stats.arms.resize(spec.arms.size());
+  const VerdictReport r = judge(spec, stats);
+  ASSERT_EQ(r.verdict, Verdict::kEnergyPumping) << r.text;
+  EXPECT_NE(r.text.find("from t = 0.006 s to 0.012 s"), std::string::npos) << r.text;
+  // Within one millisecond: in ms, still two times.
+  stats.energy_rise_from_s = 0.0061;
+  stats.energy_rise_to_s = 0.0064;
+  EXPECT_NE(judge(spec, stats).text.find("from t = 6.1 ms to 6.4 ms"), std::string::npos) << judge(spec, stats).text;
+}
+
 TEST(Verdict, NotConvergedWhenNoCauseIsSeen) {
   const SystemSpec spec = case1_with("timing { control_period_s: 0.001 substeps: 4 integrator: RK4 duration_s: 10 }");
   RunStats stats;

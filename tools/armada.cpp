@@ -23,7 +23,9 @@
 #include "armada/io/telemetry.hpp"
 #include "armada/runtime/child_process.hpp"
 #include "armada/runtime/process.hpp"
+#include "armada/runtime/remote.hpp"
 #include "tools/commands.hpp"
+#include "tools/run_parts.hpp"
 
 namespace {
 
@@ -52,9 +54,8 @@ int run_sim(const std::string& scenario_path, std::optional<double> duration,
   armada::io::ensure_directory(out_dir);
   const std::string as_run = armada::io::scenario_text(scenario);
   armada::io::keep_scenario_copy(out_dir, scenario_path, as_run, as_run != as_given);
-  std::filesystem::remove(out_dir + "/summary.json");  // never left from an earlier run beside a new trajectory
+  armada::io::clear_earlier_outputs(out_dir);  // nothing of an earlier run beside this one's files
   armada::io::TrajectoryWriter trajectory(out_dir + "/trajectory.csv", scenario.spec, csv_every);
-  std::filesystem::remove(out_dir + "/record.mcap");  // never one of an earlier run beside this one
   std::optional<armada::io::SimRecorder> recorder;
   if (record) recorder.emplace(out_dir + "/record.mcap", scenario.spec);
   // Progress on a terminal only (a pipe or a log gets none): simulated and wall time, ETA and the
@@ -165,6 +166,9 @@ int run_generate(const armada::io::StripOptions& options, const std::string& out
 int main(int argc, char** argv) {
   if (argc >= 2 && std::strcmp(argv[1], "view") == 0) become("armada-view", argc, argv);
   if (argc >= 2 && std::strcmp(argv[1], "record") == 0) become("armada-recorder", argc, argv);
+  // The remote side of armada run --hosts (runtime/remote.hpp), started there over ssh.
+  if (argc >= 2 && std::strcmp(argv[1], "tether") == 0) return armada::runtime::tether_main(argc - 2, argv + 2);
+  if (argc >= 2 && std::strcmp(argv[1], "clock-echo") == 0) return armada::runtime::clock_echo_main();
   CLI::App app{
       "armada: distributed end-effector formation control of mixed fully-actuated and "
       "passive-active two-link manipulators.\nExit codes: 0 ok, 1 not converged / problems "
@@ -238,6 +242,14 @@ int main(int argc, char** argv) {
   app.add_subcommand("record", "Record a run from DDS into an MCAP file (armada record SCENARIO --domain D --out F)");
   armada::tools::ReportOptions report_options;
   CLI::App* report = armada::tools::add_report_command(app, report_options);
+  armada::tools::HostsCheckOptions hosts_options;
+  CLI::App* hosts = app.add_subcommand(
+      "hosts", "Check a hosts file against a scenario, and that every host is reachable and ready, running nothing.");
+  hosts->add_option("hosts_file", hosts_options.hosts_path, "Hosts file (idl/hosts.proto; docs/multi-host.md)")->required();
+  hosts->add_option("scenario", hosts_options.scenario_path, "Scenario file")->required();
+  hosts->add_flag("--no-ssh", hosts_options.no_ssh, "Check the files only; contact no host");
+  hosts->add_flag("--copy-binaries", hosts_options.copy_binaries,
+                  "The run will copy this build's binaries: do not require them on the hosts");
 
   // A word that is no command: say so (CLI11 says only that a subcommand is required).
   if (argc >= 2 && argv[1][0] != '-') {
@@ -260,6 +272,7 @@ int main(int argc, char** argv) {
     if (generate->parsed()) return run_generate(strip, scenario_out);
     if (sweep->parsed()) return armada::tools::run_sweep(sweep_options);
     if (report->parsed()) return armada::tools::render_report(report_options);
+    if (hosts->parsed()) return armada::tools::check_hosts_file(hosts_options);
     return kExitBadInput;  // require_subcommand(1) makes this unreachable
   });
 }

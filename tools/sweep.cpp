@@ -83,7 +83,11 @@ int run_sweep(const SweepOptions& o) {
                                     .args = {"sim", r.dir + "/scenario.txtpb", "--out", r.dir, "--quiet", "--csv-every", "100"},
                                     .env = {},
                                     .log_path = r.dir + "/sim.log",
-                                    .append_log = false})] = i;
+                                    .append_log = false,
+                                    .stdin_path = {},
+                                    .control_socket = false,
+                                    .stdout_path = {},
+                                    .own_process_group = false})] = i;
     }
     progress();
     int status = 0;

@@ -19,6 +19,10 @@
 #include <httplib.h>
 
 namespace armada {
+// The live view's connections: how many are served at once, and how long one may idle.
+constexpr std::size_t kViewWorkers = 32;
+constexpr std::chrono::seconds kIdleTimeout{1};
+
 namespace {
 
 // How often the view takes what arrived: twice the page's 25 Hz polls.
@@ -35,6 +39,13 @@ int run_view(const runtime::CommonOptions& common, const std::string& bind, int 
   // SO_REUSEADDR only, as tcp_listen_problem checks: a port a page was just served from binds
   // again (TIME_WAIT), a port another view serves does not (httplib's SO_REUSEPORT would share it).
   server.set_socket_options([](int fd) { runtime::reuse_address_only(fd); });
+  // One worker thread per connection, from a pool: httplib's default of 8 workers, each held by
+  // an idle connection for its 5 s read timeout, let 8 idle clients stall every other for 5 s.
+  // So: 32 workers, and a connection that sends nothing for 1 s (or idles 1 s between kept-alive
+  // requests) is closed. A page polls every 40 ms, so it never idles that long.
+  server.new_task_queue = [] { return new httplib::ThreadPool(kViewWorkers); };
+  server.set_read_timeout(kIdleTimeout);
+  server.set_keep_alive_timeout(kIdleTimeout.count());
   server.Get("/", [](const httplib::Request&, httplib::Response& res) { res.set_content(kViewPage, "text/html; charset=utf-8"); });
   server.Get("/state.json", [&](const httplib::Request&, httplib::Response& res) {
     res.set_header("Cache-Control", "no-store");

@@ -9,7 +9,17 @@ namespace armada::core {
 namespace {
 
 std::string ms(double s) { return format_number(std::round(s * 1e6) / 1e3) + " ms"; }
-std::string seconds(double s) { return format_number(std::round(s * 100) / 100) + " s"; }
+// Times to 10 ms, and below 1 s to 1 ms: a verdict's early times (U rose from t = 0.006 s to
+// 0.012 s) must not read as one instant.
+std::string seconds(double s) {
+  const double per_s = std::fabs(s) < 1.0 ? 1000.0 : 100.0;
+  return format_number(std::round(s * per_s) / per_s) + " s";
+}
+// "from t = A to B", in ms where seconds would print both alike.
+std::string interval(double from_s, double to_s) {
+  if (seconds(from_s) != seconds(to_s)) return "from t = " + seconds(from_s) + " to " + seconds(to_s);
+  return "from t = " + ms(from_s) + " to " + ms(to_s);
+}
 std::string sci(double v) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%.3g", v);
@@ -62,8 +72,8 @@ bool pumping(const RunStats& stats) {
 
 std::string pumping_text(const SystemSpec& spec, const RunStats& stats, std::optional<double> critical) {
   std::string text = "the sampled-data loop pumps energy: U rose by " + sci(stats.energy_rise) + " (" +
-                     sci(stats.energy_rise / std::max(stats.energy_rise_base, 1e-300)) + " times its start value) from t = " +
-                     seconds(stats.energy_rise_from_s) + " to " + seconds(stats.energy_rise_to_s) + " at a control period of " +
+                     sci(stats.energy_rise / std::max(stats.energy_rise_base, 1e-300)) + " times its start value) " +
+                     interval(stats.energy_rise_from_s, stats.energy_rise_to_s) + " at a control period of " +
                      ms(spec.control_period_s);
   if (critical && *critical < spec.control_period_s) {
     text += "; where a finer run settles the loop is stable below " + ms(*critical) + ": use a shorter period";
@@ -158,12 +168,39 @@ const char* verdict_name(Verdict verdict) {
     case Verdict::kDiverged: return "diverged";
     case Verdict::kNotConverged: return "not-converged";
     case Verdict::kNoData: return "no-data";
+    case Verdict::kHeld: return "held";
   }
   return "not-converged";
 }
 
+// The arm held longest on the watchdog's torque, and its share of the run.
+struct Held {
+  const WatchdogStats* arm = nullptr;
+  double fraction = 0.0;
+};
+Held longest_held(const RunStats& stats) {
+  Held h;
+  for (const WatchdogStats& w : stats.watchdog) {
+    const double fraction = static_cast<double>(w.safe_steps) / static_cast<double>(std::max<std::int64_t>(stats.steps, 1));
+    if (fraction > h.fraction) h = {.arm = &w, .fraction = fraction};
+  }
+  return h;
+}
+std::string held_text(const RunStats& stats, const Held& h) {
+  char share[32];
+  std::snprintf(share, sizeof share, "%.3g %%", 100.0 * h.fraction);
+  return "arm " + std::to_string(h.arm->arm_id) + " was held on the plant's watchdog torque for " +
+         std::to_string(h.arm->safe_steps) + " of " + std::to_string(stats.steps) + " steps (" + share + ", " +
+         std::to_string(h.arm->engagements) + " time(s)): no fresh command came from its agent (it stopped, or its "
+         "command link was cut)";
+}
+
 VerdictReport judge(const SystemSpec& spec, const RunStats& stats, std::optional<double> critical_period_s) {
   VerdictReport r;
+  const Held held = longest_held(stats);
+  if (held.arm != nullptr && held.fraction >= kHeldWarningFraction && !(held.fraction >= kHeldFraction && !stats.converged)) {
+    r.warnings.push_back(held_text(stats, held));
+  }
   const std::optional<std::string> drift = integration_drift(spec, stats);
   const bool blown_up = stats.diverged_at_s || (!stats.trend.empty() && stats.max_joint_speed_rad_s > kDivergedSpeedRadS &&
                                                  stats.trend.back().kinetic_j > stats.energy_initial);
@@ -184,6 +221,12 @@ VerdictReport judge(const SystemSpec& spec, const RunStats& stats, std::optional
     return r;
   }
   if (silent) r.warnings.push_back(*silent);
+  // An arm left without commands for a tenth of the run: that, not what the others then did.
+  if (!blown_up && held.arm != nullptr && held.fraction >= kHeldFraction) {
+    r.verdict = Verdict::kHeld;
+    r.text = held_text(stats, held) + ", so the arm could not take its place in the formation";
+    return r;
+  }
   // A rise that did not stay: said, and the run judged on what followed.
   if (!blown_up && energy_rose(stats) && !pumping(stats)) {
     r.warnings.push_back("a transient energy rise: " + pumping_text(spec, stats, critical_period_s));

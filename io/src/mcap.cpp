@@ -228,7 +228,7 @@ void McapWriter::close_chunk() {
   chunk_index_.clear();
 }
 
-void McapWriter::finish() {
+void McapWriter::finish(bool whole) {
   if (finished_) return;
   close_chunk();
   std::string data_end;
@@ -312,6 +312,7 @@ void McapWriter::finish() {
   const bool closed = ::close(fd_) == 0;
   fd_ = -1;
   if (failed_ || !closed) throw std::runtime_error("writing " + partial_ + " failed (disk full?)");
+  if (!whole) return;
   if (std::rename(partial_.c_str(), path_.c_str()) != 0) {
     throw std::runtime_error("cannot rename " + partial_ + " to " + path_ + ": " + std::strerror(errno));
   }

@@ -221,6 +221,15 @@ void keep_scenario_copy(const std::string& out_dir, const std::string& scenario_
   write_text_file(kept, text);
 }
 
+void clear_earlier_outputs(const std::string& out_dir) {
+  std::error_code ignored;
+  for (const char* name : {"summary.json", "record.mcap", "record.mcap.partial"}) {
+    std::filesystem::remove(out_dir + "/" + name, ignored);
+  }
+  // Only a directory armada report made: a user's own report/ is left alone.
+  if (std::filesystem::exists(out_dir + "/report/report.html", ignored)) std::filesystem::remove_all(out_dir + "/report", ignored);
+}
+
 void write_text_file(const std::string& path, const std::string& text) {
   std::ofstream out(path, std::ios::trunc | std::ios::binary);
   if (!out) throw std::runtime_error(path + ": cannot write: " + std::strerror(errno));
@@ -258,6 +267,7 @@ TrajectoryWriter::TrajectoryWriter(const std::string& path, const core::SystemSp
     : path_(path),
       partial_(path + ".partial"),
       every_n_steps_(every_n_steps < 1 ? 1 : every_n_steps),
+      last_step_(spec.step_count()),  // steps 0 … N: t = 0 to the duration
       arm_count_(spec.arm_count()) {
   std::error_code ignored;
   std::filesystem::remove(path_, ignored);  // an earlier run's, which this one does not describe
@@ -319,7 +329,8 @@ void TrajectoryWriter::write(std::int64_t step, double t_s, std::span<const core
                              std::span<const core::Vec2> tau_applied,
                              const Eigen::VectorXd& p_world_ee,
                              const core::FormationRevision& formation) {
-  if (step % every_n_steps_ != 0 || fd_ < 0) return;
+  // Every Nth step and always the last: the trajectory's end is the run's end whatever N is.
+  if ((step % every_n_steps_ != 0 && step != last_step_) || fd_ < 0) return;
   // std::to_chars with a precision prints exactly what printf's %.6f and %.9g print (the
   // standard defines it so) at a fraction of the cost: this runs once per plant step, and with
   // printf it took twice as long as the rest of a `sim` step.

@@ -95,15 +95,15 @@ Trajectory read_trajectory(const std::string& path, const core::SystemSpec& spec
       ++c;
     }
     if (fields.size() < column.size()) {
-      throw ReportError(path + ": row " + std::to_string(row) + " has " + std::to_string(fields.size()) +
+      throw ReportError(path + ": line " + std::to_string(row) + " has " + std::to_string(fields.size()) +
                         " fields, the header " + std::to_string(column.size()));
     }
     if (!std::isfinite(fields[t_col])) {
-      throw ReportError(path + ": row " + std::to_string(row) + " has no time (t_s '" + line.substr(0, line.find(',')) + "')");
+      throw ReportError(path + ": line " + std::to_string(row) + " has no time (t_s '" + line.substr(0, line.find(',')) + "')");
     }
     if (!out.t_s.empty() && fields[t_col] < out.t_s.back()) {
-      throw ReportError(path + ": row " + std::to_string(row) + "'s time " + line.substr(0, line.find(',')) +
-                        " is before the row above it (a trajectory's time never goes back)");
+      throw ReportError(path + ": line " + std::to_string(row) + "'s time " + line.substr(0, line.find(',')) +
+                        " is before the line above it (a trajectory's time never goes back)");
     }
     out.t_s.push_back(fields[t_col]);
     out.revision.push_back(static_cast<std::uint32_t>(fields[revision_col]));
@@ -219,6 +219,12 @@ std::string prepare_run_report(const std::string& run_dir, const std::string& ou
     if (std::filesystem::is_directory(run_dir + "/runs")) {
       throw ReportError(run_dir + ": a sweep without results.json (interrupted?): run the same armada sweep again "
                         "to finish it, or report one of its runs, " + run_dir + "/runs/NNNN");
+    }
+    // A run that did not finish (stopped, killed, failed) leaves its trajectory as .partial and
+    // no summary: an output directory, of an interrupted run.
+    if (std::filesystem::exists(run_dir + "/trajectory.csv.partial")) {
+      throw ReportError(run_dir + ": a run that did not finish (trajectory.csv.partial, no summary.json): it was "
+                        "stopped or failed before its end; see its logs/, and run it again to report it");
     }
     throw ReportError(run_dir + ": neither a run's summary.json nor a sweep's results.json: give the --out "
                       "directory of armada sim, run or sweep");

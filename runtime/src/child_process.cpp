@@ -9,6 +9,7 @@
 #include <fcntl.h>
 #include <sched.h>
 #include <sys/prctl.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -16,7 +17,12 @@ extern char** environ;  // POSIX: the process environment, copied for each child
 
 namespace armada::runtime {
 
-pid_t start_child(const ChildSpec& spec) {
+pid_t start_child(const ChildSpec& spec, int* control_fd) {
+  if (control_fd != nullptr) *control_fd = -1;
+  int pair[2] = {-1, -1};
+  if (spec.control_socket && ::socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, pair) != 0) {
+    throw std::runtime_error("socketpair failed: " + std::string(std::strerror(errno)));
+  }
   std::vector<std::string> args = spec.args;
   args.insert(args.begin(), spec.binary);
   std::vector<char*> argv;
@@ -40,8 +46,15 @@ pid_t start_child(const ChildSpec& spec) {
   const pid_t parent = ::getpid();
   const int inherited_policy = ::sched_getscheduler(0);  // the forking thread's, which the child gets
   const pid_t pid = ::fork();
-  if (pid < 0) throw std::runtime_error("fork failed: " + std::string(std::strerror(errno)));
+  if (pid < 0) {
+    if (spec.control_socket) {
+      ::close(pair[0]);
+      ::close(pair[1]);
+    }
+    throw std::runtime_error("fork failed: " + std::string(std::strerror(errno)));
+  }
   if (pid == 0) {
+    if (spec.own_process_group) ::setpgid(0, 0);
     ::prctl(PR_SET_PDEATHSIG, SIGTERM);  // die with the launcher, whatever kills it
     if (::getppid() != parent) ::_exit(127);
     sigset_t none;
@@ -59,9 +72,29 @@ pid_t start_child(const ChildSpec& spec) {
       ::dup2(fd, STDOUT_FILENO);
       ::dup2(fd, STDERR_FILENO);
     }
+    if (!spec.stdout_path.empty()) {
+      const int out = ::open(spec.stdout_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+      if (out < 0) ::_exit(127);
+      ::dup2(out, STDOUT_FILENO);
+    }
+    if (spec.control_socket) {
+      ::dup2(pair[1], STDIN_FILENO);  // dup2 clears close-on-exec on the copy
+    } else if (!spec.stdin_path.empty() || spec.own_process_group) {
+      const int in = ::open(spec.stdin_path.empty() ? "/dev/null" : spec.stdin_path.c_str(), O_RDONLY | O_CLOEXEC);
+      if (in < 0) ::_exit(127);
+      ::dup2(in, STDIN_FILENO);
+    }
     ::execve(spec.binary.c_str(), argv.data(), envp.data());
     (void)!::write(STDERR_FILENO, exec_failed.data(), exec_failed.size());
     ::_exit(127);
+  }
+  if (spec.control_socket) {
+    ::close(pair[1]);
+    if (control_fd != nullptr) {
+      *control_fd = pair[0];
+    } else {
+      ::close(pair[0]);
+    }
   }
   return pid;
 }

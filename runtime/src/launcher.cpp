@@ -4,9 +4,11 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <map>
 #include <sstream>
 
 #include <google/protobuf/util/json_util.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -15,6 +17,7 @@
 #include "armada/io/record.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/realtime.hpp"
+#include "armada/runtime/remote.hpp"
 #include "armada/runtime/wire.hpp"
 
 namespace armada::runtime {
@@ -24,11 +27,16 @@ namespace {
 // After one failure, how long to collect the others it brings (agents stop when the plant fails,
 // the plant when an agent is silent) before naming one.
 constexpr std::chrono::milliseconds kFollowOnWindow{1500};
-// How long a failed coordinator goes unreported: a coordinator also ends (with 3) when the plant
-// fails, which is then the one to name.
-constexpr std::chrono::milliseconds kCoordinatorDownDelay{500};
+// How long an end before the plant's goes unjudged: a process also ends when the plant fails
+// (the plant is then the one to name), or on the plant's DONE, which it may see before the
+// launcher reaps the plant: the plant's own exit waits for its writers' last acknowledgements
+// (up to the profile's WriterLingerDuration, 200 ms, per writer).
+constexpr std::chrono::milliseconds kEarlyEndWindow{3000};
 // How often stop_all and the end of a run look for ended children.
 constexpr std::chrono::milliseconds kReapPeriod{50};
+// How long a remote child's ssh gets to report the SIGKILL of its process before it is killed
+// itself: one round trip to the host and back.
+constexpr std::chrono::milliseconds kRemoteKillWait{1500};
 
 bool exited_with(int status, int code) { return WIFEXITED(status) && WEXITSTATUS(status) == code; }
 
@@ -54,6 +62,19 @@ void add_run_options(CLI::App& run, RunOptions& o) {
   run.add_option("--cpu-affinity", o.cpu_affinity, "CPUs every process may run on, e.g. 1 or 0-1 (default: any)")
       ->check(cpu_list_check());
   run.add_flag("--quiet", o.quiet, "Print only errors");
+  CLI::Option* respawn = run.add_flag(
+      "--respawn", o.respawn,
+      "Start a process other than the plant again when it ends before the run does (docs/operations.md)");
+  run.add_option("--respawn-delay", o.respawn_delay_s, "With --respawn: seconds before a start again")
+      ->capture_default_str()->check(number_in(0, 60))->needs(respawn);
+  run.add_option("--respawn-limit", o.respawn_limit,
+                 "With --respawn: the most starts again of one process within --respawn-window; past it the run ends")
+      ->capture_default_str()->check(number_in(1, 1000))->needs(respawn);
+  run.add_option("--respawn-window", o.respawn_window_s, "With --respawn: the window of --respawn-limit, s")
+      ->capture_default_str()->check(number_above_at_most(0, 3600))->needs(respawn);
+  run.add_flag("--follow-logs", o.follow_logs,
+               "Also print every process's log lines as they come, prefixed with its name (always so with --hosts, "
+               "unless --quiet)");
   run.add_option("--security", o.security_dir,
                  "Run with DDS Security: the directory deploy/security-init.sh wrote (each process gets its own "
                  "identity and permissions)");
@@ -65,6 +86,19 @@ void add_run_options(CLI::App& run, RunOptions& o) {
       ->capture_default_str()
       ->check(number_in(1, 65535))
       ->needs(view);
+  CLI::Option* hosts = run.add_option("--hosts", o.hosts_path,
+                                      "Run across hosts over ssh: the hosts file (idl/hosts.proto) placing every "
+                                      "process; docs/multi-host.md");
+  run.add_flag("--copy-binaries", o.copy_binaries,
+               "With --hosts: copy this build's binaries into each host's run directory instead of using bin_dir")
+      ->needs(hosts);
+  run.add_flag("--keep-remote", o.keep_remote, "With --hosts: leave each host's run directory in place afterwards")
+      ->needs(hosts);
+  run.add_option("--max-clock-offset", o.max_clock_offset_s,
+                 "With --hosts in real time: refuse a host whose clock is further off than this, s (default: one "
+                 "control period; a tenth of it warns)")
+      ->check(number_above(0))
+      ->needs(hosts);
 }
 
 void check_run(const RunOptions& o, const core::SystemSpec& spec) {
@@ -122,7 +156,12 @@ std::vector<ChildPlan> plan_children(const RunOptions& o, const core::SystemSpec
                               .args = std::move(args),
                               .env = std::move(env),
                               .log_path = layout.logs_dir + "/" + log_name + ".log",
-                              .append_log = false}};
+                              .append_log = false,
+                              .stdin_path = {},
+                              .control_socket = false,
+                              .stdout_path = {},
+                              .own_process_group = true},
+                     .host = {}};
   };
   // Every child's credentials first: a missing one is refused before anything starts.
   const auto env_of = [&](const std::string& identity) {
@@ -176,17 +215,19 @@ Supervisor::Supervisor(sigset_t wake_on) : wake_on_(wake_on) {}
 Supervisor::~Supervisor() { stop_all(kStopGraceOnExit); }
 
 Child& Supervisor::spawn(ChildPlan plan) {
-  Child& child = children_.emplace_back(Child{.name = std::move(plan.name), .spec = std::move(plan.spec)});
-  child.pid = start_child(child.spec);
+  Child& child = children_.emplace_back(
+      Child{.name = std::move(plan.name), .spec = std::move(plan.spec), .host = std::move(plan.host)});
+  child.pid = start_child(child.spec, &child.control_fd);
   child.running = true;
   return child;
 }
 
 void Supervisor::restart(Child& child) {
   child.killed_by_fault = false;
+  child.connection_lost = false;
   ChildSpec again = child.spec;
   again.append_log = true;
-  child.pid = start_child(again);
+  child.pid = start_child(again, &child.control_fd);
   child.running = true;
 }
 
@@ -196,11 +237,26 @@ std::vector<Child*> Supervisor::reap() {
     if (!c.running) continue;
     if (const std::optional<int> status = reap_child(c.pid)) {
       c.running = false;
-      c.status = *status;
+      c.status = c.host.empty() ? *status : remote_status(*status, &c.connection_lost);
+      if (c.control_fd >= 0) ::close(c.control_fd);
+      c.control_fd = -1;
       ended.push_back(&c);
     }
   }
   return ended;
+}
+
+void Supervisor::signal(Child& c, int sig) {
+  if (!c.running) return;
+  if (c.control_fd >= 0) {
+    if (const char letter = tether_letter(sig); letter != '\0') {
+      // MSG_NOSIGNAL: an ssh that has just died must not take the launcher with it (SIGPIPE).
+      if (::send(c.control_fd, &letter, 1, MSG_NOSIGNAL) == 1) return;
+    }
+    ::kill(c.pid, SIGKILL);  // no letter, or the connection is gone: end the ssh, tether ends the rest
+    return;
+  }
+  ::kill(c.pid, sig);
 }
 
 int Supervisor::wait_event(std::chrono::milliseconds timeout) {
@@ -215,14 +271,24 @@ bool Supervisor::any_running() const {
 }
 
 void Supervisor::stop_all(std::chrono::milliseconds grace) {
+  for (Child& c : children_) signal(c, SIGTERM);
+  const auto wait_until = [&](SteadyClock::time_point until) {
+    while (any_running() && SteadyClock::now() < until) {
+      (void)wait_event(kReapPeriod);
+      (void)reap();
+    }
+  };
+  wait_until(SteadyClock::now() + grace);
+  // A remote child past its grace is SIGKILLed on its host first, so that its ssh can still say
+  // how it ended; then its ssh goes too, which armada tether would also take as the end.
+  bool remote_left = false;
   for (Child& c : children_) {
-    if (c.running) ::kill(c.pid, SIGTERM);
+    if (c.running && c.control_fd >= 0) {
+      signal(c, SIGKILL);
+      remote_left = true;
+    }
   }
-  const auto until = SteadyClock::now() + grace;
-  while (any_running() && SteadyClock::now() < until) {
-    (void)wait_event(kReapPeriod);
-    (void)reap();
-  }
+  if (remote_left) wait_until(SteadyClock::now() + kRemoteKillWait);
   for (Child& c : children_) {
     if (c.running) {
       ::kill(c.pid, SIGKILL);
@@ -239,18 +305,54 @@ Child* Supervisor::find(const std::string& name) {
   return nullptr;
 }
 
+std::string describe_end(const Child& c) {
+  // Exit 0 is named as what it was here: an end before the run's, by whatever cause (SIGTERM).
+  const std::string how = exited_with(c.status, kExitOk) ? "ended before the run did (exited with code 0)"
+                                                         : describe_exit(c.status);
+  if (c.host.empty()) return c.name + " (pid " + std::to_string(c.pid) + ") " + how;
+  const std::string where = c.name + " on host " + c.host;
+  if (c.connection_lost) return where + ": its ssh connection was lost (ssh " + describe_exit(c.status) + ")";
+  return where + " " + how;
+}
+
+int remote_status(int ssh_status, bool* connection_lost) {
+  *connection_lost = false;
+  if (!WIFEXITED(ssh_status)) {
+    *connection_lost = true;  // the ssh client itself was killed
+    return ssh_status;
+  }
+  const int code = WEXITSTATUS(ssh_status);
+  if (code == 255) {  // ssh's own failure; armada's processes never exit with 255
+    *connection_lost = true;
+    return ssh_status;
+  }
+  // armada tether exits 128 + N when its process was killed by signal N (as a shell reports it).
+  if (code > 128 && code < 128 + 65) return code - 128;  // a wait status "killed by signal N"
+  return ssh_status;
+}
+
+bool DeathCount::record(SteadyClock::time_point now, const RespawnPolicy& policy) {
+  deaths_.push_back(now);
+  while (!deaths_.empty() && now - deaths_.front() > policy.window) deaths_.pop_front();
+  return static_cast<int>(deaths_.size()) <= policy.limit;
+}
+
 EndKind classify_end(const Child& c, bool plant_finished) {
   // A child that had already failed on its own before the fault's kill is reported as such.
   if (c.killed_by_fault && WIFSIGNALED(c.status) && WTERMSIG(c.status) == SIGKILL) return EndKind::kFaultKill;
-  const bool clean = exited_with(c.status, kExitOk);
   if (c.name == "plant") {
     return exited_with(c.status, kExitOk) || exited_with(c.status, kExitNotConverged) ? EndKind::kPlantResult
                                                                                      : EndKind::kFailure;
   }
-  if (clean || plant_finished) return EndKind::kFine;
-  // Not in the loop: every process already holds the formation (durable), so the run goes on
-  // without it (docs/operations.md), as after a scheduled kill.
-  return c.name == "coordinator" ? EndKind::kCoordinatorDown : EndKind::kFailure;
+  if (plant_finished) return EndKind::kFine;
+  // Neither is in the loop: every process already holds the formation (durable), so the run goes
+  // on without the coordinator (docs/operations.md), as after a scheduled kill; an observer only
+  // watches, and must never take the experiment down.
+  if (c.name == "coordinator") return EndKind::kCoordinatorDown;
+  if (c.name == "recorder" || c.name == "view") return EndKind::kObserverDown;
+  // An agent that exits 0 has either seen the plant's DONE (its end follows) or was stopped
+  // (SIGTERM) mid-run: the run cannot go on as it was, whatever the exit code says.
+  return exited_with(c.status, kExitOk) ? EndKind::kAgentEndedEarly : EndKind::kFailure;
 }
 
 const Child* cause_of(const std::vector<const Child*>& failures) {
@@ -298,7 +400,7 @@ void carry_out(const std::vector<FaultAction>& actions, double t_s, Supervisor& 
     const bool kill = a.kind == FaultAction::Kind::kKill;
     if (kill) {
       child->killed_by_fault = true;
-      ::kill(child->pid, SIGKILL);
+      supervisor.signal(*child, SIGKILL);
     } else {
       supervisor.restart(*child);
     }
@@ -373,25 +475,25 @@ SupervisionEnd report_failure(Supervisor& supervisor, std::vector<const Child*> 
   for (const Child* c : failures) {
     if (c != first) others += (others.empty() ? "" : ", ") + c->name;
   }
-  std::fprintf(stderr, "armada run: error: %s (pid %d) %s\n%s", first->name.c_str(), first->pid,
-               describe_exit(first->status).c_str(), last_lines(first->spec.log_path, 3).c_str());
+  std::fprintf(stderr, "armada run: error: %s\n%s", describe_end(*first).c_str(),
+               last_lines(first->spec.log_path, 3).c_str());
   if (!others.empty()) std::fprintf(stderr, "armada run: then also ended: %s\n", others.c_str());
   supervisor.stop_all(kStopGrace);
   std::fprintf(stderr, "armada run: stopped every process; logs in %s\n", hooks.logs_dir.c_str());
-  return {.plant_finished = false, .code = kExitRuntime};
+  return {.plant_finished = false, .code = kExitRuntime, .observers_lost = {}, .recorder_lost = false};
 }
 
 // The plant is done: the view would serve on; everyone else (the recorder too) ends on the
 // plant's DONE, given a moment.
 void wind_down(Supervisor& supervisor, const SupervisionHooks& hooks) {
   before(hooks);
-  if (Child* view = supervisor.find("view"); view != nullptr && view->running) ::kill(view->pid, SIGTERM);
+  if (Child* view = supervisor.find("view"); view != nullptr && view->running) supervisor.signal(*view, SIGTERM);
   const auto until = SteadyClock::now() + kStopGrace;
   while (supervisor.any_running() && SteadyClock::now() < until) {
     (void)supervisor.wait_event(kReapPeriod);
     for (const Child* c : supervisor.reap()) {
       if (!exited_with(c->status, kExitOk)) {
-        std::fprintf(stderr, "armada run: warning: %s %s after the run\n", c->name.c_str(), describe_exit(c->status).c_str());
+        std::fprintf(stderr, "armada run: warning: %s after the run\n", describe_end(*c).c_str());
       }
     }
   }
@@ -403,52 +505,142 @@ void wind_down(Supervisor& supervisor, const SupervisionHooks& hooks) {
 SupervisionEnd supervise(Supervisor& supervisor, const SupervisionHooks& hooks) {
   int plant_code = -1;
   std::vector<const Child*> failures;  // in the order they ended
-  const Child* coordinator_down = nullptr;  // ended on its own, not yet reported
-  auto coordinator_down_at = SteadyClock::now();
-  while (supervisor.any_running()) {
+  // Ends that count only if the plant does not finish soon after: a process may see the plant's
+  // DONE (and exit 0) before the launcher reaps the plant.
+  struct Pending {
+    const Child* child;
+    EndKind kind;
+    SteadyClock::time_point at;
+  };
+  std::vector<Pending> pending;
+  std::vector<std::string> observers_lost;
+  bool recorder_lost = false;
+  // --respawn: each process's deaths, the starts again that are due, and the end past the limit.
+  std::map<std::string, DeathCount> deaths;
+  struct Due {
+    std::string name;
+    SteadyClock::time_point at;
+  };
+  std::vector<Due> due;
+  std::optional<SupervisionEnd> gave_up;
+  const auto died = [&](const Child* c) {
+    if (gave_up) return;  // everyone is being stopped already
+    const std::string cause = c->connection_lost ? "lost its ssh connection (ssh " + describe_exit(c->status) + ")"
+                                                 : describe_exit(c->status);
+    before(hooks);
+    DeathCount& count = deaths[c->name];
+    const auto window_s = std::chrono::duration<double>(hooks.respawn.window).count();
+    if (!count.record(SteadyClock::now(), hooks.respawn)) {
+      std::fprintf(stderr,
+                   "armada run: error: %s died %zu times in %g s, the last time %s: past --respawn-limit %d in "
+                   "--respawn-window %g s; stopping every process\n%s",
+                   c->name.c_str(), count.in_window(), window_s, cause.c_str(), hooks.respawn.limit, window_s,
+                   last_lines(c->spec.log_path, 3).c_str());
+      supervisor.stop_all(kStopGrace);
+      std::fprintf(stderr, "armada run: stopped every process; logs in %s\n", hooks.logs_dir.c_str());
+      gave_up = SupervisionEnd{.plant_finished = false, .code = kExitRuntime, .observers_lost = {}, .recorder_lost = false};
+      return;
+    }
+    std::fprintf(stderr, "armada run: %s; starting it again in %g s (--respawn: %zu of at most %d in %g s)\n",
+                 describe_end(*c).c_str(), std::chrono::duration<double>(hooks.respawn.delay).count(), count.in_window(),
+                 hooks.respawn.limit, window_s);
+    if (hooks.on_death) hooks.on_death(*c, cause);
+    due.push_back({.name = c->name, .at = SteadyClock::now() + hooks.respawn.delay});
+  };
+  const auto respawns = [&](const Child* c) { return hooks.respawn.enabled && c->name != "plant"; };
+  while (supervisor.any_running() || (!due.empty() && plant_code < 0)) {
     if (hooks.before_wait) hooks.before_wait();
     if (const int sig = supervisor.wait_event(hooks.poll); sig != 0) {
       before(hooks);
       std::fprintf(stderr, "armada run: %s: stopping every process\n", strsignal(sig));
       supervisor.stop_all(kStopGrace);
-      return {.plant_finished = false, .code = 128 + sig};
+      return {.plant_finished = false, .code = 128 + sig, .observers_lost = observers_lost, .recorder_lost = recorder_lost};
     }
     if (hooks.after_wait) hooks.after_wait();
     for (Child* c : supervisor.reap()) {
-      switch (classify_end(*c, plant_code >= 0)) {
+      const EndKind kind = classify_end(*c, plant_code >= 0);
+      switch (kind) {
         case EndKind::kFaultKill:
           continue;
         case EndKind::kPlantResult:
           plant_code = WEXITSTATUS(c->status);
           break;
+        case EndKind::kObserverDown:
+          // Killed or failed, it did not end on the plant's DONE: said at once (with exit 0 it
+          // may have, and waits as the others do).
+          if (!exited_with(c->status, kExitOk)) {
+            pending.push_back({.child = c, .kind = kind, .at = SteadyClock::now() - kEarlyEndWindow});
+            break;
+          }
+          [[fallthrough]];
         case EndKind::kCoordinatorDown:
-          coordinator_down = c;
-          coordinator_down_at = SteadyClock::now();
+        case EndKind::kAgentEndedEarly:
+          pending.push_back({.child = c, .kind = kind, .at = SteadyClock::now()});
           break;
         case EndKind::kFailure:
-          failures.push_back(c);
+          if (respawns(c)) {
+            died(c);
+          } else {
+            failures.push_back(c);
+          }
           break;
         case EndKind::kFine:
           break;
       }
       c->killed_by_fault = false;
     }
-    if (coordinator_down != nullptr && failures.empty() && SteadyClock::now() - coordinator_down_at > kCoordinatorDownDelay) {
-      before(hooks);
-      std::fprintf(stderr, "armada run: warning: coordinator (pid %d) %s; the run goes on without it\n",
-                   coordinator_down->pid, describe_exit(coordinator_down->status).c_str());
-      coordinator_down = nullptr;
+    if (plant_code < 0) {
+      const auto now = SteadyClock::now();
+      std::vector<Pending> still;
+      for (const Pending& p : pending) {
+        if (now - p.at < kEarlyEndWindow && failures.empty()) {
+          still.push_back(p);
+          continue;
+        }
+        if (respawns(p.child) && failures.empty()) {
+          died(p.child);
+        } else if (p.kind == EndKind::kAgentEndedEarly) {
+          failures.push_back(p.child);
+        } else if (failures.empty()) {
+          before(hooks);
+          const bool recorder = p.child->name == "recorder";
+          std::fprintf(stderr, "armada run: warning: %s; the run goes on without it%s\n", describe_end(*p.child).c_str(),
+                       recorder ? " (the record is cut short)" : "");
+          if (p.kind == EndKind::kObserverDown) observers_lost.push_back(describe_end(*p.child));
+          recorder_lost = recorder_lost || recorder;
+        } else if (p.kind == EndKind::kCoordinatorDown) {
+          failures.push_back(p.child);  // named beside the failure, as before
+        }
+      }
+      pending.swap(still);
+      for (auto it = due.begin(); it != due.end() && !gave_up;) {
+        Child* c = supervisor.find(it->name);
+        if (now < it->at || c == nullptr || c->running) {
+          ++it;
+          continue;
+        }
+        supervisor.restart(*c);
+        std::fprintf(stderr, "armada run: %s started again (pid %d)\n", c->name.c_str(), c->pid);
+        it = due.erase(it);
+      }
+    }
+    if (gave_up) {
+      gave_up->observers_lost = observers_lost;
+      gave_up->recorder_lost = recorder_lost;
+      return *gave_up;
     }
     if (!failures.empty()) {
-      if (coordinator_down != nullptr) failures.push_back(coordinator_down);
-      return report_failure(supervisor, failures, hooks);
+      SupervisionEnd end = report_failure(supervisor, failures, hooks);
+      end.observers_lost = observers_lost;
+      end.recorder_lost = recorder_lost;
+      return end;
     }
     if (plant_code >= 0) {
       wind_down(supervisor, hooks);
       break;
     }
   }
-  return {.plant_finished = true, .code = plant_code};
+  return {.plant_finished = true, .code = plant_code, .observers_lost = observers_lost, .recorder_lost = recorder_lost};
 }
 
 void merge_link_reports(record::RunSummary& summary, const core::SystemSpec& spec, const std::string& dir) {

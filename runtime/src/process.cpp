@@ -1,5 +1,10 @@
 #include "armada/runtime/process.hpp"
 
+#include <cerrno>
+#include <cstring>
+#include <elf.h>
+#include <link.h>
+
 #include <charconv>
 #include <cmath>
 #include <cstdint>
@@ -168,6 +173,16 @@ std::optional<std::string> non_finite_option(const CLI::App& app) {
 
 int run_process(CLI::App& app, int argc, char** argv, const std::string& name_for_errors,
                 const std::function<int()>& body) {
+  // Asked by armada run --hosts of every binary on every host: the same build answers the same.
+  if (argc == 2 && std::strcmp(argv[1], "--build-id") == 0) {
+    const std::string id = build_id();
+    if (id.empty()) {
+      std::fprintf(stderr, "%s: error: built without a GNU build id (link with -Wl,--build-id)\n", name_for_errors.c_str());
+      return kExitRuntime;
+    }
+    std::printf("%s\n", id.c_str());
+    return std::fflush(stdout) == 0 ? kExitOk : kExitRuntime;
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -183,7 +198,15 @@ int run_process(CLI::App& app, int argc, char** argv, const std::string& name_fo
     return kExitBadInput;
   }
   try {
-    return body();
+    const int code = body();
+    // Every command's standard output is checked: a report into a full disk or a closed pipe
+    // is a failure, not an exit 0 with nothing said.
+    if (std::fflush(stdout) != 0 || std::ferror(stdout) != 0) {
+      std::fprintf(stderr, "%s: error: cannot write to standard output: %s\n", name_for_errors.c_str(),
+                   std::strerror(errno != 0 ? errno : EIO));
+      return kExitRuntime;
+    }
+    return code;
   } catch (const BadInput& e) {
     std::fprintf(stderr, "%s: error: %s\n", name_for_errors.c_str(), e.what());
     return kExitBadInput;
@@ -194,6 +217,41 @@ int run_process(CLI::App& app, int argc, char** argv, const std::string& name_fo
     std::fprintf(stderr, "%s: error: %s\n", name_for_errors.c_str(), e.what());
     return kExitRuntime;
   }
+}
+
+std::string build_id() {
+  std::string id;
+  // The running executable's PT_NOTE segments, as loaded: NT_GNU_BUILD_ID, the linker's hash of
+  // the output (no file is read, so this is the very program that runs).
+  ::dl_iterate_phdr(
+      [](dl_phdr_info* info, std::size_t, void* out) -> int {
+        for (int i = 0; i < info->dlpi_phnum; ++i) {
+          const ElfW(Phdr)& ph = info->dlpi_phdr[i];
+          if (ph.p_type != PT_NOTE) continue;
+          const auto* at = reinterpret_cast<const unsigned char*>(info->dlpi_addr + ph.p_vaddr);
+          const unsigned char* end = at + ph.p_memsz;
+          while (at + sizeof(ElfW(Nhdr)) <= end) {
+            ElfW(Nhdr) note;
+            std::memcpy(&note, at, sizeof note);
+            const unsigned char* name = at + sizeof note;
+            const unsigned char* desc = name + ((note.n_namesz + 3u) & ~3u);
+            if (note.n_type == NT_GNU_BUILD_ID && note.n_namesz == 4 && std::memcmp(name, "GNU", 4) == 0 &&
+                desc + note.n_descsz <= end) {
+              auto& hex = *static_cast<std::string*>(out);
+              for (unsigned k = 0; k < note.n_descsz; ++k) {
+                char byte[3];
+                std::snprintf(byte, sizeof byte, "%02x", desc[k]);
+                hex += byte;
+              }
+              return 1;
+            }
+            at = desc + ((note.n_descsz + 3u) & ~3u);
+          }
+        }
+        return 1;  // the first object is the executable: stop whether it had one or not
+      },
+      &id);
+  return id;
 }
 
 int process_main(int argc, char** argv, const ProcessInfo& info, const std::function<void(CLI::App&)>& add_options,

@@ -18,10 +18,15 @@ import json
 import os
 import sys
 
+import warnings
+
 import matplotlib
 import numpy as np
 
 matplotlib.use("Agg")  # headless: report runs on build machines and over ssh
+# A one-row trajectory (a run stopped at once) gives axes of zero extent, which matplotlib widens
+# itself and warns of on stderr; the figure is right, and a user's terminal is not its log.
+warnings.filterwarnings("ignore", message="Attempting to set identical", category=UserWarning)
 
 import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
 from matplotlib.lines import Line2D  # noqa: E402
@@ -30,6 +35,7 @@ from matplotlib.ticker import FixedLocator, MaxNLocator, NullFormatter  # noqa: 
 from matplotlib.transforms import offset_copy  # noqa: E402
 
 EXIT_BAD_INPUT = 2
+EXIT_RUNTIME = 3  # a figure or page that could not be written (a full disk): armada's exit codes
 DPI = 130
 MAX_POINTS = 4000  # per curve: beyond that a figure only grows, it shows nothing more
 LOG_FLOOR = 1e-16  # errors reach exactly 0 on some rows; log axes need a floor
@@ -50,7 +56,7 @@ KNOWN_FIGURES = ("trajectories", "distance_errors", "joints", "lemma", "energy",
 # Verdicts (docs/verdicts.md) in the order the verdict figure stacks them, with their colours.
 VERDICT_COLOURS = (("converged", "tab:green"), ("still-converging", "yellowgreen"), ("stalled", "tab:purple"),
                    ("energy-pumping", "tab:red"), ("inaccurate", "tab:orange"), ("diverged", "black"),
-                   ("not-converged", "tab:brown"), ("no-data", "tab:cyan"), ("refused", "0.75"), ("failed", "0.45"))
+                   ("not-converged", "tab:brown"), ("no-data", "tab:cyan"), ("held", "tab:pink"), ("refused", "0.75"), ("failed", "0.45"))
 
 plt.rcParams.update({
     "svg.hashsalt": "armada-report",  # stable ids: the same data gives byte-identical SVG
@@ -307,9 +313,29 @@ def draw(ax, t, values, keep=(), *args, **kwargs):
 
 # ---- figure helpers ----------------------------------------------------------------------------
 
+class WriteError(Exception):
+    """An output that could not be written: exit 3 naming the file (not the input's fault)."""
+
+
+def written_atomically(path, write):
+    """Calls write(tmp_path), then renames the result to path: a failed write leaves no torn or
+    empty file under the real name, and the error names the file."""
+    tmp = path + ".partial"
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except OSError as e:
+        try:
+            os.remove(tmp)
+        except OSError:
+            pass
+        raise WriteError(f"{path}: write failed: {e.strerror or e}") from None
+
+
 def save(fig, out_dir, name, title, written):
-    fig.savefig(os.path.join(out_dir, name + ".png"), dpi=DPI, metadata={"Software": None})
-    fig.savefig(os.path.join(out_dir, name + ".svg"), metadata={"Date": None})
+    for ext, kwargs in ((".png", {"dpi": DPI, "metadata": {"Software": None}}), (".svg", {"metadata": {"Date": None}})):
+        written_atomically(os.path.join(out_dir, name + ext),
+                           lambda tmp, ext=ext, kwargs=kwargs: fig.savefig(tmp, format=ext[1:], **kwargs))
     plt.close(fig)
     written.append({"name": name, "title": title, "png": name + ".png", "svg": name + ".svg"})
 
@@ -824,7 +850,12 @@ def run_summary_rows(data, summary):
     def get(name, default=None):
         return field(summary, name, "DATA_JSON summary", default)
 
-    rows = [("converged", get("converged", False)), ("settle time [s]", get("settle_time_s")),
+    # The verdict first: "converged: no" alone does not say whether the run diverged, stalled
+    # or needed more time (docs/verdicts.md); its warnings (a recorder lost, …) after it.
+    verdict = get("verdict", "")
+    rows = [("verdict", f"{verdict}: {get('verdict_text', '')}" if verdict else "—")]
+    rows += [("verdict warning", w) for w in get("verdict_warnings", [])]
+    rows += [("converged", get("converged", False)), ("settle time [s]", get("settle_time_s")),
             ("max distance error, final [m]", get("max_distance_error_m")),
             ("tolerance [m]", field(data, "tolerance_m", "DATA_JSON")),
             ("V initial [m⁴]", get("potential_initial")), ("V final [m⁴]", get("potential_final")),
@@ -1064,11 +1095,14 @@ def write_outputs(out_dir, kind, written, html_name, html_text):
                 path = os.path.join(out_dir, name + ext)
                 if os.path.exists(path):
                     os.remove(path)
-    with open(os.path.join(out_dir, html_name), "w", encoding="utf-8") as f:
-        f.write(html_text)
-    with open(os.path.join(out_dir, "figures.json"), "w", encoding="utf-8") as f:
-        json.dump({"kind": kind, "html": html_name, "figures": written}, f, indent=1)
-        f.write("\n")
+    def text_file(text):
+        def write(tmp):
+            with open(tmp, "w", encoding="utf-8") as f:
+                f.write(text)
+        return write
+    written_atomically(os.path.join(out_dir, html_name), text_file(html_text))
+    written_atomically(os.path.join(out_dir, "figures.json"),
+                       text_file(json.dumps({"kind": kind, "html": html_name, "figures": written}, indent=1) + "\n"))
 
 
 def main(argv):
@@ -1091,10 +1125,13 @@ def main(argv):
                 written, html_name, text = render_sweep(data, args.out_dir)
             write_outputs(args.out_dir, args.mode, written, html_name, text)
         except OSError as e:
-            raise InputError(f"{e.filename or args.out_dir}: {e.strerror}") from None
+            raise WriteError(f"{e.filename or args.out_dir}: {e.strerror}") from None
     except InputError as e:
         print(f"armada report: error: {user_words(str(e))}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except WriteError as e:
+        print(f"armada report: error: {e}", file=sys.stderr)
+        return EXIT_RUNTIME
     return 0
 
 

@@ -33,10 +33,12 @@
 
 namespace armada::core {
 
-enum class Verdict { kConverged, kStillConverging, kStalled, kEnergyPumping, kInaccurate, kDiverged, kNotConverged, kNoData };
+enum class Verdict {
+  kConverged, kStillConverging, kStalled, kEnergyPumping, kInaccurate, kDiverged, kNotConverged, kNoData, kHeld
+};
 
 // "converged", "still-converging", "stalled", "energy-pumping", "inaccurate", "diverged",
-// "not-converged", "no-data": what summary.json and sweep rows carry.
+// "not-converged", "no-data", "held": what summary.json and sweep rows carry.
 [[nodiscard]] const char* verdict_name(Verdict verdict);
 
 inline constexpr double kPumpingRise = 0.01;      // paper cases: ≤ 1e-5 of U(0) (the zero-order hold)
@@ -47,6 +49,11 @@ inline constexpr double kMaxTurnPerPeriodRad = 0.1;  // paper cases: ≤ 3e-4 ra
 // A period's energy balance |ΔKE − τᵀΔq| against U at the start: paper cases ≤ 1e-13 of it.
 inline constexpr double kEnergyBalanceFraction = 1e-6;
 inline constexpr double kStillFallingRatio = 0.99;  // error over the last fifth fell by more than 1 %
+// An arm on the plant's watchdog torque (no fresh command) for this share of the run or more
+// explains a run that did not converge: its agent stopped, or its command link was cut. Paper
+// cases: 0; a real-time run here: a step now and then (under 0.1 %).
+inline constexpr double kHeldFraction = 0.1;
+inline constexpr double kHeldWarningFraction = 0.01;  // beside any verdict, worth a look
 
 struct VerdictReport {
   Verdict verdict = Verdict::kNotConverged;

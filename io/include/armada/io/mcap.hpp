@@ -45,9 +45,11 @@ class McapWriter {
   // One message; times in ns (log time: when it is to be shown, publish time: when it was made).
   void write(std::uint16_t channel_id, std::uint64_t log_time_ns, std::uint64_t publish_time_ns,
              const google::protobuf::Message& message);
-  // Writes the last chunk, the summary and the footer, and renames the file to its final name.
-  // Throws std::runtime_error if any write failed.
-  void finish();
+  // Writes the last chunk, the summary and the footer, and renames the file to its final name;
+  // with whole = false it keeps the `.partial` name: a readable record of a run that did not
+  // finish, named as that run's other files are (trajectory.csv.partial). Throws
+  // std::runtime_error if any write failed.
+  void finish(bool whole = true);
   // Closes and deletes `path`.partial: nothing was recorded worth keeping.
   void abandon();
 

@@ -39,6 +39,10 @@ void check_output_file(const std::string& path, const std::string& option);
 // would replace the user's file by another scenario (--duration, network options).
 void keep_scenario_copy(const std::string& out_dir, const std::string& scenario_path, const std::string& text,
                         bool changed);
+// Removes what an earlier run left in `out_dir` that would not describe this one: summary.json,
+// record.mcap (and its .partial), and the figures armada report drew of it (report/, when it
+// holds a report.html). trajectory.csv goes when the new one is opened; links/ is the launcher's.
+void clear_earlier_outputs(const std::string& out_dir);
 
 // trajectory.csv: t; per arm q1, q2, q̇1, q̇2, τ1, τ2, x, y; per edge the distance error.
 // Rows are buffered and written whole (64 kB at a time), so a run that ends early — a killed
@@ -69,6 +73,7 @@ class TrajectoryWriter {
   int fd_ = -1;
   std::string rows_;  // whole rows not yet written
   int every_n_steps_;
+  std::int64_t last_step_ = 0;  // written whatever --csv-every says
   int arm_count_;
   std::size_t max_edges_ = 0;
 };

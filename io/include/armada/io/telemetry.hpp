@@ -32,7 +32,7 @@ class TelemetryRecord {
   void write(const armada::telemetry::Formation& m);
   void write(const armada::telemetry::Status& m);
   void write(const armada::telemetry::Event& m);
-  void finish() { mcap_.finish(); }
+  void finish(bool whole = true) { mcap_.finish(whole); }
   void abandon() { mcap_.abandon(); }
 
   // Samples on an arm id the scenario does not have are not written; counted here.

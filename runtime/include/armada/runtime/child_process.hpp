@@ -19,11 +19,24 @@ struct ChildSpec {
   std::vector<std::string> env;   // NAME=value, added to (or replacing in) this process's environment
   std::string log_path;
   bool append_log = false;  // a restarted child adds to its log
+  // Standard input: this process's own (empty), or a file. A child with a control socket reads
+  // one end of a socket pair instead, whose other end start_child hands back: an ssh to another
+  // host, whose remote side (armada tether) takes a letter on it as a signal and its end as
+  // "the launcher is gone".
+  std::string stdin_path;
+  bool control_socket = false;
+  std::string stdout_path;  // standard output apart from the log (a tar stream); empty: the log
+  // A process group of its own: a terminal's Ctrl-C (SIGINT to the foreground group) then reaches
+  // only the launcher, which stops its children once, in order, instead of each child taking the
+  // terminal's signal and then the launcher's SIGTERM as a second, "exit now" one. Standard input
+  // is then /dev/null (a background group reading the terminal would be stopped).
+  bool own_process_group = false;
 };
 
-// Starts the child and returns its pid; throws std::runtime_error if fork fails. A child that
-// cannot exec writes "cannot start BINARY" to its log and exits 127.
-pid_t start_child(const ChildSpec& spec);
+// Starts the child and returns its pid; throws std::runtime_error if fork or a socket pair
+// fails. A child that cannot exec writes "cannot start BINARY" to its log and exits 127. With
+// spec.control_socket, *control_fd is the launcher's end (close-on-exec), else -1.
+pid_t start_child(const ChildSpec& spec, int* control_fd = nullptr);
 // The child's wait status once it has ended (reaping it), nothing while it runs.
 [[nodiscard]] std::optional<int> reap_child(pid_t pid);
 // The directory this process's executable is in (where armada finds its processes and scripts).

@@ -46,6 +46,24 @@ struct RunOptions {
   bool record = false;       // an armada-recorder writes OUT/record.mcap; the plant waits for it
   bool view = false;         // an armada-view serves the live view on 127.0.0.1:view_port
   int view_port = 8765;
+  // Supervision (--respawn): a process other than the plant that ends before the run does is
+  // started again after respawn_delay_s, at most respawn_limit times in respawn_window_s
+  // (systemd's StartLimitBurst=5 in StartLimitIntervalSec=10 s, with its RestartSec of 100 ms);
+  // past that the run ends, exit 3, naming the process and its deaths.
+  bool respawn = false;
+  double respawn_delay_s = 0.1;
+  int respawn_limit = 5;
+  double respawn_window_s = 10.0;
+  // Every process's log lines also on the terminal (stderr) as they come, prefixed with its
+  // host and name; always so across hosts unless --quiet.
+  bool follow_logs = false;
+  // Across hosts (docs/multi-host.md): the hosts file; empty: every process on this host.
+  std::string hosts_path;
+  bool copy_binaries = false;  // copy this build's binaries into each host's workdir
+  bool keep_remote = false;    // leave each host's workdir in place after the run
+  // Real time across hosts: a host clock further off than this (s) is refused; unset: one
+  // control period.
+  std::optional<double> max_clock_offset_s;
 };
 
 // armada run's own options (all but the network ones) on its subcommand.
@@ -72,6 +90,7 @@ struct RunLayout {
 struct ChildPlan {
   std::string name;  // "plant", "coordinator", "agent 3", "recorder", "view"
   ChildSpec spec;
+  std::string host;  // armada run --hosts: the host it runs on, through ssh and armada tether; empty: here
 };
 
 // Every child in start order: the observers first, so they hear the others from the start (the
@@ -88,11 +107,24 @@ struct ChildPlan {
 struct Child {
   std::string name;
   ChildSpec spec;
+  std::string host;  // empty: a process of this host; else pid is its ssh client's
   pid_t pid = -1;
   bool running = false;
   bool killed_by_fault = false;  // its end is expected, not a failure
-  int status = 0;                // the wait status once it ended
+  // The wait status once it ended. For a remote child, the remote process's: armada tether's
+  // exit 128 + N becomes "killed by signal N", as a local child's would read.
+  int status = 0;
+  // A remote child whose ssh ended it (killed, or exit 255: the connection failed or was lost),
+  // not the process on the host; status is then the ssh client's.
+  bool connection_lost = false;
+  int control_fd = -1;  // a remote child: the launcher's end of its ssh's standard input
 };
+
+// "agent 3 on host lab2 killed by signal 9 (Killed)", "plant exited with code 3", "agent 1 on
+// host lab2: its ssh connection was lost (ssh exited with code 255)".
+[[nodiscard]] std::string describe_end(const Child& child);
+// A remote process's wait status from its ssh client's, and whether ssh itself failed.
+[[nodiscard]] int remote_status(int ssh_status, bool* connection_lost);
 
 // The children of a run: one supervisor starts, restarts, reaps and stops them.
 class Supervisor {
@@ -109,6 +141,10 @@ class Supervisor {
   void restart(Child& child);
   // Reaps ended children; returns those that ended in this call.
   std::vector<Child*> reap();
+  // Sends a signal: kill(2) for a local child; for a remote one its letter down the control
+  // socket (armada tether signals the process on the host), SIGKILL of the ssh client where the
+  // signal has no letter.
+  void signal(Child& child, int sig);
   // Waits for a signal or a child's end, at most `timeout`; returns the signal number or 0.
   int wait_event(std::chrono::milliseconds timeout);
   [[nodiscard]] bool any_running() const;
@@ -130,9 +166,12 @@ inline constexpr std::chrono::seconds kStopGraceOnExit{3};
 enum class EndKind {
   kFaultKill,        // the scenario's SIGKILL ended it: expected
   kPlantResult,      // the plant finished: exit 0 (converged) or 1 (not converged)
-  kCoordinatorDown,  // the coordinator failed before the plant finished: the run goes on without it
-  kFailure,          // before the plant finished nobody may fail
-  kFine,             // ended cleanly, or after the plant finished (0 means it saw DONE)
+  kCoordinatorDown,  // the coordinator ended before the plant finished: the run goes on without it
+  kObserverDown,     // the recorder or the view ended before the plant finished: warned of, the run goes on
+  kAgentEndedEarly,  // an agent exited 0 before the plant finished: a failure, unless the plant's
+                     // end follows at once (it saw the plant's DONE before the launcher did)
+  kFailure,          // before the plant finished no agent may fail
+  kFine,             // ended after the plant finished (0 means it saw DONE)
 };
 [[nodiscard]] EndKind classify_end(const Child& child, bool plant_finished);
 // Of the children that failed, in the order they ended, the one to name: the plant if it is
@@ -198,17 +237,43 @@ class PlantClock {
 };
 
 // What supervise() does besides waiting.
+// Which processes supervise() starts again when they end before the run does, and how often.
+struct RespawnPolicy {
+  bool enabled = false;
+  std::chrono::milliseconds delay{100};
+  int limit = 5;
+  std::chrono::milliseconds window{10000};
+};
+
+// The deaths of one process within the window, judged against the limit.
+class DeathCount {
+ public:
+  // Records a death at `now`; true while the process may be started again.
+  bool record(SteadyClock::time_point now, const RespawnPolicy& policy);
+  [[nodiscard]] std::size_t in_window() const { return deaths_.size(); }
+
+ private:
+  std::deque<SteadyClock::time_point> deaths_;
+};
+
 struct SupervisionHooks {
   std::chrono::milliseconds poll{200};   // the longest wait for a signal or a child's end
   std::function<void()> before_wait;     // the progress line
   std::function<void()> after_wait;      // the faults, before the ends are looked at
   std::function<void()> before_message;  // clears the progress line
   std::string logs_dir;                  // named when everything was stopped
+  RespawnPolicy respawn;
+  // A process died unscheduled and is to start again (after the policy's delay): for the
+  // summary's restarts and its events. `cause` as describe_exit says it.
+  std::function<void(const Child&, const std::string& cause)> on_death;
 };
 
 struct SupervisionEnd {
   bool plant_finished = false;
   int code = kExitRuntime;  // the plant's (0 or 1) once it finished, else the run's exit code
+  // Observers (recorder, view) that ended before the run did: "recorder (pid 12) killed by signal 9".
+  std::vector<std::string> observers_lost;
+  bool recorder_lost = false;
 };
 
 // Runs until the plant has finished (the others then get kStopGrace to end on its DONE, the view

@@ -71,6 +71,11 @@ inline constexpr double kMaxWaitS = 1e6;
 [[nodiscard]] std::optional<std::string> non_finite_option(const CLI::App& app);
 
 // Parses (refusing non-finite numbers), then runs body; a BadInput gives exit 2, a failure while running 3.
+// The running executable's GNU build id, in hex (empty when it was linked without one). Every
+// armada program prints it for `--build-id` alone (run_process), which is how armada run --hosts
+// tells that a host has this very build.
+[[nodiscard]] std::string build_id();
+
 int run_process(CLI::App& app, int argc, char** argv, const std::string& name_for_errors,
                 const std::function<int()>& body);
 
