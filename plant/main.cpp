@@ -38,6 +38,8 @@ struct PlantOptions {
   double step_timeout_s = 10.0;  // a step with a command missing this long fails
   std::string late_policy{runtime::options::kLatePolicy.default_value};  // realtime: a late command's arm gets
   bool wait_for_recorder = false;           // start only once a recorder hears every writer
+  bool no_checkpoint = false;
+  std::string resume_dir;                   // --resume DIR: go on from DIR/plant.journal
 };
 
 // Long enough for discovery and another plant's heartbeats on loopback.
@@ -56,22 +58,17 @@ struct ArmLink {
 // is runtime::PlantDriver's.
 class Plant final : public runtime::PlantPorts {
  public:
+  // `checkpoint`: the one to resume from (its run's nonce is this plant's), or none.
   Plant(const runtime::CommonOptions& common, const PlantOptions& options, const io::LoadedScenario& scenario,
+        const runtime::PlantDriverOptions& driver_options, std::unique_ptr<io::JournalReader> checkpoint,
         dds::ShutdownSignal& shutdown)
       : common_(common),
         options_(options),
         spec_(scenario.spec),
         shutdown_(shutdown),
-        driver_(scenario,
-                {.realtime = common.mode() == runtime::Mode::kRealtime,
-                 .mode_name = common.mode_name,
-                 .command_deadline_fraction = options.command_deadline_fraction,
-                 .step_timeout_s = options.step_timeout_s,
-                 .late_policy = options.late_policy == "hold" ? core::LatePolicy::kHold : core::LatePolicy::kZero,
-                 .out_dir = options.out_dir,
-                 .csv_every = options.csv_every},
-                *this),
-        node_(common.domain_id, armada_wire_ROLE_PLANT, 0, shutdown),
+        run_nonce_(checkpoint ? std::optional(checkpoint->header().run_nonce) : std::nullopt),
+        driver_(scenario, driver_options, *this),
+        node_(common.domain_id, armada_wire_ROLE_PLANT, 0, shutdown, run_nonce_),
         formation_reader_(node_.participant, node_.formation_topic, runtime::formation_reader_qos()) {
     for (std::size_t i = 0; i < spec_.arms.size(); ++i) {
       const std::uint32_t id = spec_.arms[i].id;
@@ -92,6 +89,12 @@ class Plant final : public runtime::PlantPorts {
     }
     formation_reader_.set_status_mask(DDS_DATA_AVAILABLE_STATUS);
     node_.waitset.attach(formation_reader_.handle(), 0);
+    // A fresh run's checkpoint carries this plant's nonce, which a resumed plant announces again.
+    if (checkpoint) {
+      driver_.resume_from(std::move(checkpoint));
+    } else {
+      driver_.start_checkpoint(node_.status.identity().nonce);
+    }
   }
 
   ~Plant() override {
@@ -107,8 +110,9 @@ class Plant final : public runtime::PlantPorts {
       node_.status.publish(armada_wire_STATE_FAILED, 0, 0, e.what());  // the others end with it
       throw;
     }
+    driver_.prepare();  // a resumed run's steps replayed, before any new command is taken
     driver_.start_listening();
-    node_.status.publish(armada_wire_STATE_RUNNING, 0, 1);
+    node_.status.publish(armada_wire_STATE_RUNNING, static_cast<std::uint64_t>(driver_.resume_step()), 1);
     const auto wall_start = SteadyClock::now();
     const std::optional<std::string> failure = driver_.run([this] { return shutdown_.requested(); });
     const double wall_time_s = std::chrono::duration<double>(SteadyClock::now() - wall_start).count();
@@ -236,6 +240,7 @@ class Plant final : public runtime::PlantPorts {
   PlantOptions options_;
   const core::SystemSpec& spec_;
   dds::ShutdownSignal& shutdown_;
+  std::optional<std::uint64_t> run_nonce_;  // resumed: the run's, from the checkpoint
   runtime::PlantDriver driver_;
   runtime::Node node_;
   dds::Reader<armada_wire_Formation> formation_reader_;
@@ -284,13 +289,42 @@ int main(int argc, char** argv) {
         app.add_flag("--wait-for-recorder", o.wait_for_recorder,
                      "Start stepping only once an armada-recorder on the domain hears every writer (armada run "
                      "--record)");
+        CLI::Option* no_checkpoint = app.add_flag(
+            "--no-checkpoint", o.no_checkpoint,
+            "Write no OUT/plant.journal (the checkpoint a plant resumes from); only to measure what it costs");
+        app.add_option("--resume", o.resume_dir,
+                       "Go on with the run whose plant died, from DIR/plant.journal (its checkpoint), writing into DIR; "
+                       "start it with the scenario and options that run had")
+            ->excludes(no_checkpoint);
       },
       [&](const armada::runtime::CommonOptions& common, armada::dds::ShutdownSignal& shutdown) {
         armada::io::LoadedScenario scenario = armada::io::load_scenario(common.scenario_path);
         if (plant_options.duration_s) scenario.spec.duration_s = *plant_options.duration_s;
         armada::io::check_run_length(scenario.spec, plant_options.csv_every);
-        armada::io::ensure_directory(plant_options.out_dir);  // before waiting for agents, not after
-        armada::Plant plant(common, plant_options, scenario, shutdown);
+        armada::PlantOptions& o = plant_options;
+        if (!o.resume_dir.empty()) {
+          // The run's outputs are where its checkpoint is.
+          if (o.out_dir != "out" && o.out_dir != o.resume_dir) {
+            throw armada::BadInput("--resume " + o.resume_dir + " writes into " + o.resume_dir + ", not --out " +
+                                   o.out_dir + ": give one of them");
+          }
+          o.out_dir = o.resume_dir;
+        }
+        const armada::runtime::PlantDriverOptions driver_options{
+            .realtime = common.mode() == armada::runtime::Mode::kRealtime,
+            .mode_name = common.mode_name,
+            .command_deadline_fraction = o.command_deadline_fraction,
+            .step_timeout_s = o.step_timeout_s,
+            .late_policy = o.late_policy == "hold" ? armada::core::LatePolicy::kHold : armada::core::LatePolicy::kZero,
+            .out_dir = o.out_dir,
+            .csv_every = o.csv_every,
+            .checkpoint = !o.no_checkpoint,
+            .run_nonce = 0};
+        // A checkpoint that cannot be resumed is refused before anything joins the domain.
+        std::unique_ptr<armada::io::JournalReader> checkpoint;
+        if (!o.resume_dir.empty()) checkpoint = armada::runtime::open_checkpoint(o.out_dir, scenario, driver_options);
+        armada::io::ensure_directory(o.out_dir);  // before waiting for agents, not after
+        armada::Plant plant(common, o, scenario, driver_options, std::move(checkpoint), shutdown);
         return plant.run();
       });
 }

@@ -14,7 +14,8 @@ target_link_libraries(armada_core_tests PRIVATE armada_core GTest::gtest_main)
 target_compile_options(armada_core_tests PRIVATE ${ARMADA_WARNINGS})
 gtest_discover_tests(armada_core_tests DISCOVERY_TIMEOUT 30)
 
-add_executable(armada_io_tests test_scenario.cpp test_cli.cpp test_records.cpp test_verdict.cpp)
+add_executable(armada_io_tests test_scenario.cpp test_cli.cpp test_records.cpp test_verdict.cpp
+               test_plant_journal.cpp)
 # The sweep's plan (io/sweep_plan.hpp) and the parameter table, without running a sweep.
 target_sources(armada_io_tests PRIVATE test_sweep_plan.cpp)
 target_link_libraries(armada_io_tests PRIVATE armada_io GTest::gtest_main ZLIB::ZLIB)

@@ -251,6 +251,116 @@ TEST_F(PlantDriverTest, StopRequestEndsTheRunWithTheStep) {
   EXPECT_EQ(driver.run([] { return true; }), "stopped by signal at step 2");
 }
 
+// armada sim's trajectory of the scenario, written by the same writer.
+std::string sim_trajectory(const io::LoadedScenario& scenario, const std::string& path) {
+  {
+    io::TrajectoryWriter sim(path, scenario.spec, 1);
+    core::ClosedLoop loop(scenario.spec);
+    for (std::int64_t k = 0; k <= scenario.spec.step_count(); ++k) {
+      loop.compute_commands();
+      sim.write(k, loop.time_s(), loop.states(), loop.tau_applied(), loop.p_world_true(), loop.formation());
+      if (k < scenario.spec.step_count()) loop.advance();
+    }
+    sim.finish();
+  }
+  return read_file(path);
+}
+
+// The steps (first column: t) of a trajectory, in file order.
+std::vector<double> trajectory_times(const std::string& csv) {
+  std::vector<double> t;
+  std::istringstream in(csv);
+  std::string line;
+  std::getline(in, line);  // the header
+  while (std::getline(in, line)) t.push_back(std::stod(line.substr(0, line.find(','))));
+  return t;
+}
+
+// A plant that dies mid-run (its agents stalled at step 120, then the process gone: the driver
+// dropped with no outputs written) and a new one resumed from the checkpoint: the trajectory is
+// sim's, bit for bit, every step once, and the summary says where it resumed.
+TEST_F(PlantDriverTest, LockstepResumedFromItsCheckpointEqualsTheClosedLoopBitForBit) {
+  InProcessAgents agents(scenario_.spec);  // the agents live on through the plant's death
+  agents.silent_from = 120;
+  {
+    PlantDriver first(scenario_, options(false), agents);
+    first.start_checkpoint(42);
+    listen(first, agents);
+    ASSERT_TRUE(first.run([] { return false; }).has_value());  // stalls at step 120 and fails
+  }
+  ASSERT_TRUE(std::filesystem::exists(out_ + "/plant.journal"));
+  agents.silent_from.reset();
+  PlantDriver resumed(scenario_, options(false), agents);
+  resumed.resume_from(open_checkpoint(out_, scenario_, options(false)));
+  listen(resumed, agents);
+  resumed.prepare();
+  EXPECT_EQ(resumed.resume_step(), 120);
+  ASSERT_EQ(resumed.run([] { return false; }), std::nullopt);
+  EXPECT_EQ(resumed.write_outputs(0.0), armada::kExitNotConverged);
+  const std::string run = read_file(out_ + "/trajectory.csv");
+  EXPECT_EQ(run, sim_trajectory(scenario_, out_ + "/sim.csv"));  // exact: the same inputs replayed in order
+  const std::string summary = read_file(out_ + "/summary.json");
+  EXPECT_NE(summary.find("\"ticks\": \"201\""), std::string::npos) << summary;  // each step counted once
+  EXPECT_NE(summary.find("\"plant_resumes\""), std::string::npos) << summary;
+  EXPECT_NE(summary.find("\"step\": \"120\""), std::string::npos) << summary;
+  EXPECT_FALSE(std::filesystem::exists(out_ + "/plant.journal"));  // a complete run leaves nothing to resume
+}
+
+// A checkpoint of another run (here: another duration) is refused with what differs, and a
+// missing one says so; neither starts anything.
+TEST_F(PlantDriverTest, ACheckpointOfAnotherRunOrNoneIsRefusedNamingWhy) {
+  InProcessAgents agents(scenario_.spec);
+  {
+    PlantDriver first(scenario_, options(false), agents);
+    first.start_checkpoint(7);
+  }
+  io::LoadedScenario longer = scenario_;
+  longer.spec.duration_s = 0.3;
+  try {
+    (void)open_checkpoint(out_, longer, options(false));
+    FAIL() << "a checkpoint of a 0.2 s run resumed as a 0.3 s one";
+  } catch (const BadInput& e) {
+    EXPECT_NE(std::string(e.what()).find("is the checkpoint of another run (duration: "), std::string::npos) << e.what();
+  }
+  try {
+    (void)open_checkpoint(out_, scenario_, options(true));
+    FAIL() << "a lockstep checkpoint resumed in real time";
+  } catch (const BadInput& e) {
+    EXPECT_NE(std::string(e.what()).find("mode: lockstep in the checkpoint, realtime now"), std::string::npos)
+        << e.what();
+  }
+  std::filesystem::remove(out_ + "/plant.journal");
+  EXPECT_THROW((void)open_checkpoint(out_, scenario_, options(false)), BadInput);
+}
+
+// Real time: stopped at about step 120 (as by a kill), resumed, the run ends with every step in
+// its trajectory once, in order, and the resume in its summary.
+TEST_F(PlantDriverTest, RealtimeResumedFromItsCheckpointHoldsEveryStepOnce) {
+  InProcessAgents agents(scenario_.spec);
+  {
+    PlantDriver first(scenario_, options(true), agents);
+    first.start_checkpoint(42);
+    listen(first, agents);
+    ASSERT_TRUE(first.run([&] { return first.step() >= 120; }).has_value());
+  }
+  PlantDriver resumed(scenario_, options(true), agents);
+  resumed.resume_from(open_checkpoint(out_, scenario_, options(true)));
+  listen(resumed, agents);
+  resumed.prepare();
+  EXPECT_GE(resumed.resume_step(), 120);
+  ASSERT_EQ(resumed.run([] { return false; }), std::nullopt);
+  (void)resumed.write_outputs(0.0);
+  const std::vector<double> t = trajectory_times(read_file(out_ + "/trajectory.csv"));
+  ASSERT_EQ(t.size(), static_cast<std::size_t>(scenario_.spec.step_count() + 1));
+  for (std::size_t k = 0; k < t.size(); ++k) {
+    // The file prints t to 1e-6 s, exact for k ms; a duplicate or a gap is off by a whole period.
+    EXPECT_NEAR(t[k], scenario_.spec.time_of_step(static_cast<std::int64_t>(k)), 1e-9) << "row " << k;
+  }
+  const std::string summary = read_file(out_ + "/summary.json");
+  EXPECT_NE(summary.find("\"ticks\": \"201\""), std::string::npos) << summary;
+  EXPECT_NE(summary.find("\"plant_resumes\""), std::string::npos) << summary;
+}
+
 TEST(TickClock, DeadlinesAreAbsoluteAndAnOverrunReanchorsInsteadOfBursting) {
   using std::chrono::microseconds;
   const SteadyClock::time_point start{};

@@ -223,7 +223,8 @@ void keep_scenario_copy(const std::string& out_dir, const std::string& scenario_
 
 void clear_earlier_outputs(const std::string& out_dir) {
   std::error_code ignored;
-  for (const char* name : {"summary.json", "record.mcap", "record.mcap.partial"}) {
+  // plant.journal: a plant started again must not resume an earlier run from it.
+  for (const char* name : {"summary.json", "record.mcap", "record.mcap.partial", "plant.journal"}) {
     std::filesystem::remove(out_dir + "/" + name, ignored);
   }
   // Only a directory armada report made: a user's own report/ is left alone.

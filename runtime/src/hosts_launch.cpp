@@ -243,28 +243,34 @@ std::vector<ChildPlan> plan_remote_children(const RunOptions& o, const core::Sys
                            .profile = {}};
     for (ChildPlan& plan : plan_children(remote_options, spec, layout)) {
       if (!contains(host.processes, plan.name)) continue;
-      std::vector<std::string> remote = {host.bin_dir + "/armada", "tether", "--grace", kTetherGrace, "--cd",
-                                         host.workdir};
-      std::string uri = "CYCLONEDDS_URI=file://" + host.workdir + "/cyclonedds.xml";
-      if (secured) uri += ",file://" + host.workdir + "/security/" + identity_of(plan.name) + ".xml";
-      remote.insert(remote.end(), {"--env", uri});
-      for (const std::string& e : plan.spec.env) remote.insert(remote.end(), {"--env", e});
-      remote.push_back("--");
-      remote.push_back(plan.spec.binary);
-      remote.insert(remote.end(), plan.spec.args.begin(), plan.spec.args.end());
+      // ssh → armada tether → the process, on its host.
+      const auto over_ssh = [&](const ChildSpec& local) {
+        std::vector<std::string> remote = {host.bin_dir + "/armada", "tether", "--grace", kTetherGrace, "--cd",
+                                           host.workdir};
+        std::string uri = "CYCLONEDDS_URI=file://" + host.workdir + "/cyclonedds.xml";
+        if (secured) uri += ",file://" + host.workdir + "/security/" + identity_of(plan.name) + ".xml";
+        remote.insert(remote.end(), {"--env", uri});
+        for (const std::string& e : local.env) remote.insert(remote.end(), {"--env", e});
+        remote.push_back("--");
+        remote.push_back(local.binary);
+        remote.insert(remote.end(), local.args.begin(), local.args.end());
+        return ChildSpec{.binary = ssh_binary(),
+                         .args = ssh_arguments(*host.entry, shell_command(remote),
+                                               {.control_dir = control_dir, .open_master = false}),
+                         .env = {},
+                         .log_path = local.log_path,
+                         .append_log = false,
+                         .stdin_path = {},
+                         .control_socket = true,
+                         .stdout_path = {},
+                         .own_process_group = true};
+      };
       planned.insert(plan.name);
       plans.push_back(ChildPlan{.name = plan.name,
-                                .spec = {.binary = ssh_binary(),
-                                         .args = ssh_arguments(*host.entry, shell_command(remote),
-                                                               {.control_dir = control_dir, .open_master = false}),
-                                         .env = {},
-                                         .log_path = plan.spec.log_path,
-                                         .append_log = false,
-                                         .stdin_path = {},
-                                         .control_socket = true,
-                                         .stdout_path = {},
-                                         .own_process_group = true},
-                                .host = host.entry->name});
+                                .spec = over_ssh(plan.spec),
+                                .host = host.entry->name,
+                                .restart_spec = plan.restart_spec ? std::optional(over_ssh(*plan.restart_spec))
+                                                                  : std::nullopt});
     }
   }
   if (o.view) {

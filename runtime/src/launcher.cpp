@@ -65,6 +65,9 @@ void add_run_options(CLI::App& run, RunOptions& o) {
   CLI::Option* respawn = run.add_flag(
       "--respawn", o.respawn,
       "Start a process other than the plant again when it ends before the run does (docs/operations.md)");
+  run.add_flag("--no-checkpoint", o.no_checkpoint,
+               "The plant writes no checkpoint (OUT/plant.journal), so --respawn does not start it again; only to "
+               "measure what the checkpoint costs");
   run.add_option("--respawn-delay", o.respawn_delay_s, "With --respawn: seconds before a start again")
       ->capture_default_str()->check(number_in(0, 60))->needs(respawn);
   run.add_option("--respawn-limit", o.respawn_limit,
@@ -161,7 +164,8 @@ std::vector<ChildPlan> plan_children(const RunOptions& o, const core::SystemSpec
                               .control_socket = false,
                               .stdout_path = {},
                               .own_process_group = true},
-                     .host = {}};
+                     .host = {},
+                     .restart_spec = std::nullopt};
   };
   // Every child's credentials first: a missing one is refused before anything starts.
   const auto env_of = [&](const std::string& identity) {
@@ -198,8 +202,14 @@ std::vector<ChildPlan> plan_children(const RunOptions& o, const core::SystemSpec
   }
   append(plant, options::kDuration.arg(o.duration_s));
   append(plant, options::kCommandDeadline.arg(o.command_deadline_fraction));
+  if (o.no_checkpoint) plant.push_back("--no-checkpoint");
   append(agent, options::kNeighbourWait.arg(o.neighbour_wait_s));
-  plans.push_back(child("plant", "armada-plant", "plant", with(plant), plant_env));
+  ChildPlan& plant_plan = plans.emplace_back(child("plant", "armada-plant", "plant", with(plant), plant_env));
+  if (!o.no_checkpoint) {
+    // Started again (--respawn), it goes on from its checkpoint in the run's directory.
+    plant_plan.restart_spec = plant_plan.spec;
+    append(plant_plan.restart_spec->args, {"--resume", layout.out_dir});
+  }
 
   for (std::size_t i = 0; i < spec.arms.size(); ++i) {
     const std::string id = std::to_string(spec.arms[i].id);
@@ -216,7 +226,10 @@ Supervisor::~Supervisor() { stop_all(kStopGraceOnExit); }
 
 Child& Supervisor::spawn(ChildPlan plan) {
   Child& child = children_.emplace_back(
-      Child{.name = std::move(plan.name), .spec = std::move(plan.spec), .host = std::move(plan.host)});
+      Child{.name = std::move(plan.name),
+            .spec = std::move(plan.spec),
+            .host = std::move(plan.host),
+            .restart_spec = std::move(plan.restart_spec)});
   child.pid = start_child(child.spec, &child.control_fd);
   child.running = true;
   return child;
@@ -225,7 +238,7 @@ Child& Supervisor::spawn(ChildPlan plan) {
 void Supervisor::restart(Child& child) {
   child.killed_by_fault = false;
   child.connection_lost = false;
-  ChildSpec again = child.spec;
+  ChildSpec again = child.restart_spec ? *child.restart_spec : child.spec;
   again.append_log = true;
   child.pid = start_child(again, &child.control_fd);
   child.running = true;
@@ -547,7 +560,10 @@ SupervisionEnd supervise(Supervisor& supervisor, const SupervisionHooks& hooks) 
     if (hooks.on_death) hooks.on_death(*c, cause);
     due.push_back({.name = c->name, .at = SteadyClock::now() + hooks.respawn.delay});
   };
-  const auto respawns = [&](const Child* c) { return hooks.respawn.enabled && c->name != "plant"; };
+  // The plant only with its checkpoint to resume from (not under --no-checkpoint).
+  const auto respawns = [&](const Child* c) {
+    return hooks.respawn.enabled && (c->name != "plant" || c->restart_spec.has_value());
+  };
   while (supervisor.any_running() || (!due.empty() && plant_code < 0)) {
     if (hooks.before_wait) hooks.before_wait();
     if (const int sig = supervisor.wait_event(hooks.poll); sig != 0) {

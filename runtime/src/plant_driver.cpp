@@ -1,6 +1,9 @@
 #include "armada/runtime/plant_driver.hpp"
 
+#include <sys/stat.h>
+
 #include <algorithm>
+#include <array>
 #include <filesystem>
 #include <thread>
 
@@ -9,6 +12,9 @@
 
 #include "armada/dds/dds.hpp"
 #include "armada/io/exit_codes.hpp"
+
+#include <google/protobuf/io/coded_stream.h>
+#include <google/protobuf/io/zero_copy_stream_impl_lite.h>
 
 namespace armada::runtime {
 
@@ -20,6 +26,26 @@ constexpr std::chrono::milliseconds kHousekeepingPeriod{100};
 constexpr std::int64_t kRealtimeHousekeepingMask = 0x3f;
 
 spdlog::logger& log() { return *spdlog::default_logger_raw(); }
+
+// A replayed step says nothing: it was said when it happened (a logger with no sink).
+spdlog::logger& silent() {
+  static spdlog::logger quiet("replay");
+  return quiet;
+}
+
+// The reasons a command is refused before the core, by their index in the checkpoint.
+constexpr std::array<const char*, 2> kJournaledReasons = {kForeignWriter, kWrongId};
+
+std::uint8_t reason_index(const char* reason) {
+  for (std::size_t i = 0; i < kJournaledReasons.size(); ++i) {
+    if (std::string_view(kJournaledReasons[i]) == reason) return static_cast<std::uint8_t>(i);
+  }
+  throw std::logic_error(std::string("a refusal the checkpoint has no index for: ") + reason);
+}
+
+std::string bits(double v) { return fmt::format("{:a}", v); }  // exact, as the step depends on the bits
+
+std::int64_t realtime_ns() { return dds::now_realtime_ns(); }
 
 SteadyClock::duration seconds(double s) {
   return std::chrono::duration_cast<SteadyClock::duration>(std::chrono::duration<double>(s));
@@ -87,6 +113,40 @@ void fill_timing(const PlantTiming& t, record::TimingSummary* out) {
   rtt->set_max_us(t.round_trip_us->max());
 }
 
+std::map<std::string, std::string> plant_fingerprint(const io::LoadedScenario& scenario,
+                                                    const PlantDriverOptions& options) {
+  std::string scenario_bytes;
+  google::protobuf::io::StringOutputStream stream(&scenario_bytes);
+  {
+    google::protobuf::io::CodedOutputStream coded(&stream);
+    coded.SetSerializationDeterministic(true);
+    scenario.proto.SerializeToCodedStream(&coded);
+  }
+  std::uint64_t digest = 1469598103934665603ull;  // FNV-1a, as core/digest.hpp
+  for (const char c : scenario_bytes) {
+    digest ^= static_cast<unsigned char>(c);
+    digest *= 1099511628211ull;
+  }
+  return {{"scenario", fmt::format("{:016x}", digest)},
+          {"seed", std::to_string(scenario.seed)},
+          {"duration", bits(scenario.spec.duration_s)},
+          {"mode", options.mode_name},
+          {"late policy", options.late_policy == core::LatePolicy::kHold ? "hold" : "zero"},
+          {"command deadline", bits(options.command_deadline_fraction)},
+          {"csv every", std::to_string(options.csv_every)}};
+}
+
+std::unique_ptr<io::JournalReader> open_checkpoint(const std::string& out_dir, const io::LoadedScenario& scenario,
+                                                   const PlantDriverOptions& options) {
+  auto reader = std::make_unique<io::JournalReader>(out_dir + "/" + io::kPlantJournalName);
+  const std::string differs = io::fingerprint_mismatch(reader->header().fingerprint, plant_fingerprint(scenario, options));
+  if (!differs.empty()) {
+    throw BadInput(out_dir + "/" + io::kPlantJournalName + " is the checkpoint of another run (" + differs +
+                   "): resume with what that run was started with");
+  }
+  return reader;
+}
+
 PlantDriver::PlantDriver(const io::LoadedScenario& scenario, PlantDriverOptions options, PlantPorts& ports)
     : scenario_(scenario),
       spec_(scenario.spec),
@@ -137,35 +197,60 @@ void PlantDriver::start_listening() {
 
 void PlantDriver::receive_locked(std::size_t i, const armada_wire_TorqueCommand& c, bool from_owner) {
   if (!from_owner) {
-    rejections_.count(kForeignWriter,
-                      fmt::format("command on arm {}'s topic (step {}) from a writer not of agent {}", ids_[i], c.step,
-                                  ids_[i]),
-                      log());
+    reject_locked(kForeignWriter,
+                  fmt::format("command on arm {}'s topic (step {}) from a writer not of agent {}", ids_[i], c.step,
+                              ids_[i]),
+                  log());
     return;
   }
   if (const char* reason = check(c, ids_[i])) {
-    rejections_.count(reason, fmt::format("command for arm {} step {} claiming arm {}", ids_[i], c.step, c.arm_id),
-                      log());
+    reject_locked(reason, fmt::format("command for arm {} step {} claiming arm {}", ids_[i], c.step, c.arm_id), log());
     return;
   }
-  const core::CommandOutcome outcome =
-      core_.receive_command(i, static_cast<std::int64_t>(c.step), torque_from_wire(c), steady_now_ns());
+  // Late answers count in the latency too: leaving them out would flatter the tail.
+  const double round_trip_us = static_cast<double>(dds::now_realtime_ns() - c.state_stamp_ns) * 1e-3;
+  take_command_locked(i, static_cast<std::int64_t>(c.step), torque_from_wire(c), now_ns(), round_trip_us, log());
+}
+
+void PlantDriver::reject_locked(const char* reason, const std::string& detail, spdlog::logger& to) {
+  if (journal_ && !replaying_) {
+    io::JournalEntry e;
+    e.kind = io::JournalEntry::Kind::kRejected;
+    e.reason = reason_index(reason);
+    journal_->add(e);
+  }
+  rejections_.count(reason, detail, to);
+}
+
+void PlantDriver::take_command_locked(std::size_t i, std::int64_t step, const core::Vec2& tau, std::int64_t now,
+                                      double round_trip_us, spdlog::logger& to) {
+  if (journal_ && !replaying_) {
+    io::JournalEntry e;
+    e.kind = io::JournalEntry::Kind::kCommand;
+    e.arm = static_cast<std::uint32_t>(i);
+    e.step = step;
+    e.tau[0] = tau[0];
+    e.tau[1] = tau[1];
+    e.now_ns = now;
+    e.round_trip_us = round_trip_us;
+    journal_->add(e);
+  }
+  const core::CommandOutcome outcome = core_.receive_command(i, step, tau, now);
   if (core::used(outcome)) {
-    // Late answers count in the latency too: leaving them out would flatter the tail.
-    round_trip_us_.add(static_cast<double>(dds::now_realtime_ns() - c.state_stamp_ns) * 1e-3);
+    round_trip_us_.add(round_trip_us);
     return;
   }
   if (outcome == core::CommandOutcome::kRepeat) return;  // nothing to say, so nothing formatted
-  const std::string what = fmt::format("command for arm {} step {}", c.arm_id, c.step);
+  const std::string what = fmt::format("command for arm {} step {}", ids_[i], step);
   switch (outcome) {
     case core::CommandOutcome::kNonFinite:
-      rejections_.count(kNonFinite, what + fmt::format(" tau = ({}, {}) N m", c.tau_nm[0], c.tau_nm[1]), log());
+      rejections_.count(kNonFinite, what + fmt::format(" tau = ({}, {}) N m", tau[0], tau[1]), to);
       break;
     case core::CommandOutcome::kStepAhead:
-      rejections_.count(kStepAhead, what + fmt::format(" while the plant is at step {}", core_.step()), log());
+      rejections_.count(kStepAhead, what + fmt::format(" while the plant is at step {}", core_.step()), to);
       break;
     default:
-      rejections_.count(kStepBackwards, what, log());
+      rejections_.count(kStepBackwards, what, to);
       break;
   }
 }
@@ -222,29 +307,35 @@ void PlantDriver::continue_lockstep() {
 }
 
 // Begins step k (under the lock, so no command of it can be counted against step k − 1), then
-// sends every arm's state.
+// sends every arm's state (not while the checkpoint is replayed: those went out long ago).
 void PlantDriver::start_step(std::int64_t k) {
   {
     const std::lock_guard lock(mutex_);
     core_.begin_step(k);
   }
   step_ = static_cast<std::uint64_t>(k);
-  ports_.send_states(k, spec_.time_of_step(k), core_.states());  // states: written by this thread only
+  if (!replaying_) ports_.send_states(k, spec_.time_of_step(k), core_.states());  // states: this thread's only
 }
 
 // Decides step k's torques and integrates unless it is the last step; what step k was is kept
 // for record_step, so that lockstep can send the next states before writing this step down.
-void PlantDriver::finish_step(std::int64_t k, bool integrate_after) {
+// The step's batch goes into the checkpoint here, before the next states go out: a plant that
+// dies after sending them resumes at the step they belong to.
+void PlantDriver::finish_step(std::int64_t k, bool integrate_after, bool overrun) {
   const std::lock_guard lock(mutex_);
   events_.clear();
-  core_.apply(steady_now_ns(), &events_);
+  const std::int64_t apply_ns = replaying_ ? replay_apply_ns_ : now_ns();
+  core_.apply(apply_ns, &events_);
   const double t = spec_.time_of_step(k);
-  for (const core::PlantEvent& e : events_) {
-    const std::string line = describe(e, ids_[e.arm], t, core_.step(), spec_.faults.watchdog);
-    if (e.kind == core::PlantEvent::Kind::kWatchdogReleased) {
-      spdlog::info("{}", line);
-    } else {
-      spdlog::warn("{}", line);
+  if (!replaying_) {
+    if (journal_) journal_->apply(apply_ns, overrun);
+    for (const core::PlantEvent& e : events_) {
+      const std::string line = describe(e, ids_[e.arm], t, core_.step(), spec_.faults.watchdog);
+      if (e.kind == core::PlantEvent::Kind::kWatchdogReleased) {
+        spdlog::info("{}", line);
+      } else {
+        spdlog::warn("{}", line);
+      }
     }
   }
   finished_.step = k;
@@ -253,9 +344,10 @@ void PlantDriver::finish_step(std::int64_t k, bool integrate_after) {
   finished_.tau_applied = core_.tau_applied();
   core_.p_world(finished_.p_world);
   finished_.revision = core::revision_at(revisions_, t).revision;
-  ports_.progress(static_cast<std::uint64_t>(k), finished_.revision);
+  if (!replaying_) ports_.progress(static_cast<std::uint64_t>(k), finished_.revision);
   if (integrate_after) core_.advance();
   ++ticks_;
+  if (overrun) ++overruns_;
 }
 
 // The monitor's observation and the trajectory row of the step finish_step last finished, with
@@ -282,8 +374,105 @@ void PlantDriver::prepare_outputs() {
   trajectory_ = std::make_unique<io::TrajectoryWriter>(options_.out_dir + "/trajectory.csv", spec_, options_.csv_every);
 }
 
+void PlantDriver::prepare() {
+  if (prepared_) return;
+  prepared_ = true;
+  prepare_outputs();
+  if (resume_) replay_checkpoint();
+}
+
+void PlantDriver::start_checkpoint(std::uint64_t run_nonce) {
+  options_.run_nonce = run_nonce;
+  if (!options_.checkpoint) return;
+  io::ensure_directory(options_.out_dir);
+  journal_ = io::JournalWriter::create(options_.out_dir + "/" + io::kPlantJournalName,
+                                       {.run_nonce = run_nonce,
+                                        .started_realtime_ns = realtime_ns(),
+                                        .fingerprint = plant_fingerprint(scenario_, options_)});
+}
+
+// Rebuilds the run up to the checkpoint's last whole step by handing the core, the monitor and
+// the trajectory what they were handed then, in the same order: the same bits, as the step is
+// deterministic given its inputs. Then the checkpoint goes on from there.
+void PlantDriver::replay_checkpoint() {
+  const auto replay_started = SteadyClock::now();
+  const std::string path = options_.out_dir + "/" + io::kPlantJournalName;
+  // How long no plant stepped: since the checkpoint's last write, its last step.
+  struct stat st {};
+  const std::int64_t last_write_ns =
+      ::stat(path.c_str(), &st) == 0 ? st.st_mtim.tv_sec * 1'000'000'000LL + st.st_mtim.tv_nsec : realtime_ns();
+  const std::int64_t last_step = spec_.step_count();
+  replaying_ = true;
+  std::vector<io::JournalEntry> batch;
+  std::int64_t k = 0;
+  std::int64_t last_apply_ns = 0;
+  start_step(0);
+  while (k <= last_step && resume_->next(batch)) {
+    for (const io::JournalEntry& e : batch) {
+      const std::lock_guard lock(mutex_);
+      switch (e.kind) {
+        case io::JournalEntry::Kind::kCommand:
+          if (e.arm >= ids_.size()) throw BadInput(path + ": a command for an arm this scenario does not have");
+          take_command_locked(e.arm, e.step, core::Vec2(e.tau[0], e.tau[1]), e.now_ns, e.round_trip_us, silent());
+          break;
+        case io::JournalEntry::Kind::kRefresh:
+          core_.refresh(e.now_ns);
+          break;
+        case io::JournalEntry::Kind::kRejected:
+          if (e.reason >= kJournaledReasons.size()) throw BadInput(path + ": a refusal of an unknown reason");
+          rejections_.count(kJournaledReasons[e.reason], "", silent());
+          break;
+        case io::JournalEntry::Kind::kResumed: {
+          record::PlantResume& r = resumes_.emplace_back();
+          r.set_step(static_cast<std::uint64_t>(e.step));
+          r.set_t_s(spec_.time_of_step(e.step));
+          r.set_down_s(static_cast<double>(e.down_ns) * 1e-9);
+          break;
+        }
+        case io::JournalEntry::Kind::kApply:
+          replay_apply_ns_ = last_apply_ns = e.now_ns;
+          break;
+      }
+    }
+    finish_step(k, k < last_step, batch.back().overrun);
+    record_step();
+    ++k;
+    if (k <= last_step) start_step(k);
+  }
+  replaying_ = false;
+  resumed_at_ = k;
+  step_ = static_cast<std::uint64_t>(k);
+  const io::JournalHeader header = resume_->header();
+  const std::uint64_t valid = resume_->valid_bytes();
+  const bool torn = resume_->torn();
+  resume_.reset();
+  options_.run_nonce = header.run_nonce;
+  // The run's clock goes on one period after the last step taken: what was in flight on an
+  // emulated link arrives as long after that as it would have.
+  const auto period_ns = static_cast<std::int64_t>(std::llround(spec_.control_period_s * 1e9));
+  clock_shift_ns_ = k == 0 ? 0 : steady_now_ns() - (last_apply_ns + period_ns);
+  earlier_wall_s_ = static_cast<double>(realtime_ns() - header.started_realtime_ns) * 1e-9;
+  const std::int64_t down_ns = std::max<std::int64_t>(0, realtime_ns() - last_write_ns);
+  journal_ = io::JournalWriter::append(path, valid);
+  io::JournalEntry resumed;
+  resumed.kind = io::JournalEntry::Kind::kResumed;
+  resumed.step = k;
+  resumed.down_ns = down_ns;
+  journal_->add(resumed);  // into the next step's batch: it is there once that step is
+  record::PlantResume& r = resumes_.emplace_back();
+  r.set_step(static_cast<std::uint64_t>(k));
+  r.set_t_s(spec_.time_of_step(k));
+  r.set_down_s(static_cast<double>(down_ns) * 1e-9);
+  r.set_replay_s(std::chrono::duration<double>(SteadyClock::now() - replay_started).count());
+  r.set_torn(torn);
+  spdlog::warn("resumed from {} at step {} (t = {:.3f} s) after {:.2f} s without a plant; {} steps replayed in {:.3f} s{}",
+               path, k, spec_.time_of_step(k), r.down_s(), k, r.replay_s(),
+               torn ? "; its last batch was torn (a crash mid-write) and was cut" : "");
+}
+
 std::optional<std::string> PlantDriver::run(const std::function<bool()>& stop) {
   try {
+    prepare();
     return options_.realtime ? run_realtime(stop) : run_lockstep(stop);
   } catch (const std::exception& e) {
     return std::string(e.what());  // e.g. trajectory.csv could not be written
@@ -293,14 +482,16 @@ std::optional<std::string> PlantDriver::run(const std::function<bool()>& stop) {
 // The steps run on the delivering thread (continue_lockstep); this thread starts step 0, then
 // looks after status and the formation, and fails the run when a step's commands do not come.
 std::optional<std::string> PlantDriver::run_lockstep(const std::function<bool()>& stop) {
-  prepare_outputs();
   {
     const std::lock_guard lock(mutex_);
     lockstep_.last_step = spec_.step_count();
     lockstep_.running = true;
+    if (resumed_at_ > lockstep_.last_step) return std::nullopt;  // it died writing its outputs
   }
-  start_step(0);
-  ports_.take_pending();  // all of step 0 may be in already
+  // Resumed: the step the checkpoint ends at, whose commands are in the agents' writers
+  // (durable) if they answered it already.
+  start_step(resumed_at_);
+  ports_.take_pending();  // all of the step may be in already
   const auto step_timeout = std::chrono::duration<double>(options_.step_timeout_s);
   std::int64_t watched_step = -1;
   auto watched_since = SteadyClock::now();
@@ -364,22 +555,31 @@ std::string PlantDriver::missing_commands_message(std::int64_t k) const {
 }
 
 std::optional<std::string> PlantDriver::run_realtime(const std::function<bool()>& stop) {
-  prepare_outputs();
   const std::int64_t steps = spec_.step_count();
-  // Step 0 waits for every agent, so first-call costs (page faults, first allocations) do not
-  // count as late commands; the clock starts when the last one is in.
-  start_step(0);
-  ports_.take_pending();  // what came before the run began
-  if (auto failure = collect_all_commands(0, stop)) return failure;
-  TickClock clock(seconds(spec_.control_period_s), options_.command_deadline_fraction, SteadyClock::now());
-  finish_step(0, steps > 0);
-  record_step();
-  for (std::int64_t k = 1; k <= steps; ++k) {
+  if (resumed_at_ > steps) return std::nullopt;  // it died writing its outputs
+  const auto period = seconds(spec_.control_period_s);
+  std::int64_t first = resumed_at_;
+  std::optional<TickClock> clock;
+  if (first == 0) {
+    // Step 0 waits for every agent, so first-call costs (page faults, first allocations) do not
+    // count as late commands; the clock starts when the last one is in.
+    start_step(0);
+    ports_.take_pending();  // what came before the run began
+    if (auto failure = collect_all_commands(0, stop)) return failure;
+    clock.emplace(period, options_.command_deadline_fraction, SteadyClock::now());
+    finish_step(0, steps > 0);
+    record_step();
+    first = 1;
+  } else {
+    // Resumed: the clock is anchored again so that the step resumed at is due now.
+    clock.emplace(period, options_.command_deadline_fraction, SteadyClock::now() - first * period);
+  }
+  for (std::int64_t k = first; k <= steps; ++k) {
     if (stop()) return "stopped by signal at step " + std::to_string(k);
-    std::this_thread::sleep_until(clock.due(k));
-    (void)clock.woke(k, SteadyClock::now());
+    std::this_thread::sleep_until(clock->due(k));
+    const bool overrun = clock->woke(k, SteadyClock::now());
     start_step(k);
-    const auto command_deadline = clock.command_deadline(k);
+    const auto command_deadline = clock->command_deadline(k);
     {
       std::unique_lock lock(mutex_);
       while (!core_.all_fresh()) {
@@ -388,20 +588,26 @@ std::optional<std::string> PlantDriver::run_realtime(const std::function<bool()>
         auto wake = command_deadline;
         if (const auto next = core_.next_arrival()) {
           // An emulated delay falls due: wake then to count the command delivered.
-          wake = std::min(wake, now + std::chrono::nanoseconds(std::max<std::int64_t>(0, *next - steady_now_ns())));
+          wake = std::min(wake, now + std::chrono::nanoseconds(std::max<std::int64_t>(0, *next - now_ns())));
         }
         step_ready_.wait_until(lock, wake);
-        core_.refresh(steady_now_ns());
+        const std::int64_t refreshed_ns = now_ns();
+        if (journal_) {
+          io::JournalEntry e;
+          e.kind = io::JournalEntry::Kind::kRefresh;
+          e.now_ns = refreshed_ns;
+          journal_->add(e);
+        }
+        core_.refresh(refreshed_ns);
       }
     }
-    finish_step(k, k < steps);
+    finish_step(k, k < steps, overrun);
     record_step();
     if ((k & kRealtimeHousekeepingMask) == 0) {
       const std::lock_guard lock(mutex_);
       housekeeping_locked();
     }
   }
-  overruns_ = clock.overruns();
   return std::nullopt;
 }
 
@@ -416,6 +622,8 @@ int PlantDriver::write_outputs(double wall_time_s) {
   with_links.watchdog = core_.watchdog_stats();
   record::RunSummary summary = io::make_summary(scenario_, with_links, "run");
   rejections_.add_to(summary.mutable_rejections());
+  for (const record::PlantResume& r : resumes_) *summary.add_plant_resumes() = r;
+  wall_time_s += earlier_wall_s_;
   fill_timing({.mode_name = options_.mode_name,
                .ticks = ticks_,
                .overruns = overruns_,
@@ -426,6 +634,8 @@ int PlantDriver::write_outputs(double wall_time_s) {
                .round_trip_us = &round_trip_us_},
               summary.mutable_timing());
   io::write_text_file(options_.out_dir + "/summary.json", io::to_json(summary));
+  if (journal_) journal_->remove();  // the run is complete: nothing to resume
+  journal_.reset();
   spdlog::info("done: {} steps in {:.2f} s wall; {}", ticks_, wall_time_s, summary.converged() ? "converged" : "NOT converged");
   return summary.converged() ? kExitOk : kExitNotConverged;
 }

@@ -29,11 +29,12 @@ bool local_process_gone(const armada_wire_Status& s) {
 }
 }  // namespace
 
-Identity make_identity(std::uint32_t role, std::uint32_t arm_id) {
-  std::random_device rd;
-  const std::uint64_t nonce = (static_cast<std::uint64_t>(rd()) << 32) ^ rd() ^
-                              static_cast<std::uint64_t>(::getpid());
-  return Identity{role, arm_id, nonce, dds::now_realtime_ns()};
+Identity make_identity(std::uint32_t role, std::uint32_t arm_id, std::optional<std::uint64_t> nonce) {
+  if (!nonce) {
+    std::random_device rd;
+    nonce = (static_cast<std::uint64_t>(rd()) << 32) ^ rd() ^ static_cast<std::uint64_t>(::getpid());
+  }
+  return Identity{role, arm_id, *nonce, dds::now_realtime_ns()};
 }
 
 const char* role_label(std::uint32_t role) {

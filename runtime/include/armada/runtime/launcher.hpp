@@ -46,11 +46,13 @@ struct RunOptions {
   bool record = false;       // an armada-recorder writes OUT/record.mcap; the plant waits for it
   bool view = false;         // an armada-view serves the live view on 127.0.0.1:view_port
   int view_port = 8765;
-  // Supervision (--respawn): a process other than the plant that ends before the run does is
-  // started again after respawn_delay_s, at most respawn_limit times in respawn_window_s
-  // (systemd's StartLimitBurst=5 in StartLimitIntervalSec=10 s, with its RestartSec of 100 ms);
-  // past that the run ends, exit 3, naming the process and its deaths.
+  // Supervision (--respawn): a process that ends before the run does is started again after
+  // respawn_delay_s, at most respawn_limit times in respawn_window_s (systemd's StartLimitBurst=5
+  // in StartLimitIntervalSec=10 s, with its RestartSec of 100 ms); past that the run ends, exit 3,
+  // naming the process and its deaths. The plant resumes from its checkpoint (OUT/plant.journal),
+  // which no_checkpoint turns off (and with it the plant's respawn).
   bool respawn = false;
+  bool no_checkpoint = false;
   double respawn_delay_s = 0.1;
   int respawn_limit = 5;
   double respawn_window_s = 10.0;
@@ -91,6 +93,9 @@ struct ChildPlan {
   std::string name;  // "plant", "coordinator", "agent 3", "recorder", "view"
   ChildSpec spec;
   std::string host;  // armada run --hosts: the host it runs on, through ssh and armada tether; empty: here
+  // How it is started again, when that differs from the first start: the plant resumes from its
+  // checkpoint (--resume OUT). Without one, a plant is not started again.
+  std::optional<ChildSpec> restart_spec = std::nullopt;
 };
 
 // Every child in start order: the observers first, so they hear the others from the start (the
@@ -108,6 +113,7 @@ struct Child {
   std::string name;
   ChildSpec spec;
   std::string host;  // empty: a process of this host; else pid is its ssh client's
+  std::optional<ChildSpec> restart_spec = std::nullopt;  // ChildPlan's
   pid_t pid = -1;
   bool running = false;
   bool killed_by_fault = false;  // its end is expected, not a failure

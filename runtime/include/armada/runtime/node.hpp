@@ -11,7 +11,9 @@
 namespace armada::runtime {
 
 struct Node {
-  Node(int domain_id, std::uint32_t role, std::uint32_t arm_id, dds::ShutdownSignal& shutdown);
+  // `nonce`: make_identity's.
+  Node(int domain_id, std::uint32_t role, std::uint32_t arm_id, dds::ShutdownSignal& shutdown,
+       std::optional<std::uint64_t> nonce = std::nullopt);
 
   // Takes what arrived on the status topic and sends a heartbeat when one is due.
   void pump_status();

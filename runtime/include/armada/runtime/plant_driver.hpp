@@ -18,6 +18,7 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -25,6 +26,7 @@
 #include "armada/core/monitor.hpp"
 #include "armada/core/plant_core.hpp"
 #include "armada/core/sample_summary.hpp"
+#include "armada/io/plant_journal.hpp"
 #include "armada/io/record.hpp"
 #include "armada/runtime/adapters.hpp"
 #include "armada/runtime/rejections.hpp"
@@ -85,7 +87,21 @@ struct PlantDriverOptions {
   core::LatePolicy late_policy = core::LatePolicy::kZero;
   std::string out_dir = "out";
   int csv_every = 1;
+  // OUT/plant.journal, the plant's checkpoint (io/plant_journal.hpp): written every step unless
+  // false; run_nonce is the run's identity written into it.
+  bool checkpoint = true;
+  std::uint64_t run_nonce = 0;
 };
+
+// What a resumed run must share with the run that wrote the checkpoint: the scenario (its
+// every value and the seed), the duration, the mode and the plant's options that decide a step.
+[[nodiscard]] std::map<std::string, std::string> plant_fingerprint(const io::LoadedScenario& scenario,
+                                                                   const PlantDriverOptions& options);
+// Opens OUT/plant.journal to resume from: BadInput when it is missing, damaged at its head, or
+// of another run (naming what differs).
+[[nodiscard]] std::unique_ptr<io::JournalReader> open_checkpoint(const std::string& out_dir,
+                                                                 const io::LoadedScenario& scenario,
+                                                                 const PlantDriverOptions& options);
 
 // What the driver needs from its transport. send_states is called from the step thread or
 // (lockstep) from the thread that delivered a step's last command; progress and housekeeping
@@ -111,6 +127,19 @@ class PlantDriver {
   void offer_revision(const WireRevision& revision);
   // Every revision announced is accepted and names only arms this plant simulates.
   [[nodiscard]] bool formation_complete() const;
+
+  // Resumes from a checkpoint (open_checkpoint) instead of step 0: prepare() replays it.
+  void resume_from(std::unique_ptr<io::JournalReader> checkpoint) { resume_ = std::move(checkpoint); }
+  // A fresh run: its checkpoint begins now, named by the run's nonce (the plant's status nonce),
+  // so that a plant that dies even before its first step resumes (at step 0) and does not find an
+  // earlier run's. Throws when it cannot be written. Nothing under options.checkpoint false.
+  void start_checkpoint(std::uint64_t run_nonce);
+  // Opens the outputs and, when resuming, replays the checkpoint through the step (the formation
+  // must be complete: the trajectory's rows name it). Before start_listening(); run() calls it
+  // if the process did not.
+  void prepare();
+  // The step a resumed run goes on from (0 when not resumed).
+  [[nodiscard]] std::int64_t resume_step() const { return resumed_at_; }
 
   // From here on commands are taken; before, they stay in the readers for the first step.
   void start_listening();
@@ -143,11 +172,19 @@ class PlantDriver {
 
  private:
   void receive_locked(std::size_t arm, const armada_wire_TorqueCommand& c, bool from_owner);
+  // A command past the plant's own checks, into the core; journaled (unless replayed).
+  void take_command_locked(std::size_t arm, std::int64_t step, const core::Vec2& tau, std::int64_t now_ns,
+                           double round_trip_us, spdlog::logger& log);
+  void reject_locked(const char* reason, const std::string& detail, spdlog::logger& log);
+  void replay_checkpoint();
+  // The core's clock: steady ns, shifted on resume so that the run's time goes on from the
+  // checkpoint's last step (emulated delays in flight keep their meaning).
+  [[nodiscard]] std::int64_t now_ns() const { return steady_now_ns() - clock_shift_ns_; }
   void decide_locked(bool& step_here, bool& wake);
   void after_commands(bool step_here, bool wake);
   void continue_lockstep();
   void start_step(std::int64_t k);
-  void finish_step(std::int64_t k, bool integrate_after);
+  void finish_step(std::int64_t k, bool integrate_after, bool overrun = false);
   void record_step();
   void housekeeping_locked();
   void offer_revision_locked(const WireRevision& revision);
@@ -194,6 +231,16 @@ class PlantDriver {
   std::unique_ptr<core::RunMonitor> monitor_;
   std::unique_ptr<io::TrajectoryWriter> trajectory_;
   std::uint64_t step_ = 0;
+  // The checkpoint: written as steps complete; read back once when resuming.
+  std::optional<io::JournalWriter> journal_;
+  std::unique_ptr<io::JournalReader> resume_;
+  bool prepared_ = false;
+  bool replaying_ = false;           // the step is rebuilt from the checkpoint: nothing is sent or logged
+  std::int64_t replay_apply_ns_ = 0; // replaying: the apply time the core is given
+  std::int64_t resumed_at_ = 0;
+  std::int64_t clock_shift_ns_ = 0;
+  double earlier_wall_s_ = 0.0;      // resumed: wall time from the run's first start to this one
+  std::vector<record::PlantResume> resumes_;
 };
 
 }  // namespace armada::runtime

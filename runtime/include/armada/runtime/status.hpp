@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cstdint>
 #include <map>
+#include <optional>
 #include <string>
 #include <tuple>
 #include <vector>
@@ -32,7 +33,10 @@ struct Identity {
   std::int64_t started_ns = 0;
 };
 
-[[nodiscard]] Identity make_identity(std::uint32_t role, std::uint32_t arm_id);
+// A new process's identity; `nonce` given: a process that goes on with an earlier one's run (a
+// plant resumed from its checkpoint), whom the others take for the same plant come back.
+[[nodiscard]] Identity make_identity(std::uint32_t role, std::uint32_t arm_id,
+                                     std::optional<std::uint64_t> nonce = std::nullopt);
 [[nodiscard]] std::string role_name(std::uint32_t role, std::uint32_t arm_id);
 // "plant", "agent", "coordinator", "recorder": the role alone.
 [[nodiscard]] const char* role_label(std::uint32_t role);
