@@ -5,6 +5,7 @@
 // Ctrl-C (SIGINT to the whole process group) ends a run as cleanly as SIGINT to armada alone.
 #include <filesystem>
 #include <set>
+#include <sstream>
 
 #include <gtest/gtest.h>
 
@@ -59,6 +60,27 @@ class ProcessDeaths : public ::testing::Test {
   pid_t agent(int id) { return pid_of({"armada-agent", std::string("--id") + '\0' + std::to_string(id) + '\0'}); }
 
   std::string said() { return slurp(dir_ + "/run.log"); }
+
+  // Until the plant has begun stepping (its trajectory is open): a death before that is a
+  // start-up failure, another case.
+  bool wait_until_stepping(seconds limit = seconds(60)) {
+    const auto until = std::chrono::steady_clock::now() + limit;
+    while (std::chrono::steady_clock::now() < until) {
+      if (fs::exists(dir_ + "/run/trajectory.csv.partial")) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return false;
+  }
+
+  // Until armada run has said `text`.
+  bool wait_for_text(const std::string& text, seconds limit) {
+    const auto until = std::chrono::steady_clock::now() + limit;
+    while (std::chrono::steady_clock::now() < until) {
+      if (said().find(text) != std::string::npos) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return false;
+  }
 
   runtime::DomainLease lease_{1 + static_cast<int>(::getpid() % 200)};
   std::string dir_;
@@ -162,30 +184,89 @@ TEST_F(ProcessDeaths, CtrlCToTheWholeProcessGroupEndsTheRunCleanly) {
       << slurp(dir_ + "/run/logs/recorder.log");  // one signal, the launcher's: not the terminal's then another
 }
 
-// --respawn (issue 24, its supervision): a killed agent starts again and rejoins; in lockstep the
-// run is then still sim's, bit for bit, and the summary lists the death and the start again.
-TEST_F(ProcessDeaths, WithRespawnAKilledAgentStartsAgainAndTheLockstepRunStillEqualsSim) {
-  const Process p = run({"--duration", "20", "--respawn"});
+// --respawn (issue 24): a killed agent starts again and rejoins, a killed plant starts again and
+// resumes from its checkpoint; in lockstep the run is then still sim's, bit for bit, and the
+// summary lists both deaths and the plant's resume.
+TEST_F(ProcessDeaths, WithRespawnAKilledAgentAndAKilledPlantStartAgainAndTheLockstepRunStillEqualsSim) {
+  const Process p = run({"--duration", "60", "--respawn"});
   ASSERT_TRUE(wait_until_running(seconds(60))) << said();
-  std::this_thread::sleep_for(std::chrono::milliseconds(700));  // the plant is stepping, its heartbeats heard
+  ASSERT_TRUE(wait_until_stepping()) << said();
+  std::this_thread::sleep_for(std::chrono::milliseconds(700));  // its heartbeats heard: the death has a time
   const pid_t two = agent(2);
   ASSERT_GT(two, 0);
   ASSERT_EQ(::kill(two, SIGKILL), 0);
-  EXPECT_EQ(exit_code(wait_for(p, seconds(180))), 0) << said();  // 20 s of Case 1: converged
+  ASSERT_TRUE(wait_for_text("agent 2 started again", seconds(30))) << said();
+  std::this_thread::sleep_for(std::chrono::milliseconds(1000));  // well into the run again
+  const pid_t plant = pid_of({"armada-plant"});
+  ASSERT_GT(plant, 0);
+  ASSERT_EQ(::kill(plant, SIGKILL), 0);
+  EXPECT_EQ(exit_code(wait_for(p, seconds(240))), 0) << said();  // 60 s of Case 1: converged
   EXPECT_NE(said().find("agent 2 (pid " + std::to_string(two) + ") killed by signal 9 (Killed); starting it again"),
             std::string::npos)
       << said();
-  EXPECT_NE(said().find("agent 2 started again"), std::string::npos) << said();
+  EXPECT_NE(said().find("plant (pid " + std::to_string(plant) + ") killed by signal 9 (Killed); starting it again"),
+            std::string::npos)
+      << said();
+  EXPECT_NE(said().find("plant started again"), std::string::npos) << said();
   const record::RunSummary summary = read_summary(dir_ + "/run");
-  ASSERT_EQ(summary.restarts_size(), 1);
+  ASSERT_EQ(summary.restarts_size(), 2) << said();
   EXPECT_EQ(summary.restarts(0).process(), "agent 2");
   EXPECT_EQ(summary.restarts(0).cause(), "killed by signal 9 (Killed)");
   EXPECT_GT(summary.restarts(0).t_s(), 0.0);  // the plant's time at the death, from its heartbeat
-  const Process sim = spawn(binary("armada"), {"sim", scenario_file("paper-case1"), "--duration", "20", "--out",
+  EXPECT_EQ(summary.restarts(1).process(), "plant");
+  ASSERT_EQ(summary.plant_resumes_size(), 1);
+  EXPECT_GT(summary.plant_resumes(0).step(), 0u);
+  EXPECT_GT(summary.plant_resumes(0).down_s(), 0.0);
+  EXPECT_EQ(summary.timing().ticks(), 60001u);  // every step once
+  EXPECT_FALSE(fs::exists(dir_ + "/run/plant.journal"));  // complete: nothing left to resume
+  const Process sim = spawn(binary("armada"), {"sim", scenario_file("paper-case1"), "--duration", "60", "--out",
                                                dir_ + "/sim", "--quiet"},
                             dir_ + "/sim.log");
   EXPECT_EQ(exit_code(wait_for(sim, seconds(120))), 0);
   EXPECT_EQ(slurp(dir_ + "/run/trajectory.csv"), slurp(dir_ + "/sim/trajectory.csv"));
+}
+
+// Without --respawn the plant's death ends the run, naming it, as before.
+TEST_F(ProcessDeaths, WithoutRespawnAKilledPlantEndsTheRunNamingIt) {
+  const Process p = run({"--duration", "60"});
+  ASSERT_TRUE(wait_until_running(seconds(60))) << said();
+  ASSERT_TRUE(wait_until_stepping()) << said();
+  const pid_t plant = pid_of({"armada-plant"});
+  ASSERT_GT(plant, 0);
+  ASSERT_EQ(::kill(plant, SIGKILL), 0);
+  EXPECT_EQ(exit_code(wait_for(p, seconds(60))), 3) << said();
+  EXPECT_NE(said().find("plant (pid " + std::to_string(plant) + ") killed by signal 9 (Killed)"), std::string::npos)
+      << said();
+  EXPECT_TRUE(processes_on_domain(lease_.domain_id()).empty());
+}
+
+// Real time: the plant killed mid-run starts again from its checkpoint, its clock anchored
+// again; the run completes with every step in its trajectory once, and says how long no plant
+// stepped.
+TEST_F(ProcessDeaths, WithRespawnARealtimeRunWhosePlantIsKilledCompletesWithEveryStepOnce) {
+  const Process p = run({"--mode", "realtime", "--duration", "5", "--respawn"});
+  ASSERT_TRUE(wait_until_running(seconds(60))) << said();
+  ASSERT_TRUE(wait_until_stepping()) << said();
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  const pid_t plant = pid_of({"armada-plant"});
+  ASSERT_GT(plant, 0);
+  ASSERT_EQ(::kill(plant, SIGKILL), 0);
+  const int code = exit_code(wait_for(p, seconds(120)));
+  EXPECT_TRUE(code == 0 || code == 1) << said();  // 5 s of Case 1 may not have converged yet
+  const record::RunSummary summary = read_summary(dir_ + "/run");
+  ASSERT_EQ(summary.plant_resumes_size(), 1) << said();
+  EXPECT_GT(summary.plant_resumes(0).down_s(), 0.1);  // at least the --respawn-delay
+  EXPECT_EQ(summary.timing().ticks(), 5001u);
+  std::istringstream csv(slurp(dir_ + "/run/trajectory.csv"));
+  std::string line;
+  std::getline(csv, line);
+  std::int64_t k = 0;
+  while (std::getline(csv, line)) {
+    // t is printed to 1e-6 s: exact for whole milliseconds, so a repeat or a gap is off by 1e-3.
+    EXPECT_NEAR(std::stod(line.substr(0, line.find(','))), 1e-3 * static_cast<double>(k), 1e-9) << "row " << k;
+    ++k;
+  }
+  EXPECT_EQ(k, 5001);
 }
 
 // A process that dies at every start is started again at most --respawn-limit times within
