@@ -63,9 +63,10 @@ Subscription<T> subscribe(const dds::Participant& p, const dds_topic_descriptor_
 
 class Recorder {
  public:
-  Recorder(const runtime::CommonOptions& common, const io::LoadedScenario& scenario, const std::string& out)
+  Recorder(const runtime::CommonOptions& common, const io::LoadedScenario& scenario, const std::string& out,
+           bool continue_record)
       : spec_(scenario.spec),
-        record_(out, spec_, "run"),
+        record_(out, spec_, "run", continue_record),
         scheduled_(io::scheduled_events(spec_)),
         participant_(common.domain_id),
         formation_topic_(participant_, armada_wire_Formation_desc, runtime::kFormationTopic, runtime::formation_qos()),
@@ -91,6 +92,14 @@ class Recorder {
       arms_.push_back(std::move(a));
     }
     (void)status_.publish(armada_wire_STATE_STARTING, 0, 0, "waiting for every writer");
+    if (const io::McapContinued& c = record_.continued(); c.continued) {
+      // Each channel runs forward in log time: the continued record's go on from where it ended.
+      const double last_t_s = static_cast<double>(c.last_log_time_ns) * 1e-9;
+      status_t_s_ = events_t_s_ = plant_t_s_ = last_t_s;
+      gap_from_t_s_ = last_t_s;
+      spdlog::warn("continuing {}.partial: {} whole messages up to t = {:.3f} s kept, {} bytes after them cut", out,
+                   c.messages, last_t_s, c.bytes_cut);
+    }
   }
 
   // Records until the plant is done (or shutdown); returns the exit code.
@@ -102,6 +111,7 @@ class Recorder {
       if (!ready_ && hears_every_writer()) {
         ready_ = true;
         (void)status_.publish(armada_wire_STATE_READY, 0, 0, "recording");
+        if (gap_from_t_s_) mark_gap();
       }
       status_.heartbeat();
       if (plant_finished_ && !plant_done) plant_done = SteadyClock::now();
@@ -271,6 +281,21 @@ class Recorder {
     write_in_order(e, events_t_s_);
   }
 
+  // A continued record: what was not recorded (the dead recorder's buffer, and while none ran)
+  // is named as a gap in the events, from the last whole message to the plant's time now.
+  void mark_gap() {
+    tm::Event e;
+    e.set_t_s(std::max(plant_t_s_, *gap_from_t_s_));
+    e.set_kind("record");
+    e.set_subject("recorder");
+    e.set_text(fmt::format("recorder started again: nothing recorded from t = {:.3f} s to t = {:.3f} s (a gap in "
+                           "this record)",
+                           *gap_from_t_s_, std::max(plant_t_s_, *gap_from_t_s_)));
+    write_in_order(e, events_t_s_);
+    spdlog::warn("{}", e.text());
+    gap_from_t_s_.reset();
+  }
+
   // The status and events channels gather what several processes said in the order it was heard,
   // not in step order (an agent's DONE of step 1980 came after the plant's of step 2000), and a
   // record's channel runs forward in log time, as players stream it. So what is heard late is
@@ -303,6 +328,7 @@ class Recorder {
   double plant_t_s_ = 0.0;
   double status_t_s_ = 0.0;  // the latest log time of each channel write_in_order keeps forward
   double events_t_s_ = 0.0;
+  std::optional<double> gap_from_t_s_;  // a continued record's end, until its gap is marked
   bool plant_seen_ = false;
   bool plant_finished_ = false;
   std::uint64_t rejected_ = 0;
@@ -313,6 +339,7 @@ class Recorder {
 
 int main(int argc, char** argv) {
   std::string out = "record.mcap";
+  bool continue_record = false;
   return armada::runtime::process_main(
       argc, argv,
       {.program = "armada record",
@@ -320,12 +347,17 @@ int main(int argc, char** argv) {
        .log_name = [] { return std::string("recorder"); },
        .in_the_loop = false,  // an observer: never above the loop
        .keeps_up_in_lockstep = true},
-      [&](CLI::App& app) { app.add_option("--out", out, "MCAP file to write")->capture_default_str(); },
+      [&](CLI::App& app) {
+        app.add_option("--out", out, "MCAP file to write")->capture_default_str();
+        app.add_flag("--continue", continue_record,
+                     "Go on with OUT.partial, the record a killed recorder of this run left (armada run --respawn "
+                     "starts a recorder again so); the gap is marked in its events");
+      },
       [&](const armada::runtime::CommonOptions& common, armada::dds::ShutdownSignal& shutdown) {
         const armada::io::LoadedScenario scenario =
             armada::io::load_scenario(common.scenario_path, {.check_reachability = false});
         armada::io::check_record_destination(out, common.scenario_path);
-        armada::Recorder recorder(common, scenario, out);
+        armada::Recorder recorder(common, scenario, out, continue_record);
         return recorder.run(shutdown, common.start_timeout_s);
       });
 }

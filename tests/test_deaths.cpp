@@ -4,6 +4,7 @@
 // dies is warned of and the experiment goes on, its record cut short and named so; a terminal's
 // Ctrl-C (SIGINT to the whole process group) ends a run as cleanly as SIGINT to armada alone.
 #include <filesystem>
+#include <fstream>
 #include <set>
 #include <sstream>
 
@@ -267,6 +268,39 @@ TEST_F(ProcessDeaths, WithRespawnARealtimeRunWhosePlantIsKilledCompletesWithEver
     ++k;
   }
   EXPECT_EQ(k, 5001);
+}
+
+// A killed recorder started again goes on with its record: one readable MCAP (checked by an
+// MCAP reader that shares no code with armada's writer, through its indexes and front to back),
+// with what it missed named as a gap in its events.
+TEST_F(ProcessDeaths, WithRespawnAKilledRecorderGoesOnWithItsRecordAndMarksTheGap) {
+  const Process p = run({"--duration", "60", "--record", "--respawn"});
+  ASSERT_TRUE(wait_until_running(seconds(60))) << said();
+  ASSERT_TRUE(wait_until_stepping()) << said();
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // a few chunks of the record written
+  const pid_t recorder = pid_of({"armada-recorder"});
+  ASSERT_GT(recorder, 0);
+  ASSERT_EQ(::kill(recorder, SIGKILL), 0);
+  EXPECT_EQ(exit_code(wait_for(p, seconds(240))), 0) << said();
+  EXPECT_NE(said().find("recorder started again"), std::string::npos) << said();
+  const std::string record_path = dir_ + "/run/record.mcap";
+  ASSERT_TRUE(fs::exists(record_path)) << said();  // whole: the run finished
+  EXPECT_FALSE(fs::exists(record_path + ".partial"));
+  const std::string record = slurp(record_path);
+  EXPECT_NE(record.find("recorder started again: nothing recorded from t = "), std::string::npos);
+  // Every arm's channels, each message decoded; the floors are the first and last parts alone
+  // (a lockstep run records every step but those in the gap).
+  std::string channels;
+  for (int id = 1; id <= 4; ++id) {
+    const std::string arm = "/arm" + std::to_string(id);
+    channels += "\"" + arm + "/joint_state\": {\"schema\": \"armada.telemetry.JointState\", \"min_messages\": 1000}, ";
+    channels += "\"" + arm + "/command\": {\"schema\": \"armada.telemetry.TorqueCommand\", \"min_messages\": 1000}, ";
+  }
+  std::ofstream(dir_ + "/expect.json") << "{\"channels\": {" << channels
+                                       << "\"/events\": {\"schema\": \"armada.telemetry.Event\", \"min_messages\": 1}}}";
+  const std::string check = "node " + std::string(ARMADA_SOURCE_DIR) + "/tests/js/check_mcap.mjs " + record_path +
+                            " --expect " + dir_ + "/expect.json > " + dir_ + "/check.log 2>&1";
+  EXPECT_EQ(std::system(check.c_str()), 0) << slurp(dir_ + "/check.log");
 }
 
 // A process that dies at every start is started again at most --respawn-limit times within

@@ -14,6 +14,7 @@
 #include <zlib.h>
 
 #include "armada/core/formation.hpp"
+#include "armada/io/exit_codes.hpp"
 #include "armada/io/mcap.hpp"
 #include "armada/io/record.hpp"
 #include "armada/io/report.hpp"
@@ -114,6 +115,62 @@ TEST(DelayAnalysis, SearchesStopBeforeTheEigenproblemPassesItsLimit) {
     EXPECT_LE(4 * n * (l.own_steps + 1), kMaxDelayDimension) << n;
     EXPECT_LE(4 * n + 2 * n * l.neighbour_steps, kMaxDelayDimension) << n;
   }
+}
+
+// A writer killed mid-record (dropped unfinished, its last chunk torn) is gone on with: the whole
+// chunks are kept, the torn tail cut, the channel keeps its id, and the finished file counts
+// every message kept and written after.
+TEST(Mcap, AKilledWritersPartialIsGoneOnWithFromItsLastWholeChunk) {
+  const std::string path =
+      (std::filesystem::temp_directory_path() / ("armada-mcap-continue-" + std::to_string(::getpid()) + ".mcap")).string();
+  const auto write_steps = [](McapWriter& w, std::uint16_t channel, int from, int to) {
+    for (int k = from; k < to; ++k) {
+      armada::telemetry::JointState m;
+      m.set_step(static_cast<std::uint64_t>(k));
+      w.write(channel, static_cast<std::uint64_t>(k) * 1000000u, 0, m);
+    }
+  };
+  std::uint16_t first_channel = 0;
+  {
+    McapWriter killed(path, 256);
+    first_channel = killed.add_channel(killed.add_schema(*armada::telemetry::JointState::descriptor()), "/a");
+    write_steps(killed, first_channel, 0, 60);
+  }  // not finished: as a kill leaves it (the open chunk's messages are lost with it)
+  const auto size = std::filesystem::file_size(path + ".partial");
+  std::filesystem::resize_file(path + ".partial", size - 7);  // and the last chunk torn
+  std::uint64_t kept = 0;
+  {
+    McapWriter again(path, 256, true);
+    ASSERT_TRUE(again.continued().continued);
+    kept = again.continued().messages;
+    EXPECT_GT(kept, 10u);
+    EXPECT_LT(kept, 60u);
+    EXPECT_GT(again.continued().bytes_cut, 0u);
+    const std::uint16_t channel = again.add_channel(again.add_schema(*armada::telemetry::JointState::descriptor()), "/a");
+    EXPECT_EQ(channel, first_channel);
+    write_steps(again, channel, 100, 120);
+    EXPECT_EQ(again.message_count(), kept + 20);
+    again.finish();
+  }
+  const std::string bytes = slurp(path);
+  std::filesystem::remove(path);
+  EXPECT_EQ(bytes.substr(bytes.size() - 8), kMagic);  // finished: summary and footer
+  // The Statistics record (0x0B) counts them all: its message count is its first field.
+  int chunks = 0;
+  std::uint64_t counted = 0;
+  for (std::size_t at = 8; at + 9 <= bytes.size() - 8;) {
+    const auto op = static_cast<unsigned char>(bytes[at]);
+    if (op == 0x06) ++chunks;
+    if (op == 0x0B) counted = le<std::uint64_t>(bytes, at + 9);
+    if (op == 0x02) break;  // the footer
+    at += 9 + le<std::uint64_t>(bytes, at + 1);
+  }
+  EXPECT_EQ(counted, kept + 20);
+  EXPECT_GT(chunks, 3);
+  // Something not an MCAP record at the .partial name is refused, not overwritten.
+  std::ofstream(path + ".partial") << "my notes";
+  EXPECT_THROW(McapWriter(path, 256, true), armada::BadInput);
+  std::filesystem::remove(path + ".partial");
 }
 
 TEST(Mcap, FileHasMagicFooterSummaryAndCrcsWhereTheSpecPutsThem) {

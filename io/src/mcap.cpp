@@ -94,8 +94,26 @@ void check_record_destination(const std::string& path, const std::string& protec
   }
 }
 
-McapWriter::McapWriter(const std::string& path, std::size_t chunk_bytes)
+McapWriter::McapWriter(const std::string& path, std::size_t chunk_bytes, bool continue_partial)
     : path_(path), partial_(path + ".partial"), chunk_bytes_(chunk_bytes) {
+  if (continue_partial) {
+    if (std::ifstream in{partial_, std::ios::binary}) {
+      const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+      const std::uint64_t whole = recover(bytes);
+      fd_ = ::open(partial_.c_str(), O_WRONLY | O_CLOEXEC);
+      if (fd_ < 0 || ::ftruncate(fd_, static_cast<off_t>(whole)) != 0 ||
+          ::lseek(fd_, static_cast<off_t>(whole), SEEK_SET) < 0) {
+        throw std::runtime_error("cannot continue " + partial_ + ": " + std::strerror(errno));
+      }
+      data_crc_ = crc32_of(0, bytes.substr(0, whole));
+      offset_ = whole;
+      continued_.continued = true;
+      continued_.messages = message_count_;
+      continued_.last_log_time_ns = last_time_;
+      continued_.bytes_cut = bytes.size() - whole;
+      return;
+    }
+  }
   fd_ = ::open(partial_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd_ < 0) throw std::runtime_error("cannot write " + partial_ + ": " + std::strerror(errno));
   std::string header;
@@ -106,6 +124,122 @@ McapWriter::McapWriter(const std::string& path, std::size_t chunk_bytes)
 
 McapWriter::~McapWriter() {
   if (fd_ >= 0) ::close(fd_);
+}
+
+namespace {
+
+// Reads little-endian values from a span of bytes, failing (false) rather than running past it.
+class Reader {
+ public:
+  Reader(const std::string& bytes, std::size_t begin, std::size_t end) : bytes_(bytes), at_(begin), end_(end) {}
+  template <typename T>
+  bool le(T& v) {
+    if (end_ - at_ < sizeof(T)) return false;
+    std::uint64_t x = 0;
+    for (std::size_t i = 0; i < sizeof(T); ++i) x |= static_cast<std::uint64_t>(static_cast<unsigned char>(bytes_[at_ + i])) << (8 * i);
+    v = static_cast<T>(x);
+    at_ += sizeof(T);
+    return true;
+  }
+  bool string(std::string& s) {
+    std::uint32_t n = 0;
+    if (!le(n) || end_ - at_ < n) return false;
+    s.assign(bytes_, at_, n);
+    at_ += n;
+    return true;
+  }
+  [[nodiscard]] std::size_t at() const { return at_; }
+  [[nodiscard]] std::size_t left() const { return end_ - at_; }
+  void skip(std::size_t n) { at_ += n; }
+
+ private:
+  const std::string& bytes_;
+  std::size_t at_, end_;
+};
+
+}  // namespace
+
+std::uint64_t McapWriter::recover(const std::string& bytes) {
+  if (bytes.size() < 8 || bytes.compare(0, 8, std::string(kMagic, 8)) != 0) {
+    throw BadInput(partial_ + " is not an MCAP record: cannot continue it (remove it, or give another --out)");
+  }
+  std::size_t whole = 8;
+  Reader in(bytes, 8, bytes.size());
+  while (in.left() >= 9) {
+    std::uint8_t op = 0;
+    std::uint64_t length = 0;
+    const std::size_t start = in.at();
+    (void)in.le(op);
+    (void)in.le(length);
+    if (in.left() < length) break;  // cut short by the kill
+    const std::size_t body = in.at(), end = body + length;
+    Reader r(bytes, body, end);
+    const std::string whole_record = bytes.substr(start, end - start);
+    if (op == kDataEnd || op == kFooter) break;  // a finished .partial: gone on with before its end
+    if (op == kSchema) {
+      std::uint16_t id = 0;
+      std::string name;
+      if (!r.le(id) || !r.string(name)) break;
+      schema_ids_[name] = id;
+      schema_records_.push_back(whole_record);
+    } else if (op == kChannel) {
+      std::uint16_t id = 0, schema = 0;
+      std::string topic;
+      if (!r.le(id) || !r.le(schema) || !r.string(topic)) break;
+      channel_ids_[{schema, topic}] = id;
+      channel_count_ = std::max<std::uint16_t>(channel_count_, static_cast<std::uint16_t>(id + 1));
+      channel_records_.push_back(whole_record);
+    } else if (op == kChunk) {
+      std::uint64_t first = 0, last = 0, size = 0, records_length = 0;
+      std::uint32_t crc = 0;
+      std::string compression;
+      if (!r.le(first) || !r.le(last) || !r.le(size) || !r.le(crc) || !r.string(compression) || !r.le(records_length) ||
+          !compression.empty() || records_length != r.left() ||
+          crc32_of(0, bytes.substr(r.at(), records_length)) != crc) {
+        break;
+      }
+      // Its messages: the counts, sequences and time range the summary gives.
+      Reader m(bytes, r.at(), end);
+      bool ok = true;
+      while (ok && m.left() > 0) {
+        std::uint8_t mop = 0;
+        std::uint64_t mlength = 0;
+        std::uint16_t channel = 0;
+        std::uint32_t sequence = 0;
+        std::uint64_t log_time = 0;
+        ok = m.le(mop) && m.le(mlength) && m.left() >= mlength && mop == kMessage && mlength >= 14;
+        if (!ok) break;
+        const std::size_t next = m.at() + mlength;
+        (void)m.le(channel);
+        (void)m.le(sequence);
+        (void)m.le(log_time);
+        if (message_count_ == 0) first_time_ = last_time_ = log_time;
+        first_time_ = std::min(first_time_, log_time);
+        last_time_ = std::max(last_time_, log_time);
+        ++message_count_;
+        ++channel_message_counts_[channel];
+        sequence_[channel] = sequence + 1;
+        m.skip(next - m.at());
+      }
+      if (!ok) break;
+      chunk_indexes_.push_back({.start_time = first,
+                                .end_time = last,
+                                .offset = start,
+                                .length = end - start,
+                                .message_index_offsets = {},
+                                .message_index_length = 0,
+                                .size = size});
+    } else if (op == kMessageIndex) {
+      std::uint16_t channel = 0;
+      if (chunk_indexes_.empty() || !r.le(channel)) break;
+      chunk_indexes_.back().message_index_offsets[channel] = start;
+      chunk_indexes_.back().message_index_length += end - start;
+    }
+    // kHeader, and any other record, is kept as it is.
+    in.skip(length);
+    whole = end;
+  }
+  return whole;
 }
 
 void McapWriter::abandon() {
@@ -148,7 +282,10 @@ std::uint16_t McapWriter::add_schema(const google::protobuf::Descriptor& descrip
 std::uint16_t McapWriter::add_channel(std::uint16_t schema_id, const std::string& topic,
                                       const std::map<std::string, std::string>& metadata) {
   if (schema_id == 0 || schema_id > schema_ids_.size()) throw std::invalid_argument("MCAP channel with an unknown schema");
+  // Added again (a continued record): the channel it already has.
+  if (const auto it = channel_ids_.find({schema_id, topic}); it != channel_ids_.end()) return it->second;
   const std::uint16_t id = channel_count_++;
+  channel_ids_[{schema_id, topic}] = id;
   std::string content;
   put_le<std::uint16_t>(content, id);
   put_le<std::uint16_t>(content, schema_id);

@@ -53,8 +53,9 @@ std::vector<armada::telemetry::Formation> formation_messages(const core::SystemS
   return out;
 }
 
-TelemetryRecord::TelemetryRecord(const std::string& path, const core::SystemSpec& spec, const std::string& source)
-    : mcap_(path) {
+TelemetryRecord::TelemetryRecord(const std::string& path, const core::SystemSpec& spec, const std::string& source,
+                                 bool continue_partial)
+    : mcap_(path, 1u << 20, continue_partial) {
   const std::map<std::string, std::string> meta = {{"source", source}};
   const std::uint16_t joint_state = mcap_.add_schema(*armada::telemetry::JointState::descriptor());
   const std::uint16_t command = mcap_.add_schema(*armada::telemetry::TorqueCommand::descriptor());

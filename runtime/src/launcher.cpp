@@ -180,7 +180,12 @@ std::vector<ChildPlan> plan_children(const RunOptions& o, const core::SystemSpec
   std::vector<std::string> recorder = {"--out", layout.out_dir + "/record.mcap"};
   // In lockstep the recorder keeps the loop's pace at the loop's priority (ProcessInfo).
   if (o.rt_priority >= 0 && o.mode == "lockstep") append(recorder, options::kRtPriority.arg(o.rt_priority));
-  if (o.record) plans.push_back(child("recorder", "armada-recorder", "recorder", with(recorder), {}));
+  if (o.record) {
+    ChildPlan& plan = plans.emplace_back(child("recorder", "armada-recorder", "recorder", with(recorder), {}));
+    // Started again (--respawn), it goes on with the record the dead one left.
+    plan.restart_spec = plan.spec;
+    plan.restart_spec->args.push_back("--continue");
+  }
   if (o.view) {
     // The view takes neither --mode nor --start-timeout: it waits for no one and reads either mode.
     std::vector<std::string> view = {layout.scenario_path};

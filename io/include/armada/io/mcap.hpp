@@ -27,11 +27,23 @@ namespace armada::io {
 // --out never replaces the user's notes or scenario).
 void check_record_destination(const std::string& path, const std::string& protected_path);
 
+// What McapWriter found of a record it continues.
+struct McapContinued {
+  bool continued = false;          // there was a .partial to go on with
+  std::uint64_t messages = 0;      // whole in it, kept
+  std::uint64_t last_log_time_ns = 0;
+  std::uint64_t bytes_cut = 0;     // after its last whole chunk: the messages a kill lost with its buffer
+};
+
 class McapWriter {
  public:
   // Opens `path`.partial for writing; throws std::runtime_error naming the file if it cannot.
   // `path` itself is left alone until finish() (an earlier record there survives abandon()).
-  explicit McapWriter(const std::string& path, std::size_t chunk_bytes = 1u << 20);
+  // With `continue_partial`, a `path`.partial that a killed writer left is gone on with instead:
+  // its whole records are kept (schemas, channels, chunks and their indexes), it is cut after
+  // the last whole chunk, and the summary at finish() covers all of it; the schemas and channels
+  // added again get their earlier ids. One that is not such a record is refused (BadInput).
+  explicit McapWriter(const std::string& path, std::size_t chunk_bytes = 1u << 20, bool continue_partial = false);
   ~McapWriter();  // closes without finishing: the .partial file says the record is incomplete
   McapWriter(const McapWriter&) = delete;
   McapWriter& operator=(const McapWriter&) = delete;
@@ -54,6 +66,7 @@ class McapWriter {
   void abandon();
 
   [[nodiscard]] std::uint64_t message_count() const { return message_count_; }
+  [[nodiscard]] const McapContinued& continued() const { return continued_; }
   [[nodiscard]] const std::string& path() const { return path_; }
 
  private:
@@ -65,6 +78,8 @@ class McapWriter {
 
   void write_out(const std::string& bytes);  // to the file, updating the data CRC and offset
   void close_chunk();
+  // Reads the .partial's whole records into this writer's state; returns where they end.
+  std::uint64_t recover(const std::string& bytes);
 
   std::string path_;
   std::string partial_;
@@ -78,6 +93,8 @@ class McapWriter {
   std::vector<std::string> channel_records_;
   std::map<std::string, std::uint16_t> schema_ids_;  // by message full name
   std::uint16_t channel_count_ = 0;
+  std::map<std::pair<std::uint16_t, std::string>, std::uint16_t> channel_ids_;  // by (schema, topic)
+  McapContinued continued_;
   // The open chunk: its records, its time range and each channel's (log time, offset) pairs.
   std::string chunk_;
   std::uint64_t chunk_start_ = 0, chunk_end_ = 0;

@@ -24,7 +24,9 @@ namespace armada::io {
 class TelemetryRecord {
  public:
   // `source` is "sim" or "run", kept in each channel's metadata.
-  TelemetryRecord(const std::string& path, const core::SystemSpec& spec, const std::string& source);
+  // `continue_partial`: go on with the .partial a killed recorder left (McapWriter's).
+  TelemetryRecord(const std::string& path, const core::SystemSpec& spec, const std::string& source,
+                  bool continue_partial = false);
 
   void write(const armada::telemetry::JointState& m);
   void write(const armada::telemetry::TorqueCommand& m);
@@ -38,6 +40,7 @@ class TelemetryRecord {
   // Samples on an arm id the scenario does not have are not written; counted here.
   [[nodiscard]] std::uint64_t unknown_arm_samples() const { return unknown_arm_; }
   [[nodiscard]] std::uint64_t message_count() const { return mcap_.message_count(); }
+  [[nodiscard]] const McapContinued& continued() const { return mcap_.continued(); }
 
  private:
   struct ArmChannels {
