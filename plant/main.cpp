@@ -258,6 +258,7 @@ int main(int argc, char** argv) {
   namespace options = armada::runtime::options;
   armada::PlantOptions plant_options;
   std::vector<const CLI::Option*> realtime_only, lockstep_only;  // to refuse the other mode's
+  const CLI::Option* out_option = nullptr;
   return armada::runtime::process_main(
       argc, argv,
       {.program = "armada-plant",
@@ -266,7 +267,8 @@ int main(int argc, char** argv) {
        .in_the_loop = true},
       [&](CLI::App& app) {
         armada::PlantOptions& o = plant_options;
-        app.add_option("--out", o.out_dir, "Directory for summary.json and trajectory.csv")->capture_default_str();
+        out_option = app.add_option("--out", o.out_dir, "Directory for summary.json, trajectory.csv and plant.journal")
+                         ->capture_default_str();
         options::kCsvEvery.add_to(app, o.csv_every);
         options::kDuration.add_to(app, o.duration_s);
         realtime_only = {options::kCommandDeadline.add_to(app, o.command_deadline_fraction),
@@ -304,7 +306,7 @@ int main(int argc, char** argv) {
         armada::PlantOptions& o = plant_options;
         if (!o.resume_dir.empty()) {
           // The run's outputs are where its checkpoint is.
-          if (o.out_dir != "out" && o.out_dir != o.resume_dir) {
+          if (out_option->count() > 0 && o.out_dir != o.resume_dir) {
             throw armada::BadInput("--resume " + o.resume_dir + " writes into " + o.resume_dir + ", not --out " +
                                    o.out_dir + ": give one of them");
           }

@@ -532,6 +532,22 @@ TEST(Cli, OptionsThatWouldDoNothingOrOverflowAreRefused) {
     EXPECT_EQ(r.output.rfind("armada-plant: error: " + message, 0), 0u) << r.output;  // the first and only line
     EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
   }
+  // --resume (issue 24): what cannot be resumed is named before the plant joins the domain.
+  const std::string checkpoint_dir = out + "-checkpoint";  // not `out`: the checks below need it absent
+  std::filesystem::create_directories(checkpoint_dir);
+  std::ofstream(checkpoint_dir + "/plant.journal") << "t,q1\n";
+  for (const auto& [args, message] : std::vector<std::pair<std::string, std::string>>{
+           {"--resume " + checkpoint_dir + "/none", checkpoint_dir + "/none/plant.journal: no plant checkpoint to resume from"},
+           {"--resume " + checkpoint_dir, checkpoint_dir + "/plant.journal: not a plant checkpoint"},
+           {"--resume " + checkpoint_dir + " --out " + checkpoint_dir + "/other",
+            "--resume " + checkpoint_dir + " writes into " + checkpoint_dir + ", not --out " + checkpoint_dir + "/other"},
+           {"--resume " + checkpoint_dir + " --no-checkpoint", "--no-checkpoint excludes --resume"}}) {
+    const Result r = armada::test::shell(plant + " " + case1 + " --domain 7 " + args);
+    EXPECT_EQ(r.exit_code, 2) << args << "\n" << r.output;
+    EXPECT_EQ(r.output.rfind("armada-plant: error: " + message, 0), 0u) << r.output;
+    EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
+  }
+  std::filesystem::remove_all(checkpoint_dir);
   expect_refused("scenario --arms 4 --out /nonexistent-dir/s.txtpb", "--out /nonexistent-dir/s.txtpb: directory /nonexistent-dir does not exist");
   expect_refused("sim " + case1 + " --out " + out + " --duration 0x1", "--duration 0x1: not a decimal number", out);
   expect_refused("sim " + case1 + " --out ''", "the output directory is empty");

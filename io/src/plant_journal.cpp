@@ -218,7 +218,7 @@ void JournalWriter::remove() {
 JournalReader::JournalReader(const std::string& path) : path_(path), file_(std::fopen(path.c_str(), "rb")) {
   if (file_ == nullptr) {
     throw BadInput(path + ": no plant checkpoint to resume from (" + std::strerror(errno) +
-                   "): the run finished, or its plant never started stepping");
+                   "): the run finished (a complete run leaves none), or its plant never started");
   }
   char magic[sizeof(kMagic)];
   std::uint32_t frame_words[2] = {0, 0};

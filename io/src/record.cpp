@@ -649,6 +649,11 @@ std::string describe(const armada::record::RunSummary& s) {
   for (const auto& e : s.process_events()) {
     out << "  " << e.process() << " " << e.event() << " at t = " << format_double(e.t_s(), 4) << " s\n";
   }
+  for (const auto& r : s.plant_resumes()) {
+    out << "  plant resumed from its checkpoint at t = " << format_double(r.t_s(), 4) << " s (step " << r.step()
+        << ") after " << format_double(r.down_s(), 3) << " s without a plant; replaying it took "
+        << format_double(r.replay_s(), 3) << " s" << (r.torn() ? " (its torn last batch was cut)" : "") << "\n";
+  }
   return out.str();
 }
 
