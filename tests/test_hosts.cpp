@@ -6,6 +6,8 @@
 #include <fstream>
 #include <regex>
 
+#include <set>
+
 #include <gtest/gtest.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
@@ -53,6 +55,9 @@ TEST(HostsFile, ParsesRolesDefaultsAndPlacesEveryProcess) {
   EXPECT_EQ(io::processes_on(f, f.hosts[0], true), (std::vector<std::string>{"recorder", "coordinator", "plant"}));
   EXPECT_EQ(io::processes_on(f, f.hosts[2], true), (std::vector<std::string>{"agent 3", "agent 4"}));
   EXPECT_EQ(io::host_of(f, "agent 2", false).name, "h1");
+  EXPECT_TRUE(f.respawn_roles.empty());  // supervision only when asked
+  const io::HostsFile supervised = io::parse_hosts(std::string(kThreeHosts) + R"( respawn: ["plant", "agent"])", "h");
+  EXPECT_EQ(supervised.respawn_roles, (std::set<std::string>{"agent", "plant"}));
 }
 
 TEST(HostsFile, RefusesEachMistakeWithOneLineNamingIt) {
@@ -78,6 +83,7 @@ TEST(HostsFile, RefusesEachMistakeWithOneLineNamingIt) {
       {R"(host { name: "h1" ssh: "x" address: "10.0.0.2" plant: true agents: [1] })", "no host runs the coordinator"},
       {base + R"( host { name: "h1" ssh: "x" address: "10.0.0.2" recorder: true }
                   host { name: "h2" ssh: "y" address: "10.0.0.3" recorder: true })", "two hosts run the recorder"},
+      {base + R"( respawn: ["plant", "agents"])", "respawn: 'agents' is not a role (plant, coordinator, recorder or agent)"},
   };
   for (const auto& [text, expected] : cases) {
     const std::string error = error_of(text);

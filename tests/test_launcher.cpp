@@ -483,6 +483,53 @@ TEST(Supervision, AFailureIsNamedWithItsLastLogLinesAndEveryoneIsStopped) {
   std::filesystem::remove_all(dir);
 }
 
+// A hosts file's `respawn: ["plant"]`: the plant, dead, starts again by its restart spec (as
+// --resume OUT resumes it) and finishes the run; an agent's death is not supervised then.
+TEST(Supervision, OnlyTheRolesAskedForStartAgainAndThePlantByItsRestartSpec) {
+  const std::string dir = temp_dir("respawn-roles");
+  SupervisionHooks hooks = quick_hooks(dir);
+  hooks.respawn = {.enabled = true, .roles = {"plant"}, .delay = 10ms, .limit = 5, .window = 10000ms};
+  {
+    Supervisor supervisor(no_signals());
+    ChildPlan plant = shell("plant", "sleep 0.1; echo first start; exit 3", dir);
+    plant.restart_spec = shell("plant", "echo resumed; exit 0", dir).spec;
+    supervisor.spawn(plant);
+    supervisor.spawn(shell("agent 1", "sleep 0.5; exit 0", dir));  // ends on the plant's DONE, as agents do
+    testing::internal::CaptureStderr();
+    const SupervisionEnd end = supervise(supervisor, hooks);
+    const std::string err = testing::internal::GetCapturedStderr();
+    EXPECT_TRUE(end.plant_finished) << err;
+    EXPECT_EQ(end.code, 0) << err;
+    EXPECT_NE(err.find("plant started again"), std::string::npos) << err;
+    std::ifstream log(dir + "/plant.log");
+    std::stringstream text;
+    text << log.rdbuf();
+    EXPECT_EQ(text.str(), "first start\nresumed\n");
+  }
+  {
+    Supervisor supervisor(no_signals());
+    supervisor.spawn(shell("plant", "exec sleep 10", dir));
+    supervisor.spawn(shell("agent 1", "sleep 0.1; exit 3", dir));
+    testing::internal::CaptureStderr();
+    const SupervisionEnd end = supervise(supervisor, hooks);
+    const std::string err = testing::internal::GetCapturedStderr();
+    EXPECT_FALSE(end.plant_finished);
+    EXPECT_EQ(end.code, kExitRuntime) << err;
+    EXPECT_EQ(err.find("starting it again"), std::string::npos) << err;
+  }
+  // A plant without a restart spec (--no-checkpoint) is not started again, even when asked.
+  {
+    Supervisor supervisor(no_signals());
+    supervisor.spawn(shell("plant", "sleep 0.1; exit 3", dir));
+    testing::internal::CaptureStderr();
+    const SupervisionEnd end = supervise(supervisor, hooks);
+    const std::string err = testing::internal::GetCapturedStderr();
+    EXPECT_EQ(end.code, kExitRuntime) << err;
+    EXPECT_EQ(err.find("starting it again"), std::string::npos) << err;
+  }
+  std::filesystem::remove_all(dir);
+}
+
 TEST(MergeLinkReports, AgentsLinksInArmOrderThenThePlantsWithRejectionsAndDroppedTerms) {
   const std::string dir = temp_dir("links");
   for (std::uint32_t id : {2u, 1u}) {

@@ -236,7 +236,8 @@ runtime::SupervisionEnd supervise_run(const RunOptions& o, const io::LoadedScena
   std::optional<runtime::FaultSchedule> faults;
   if (!scenario.spec.faults.processes.empty()) faults.emplace(scenario.spec.faults.processes);
   // The plant's time: for the scheduled faults, and to say when a respawned process died.
-  if ((faults || o.respawn) && follow_dds) plant_clock.emplace(scenario.spec, domain);
+  const bool respawn = o.respawn || !o.respawn_roles.empty();
+  if ((faults || respawn) && follow_dds) plant_clock.emplace(scenario.spec, domain);
   const auto started = std::chrono::steady_clock::now();
   std::optional<ProgressLine> progress;
   if (follow_dds && !o.quiet && ::isatty(STDERR_FILENO) == 1) {
@@ -275,7 +276,8 @@ runtime::SupervisionEnd supervise_run(const RunOptions& o, const io::LoadedScena
              print_logs();  // what led to the message, before it
            },
        .logs_dir = logs_dir,
-       .respawn = {.enabled = o.respawn,
+       .respawn = {.enabled = respawn,
+                   .roles = o.respawn ? std::set<std::string>{} : o.respawn_roles,
                    .delay = std::chrono::milliseconds(static_cast<long>(o.respawn_delay_s * 1000)),
                    .limit = o.respawn_limit,
                    .window = std::chrono::milliseconds(static_cast<long>(o.respawn_window_s * 1000))},

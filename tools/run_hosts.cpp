@@ -322,9 +322,10 @@ class HostsRun {
 
 }  // namespace
 
-int run_across_hosts(const RunOptions& o) {
+int run_across_hosts(RunOptions o) {
   const PreparedRun prepared = prepare_run(o);
   const io::HostsFile hosts = io::load_hosts(o.hosts_path);
+  o.respawn_roles = hosts.respawn_roles;  // the file's per-role supervision
   io::check_placement(hosts, prepared.as_run.spec);
   (void)runtime::ssh_binary();  // no ssh client: refused before anything else
   const runtime::DomainLease lease = lease_domain(o);

@@ -52,7 +52,7 @@ int finish_run(const RunOptions& options, const io::LoadedScenario& scenario, co
                const std::vector<record::HostClock>& hosts, const runtime::SupervisionEnd& end);
 [[nodiscard]] std::string absolute(const std::string& path);
 
-int run_across_hosts(const RunOptions& options);
+int run_across_hosts(RunOptions options);
 
 struct HostsCheckOptions {
   std::string hosts_path;

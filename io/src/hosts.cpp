@@ -54,7 +54,7 @@ HostsFile parse_hosts(std::string_view text, const std::string& origin) {
   }
   if (proto.host_size() == 0) throw HostsError(origin + ": no host { … } entries");
   static const std::regex name_rule("^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$");
-  HostsFile file{.path = origin, .hosts = {}};
+  HostsFile file{.path = origin, .hosts = {}, .respawn_roles = {}};
   std::set<std::string> names;
   std::map<std::string, std::string> by_address;
   int index = 0;
@@ -122,6 +122,12 @@ HostsFile parse_hosts(std::string_view text, const std::string& origin) {
   }
   if (count(&HostEntry::recorder) > 1) {
     throw HostsError(origin + ": two hosts run the recorder (" + named(&HostEntry::recorder) + "): a run has at most one");
+  }
+  for (const std::string& role : proto.respawn()) {
+    if (role != "plant" && role != "coordinator" && role != "recorder" && role != "agent") {
+      throw HostsError(origin + ": respawn: '" + role + "' is not a role (plant, coordinator, recorder or agent)");
+    }
+    file.respawn_roles.insert(role);
   }
   return file;
 }

@@ -567,7 +567,9 @@ SupervisionEnd supervise(Supervisor& supervisor, const SupervisionHooks& hooks) 
   };
   // The plant only with its checkpoint to resume from (not under --no-checkpoint).
   const auto respawns = [&](const Child* c) {
-    return hooks.respawn.enabled && (c->name != "plant" || c->restart_spec.has_value());
+    const std::string role = c->name.starts_with("agent ") ? "agent" : c->name;
+    return hooks.respawn.enabled && (hooks.respawn.roles.empty() || hooks.respawn.roles.contains(role)) &&
+           (c->name != "plant" || c->restart_spec.has_value());
   };
   while (supervisor.any_running() || (!due.empty() && plant_code < 0)) {
     if (hooks.before_wait) hooks.before_wait();

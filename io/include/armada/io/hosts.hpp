@@ -3,6 +3,7 @@
 // problem is one line naming the file, the host and the field (HostsError, exit 2).
 #pragma once
 
+#include <set>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -33,6 +34,7 @@ struct HostEntry {
 struct HostsFile {
   std::string path;
   std::vector<HostEntry> hosts;
+  std::set<std::string> respawn_roles;  // "plant", "coordinator", "recorder", "agent"
 };
 
 // Parses and checks the file on its own (names, addresses, paths, roles not doubled); throws

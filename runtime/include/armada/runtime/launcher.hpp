@@ -11,6 +11,7 @@
 #include <functional>
 #include <memory>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -52,6 +53,7 @@ struct RunOptions {
   // naming the process and its deaths. The plant resumes from its checkpoint (OUT/plant.journal),
   // which no_checkpoint turns off (and with it the plant's respawn).
   bool respawn = false;
+  std::set<std::string> respawn_roles;  // a hosts file's `respawn` (without --respawn: only these)
   bool no_checkpoint = false;
   double respawn_delay_s = 0.1;
   int respawn_limit = 5;
@@ -246,6 +248,7 @@ class PlantClock {
 // Which processes supervise() starts again when they end before the run does, and how often.
 struct RespawnPolicy {
   bool enabled = false;
+  std::set<std::string> roles;  // "plant", "coordinator", "recorder", "view", "agent"; empty: every one
   std::chrono::milliseconds delay{100};
   int limit = 5;
   std::chrono::milliseconds window{10000};
