@@ -5,6 +5,7 @@
 // agents 1–2 on h1 and 3–4 on h2. After every run no armada process may be left in any of the
 // namespaces, and the hosts' run directories must be gone.
 #include <filesystem>
+#include <functional>
 #include <regex>
 #include <set>
 
@@ -325,6 +326,55 @@ TEST_F(SshHosts, AKilledRemoteAgentEndsTheRunNamingItsHostAndArm) {
   EXPECT_EQ(exit_code(wait_for(run, seconds(60))), 3);
   EXPECT_NE(slurp(dir_ + "/run.log").find("armada run: error: agent 3 on host h2 killed by signal 9"), std::string::npos)
       << slurp(dir_ + "/run.log");
+  EXPECT_TRUE(remote_dirs_gone());
+}
+
+// Supervision across hosts, asked for per role in the hosts file (issue 24): a remote agent and
+// then the remote plant, kill -9'd, start again on their hosts (the plant resuming from its
+// checkpoint there), and the lockstep run is still sim's, bit for bit.
+TEST_F(SshHosts, RespawnFromTheHostsFileBringsBackAKilledRemoteAgentAndPlantAndTheRunStillEqualsSim) {
+  const std::string out = dir_ + "/run";
+  const std::string hosts = write_hosts();
+  std::ofstream(hosts, std::ios::app) << "respawn: [\"plant\", \"agent\"]\n";
+  // 90 s of Case 1: several seconds of lockstep across hosts, time for both deaths.
+  const Process run = on_h0({"run", scenario_file("paper-case1"), "--hosts", hosts, "--duration", "90", "--out", out},
+                            dir_ + "/run.log");
+  ASSERT_TRUE(wait_until_running(out, seconds(90))) << slurp(dir_ + "/run.log");
+  const auto remote_pid = [&](const std::string& log) {
+    const std::string text = slurp(out + "/logs/" + log);
+    std::smatch found;
+    return std::regex_search(text, found, std::regex("runs as pid (\\d+)")) ? std::stoi(found[1].str()) : -1;
+  };
+  const auto said = [&] { return slurp(dir_ + "/run.log"); };
+  const auto wait_until = [&](const std::function<bool()>& done) {
+    const auto until = std::chrono::steady_clock::now() + seconds(60);
+    while (!done() && std::chrono::steady_clock::now() < until) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    return done();
+  };
+  // The plant is stepping: its trajectory is open in its run directory on h0.
+  ASSERT_TRUE(wait_until([&] {
+    std::error_code ignored;  // a directory may come and go while it is walked
+    for (auto it = fs::recursive_directory_iterator(remote_parent_, ignored); it != fs::recursive_directory_iterator();
+         it.increment(ignored)) {
+      if (it->path().filename() == "trajectory.csv.partial") return true;
+    }
+    return false;
+  })) << said();
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  const int agent = remote_pid("h2/agent-3.log");
+  ASSERT_GT(agent, 0);
+  ASSERT_EQ(::kill(agent, SIGKILL), 0);
+  ASSERT_TRUE(wait_until([&] { return said().find("agent 3 started again") != std::string::npos; })) << said();
+  std::this_thread::sleep_for(std::chrono::milliseconds(700));
+  const int plant = remote_pid("h0/plant.log");
+  ASSERT_GT(plant, 0);
+  ASSERT_EQ(::kill(plant, SIGKILL), 0);
+  ASSERT_EQ(exit_code(wait_for(run, seconds(180))), 0) << said();  // converged
+  EXPECT_NE(said().find("plant started again"), std::string::npos) << said();
+  const record::RunSummary summary = read_summary(out);
+  ASSERT_EQ(summary.restarts_size(), 2) << said();
+  EXPECT_EQ(summary.plant_resumes_size(), 1);
+  EXPECT_EQ(slurp(out + "/trajectory.csv"), sim(90));
   EXPECT_TRUE(remote_dirs_gone());
 }
 
