@@ -247,7 +247,11 @@ int main(int argc, char** argv) {
       "hosts", "Check a hosts file against a scenario, and that every host is reachable and ready, running nothing.");
   hosts->add_option("hosts_file", hosts_options.hosts_path, "Hosts file (idl/hosts.proto; docs/multi-host.md)")->required();
   hosts->add_option("scenario", hosts_options.scenario_path, "Scenario file")->required();
-  hosts->add_flag("--no-ssh", hosts_options.no_ssh, "Check the files only; contact no host");
+  CLI::Option* no_ssh = hosts->add_flag("--no-ssh", hosts_options.no_ssh, "Check the files only; contact no host");
+  hosts->add_option("--ssh-command", hosts_options.ssh_command_host,
+                    "Print the ssh command line armada reaches HOST with (a remote command goes after it), and "
+                    "contact nothing")
+      ->excludes(no_ssh);
   hosts->add_flag("--copy-binaries", hosts_options.copy_binaries,
                   "The run will copy this build's binaries: do not require them on the hosts");
 

@@ -387,6 +387,17 @@ int check_hosts_file(const HostsCheckOptions& c) {
   const PreparedRun prepared = prepare_run(o);
   const io::HostsFile hosts = io::load_hosts(c.hosts_path);
   io::check_placement(hosts, prepared.as_run.spec);
+  if (!c.ssh_command_host.empty()) {
+    // For scripts that act on a host as a run does (deploy/soak.sh signals remote processes):
+    // the ssh command line, to which a remote command is appended.
+    const io::HostEntry& host = io::host_named(hosts, c.ssh_command_host);
+    std::vector<std::string> args = runtime::ssh_arguments(host, "");
+    args.pop_back();  // the empty command
+    std::string line = runtime::shell_quote(runtime::ssh_binary());
+    for (const std::string& a : args) line += " " + runtime::shell_quote(a);
+    std::printf("%s\n", line.c_str());
+    return kExitOk;
+  }
   if (c.no_ssh) {
     std::printf("%s: %zu hosts place every process of %s (not contacted: --no-ssh)\n", c.hosts_path.c_str(),
                 hosts.hosts.size(), prepared.scenario.proto.name().c_str());

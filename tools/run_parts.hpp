@@ -59,6 +59,7 @@ struct HostsCheckOptions {
   std::string scenario_path;
   bool no_ssh = false;
   bool copy_binaries = false;
+  std::string ssh_command_host;  // --ssh-command HOST: print how armada reaches it, contact nothing
 };
 // armada hosts FILE SCENARIO: the placement, and (unless no_ssh) every host's readiness.
 int check_hosts_file(const HostsCheckOptions& options);

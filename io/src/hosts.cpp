@@ -189,4 +189,13 @@ const HostEntry& host_of(const HostsFile& file, const std::string& process, bool
   throw std::out_of_range("no host runs " + process);
 }
 
+const HostEntry& host_named(const HostsFile& hosts, const std::string& name) {
+  std::string names;
+  for (const HostEntry& h : hosts.hosts) {
+    if (h.name == name) return h;
+    names += (names.empty() ? "" : ", ") + h.name;
+  }
+  throw HostsError(hosts.path + ": no host '" + name + "' (its hosts: " + names + ")");
+}
+
 }  // namespace armada::io

@@ -52,5 +52,7 @@ void check_placement(const HostsFile& hosts, const core::SystemSpec& spec);
 [[nodiscard]] std::vector<std::string> processes_on(const HostsFile& hosts, const HostEntry& host, bool record);
 // The host that runs a process of that name; throws std::out_of_range for none.
 [[nodiscard]] const HostEntry& host_of(const HostsFile& hosts, const std::string& process, bool record);
+// The host of that name; HostsError naming the file's hosts when there is none.
+[[nodiscard]] const HostEntry& host_named(const HostsFile& hosts, const std::string& name);
 
 }  // namespace armada::io
