@@ -14,6 +14,9 @@ Anchors, measured in the same run because this machine is shared and its speed d
   - optionally the same runs with another build (--compare BUILD_DIR, e.g. a build of the
     commit before a change), one after the other, so a change is judged against itself.
 
+Also: the plant's checkpoint, lockstep Case 1 and real time at 1 kHz with it and with
+--no-checkpoint, in turn.
+
 Measured: lockstep steps/s for 4, 6, 8, 16, 32 arms (Case 1, hexa6-mixed, generated strips), and
 Case 1 again at --rt-priority 40 (SCHED_FIFO, an option of lockstep);
 real time at 1 kHz and 2 kHz, idle and beside two busy loops (late / held / overrun fractions,
@@ -489,6 +492,38 @@ def across_hosts(build, args, work):
                         HOSTS_PREFIX], capture_output=True, timeout=120)
 
 
+def checkpoint_cost(build, args, work, domain):
+    """What the plant's checkpoint (OUT/plant.journal, one batch a step) costs: lockstep Case 1
+    with and without it (--no-checkpoint), in alternating rounds (medians), and the real-time late
+    fraction at 1 kHz with and without it, one after the other."""
+    case1 = os.path.join(ROOT, "scenarios", "paper-case1.txtpb")
+    steps = 300 if args.quick else 10000
+    runs = {"with": [], "without": []}
+    for rep in range(1 if args.quick else args.lockstep_repeats):
+        for label, extra in (("with", []), ("without", ["--no-checkpoint"])):
+            r = lockstep(build, case1, steps, work, f"checkpoint-{label}-{rep}", domain, extra)
+            runs[label].append(r)
+            log(f"  lockstep Case 1 {label} the checkpoint, run {rep + 1}: {r}")
+    result = {"lockstep_with": median_of(runs["with"]), "lockstep_without": median_of(runs["without"])}
+    seconds = 2 if args.quick else args.realtime_duration
+    path = scenario_with_period(case1, 0.001, seconds, work)
+    for label, extra in (("with", []), ("without", ["--no-checkpoint"])):
+        out = os.path.join(work, f"checkpoint-realtime-{label}")
+        proc, _ = run_armada(build, ["run", path, "--mode", "realtime", "--out", out, "--csv-every", "1000", *extra],
+                             timeout=900)
+        if proc.returncode not in (0, 1):
+            result[f"realtime_{label}"] = {"error": f"armada run exited {proc.returncode}"}
+            continue
+        s = read_summary(out)
+        t = s["timing"]
+        commands = int(t["ticks"]) * len(s["arms"])
+        result[f"realtime_{label}"] = {"ticks": int(t["ticks"]),
+                                       "late_fraction": int(t.get("missing_commands_held", 0)) / commands,
+                                       "overruns": int(t.get("tick_overruns", 0))}
+        log(f"  realtime 1 kHz {label} the checkpoint: {result[f'realtime_{label}']}")
+    return result
+
+
 def chain_rate(floor):
     """Steps/s of a three-hop causal chain (state → position → command) at ddsperf's one-way latency."""
     one_way = floor.get("one_way_p50_us")
@@ -549,6 +584,17 @@ def print_table(result):
              lambda b: 100 * hosts["realtime_one_host"]["late_fraction"], "{:.3f}"),
             ("realtime 1000hz late %, 3 namespaced hosts over ssh",
              lambda b: 100 * hosts["realtime_three_hosts"]["late_fraction"], "{:.3f}"),
+        ]
+    cp = result.get("checkpoint", {})
+    if all("steps_per_s" in cp.get(k, {}) for k in ("lockstep_with", "lockstep_without")):
+        rows += [
+            ("lockstep Case 1 steps/s, with the checkpoint (same rounds)", lambda b: cp["lockstep_with"]["steps_per_s"], "{:.0f}"),
+            ("lockstep Case 1 steps/s, --no-checkpoint", lambda b: cp["lockstep_without"]["steps_per_s"], "{:.0f}"),
+        ]
+    if all("late_fraction" in cp.get(k, {}) for k in ("realtime_with", "realtime_without")):
+        rows += [
+            ("realtime 1000hz late %, with the checkpoint", lambda b: 100 * cp["realtime_with"]["late_fraction"], "{:.3f}"),
+            ("realtime 1000hz late %, --no-checkpoint", lambda b: 100 * cp["realtime_without"]["late_fraction"], "{:.3f}"),
         ]
     rows.append(("sim: simulated s per wall s", lambda b: b["sim"].get("sim_s_per_wall_s"), "{:.1f}"))
     rows.append(("sweep: runs per s", lambda b: b["sweep"].get("runs_per_s"), "{:.2f}"))
@@ -615,6 +661,8 @@ def main():
         result["runs"] = [measure(b, args, work, domain, steps[b]) for b in builds]
         log("across three namespaced hosts, beside one host")
         result["hosts"] = across_hosts(primary, args, work)
+        log("the plant's checkpoint, with and without")
+        result["checkpoint"] = checkpoint_cost(primary, args, work, domain)
     floor = result["floor"]
     pattern = result["pattern_floor"]
     lk = result["runs"][0]["lockstep"]

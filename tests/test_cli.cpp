@@ -231,6 +231,24 @@ TEST(Cli, AnalyzeDelayReportsTheBoundaries) {
   for (const auto& p : d.equilibrium_set()) EXPECT_GT(p.critical_period_s(), 0.0);
 }
 
+// armada hosts --ssh-command: how armada reaches a host, for scripts (deploy/soak.sh signals
+// remote processes so); the user's options first, batch mode, the destination last; an unknown
+// host is named.
+TEST(Cli, HostsSshCommandPrintsHowArmadaReachesTheHost) {
+  const std::string dir = temp_dir("ssh-command");
+  std::filesystem::create_directories(dir);
+  std::ofstream(dir + "/lab.hosts") << R"(host { name: "lab1" ssh: "me@10.0.0.1" address: "10.0.0.1"
+      ssh_option: ["-i", "/keys/my key"] plant: true coordinator: true agents: [1, 2, 3, 4] })";
+  const Result r = run("hosts " + dir + "/lab.hosts " + scenario("paper-case1") + " --ssh-command lab1");
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find(" -i '/keys/my key' -o BatchMode=yes "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find(" -T -- me@10.0.0.1\n"), std::string::npos) << r.output;
+  const Result unknown = run("hosts " + dir + "/lab.hosts " + scenario("paper-case1") + " --ssh-command lab9");
+  EXPECT_EQ(unknown.exit_code, 2);
+  EXPECT_NE(unknown.output.find("no host 'lab9' (its hosts: lab1)"), std::string::npos) << unknown.output;
+  std::filesystem::remove_all(dir);
+}
+
 TEST(Cli, HelpOnEveryCommand) {
   for (const char* args : {"--help", "sim --help", "analyze --help", "run --help", "sweep --help"}) {
     const Result r = run(args);

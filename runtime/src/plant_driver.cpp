@@ -43,7 +43,7 @@ std::uint8_t reason_index(const char* reason) {
   throw std::logic_error(std::string("a refusal the checkpoint has no index for: ") + reason);
 }
 
-std::string bits(double v) { return fmt::format("{:a}", v); }  // exact, as the step depends on the bits
+std::string bits(double v) { return fmt::format("{}", v); }  // shortest exact form: the step depends on the bits
 
 std::int64_t realtime_ns() { return dds::now_realtime_ns(); }
 
