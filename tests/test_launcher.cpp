@@ -517,6 +517,19 @@ TEST(Supervision, OnlyTheRolesAskedForStartAgainAndThePlantByItsRestartSpec) {
     EXPECT_EQ(end.code, kExitRuntime) << err;
     EXPECT_EQ(err.find("starting it again"), std::string::npos) << err;
   }
+  // Exit 2 (bad input, a refused start) is not started again: that cannot mend it.
+  {
+    Supervisor supervisor(no_signals());
+    SupervisionHooks every_role = hooks;
+    every_role.respawn.roles.clear();
+    supervisor.spawn(shell("plant", "exec sleep 10", dir));
+    supervisor.spawn(shell("agent 1", "sleep 0.1; exit 2", dir));
+    testing::internal::CaptureStderr();
+    const SupervisionEnd end = supervise(supervisor, every_role);
+    const std::string err = testing::internal::GetCapturedStderr();
+    EXPECT_EQ(end.code, kExitRuntime) << err;
+    EXPECT_EQ(err.find("starting it again"), std::string::npos) << err;
+  }
   // A plant without a restart spec (--no-checkpoint) is not started again, even when asked.
   {
     Supervisor supervisor(no_signals());

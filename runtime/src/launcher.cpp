@@ -566,10 +566,12 @@ SupervisionEnd supervise(Supervisor& supervisor, const SupervisionHooks& hooks) 
     due.push_back({.name = c->name, .at = SteadyClock::now() + hooks.respawn.delay});
   };
   // The plant only with its checkpoint to resume from (not under --no-checkpoint).
+  // Not after exit 2: bad input or a refused start, which starting again cannot mend (systemd's
+  // RestartPreventExitStatus=2 in armada's units).
   const auto respawns = [&](const Child* c) {
     const std::string role = c->name.starts_with("agent ") ? "agent" : c->name;
     return hooks.respawn.enabled && (hooks.respawn.roles.empty() || hooks.respawn.roles.contains(role)) &&
-           (c->name != "plant" || c->restart_spec.has_value());
+           (c->name != "plant" || c->restart_spec.has_value()) && !exited_with(c->status, kExitBadInput);
   };
   while (supervisor.any_running() || (!due.empty() && plant_code < 0)) {
     if (hooks.before_wait) hooks.before_wait();

@@ -12,6 +12,7 @@
 
 #include "armada/dds/dds.hpp"
 #include "armada/io/exit_codes.hpp"
+#include "armada/runtime/process.hpp"
 
 #include <google/protobuf/io/coded_stream.h>
 #include <google/protobuf/io/zero_copy_stream_impl_lite.h>
@@ -127,7 +128,9 @@ std::map<std::string, std::string> plant_fingerprint(const io::LoadedScenario& s
     digest ^= static_cast<unsigned char>(c);
     digest *= 1099511628211ull;
   }
-  return {{"scenario", fmt::format("{:016x}", digest)},
+  // The build too: another build may step differently, and a resume would not be the same run.
+  return {{"armada build", build_id()},
+          {"scenario", fmt::format("{:016x}", digest)},
           {"seed", std::to_string(scenario.seed)},
           {"duration", bits(scenario.spec.duration_s)},
           {"mode", options.mode_name},
