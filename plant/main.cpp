@@ -103,7 +103,7 @@ class Plant final : public runtime::PlantPorts {
 
   int run() {
     refuse_if_another_plant();
-    node_.status.publish(armada_wire_STATE_STARTING, 0, 0);
+    node_.status.publish(armada_wire_STATE_STARTING, 0, 0, run_nonce_ ? "resuming the run from its checkpoint" : "");
     try {
       wait_for_peers();
     } catch (const std::exception& e) {

@@ -278,6 +278,19 @@ class Recorder {
     e.set_subject(runtime::role_name(s.role, s.arm_id));
     e.set_text(runtime::role_name(s.role, s.arm_id) + " " + runtime::state_name(s.state) + (text.empty() ? "" : ": " + text));
     e.set_stamp_ns(s.stamp_ns);
+    // Another process for the same role: the earlier one ended (a death and a start again under
+    // --respawn, a scheduled restart, or a plant resumed from its checkpoint).
+    const std::string host(s.host, strnlen(s.host, sizeof s.host));
+    const auto process = std::make_pair(s.pid, host);
+    auto& seen = processes_[{s.role, s.arm_id}];
+    if (seen && *seen != process) {
+      tm::Event again = e;
+      again.set_kind("restart");
+      again.set_text(runtime::role_name(s.role, s.arm_id) + " started again as pid " + std::to_string(s.pid) +
+                     " on " + host + ": pid " + std::to_string(seen->first) + " on " + seen->second + " ended");
+      write_in_order(again, events_t_s_);
+    }
+    seen = process;
     write_in_order(e, events_t_s_);
   }
 
@@ -329,6 +342,8 @@ class Recorder {
   double status_t_s_ = 0.0;  // the latest log time of each channel write_in_order keeps forward
   double events_t_s_ = 0.0;
   std::optional<double> gap_from_t_s_;  // a continued record's end, until its gap is marked
+  // The process each role was last heard from, (pid, host), to see it replaced.
+  std::map<std::pair<std::uint32_t, std::uint32_t>, std::optional<std::pair<std::int32_t, std::string>>> processes_;
   bool plant_seen_ = false;
   bool plant_finished_ = false;
   std::uint64_t rejected_ = 0;

@@ -189,7 +189,7 @@ TEST_F(ProcessDeaths, CtrlCToTheWholeProcessGroupEndsTheRunCleanly) {
 // resumes from its checkpoint; in lockstep the run is then still sim's, bit for bit, and the
 // summary lists both deaths and the plant's resume.
 TEST_F(ProcessDeaths, WithRespawnAKilledAgentAndAKilledPlantStartAgainAndTheLockstepRunStillEqualsSim) {
-  const Process p = run({"--duration", "60", "--respawn"});
+  const Process p = run({"--duration", "60", "--respawn", "--record"});
   ASSERT_TRUE(wait_until_running(seconds(60))) << said();
   ASSERT_TRUE(wait_until_stepping()) << said();
   std::this_thread::sleep_for(std::chrono::milliseconds(700));  // its heartbeats heard: the death has a time
@@ -220,6 +220,11 @@ TEST_F(ProcessDeaths, WithRespawnAKilledAgentAndAKilledPlantStartAgainAndTheLock
   EXPECT_GT(summary.plant_resumes(0).down_s(), 0.0);
   EXPECT_EQ(summary.timing().ticks(), 60001u);  // every step once
   EXPECT_FALSE(fs::exists(dir_ + "/run/plant.journal"));  // complete: nothing left to resume
+  // The record's events name both deaths and starts again (its strings are stored as they are).
+  const std::string record = slurp(dir_ + "/run/record.mcap");
+  EXPECT_NE(record.find("agent 2 started again as pid "), std::string::npos);
+  EXPECT_NE(record.find("plant started again as pid "), std::string::npos);
+  EXPECT_NE(record.find("resuming the run from its checkpoint"), std::string::npos);
   const Process sim = spawn(binary("armada"), {"sim", scenario_file("paper-case1"), "--duration", "60", "--out",
                                                dir_ + "/sim", "--quiet"},
                             dir_ + "/sim.log");

@@ -33,7 +33,7 @@ class PlantJournalTest : public ::testing::Test {
     return e;
   }
 
-  // Three steps: two commands each, a refresh, a refusal in the second.
+  // Three steps: two commands each, a refresh, a refusal and a resume in the second.
   void write_three_steps() {
     JournalWriter w = JournalWriter::create(path_, {.run_nonce = 0xfeedu,
                                                     .started_realtime_ns = 123,
@@ -50,6 +50,13 @@ class PlantJournalTest : public ::testing::Test {
         x.kind = JournalEntry::Kind::kRejected;
         x.reason = 1;
         w.add(x);
+        JournalEntry resumed;  // a plant resumed here: what the summary lists of it
+        resumed.kind = JournalEntry::Kind::kResumed;
+        resumed.step = 1;
+        resumed.down_ns = 1'500'000'000;
+        resumed.replay_ns = 140'000'000;
+        resumed.torn = true;
+        w.add(resumed);
       }
       w.apply(1'000'000 * k + 600'000, k == 2);
     }
@@ -67,7 +74,13 @@ TEST_F(PlantJournalTest, WhatIsWrittenIsReadBackBitForBit) {
   std::vector<JournalEntry> batch;
   for (std::int64_t k = 0; k < 3; ++k) {
     ASSERT_TRUE(r.next(batch)) << "step " << k;
-    ASSERT_EQ(batch.size(), k == 1 ? 5u : 4u);
+    ASSERT_EQ(batch.size(), k == 1 ? 6u : 4u);
+    if (k == 1) {
+      EXPECT_EQ(batch[4].kind, JournalEntry::Kind::kResumed);
+      EXPECT_EQ(batch[4].down_ns, 1'500'000'000);
+      EXPECT_EQ(batch[4].replay_ns, 140'000'000);
+      EXPECT_TRUE(batch[4].torn);
+    }
     EXPECT_EQ(batch[0].kind, JournalEntry::Kind::kCommand);
     EXPECT_EQ(batch[0].step, k);
     EXPECT_EQ(batch[0].tau[0], 0.1 * static_cast<double>(k + 1));  // exact: the bits, not a print

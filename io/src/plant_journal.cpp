@@ -103,6 +103,8 @@ void encode(std::string& out, const JournalEntry& e) {
     case JournalEntry::Kind::kResumed:
       put(out, e.step);
       put(out, e.down_ns);
+      put(out, e.replay_ns);
+      put<std::uint8_t>(out, e.torn ? 1 : 0);
       break;
     case JournalEntry::Kind::kApply:
       put(out, e.now_ns);
@@ -124,8 +126,12 @@ bool decode(Cursor& in, JournalEntry& e) {
       return in.get(e.now_ns);
     case JournalEntry::Kind::kRejected:
       return in.get(e.reason);
-    case JournalEntry::Kind::kResumed:
-      return in.get(e.step) && in.get(e.down_ns);
+    case JournalEntry::Kind::kResumed: {
+      std::uint8_t torn = 0;
+      if (!in.get(e.step) || !in.get(e.down_ns) || !in.get(e.replay_ns) || !in.get(torn)) return false;
+      e.torn = torn != 0;
+      return true;
+    }
     case JournalEntry::Kind::kApply: {
       std::uint8_t overrun = 0;
       if (!in.get(e.now_ns) || !in.get(overrun)) return false;

@@ -430,6 +430,8 @@ void PlantDriver::replay_checkpoint() {
           r.set_step(static_cast<std::uint64_t>(e.step));
           r.set_t_s(spec_.time_of_step(e.step));
           r.set_down_s(static_cast<double>(e.down_ns) * 1e-9);
+          r.set_replay_s(static_cast<double>(e.replay_ns) * 1e-9);
+          r.set_torn(e.torn);
           break;
         }
         case io::JournalEntry::Kind::kApply:
@@ -457,17 +459,19 @@ void PlantDriver::replay_checkpoint() {
   earlier_wall_s_ = static_cast<double>(realtime_ns() - header.started_realtime_ns) * 1e-9;
   const std::int64_t down_ns = std::max<std::int64_t>(0, realtime_ns() - last_write_ns);
   journal_ = io::JournalWriter::append(path, valid);
-  io::JournalEntry resumed;
-  resumed.kind = io::JournalEntry::Kind::kResumed;
-  resumed.step = k;
-  resumed.down_ns = down_ns;
-  journal_->add(resumed);  // into the next step's batch: it is there once that step is
   record::PlantResume& r = resumes_.emplace_back();
   r.set_step(static_cast<std::uint64_t>(k));
   r.set_t_s(spec_.time_of_step(k));
   r.set_down_s(static_cast<double>(down_ns) * 1e-9);
   r.set_replay_s(std::chrono::duration<double>(SteadyClock::now() - replay_started).count());
   r.set_torn(torn);
+  io::JournalEntry resumed;
+  resumed.kind = io::JournalEntry::Kind::kResumed;
+  resumed.step = k;
+  resumed.down_ns = down_ns;
+  resumed.replay_ns = static_cast<std::int64_t>(std::llround(r.replay_s() * 1e9));
+  resumed.torn = torn;
+  journal_->add(resumed);  // into the next step's batch: it is there once that step is
   spdlog::warn("resumed from {} at step {} (t = {:.3f} s) after {:.2f} s without a plant; {} steps replayed in {:.3f} s{}",
                path, k, spec_.time_of_step(k), r.down_s(), k, r.replay_s(),
                torn ? "; its last batch was torn (a crash mid-write) and was cut" : "");

@@ -39,7 +39,7 @@ struct JournalEntry {
     kCommand = 'C',   // a command that passed the plant's checks, as handed to the core
     kRefresh = 'R',   // real time: the core's links brought up to now_ns
     kRejected = 'X',  // a sample refused before the core (reason: index into the reasons table)
-    kResumed = 'S',   // a plant resumed here: step, down_ns (from the last apply to the resume)
+    kResumed = 'S',   // a plant resumed here: step, down_ns (from the last apply to the resume), replay_ns, torn
     kApply = 'A',     // the step's torques decided at now_ns; ends the batch (the step completed)
   };
   Kind kind = Kind::kApply;
@@ -50,7 +50,9 @@ struct JournalEntry {
   double round_trip_us = 0.0;
   std::uint8_t reason = 0;
   bool overrun = false;      // kApply in real time: this tick woke more than a period late
-  std::int64_t down_ns = 0;  // kResumed
+  std::int64_t down_ns = 0;    // kResumed
+  std::int64_t replay_ns = 0;  // kResumed
+  bool torn = false;           // kResumed: the journal it resumed from ended in a torn batch
 };
 
 // Appends batches. Every failed write throws std::runtime_error naming the file: a checkpoint
