@@ -96,6 +96,21 @@ class InProcessAgents final : public PlantPorts {
   PlantDriver* driver_ = nullptr;
 };
 
+// armada sim's trajectory of the scenario, written by the same writer.
+std::string sim_trajectory(const io::LoadedScenario& scenario, const std::string& path) {
+  {
+    io::TrajectoryWriter sim(path, scenario.spec, 1);
+    core::ClosedLoop loop(scenario.spec);
+    for (std::int64_t k = 0; k <= scenario.spec.step_count(); ++k) {
+      loop.compute_commands();
+      sim.write(k, loop.time_s(), loop.states(), loop.tau_applied(), loop.p_world_true(), loop.formation());
+      if (k < scenario.spec.step_count()) loop.advance();
+    }
+    sim.finish();
+  }
+  return read_file(path);
+}
+
 class PlantDriverTest : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -140,19 +155,7 @@ TEST_F(PlantDriverTest, LockstepWithInProcessAgentsEqualsTheClosedLoopBitForBit)
   EXPECT_EQ(driver.write_outputs(0.0), armada::kExitNotConverged);  // 0.2 s is far from converged
   EXPECT_EQ(agents.states_sent, scenario_.spec.step_count() + 1);
 
-  // armada sim's trajectory from the same scenario, written by the same writer.
-  const std::string sim_path = out_ + "/sim.csv";
-  {
-    io::TrajectoryWriter sim(sim_path, scenario_.spec, 1);
-    core::ClosedLoop loop(scenario_.spec);
-    for (std::int64_t k = 0; k <= scenario_.spec.step_count(); ++k) {
-      loop.compute_commands();
-      sim.write(k, loop.time_s(), loop.states(), loop.tau_applied(), loop.p_world_true(), loop.formation());
-      if (k < scenario_.spec.step_count()) loop.advance();
-    }
-    sim.finish();
-  }
-  const std::string run = read_file(out_ + "/trajectory.csv"), sim = read_file(sim_path);
+  const std::string run = read_file(out_ + "/trajectory.csv"), sim = sim_trajectory(scenario_, out_ + "/sim.csv");
   ASSERT_GT(run.size(), 1000u);
   EXPECT_EQ(run, sim);  // exact: the same core, the same commands in the same order
   EXPECT_NE(read_file(out_ + "/summary.json").find("\"ticks\": \"201\""), std::string::npos);
@@ -249,21 +252,6 @@ TEST_F(PlantDriverTest, StopRequestEndsTheRunWithTheStep) {
   PlantDriver driver(scenario_, options(false), agents);
   listen(driver, agents);
   EXPECT_EQ(driver.run([] { return true; }), "stopped by signal at step 2");
-}
-
-// armada sim's trajectory of the scenario, written by the same writer.
-std::string sim_trajectory(const io::LoadedScenario& scenario, const std::string& path) {
-  {
-    io::TrajectoryWriter sim(path, scenario.spec, 1);
-    core::ClosedLoop loop(scenario.spec);
-    for (std::int64_t k = 0; k <= scenario.spec.step_count(); ++k) {
-      loop.compute_commands();
-      sim.write(k, loop.time_s(), loop.states(), loop.tau_applied(), loop.p_world_true(), loop.formation());
-      if (k < scenario.spec.step_count()) loop.advance();
-    }
-    sim.finish();
-  }
-  return read_file(path);
 }
 
 // The steps (first column: t) of a trajectory, in file order.
