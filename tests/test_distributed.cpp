@@ -269,8 +269,10 @@ TEST_F(Distributed, InterruptStopsEveryProcess) {
 // and by hand (the plant sees the other run's plant) — and the first run finishes untouched.
 TEST_F(Distributed, ASecondRunOnAHeldDomainIsRefusedAndTheFirstFinishesUntouched) {
   const std::string dir = fresh_dir("held-domain");
+  // 60 s of Case 1: several seconds of lockstep on a fast day, so the first run still runs when the
+  // second comes (20 s took under 3 s here).
   const Process first = spawn(binary("armada"), {"run", scenario_file("paper-case1"), "--out", dir + "/first",
-                                                  "--domain", domain_arg(), "--csv-every", "100"},
+                                                  "--domain", domain_arg(), "--csv-every", "100", "--duration", "60"},
                               dir + "/first.log");
   std::this_thread::sleep_for(seconds(3));  // the first run's processes are up and running
   const Process second = spawn(binary("armada"), {"run", scenario_file("paper-case1"), "--out", dir + "/second",
@@ -290,15 +292,17 @@ TEST_F(Distributed, ASecondRunOnAHeldDomainIsRefusedAndTheFirstFinishesUntouched
   ASSERT_EQ(exit_code(wait_for(first, seconds(120))), 0) << slurp(dir + "/first.log");
   const record::RunSummary s = read_summary(dir + "/first");
   EXPECT_TRUE(s.converged());
-  EXPECT_EQ(s.timing().ticks(), 20001u);
+  EXPECT_EQ(s.timing().ticks(), 60001u);
 }
 
 // The coordinator is not in the loop: killed without a schedule, the run goes on to its end
 // (every process already holds the formation), and armada run says what happened.
 TEST_F(Distributed, AnUnscheduledCoordinatorKillDoesNotStopTheRun) {
   const std::string dir = fresh_dir("coordinator-kill");
+  // 60 s of Case 1: the run must outlast the 3 s armada run waits before it calls a coordinator's
+  // end a death (it may have seen the plant's DONE), which 20 s of lockstep did not on a fast day.
   const Process run = spawn(binary("armada"), {"run", scenario_file("paper-case1"), "--out", dir, "--domain",
-                                                domain_arg(), "--csv-every", "100"},
+                                                domain_arg(), "--csv-every", "100", "--duration", "60"},
                             dir + "/run.log");
   const auto until = std::chrono::steady_clock::now() + seconds(30);
   while (!std::filesystem::exists(dir + "/trajectory.csv.partial") && std::chrono::steady_clock::now() < until) {

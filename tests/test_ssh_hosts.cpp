@@ -189,10 +189,12 @@ TEST_F(SshHosts, ScheduledProcessFaultsAreCarriedOutAcrossHostsAndTheRunStillEqu
   // (host 0) at 8 s: the launcher follows the plant's time over DDS as one of host 0's processes.
   const std::string scenario = std::string(ARMADA_SOURCE_DIR) + "/scenarios/faults/case1-restarts.txtpb";
   const std::string out = dir_ + "/run";
-  const Process run = on_h0({"run", scenario, "--hosts", write_hosts(), "--duration", "10", "--out", out},
+  // 30 s: the coordinator's restart, 1 s of wall time after its kill at t = 8 s, falls inside the
+  // run (the coordinator is not in the loop: nothing waits for it, and 10 s ended first).
+  const Process run = on_h0({"run", scenario, "--hosts", write_hosts(), "--duration", "30", "--out", out},
                             dir_ + "/run.log");
-  ASSERT_EQ(exit_code(wait_for(run, seconds(180))), 1) << slurp(dir_ + "/run.log");  // 10 s: not yet converged
-  const Process reference = spawn(binary("armada"), {"sim", scenario, "--duration", "10", "--out", dir_ + "/sim", "--quiet"},
+  ASSERT_EQ(exit_code(wait_for(run, seconds(180))), 0) << slurp(dir_ + "/run.log");  // 30 s: converged
+  const Process reference = spawn(binary("armada"), {"sim", scenario, "--duration", "30", "--out", dir_ + "/sim", "--quiet"},
                                   dir_ + "/sim.log");
   (void)wait_for(reference, seconds(120));
   EXPECT_EQ(slurp(out + "/trajectory.csv"), slurp(dir_ + "/sim/trajectory.csv"));
