@@ -17,6 +17,13 @@ class Fnv {
     return *this;
   }
   Fnv& add(double v) { return add(std::bit_cast<std::uint64_t>(v)); }
+  Fnv& add_bytes(std::string_view bytes) {
+    for (const char c : bytes) {
+      hash_ ^= static_cast<unsigned char>(c);
+      hash_ *= 0x100000001b3ULL;
+    }
+    return *this;
+  }
   Fnv& add(const Vec2& v) { return add(v[0]).add(v[1]); }
   Fnv& add(const LinkImpairment& l) {
     add(l.delay_s).add(l.jitter_s).add(static_cast<std::uint64_t>(l.jitter)).add(l.loss);
@@ -89,5 +96,7 @@ std::uint64_t formation_digest(const SystemSpec& spec) {
   }
   return f.add(spec.tolerance_m).value();
 }
+
+std::uint64_t bytes_digest(std::string_view bytes) { return Fnv().add_bytes(bytes).value(); }
 
 }  // namespace armada::core

@@ -10,6 +10,7 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include "armada/core/digest.hpp"
 #include "armada/dds/dds.hpp"
 #include "armada/io/exit_codes.hpp"
 #include "armada/runtime/process.hpp"
@@ -123,11 +124,7 @@ std::map<std::string, std::string> plant_fingerprint(const io::LoadedScenario& s
     coded.SetSerializationDeterministic(true);
     scenario.proto.SerializeToCodedStream(&coded);
   }
-  std::uint64_t digest = 1469598103934665603ull;  // FNV-1a, as core/digest.hpp
-  for (const char c : scenario_bytes) {
-    digest ^= static_cast<unsigned char>(c);
-    digest *= 1099511628211ull;
-  }
+  const std::uint64_t digest = core::bytes_digest(scenario_bytes);
   // The build too: another build may step differently, and a resume would not be the same run.
   return {{"armada build", build_id()},
           {"scenario", fmt::format("{:016x}", digest)},

@@ -7,6 +7,7 @@
 #pragma once
 
 #include <array>
+#include <string_view>
 #include <cstdint>
 
 #include "armada/core/system.hpp"
@@ -34,5 +35,8 @@ using ArmDigests = std::array<std::uint64_t, kArmPartCount>;
 // What the coordinator publishes: the formation schedule (revisions, times, edges by arm id,
 // distances) and the tolerance it watches with.
 [[nodiscard]] std::uint64_t formation_digest(const SystemSpec& spec);
+
+// The same FNV-1a over bytes (a serialized scenario, for the plant's checkpoint).
+[[nodiscard]] std::uint64_t bytes_digest(std::string_view bytes);
 
 }  // namespace armada::core
