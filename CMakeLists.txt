@@ -70,7 +70,7 @@ target_link_libraries(armada_proto PUBLIC protobuf::libprotobuf)
 add_library(armada_io STATIC io/src/scenario.cpp io/src/record.cpp io/src/generate.cpp io/src/mcap.cpp
             io/src/telemetry.cpp io/src/report.cpp io/src/hosts.cpp io/src/plant_journal.cpp)
 # The table of scenario parameters (sweep axes, command-line overrides) and armada sweep's plan.
-target_sources(armada_io PRIVATE io/src/parameters.cpp io/src/sweep_plan.cpp)
+target_sources(armada_io PRIVATE io/src/parameters.cpp io/src/sweep_plan.cpp io/src/sweep_cluster.cpp)
 target_include_directories(armada_io PUBLIC io/include)
 target_link_libraries(armada_io PUBLIC armada_core armada_proto PRIVATE fmt::fmt ZLIB::ZLIB nlohmann_json::nlohmann_json)
 target_compile_options(armada_io PRIVATE ${ARMADA_WARNINGS})
@@ -113,7 +113,8 @@ target_include_directories(armada-view PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/gener
 target_link_libraries(armada-view PRIVATE armada_runtime PkgConfig::HTTPLIB)
 target_compile_options(armada-view PRIVATE ${ARMADA_WARNINGS})
 
-add_executable(armada tools/armada.cpp tools/run.cpp tools/run_hosts.cpp tools/sweep.cpp tools/report.cpp)
+add_executable(armada tools/armada.cpp tools/run.cpp tools/run_hosts.cpp tools/sweep.cpp tools/sweep_cluster.cpp
+               tools/report.cpp)
 target_include_directories(armada PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(armada PRIVATE armada_io armada_runtime CLI11::CLI11)
 target_compile_options(armada PRIVATE ${ARMADA_WARNINGS})

@@ -3,6 +3,7 @@
 
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "armada/io/exit_codes.hpp"
 #include "armada/io/scenario.hpp"
@@ -27,6 +28,18 @@ struct SweepOptions {
   std::string out_dir = "out/sweep";
   int jobs = 0;
   bool quiet = false;
+  // One grid point only (a Slurm array task runs this), or the results of what OUT holds.
+  int point = -1;
+  bool collect = false;
+  // The points as a Slurm job array (docs/sweeps.md).
+  bool slurm = false;
+  std::string partition;
+  int max_running = 0;  // 0: as many at once as the cluster gives
+  std::string time_limit;
+  std::vector<std::string> sbatch_args;
+  bool wait = false;
+  // The points over ssh hosts through GNU parallel.
+  std::string hosts_path;
 };
 
 struct ReportOptions {

@@ -7,6 +7,7 @@
 #include <stdexcept>
 
 #include "armada/io/scenario.hpp"
+#include "armada/io/sweep_plan.hpp"  // kMaxSweepJobs: a host's jobs are bounded as one machine's
 #include "hosts.pb.h"
 
 namespace armada::io {
@@ -47,7 +48,7 @@ std::optional<std::string> bad_remote_path(const std::string& p) {
 
 }  // namespace
 
-HostsFile parse_hosts(std::string_view text, const std::string& origin) {
+HostsFile parse_hosts(std::string_view text, const std::string& origin, HostsUse use) {
   hosts::Hosts proto;
   if (const std::optional<std::string> error = parse_text_format(text, proto)) {
     throw HostsError(origin + ": " + *error);
@@ -98,10 +99,15 @@ HostsFile parse_hosts(std::string_view text, const std::string& origin) {
                     .plant = h.plant(),
                     .coordinator = h.coordinator(),
                     .recorder = h.recorder(),
-                    .agents = {h.agents().begin(), h.agents().end()}};
+                    .agents = {h.agents().begin(), h.agents().end()},
+                    .sweep_jobs = h.jobs()};
     while (entry.workdir_parent.size() > 1 && entry.workdir_parent.back() == '/') entry.workdir_parent.pop_back();
     while (entry.bin_dir.size() > 1 && entry.bin_dir.back() == '/') entry.bin_dir.pop_back();
-    if (!entry.plant && !entry.coordinator && !entry.recorder && entry.agents.empty()) {
+    if (h.has_jobs() && (h.jobs() == 0 || h.jobs() > kMaxSweepJobs)) {
+      throw HostsError(where + ": jobs " + std::to_string(h.jobs()) + " must be 1-" + std::to_string(kMaxSweepJobs) +
+                       " (grid points at once on that host; leave it out for its core count)");
+    }
+    if (use == HostsUse::kRun && !entry.plant && !entry.coordinator && !entry.recorder && entry.agents.empty()) {
       throw HostsError(where + ": runs nothing (set plant, coordinator, recorder or agents, or leave the host out)");
     }
     file.hosts.push_back(std::move(entry));
@@ -117,6 +123,7 @@ HostsFile parse_hosts(std::string_view text, const std::string& origin) {
     return out;
   };
   for (const auto& [role, label] : {std::pair{&HostEntry::plant, "plant"}, {&HostEntry::coordinator, "coordinator"}}) {
+    if (use == HostsUse::kSweep) break;  // a sweep places no processes: each point is one armada sim
     if (count(role) == 0) throw HostsError(origin + ": no host runs the " + std::string(label) + " (set " + label + ": true on one)");
     if (count(role) > 1) throw HostsError(origin + ": two hosts run the " + std::string(label) + " (" + named(role) + "): a run has one");
   }
@@ -132,14 +139,14 @@ HostsFile parse_hosts(std::string_view text, const std::string& origin) {
   return file;
 }
 
-HostsFile load_hosts(const std::string& path) {
+HostsFile load_hosts(const std::string& path, HostsUse use) {
   std::string text;
   try {
     text = read_input_file(path, "hosts file");
   } catch (const BadInput& e) {
     throw HostsError(e.what());
   }
-  return parse_hosts(text, path);
+  return parse_hosts(text, path, use);
 }
 
 void check_placement(const HostsFile& file, const core::SystemSpec& spec) {

@@ -231,8 +231,9 @@ void clear_earlier_outputs(const std::string& out_dir) {
   if (std::filesystem::exists(out_dir + "/report/report.html", ignored)) std::filesystem::remove_all(out_dir + "/report", ignored);
 }
 
-void write_text_file(const std::string& path, const std::string& text) {
-  std::ofstream out(path, std::ios::trunc | std::ios::binary);
+namespace {
+void write_to(const std::string& path, const std::string& text, std::ios::openmode mode) {
+  std::ofstream out(path, mode | std::ios::binary);
   if (!out) throw std::runtime_error(path + ": cannot write: " + std::strerror(errno));
   out << text;
   out.flush();  // a full disk shows at the flush, not at <<
@@ -240,6 +241,10 @@ void write_text_file(const std::string& path, const std::string& text) {
   out.close();
   if (!out) throw std::runtime_error(path + ": write failed on close: " + std::strerror(errno));
 }
+}  // namespace
+
+void write_text_file(const std::string& path, const std::string& text) { write_to(path, text, std::ios::trunc); }
+void append_text_file(const std::string& path, const std::string& text) { write_to(path, text, std::ios::app); }
 
 std::optional<record::RunSummary> read_summary(const std::string& run_dir) {
   const std::optional<std::string> text = read_text_file(run_dir + "/summary.json");

@@ -1,6 +1,7 @@
 #include "armada/runtime/remote.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cerrno>
 #include <cstdio>
 #include <cstdlib>
@@ -269,6 +270,11 @@ const std::string& ssh_binary() {
   return path;
 }
 
+namespace {
+// Never a password prompt; a dead connection ends within about 6 s.
+constexpr std::array kSessionOptions = {"BatchMode=yes", "ServerAliveInterval=2", "ServerAliveCountMax=3", "ConnectTimeout=10"};
+}  // namespace
+
 std::vector<std::string> ssh_arguments(const io::HostEntry& host, const std::string& command, const Multiplex& mux) {
   std::vector<std::string> args = host.ssh_options;
   if (!mux.control_dir.empty()) {
@@ -276,11 +282,16 @@ std::vector<std::string> ssh_arguments(const io::HostEntry& host, const std::str
                              mux.open_master ? "ControlMaster=auto" : "ControlMaster=no"});
     if (mux.open_master) args.insert(args.end(), {"-o", "ControlPersist=15"});
   }
-  for (const char* option : {"BatchMode=yes", "ServerAliveInterval=2", "ServerAliveCountMax=3", "ConnectTimeout=10"}) {
-    args.insert(args.end(), {"-o", option});
-  }
+  for (const char* option : kSessionOptions) args.insert(args.end(), {"-o", option});
   args.insert(args.end(), {"-T", "--", host.ssh, command});
   return args;
+}
+
+std::string ssh_login_command(const io::HostEntry& host) {
+  std::vector<std::string> words = {ssh_binary()};
+  words.insert(words.end(), host.ssh_options.begin(), host.ssh_options.end());
+  for (const char* option : kSessionOptions) words.insert(words.end(), {"-o", option});
+  return shell_command(words);
 }
 
 std::vector<RemoteResult> run_on_hosts(const std::vector<RemoteCommand>& commands, std::chrono::seconds timeout,

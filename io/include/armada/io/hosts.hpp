@@ -29,6 +29,7 @@ struct HostEntry {
   bool coordinator = false;
   bool recorder = false;
   std::vector<unsigned> agents;
+  unsigned sweep_jobs = 0;  // armada sweep --hosts: points at once there; 0: its core count
 };
 
 struct HostsFile {
@@ -37,10 +38,13 @@ struct HostsFile {
   std::set<std::string> respawn_roles;  // "plant", "coordinator", "recorder", "agent"
 };
 
+// What the file is read for: a run's processes (every role placed once), or a sweep's points
+// over the hosts (the roles are not asked for; `jobs` says how many points at once).
+enum class HostsUse { kRun, kSweep };
 // Parses and checks the file on its own (names, addresses, paths, roles not doubled); throws
 // HostsError.
-[[nodiscard]] HostsFile load_hosts(const std::string& path);
-[[nodiscard]] HostsFile parse_hosts(std::string_view text, const std::string& origin);
+[[nodiscard]] HostsFile load_hosts(const std::string& path, HostsUse use = HostsUse::kRun);
+[[nodiscard]] HostsFile parse_hosts(std::string_view text, const std::string& origin, HostsUse use = HostsUse::kRun);
 
 // Against the scenario: every arm on exactly one host, no unknown arm, one plant, one
 // coordinator, at most one recorder. Throws HostsError.

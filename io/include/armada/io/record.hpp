@@ -24,6 +24,8 @@ void judge_links_again(armada::record::RunSummary& summary);
 // Pretty JSON with every field present, so scripts need not guess defaults.
 [[nodiscard]] std::string to_json(const google::protobuf::Message& message);
 void write_text_file(const std::string& path, const std::string& text);
+// Adds to the end (made if missing): a record kept line by line, each line one write.
+void append_text_file(const std::string& path, const std::string& text);
 // The whole file, or nothing when it cannot be opened: the caller says what a missing file means.
 [[nodiscard]] std::optional<std::string> read_text_file(const std::string& path);
 // DIR/summary.json, or nothing when it is missing or not a run summary.

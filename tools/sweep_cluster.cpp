@@ -1,0 +1,577 @@
+// armada sweep --slurm and --hosts: the grid's points through engines that already schedule
+// work across machines, instead of a pool of our own (docs/sweeps.md).
+//
+// --slurm: one job array (sbatch --array=0-(n-1)%K) whose task i runs `armada sweep FILE --point
+// P --out OUT`, P the i-th line of the submission's points file; the results come from a job that
+// depends on the array (afterany), or with --wait from here after a progress line. OUT must be on
+// a file system the nodes share: each task writes a marker the submitter reads. Every task's last
+// state is kept in OUT/slurm/tasks.tsv, so a failed row names Slurm's state and reason after
+// Slurm has forgotten the job (squeue knows ended jobs for MinJobAge only).
+//
+// --hosts: GNU parallel over the hosts file's hosts (--sshloginfile, `jobs` per host), each point
+// its `armada sim` in the host's workdir, the scenario sent and the run's directory returned by
+// parallel (rsync over the same ssh), with --joblog and --resume-failed.
+//
+// Both run only the points without a readable result, and write the rows as the local pool does.
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <optional>
+#include <random>
+#include <set>
+#include <thread>
+
+#include <csignal>
+#include <unistd.h>
+
+#include "armada/io/hosts.hpp"
+#include "armada/io/record.hpp"
+#include "armada/io/sweep_cluster.hpp"
+#include "armada/runtime/child_process.hpp"
+#include "armada/runtime/process.hpp"
+#include "armada/runtime/remote.hpp"
+#include "tools/sweep_runs.hpp"
+
+namespace armada::tools {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+// squeue is asked this often while --wait follows the array: Slurm schedules about once a
+// second (sched_interval), so faster polling sees nothing new.
+constexpr auto kPollInterval = std::chrono::seconds(1);
+// A task that completed but whose marker is not visible here after this long ran on a node that
+// does not share OUT (an NFS client's attribute cache is 3-60 s; its default acregmax is 60 s).
+constexpr auto kMarkerGrace = std::chrono::seconds(65);
+// A job squeue stopped listing this many polls in a row has ended and been forgotten.
+constexpr int kVanishedPolls = 5;
+// Slurm's default MaxArraySize (slurm.conf(5)) when scontrol does not say.
+constexpr std::size_t kDefaultMaxArraySize = 1001;
+
+// A program on PATH, or a one-line error naming what to install.
+std::string program_on_path(const std::string& name, const std::string& needed_for, const std::string& package) {
+  const char* path = std::getenv("PATH");
+  std::string dirs = path ? path : "/usr/bin:/bin";
+  std::size_t start = 0;
+  while (start <= dirs.size()) {
+    const std::size_t end = dirs.find(':', start);
+    const std::string dir = dirs.substr(start, end == std::string::npos ? std::string::npos : end - start);
+    if (!dir.empty() && ::access((dir + "/" + name).c_str(), X_OK) == 0) return dir + "/" + name;
+    if (end == std::string::npos) break;
+    start = end + 1;
+  }
+  throw BadInput("armada sweep " + needed_for + ": " + name + " is not on PATH (Debian: apt-get install " + package + ")");
+}
+
+struct Captured {
+  int exit_code = -1;
+  std::string output;  // stdout
+  std::string errors;  // stderr
+};
+// A short command to its end, its stdout and stderr kept apart.
+Captured capture(const std::string& program, const std::vector<std::string>& args, const std::string& scratch) {
+  const std::string out = scratch + ".out", err = scratch + ".err";
+  Captured c;
+  c.exit_code = runtime::run_child_to_end({.binary = program,
+                                           .args = args,
+                                           .env = {},
+                                           .log_path = err,
+                                           .append_log = false,
+                                           .stdin_path = "/dev/null",
+                                           .control_socket = false,
+                                           .stdout_path = out,
+                                           .own_process_group = false});
+  c.output = io::read_text_file(out).value_or("");
+  c.errors = io::read_text_file(err).value_or("");
+  fs::remove(out);
+  fs::remove(err);
+  return c;
+}
+
+std::string last_line(std::string text) {
+  while (!text.empty() && (text.back() == '\n' || text.back() == ' ')) text.pop_back();
+  const std::size_t nl = text.rfind('\n');
+  return nl == std::string::npos ? text : text.substr(nl + 1);
+}
+
+// The absolute form of a path the nodes or hosts will be given; a quote in it would break the
+// scripts' quoting, so it is refused.
+std::string absolute_path(const std::string& path, const std::string& what) {
+  const std::string abs = fs::weakly_canonical(fs::absolute(path)).string();
+  if (abs.find_first_of("'\n") != std::string::npos) {
+    throw BadInput("armada sweep: " + what + " '" + abs + "' holds a quote or a newline; give a plainer path");
+  }
+  return abs;
+}
+
+// ---- Slurm ------------------------------------------------------------------------------
+
+struct SlurmJobs {
+  // Each submitted array: its job id and the grid points its tasks run, in task order.
+  std::map<std::uint64_t, std::vector<std::uint32_t>> points;
+};
+
+class SlurmSweep {
+ public:
+  SlurmSweep(const SweepOptions& o, SweepSetup setup)
+      : o_(o), s_(std::move(setup)), dir_(s_.out_dir + "/slurm"), squeue_(program_on_path("squeue", "--slurm", "slurm-client")) {
+    io::ensure_directory(dir_);
+    read_jobs();
+    records_ = io::read_task_records(io::read_text_file(dir_ + "/tasks.tsv").value_or(""));
+  }
+
+  int run() {
+    const std::string sbatch = program_on_path("sbatch", "--slurm", "slurm-client");
+    refresh();
+    std::vector<std::uint32_t> todo;
+    std::size_t queued = 0;
+    for (const io::SweepRun& r : s_.runs) {
+      if (s_.done[r.index]) continue;
+      if (still_queued(r.index)) {
+        ++queued;  // a task of an earlier submission has it: not submitted twice
+      } else {
+        todo.push_back(r.index);
+      }
+    }
+    if (queued > 0) std::printf("armada sweep: %zu point(s) still queued or running in Slurm: not submitted again\n", queued);
+    std::vector<std::uint64_t> submitted;
+    if (!todo.empty()) submitted = submit(sbatch, todo);
+    if (todo.empty() && queued == 0) {
+      std::printf("armada sweep: every point has its result already\n");
+      return write_sweep_results(s_, notes());
+    }
+    if (!o_.wait) {
+      const std::string collect_job = submit_collect(sbatch);
+      std::printf("armada sweep: the results come from job %s when the array ends: %s/results.csv (follow it with squeue "
+                  "--me; collect by hand with armada sweep %s --out %s --collect)\n",
+                  collect_job.c_str(), s_.out_dir.c_str(), o_.sweep_path.c_str(), s_.out_dir.c_str());
+      return kExitOk;
+    }
+    follow();
+    return write_sweep_results(load_sweep(sweep_path(), s_.out_dir), notes());
+  }
+
+  // Each failed point's note: its task's last state, or that its files never came here.
+  std::map<std::uint32_t, std::string> notes() {
+    std::map<std::uint32_t, std::string> out;
+    for (const auto& [point, task] : records_) {
+      std::string note = io::slurm_note(task);
+      if (task.state == "COMPLETED") {
+        note += ", but its files are not here: is OUT on a file system the nodes share?";
+      } else if (io::task_phase(task.state) != io::TaskPhase::kFailed) {
+        note += " when last seen: not run yet";
+      }
+      out[point] = note;
+    }
+    return out;
+  }
+
+  // Slurm's answers for the known jobs into the records (a job squeue no longer knows keeps its
+  // last recorded states).
+  void refresh() {
+    if (jobs_.points.empty()) return;
+    std::string ids;
+    for (const auto& [job, points] : jobs_.points) ids += (ids.empty() ? "" : ",") + std::to_string(job);
+    const Captured c = capture(squeue_, {"-h", "-r", "-t", "all", "-j", ids, "-o", "%F|%K|%T|%r|%N"}, dir_ + "/squeue");
+    if (c.exit_code != 0 && c.output.empty()) {
+      seen_.clear();  // every job forgotten ("Invalid job id"): nothing is listed
+      return;
+    }
+    seen_.clear();
+    for (const io::SlurmTask& t : io::parse_squeue(c.output)) {
+      const auto job = jobs_.points.find(t.job);
+      if (job == jobs_.points.end() || t.task >= job->second.size()) continue;
+      seen_.insert(t.job);
+      record(job->second[t.task], t);
+    }
+  }
+
+ private:
+  std::string sweep_path() const { return o_.sweep_path; }
+
+  bool still_queued(std::uint32_t point) const {
+    const auto r = records_.find(point);
+    if (r == records_.end()) return false;
+    const io::TaskPhase phase = io::task_phase(r->second.state);
+    return phase == io::TaskPhase::kWaiting || phase == io::TaskPhase::kRunning;
+  }
+
+  void record(std::uint32_t point, const io::SlurmTask& t) {
+    const auto old = records_.find(point);
+    if (old != records_.end() && old->second.job == t.job && old->second.task == t.task && old->second.state == t.state &&
+        old->second.reason == t.reason && old->second.node == t.node) {
+      return;
+    }
+    records_[point] = t;
+    io::append_text_file(dir_ + "/tasks.tsv", io::task_record_line(point, t));
+  }
+
+  void read_jobs() {
+    const std::string text = io::read_text_file(dir_ + "/jobs.tsv").value_or("");
+    std::size_t start = 0;
+    while (start < text.size()) {
+      const std::size_t end = text.find('\n', start);
+      const std::string line = text.substr(start, end == std::string::npos ? std::string::npos : end - start);
+      start = end == std::string::npos ? text.size() : end + 1;
+      const std::size_t tab = line.find('\t');
+      if (tab == std::string::npos) continue;
+      try {
+        jobs_.points[std::stoull(line.substr(0, tab))] =
+            io::read_points_file(io::read_text_file(line.substr(tab + 1)).value_or(""));
+      } catch (const std::exception&) {
+        continue;  // a torn line of a killed submitter: that job is not followed
+      }
+    }
+  }
+
+  std::size_t max_array_size() const {
+    const Captured c = capture(program_on_path("scontrol", "--slurm", "slurm-client"), {"show", "config"}, dir_ + "/config");
+    const std::size_t at = c.output.find("MaxArraySize");
+    if (at == std::string::npos) return kDefaultMaxArraySize;
+    const std::size_t eq = c.output.find('=', at);
+    try {
+      return std::max<std::size_t>(1, std::stoul(c.output.substr(eq + 1)));
+    } catch (const std::exception&) {
+      return kDefaultMaxArraySize;
+    }
+  }
+
+  // sbatch's options shared by the array and the collect job.
+  std::vector<std::string> common_options() const {
+    std::vector<std::string> args = {"--parsable"};
+    if (!o_.partition.empty()) args.push_back("--partition=" + o_.partition);
+    return args;
+  }
+
+  std::uint64_t sbatch_job(const std::string& sbatch, std::vector<std::string> args) const {
+    const Captured c = capture(sbatch, args, dir_ + "/sbatch");
+    std::string id = last_line(c.output);
+    id = id.substr(0, id.find(';'));  // --parsable: "id" or "id;cluster"
+    try {
+      if (c.exit_code == 0) return std::stoull(id);
+    } catch (const std::exception&) {
+    }
+    throw std::runtime_error("armada sweep --slurm: sbatch refused the job: " +
+                             last_line(c.errors.empty() ? c.output : c.errors));
+  }
+
+  std::vector<std::uint64_t> submit(const std::string& sbatch, const std::vector<std::uint32_t>& todo) {
+    std::size_t n = 1;
+    while (fs::exists(dir_ + "/submission-" + std::to_string(n))) ++n;
+    const std::string sub = dir_ + "/submission-" + std::to_string(n);
+    io::ensure_directory(sub + "/markers");
+    io::ensure_directory(sub + "/logs");
+    const std::size_t chunk = max_array_size();  // task ids must stay below the cluster's MaxArraySize
+    std::vector<std::uint64_t> ids;
+    for (std::size_t first = 0, part = 1; first < todo.size(); first += chunk, ++part) {
+      const std::vector<std::uint32_t> points(todo.begin() + static_cast<std::ptrdiff_t>(first),
+                                              todo.begin() + static_cast<std::ptrdiff_t>(std::min(todo.size(), first + chunk)));
+      const std::string tag = std::to_string(part);
+      const std::string points_path = sub + "/points-" + tag;
+      const std::string script_path = sub + "/task-" + tag + ".sh";
+      io::write_text_file(points_path, io::points_file(points));
+      io::write_text_file(script_path, io::slurm_task_script({.armada = armada_binary(),
+                                                               .sweep_path = o_.sweep_path,
+                                                               .out_dir = s_.out_dir,
+                                                               .points_path = points_path,
+                                                               .marker_dir = sub + "/markers"}));
+      for (const std::uint32_t p : points) prepare_run_dir(s_.runs[p]);  // the task finds its scenario ready
+      std::vector<std::string> args = common_options();
+      args.insert(args.end(), {"--job-name=armada-sweep", "--array=" + io::slurm_array_spec(points.size(), o_.max_running),
+                               "--output=" + sub + "/logs/task-" + tag + "-%a.log"});
+      if (!o_.time_limit.empty()) args.push_back("--time=" + o_.time_limit);
+      args.insert(args.end(), o_.sbatch_args.begin(), o_.sbatch_args.end());
+      args.push_back(script_path);
+      const std::uint64_t id = sbatch_job(sbatch, args);
+      io::append_text_file(dir_ + "/jobs.tsv", std::to_string(id) + "\t" + points_path + "\n");
+      jobs_.points[id] = points;
+      markers_[id] = sub + "/markers";
+      for (std::uint32_t t = 0; t < points.size(); ++t) {
+        record(points[t], {.job = id, .task = t, .state = "PENDING", .reason = "submitted", .node = ""});
+      }
+      ids.push_back(id);
+      std::printf("armada sweep: submitted job array %llu: %zu point(s)%s\n", static_cast<unsigned long long>(id),
+                  points.size(), o_.max_running > 0 ? (", at most " + std::to_string(o_.max_running) + " at once").c_str() : "");
+    }
+    std::fflush(stdout);
+    submitted_ = ids;
+    return ids;
+  }
+
+  std::string submit_collect(const std::string& sbatch) {
+    std::string after;
+    for (const auto& [job, points] : jobs_.points) {
+      if (std::any_of(points.begin(), points.end(), [&](std::uint32_t p) { return still_queued(p); })) {
+        after += ":" + std::to_string(job);
+      }
+    }
+    std::vector<std::string> args = common_options();
+    args.insert(args.end(), {"--job-name=armada-sweep-collect", "--output=" + dir_ + "/collect.log"});
+    if (!after.empty()) args.push_back("--dependency=afterany" + after);
+    args.insert(args.end(), o_.sbatch_args.begin(), o_.sbatch_args.end());
+    args.push_back("--wrap=exec " + runtime::shell_command({armada_binary(), "sweep", o_.sweep_path, "--out", s_.out_dir, "--collect"}));
+    return std::to_string(sbatch_job(sbatch, args));
+  }
+
+  // Until no point of the followed jobs is waiting or running, a progress line as it goes.
+  void follow() {
+    const bool tty = !o_.quiet && ::isatty(STDERR_FILENO) == 1;
+    const auto started = Clock::now();
+    std::map<std::uint64_t, int> unseen_polls;
+    std::map<std::pair<std::uint64_t, std::uint32_t>, Clock::time_point> completed_at;
+    std::string last_printed;
+    auto last_print_time = Clock::now() - std::chrono::hours(1);
+    std::set<std::uint32_t> done_here;
+    while (true) {
+      refresh();
+      for (const auto& [job, points] : jobs_.points) {
+        unseen_polls[job] = seen_.contains(job) ? 0 : unseen_polls[job] + 1;
+        if (unseen_polls[job] < kVanishedPolls) continue;
+        for (std::uint32_t t = 0; t < points.size(); ++t) {  // forgotten by Slurm: its open tasks are lost
+          if (still_queued(points[t])) record(points[t], {.job = job, .task = t, .state = "UNKNOWN", .reason = "forgotten by Slurm", .node = ""});
+        }
+      }
+      io::ClusterProgress p{.total = 0, .done = 0, .running = 0, .pending = 0, .failed = 0, .done_this_time = 0,
+                            .elapsed_s = std::chrono::duration<double>(Clock::now() - started).count()};
+      for (const io::SweepRun& r : s_.runs) {
+        if (!r.invalid.empty()) continue;
+        ++p.total;
+        const auto rec = records_.find(r.index);
+        if (s_.done[r.index] && (rec == records_.end() || !still_queued(r.index))) {
+          ++p.done;
+          continue;
+        }
+        if (rec == records_.end()) continue;
+        const io::SlurmTask& t = rec->second;
+        switch (io::task_phase(t.state)) {
+          case io::TaskPhase::kWaiting: ++p.pending; break;
+          case io::TaskPhase::kRunning: ++p.running; break;
+          case io::TaskPhase::kFailed: ++p.failed; break;
+          case io::TaskPhase::kDone:
+            ++p.done;
+            done_here.insert(r.index);
+            check_marker(t, completed_at);
+            break;
+        }
+      }
+      p.done_this_time = done_here.size();
+      const std::string line = io::cluster_progress_line(p);
+      if (tty) {
+        std::fprintf(stderr, "\r%s   ", line.c_str());
+        std::fflush(stderr);
+      } else if (!o_.quiet && line != last_printed && Clock::now() - last_print_time > std::chrono::seconds(10)) {
+        std::fprintf(stderr, "armada sweep: %s\n", line.c_str());  // a log gets a line now and then, not a bar
+        last_printed = line;
+        last_print_time = Clock::now();
+      }
+      if (p.pending == 0 && p.running == 0) break;
+      std::this_thread::sleep_for(kPollInterval);
+    }
+    if (tty) std::fprintf(stderr, "\n");
+  }
+
+  // A task that completed wrote a marker first; not seeing it here means OUT is not shared.
+  void check_marker(const io::SlurmTask& t, std::map<std::pair<std::uint64_t, std::uint32_t>, Clock::time_point>& completed_at) {
+    const auto dir = markers_.find(t.job);
+    if (dir == markers_.end()) return;  // a job of an earlier submission: its own check was then
+    if (fs::exists(dir->second + "/" + std::to_string(t.task))) return;
+    const auto key = std::pair{t.job, t.task};
+    const auto first = completed_at.try_emplace(key, Clock::now()).first->second;
+    if (Clock::now() - first < kMarkerGrace) return;
+    throw std::runtime_error("armada sweep --slurm: task " + std::to_string(t.job) + "_" + std::to_string(t.task) +
+                             " completed on node " + t.node + ", but its marker is not in " + dir->second +
+                             ": OUT (" + s_.out_dir + ") must be on a file system the nodes share (docs/sweeps.md)");
+  }
+
+  const SweepOptions& o_;
+  SweepSetup s_;
+  std::string dir_;
+  std::string squeue_;
+  SlurmJobs jobs_;
+  std::map<std::uint64_t, std::string> markers_;  // this submission's arrays: where their markers go
+  std::map<std::uint32_t, io::SlurmTask> records_;
+  std::set<std::uint64_t> seen_;  // the jobs squeue listed at the last refresh
+  std::vector<std::uint64_t> submitted_;
+};
+
+// ---- GNU parallel --------------------------------------------------------------------------
+
+std::string random_tag() {
+  std::random_device device;
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%08x%08x", device(), device());
+  return buf;
+}
+
+// The job each host runs for a point, in its workdir: `armada sim` as the pool runs it, its
+// output in the run's sim.log; exit 0 when the run got to its end (converged or not), so GNU
+// parallel's failures are runs that failed. Where hosts keep armada elsewhere, the host part of
+// the sshlogin ($PARALLEL_SSHHOST) picks the bin_dir.
+std::string parallel_job(const io::HostsFile& hosts, const std::string& local_bin_dir) {
+  std::string choose = "case \"$PARALLEL_SSHHOST\" in ";
+  for (const io::HostEntry& h : hosts.hosts) {
+    const std::string host_part = h.ssh.substr(h.ssh.find('@') + 1);
+    choose += runtime::shell_quote(host_part) + ") b=" + runtime::shell_quote(h.bin_dir.empty() ? local_bin_dir : h.bin_dir) + ";; ";
+  }
+  choose += "*) echo \"armada sweep: no bin_dir for host $PARALLEL_SSHHOST\" >&2; exit 2;; esac; ";
+  std::string sim;
+  for (const std::string& word : sim_arguments("{}")) sim += " " + (word == "{}/scenario.txtpb" || word == "{}" ? word : runtime::shell_quote(word));
+  return choose + "\"$b/armada\"" + sim + " >{}/sim.log 2>&1; test $? -le 1";
+}
+
+}  // namespace
+
+int run_sweep_on_slurm(const SweepOptions& options) {
+  SweepOptions o = options;
+  o.out_dir = absolute_path(o.out_dir, "--out");
+  o.sweep_path = absolute_path(o.sweep_path, "the sweep file");
+  SlurmSweep sweep(o, load_sweep(o.sweep_path, o.out_dir));
+  return sweep.run();
+}
+
+int run_sweep_on_hosts(const SweepOptions& options) {
+  SweepOptions o = options;
+  o.out_dir = absolute_path(o.out_dir, "--out");
+  const io::HostsFile hosts = io::load_hosts(o.hosts_path, io::HostsUse::kSweep);
+  const std::string parallel = program_on_path("parallel", "--hosts", "parallel");
+  (void)program_on_path("rsync", "--hosts", "rsync");  // parallel sends and returns files with it
+  for (const io::HostEntry& h : hosts.hosts) {
+    if (h.workdir_parent != hosts.hosts.front().workdir_parent) {
+      throw io::HostsError(hosts.path + ": host '" + h.name + "' has workdir " + h.workdir_parent + ", host '" +
+                           hosts.hosts.front().name + "' " + hosts.hosts.front().workdir_parent +
+                           ": GNU parallel runs every job in one working directory, so a sweep's hosts share one workdir");
+    }
+  }
+  const SweepSetup s = load_sweep(o.sweep_path, o.out_dir);
+  const std::string dir = s.out_dir + "/hosts";
+  io::ensure_directory(dir);
+
+  // Every host must answer, have rsync, and run this very build (the rows must be the local pool's).
+  sigset_t interrupt;
+  sigemptyset(&interrupt);
+  sigaddset(&interrupt, SIGINT);
+  sigaddset(&interrupt, SIGTERM);
+  int interrupted = 0;
+  const std::string local_bin = runtime::executable_dir();
+  std::vector<runtime::RemoteCommand> checks;
+  for (const io::HostEntry& h : hosts.hosts) {
+    const std::string bin = h.bin_dir.empty() ? local_bin : h.bin_dir;
+    checks.push_back({.host = &h,
+                      .command = "command -v rsync >/dev/null || { echo 'rsync is not installed there'; exit 3; }; " +
+                                 runtime::shell_quote(bin + "/armada") + " --build-id",
+                      .stdin_path = {},
+                      .stdout_path = {},
+                      .open_master = false});
+  }
+  const std::vector<runtime::RemoteResult> answers = runtime::run_on_hosts(checks, std::chrono::seconds(30), dir, interrupt, &interrupted);
+  const std::string own_id = runtime::build_id();
+  for (std::size_t i = 0; i < hosts.hosts.size(); ++i) {
+    const io::HostEntry& h = hosts.hosts[i];
+    if (answers[i].exit_code == 255 || answers[i].exit_code < 0) throw BadInput("armada sweep --hosts: " + runtime::ssh_failure(h, answers[i]));
+    const std::string said = last_line(answers[i].output);
+    if (answers[i].exit_code != 0) throw BadInput("armada sweep --hosts: host '" + h.name + "': " + said);
+    if (said != own_id) {
+      throw BadInput("armada sweep --hosts: host '" + h.name + "' runs another build of armada (build id " + said + ", here " +
+                     own_id + "): install this one there, or set its bin_dir");
+    }
+  }
+
+  // The points in a stable order, so the job log's sequence numbers keep naming the same points.
+  std::vector<std::uint32_t> points;
+  std::string inputs;
+  for (const io::SweepRun& r : s.runs) {
+    if (!r.invalid.empty()) continue;
+    points.push_back(r.index);
+    inputs += fs::relative(r.dir, s.out_dir).string() + "\n";
+  }
+  const std::string points_path = dir + "/points";
+  const std::string joblog = dir + "/joblog";
+  const bool same_points = io::read_text_file(points_path).value_or("") == inputs;
+  io::write_text_file(points_path, inputs);
+  io::write_text_file(joblog, same_points ? io::pruned_joblog(io::read_text_file(joblog).value_or(""), points, s.done)
+                                          : io::pruned_joblog("", points, s.done));
+  std::size_t todo = 0;
+  for (const std::uint32_t p : points) {
+    if (!s.done[p]) {
+      prepare_run_dir(s.runs[p]);
+      ++todo;
+    }
+  }
+  std::string logins;
+  for (const io::HostEntry& h : hosts.hosts) logins += io::sshlogin_line(h, runtime::ssh_login_command(h)) + "\n";
+  io::write_text_file(dir + "/sshlogins", logins);
+
+  if (todo > 0) {
+    const std::string workdir = hosts.hosts.front().workdir_parent + "/armada-sweep-" + random_tag();
+    std::vector<std::string> args = {"-C", s.out_dir, parallel, "--will-cite", "--sshloginfile", dir + "/sshlogins",
+                                     "--joblog", joblog, "--resume-failed", "--workdir", workdir,
+                                     "--transferfile", "{}/scenario.txtpb", "--return", "{}", "--cleanup",
+                                     "--halt", "never", "-a", points_path};
+    if (!o.quiet && ::isatty(STDERR_FILENO) == 1) args.push_back("--bar");
+    args.push_back(parallel_job(hosts, local_bin));
+    std::printf("armada sweep: %zu point(s) over %zu host(s) with GNU parallel (job log %s)\n", todo, hosts.hosts.size(),
+                joblog.c_str());
+    std::fflush(stdout);
+    const int rc = runtime::run_child_to_end({.binary = "/usr/bin/env",
+                                              .args = args,
+                                              .env = {},
+                                              .log_path = {},
+                                              .append_log = false,
+                                              .stdin_path = "/dev/null",
+                                              .control_socket = false,
+                                              .stdout_path = {},
+                                              .own_process_group = false});
+    if (rc > 100 && rc != 101) {  // parallel: 1-100 is how many jobs failed, 101 more; above is its own error
+      std::fprintf(stderr, "armada sweep --hosts: GNU parallel ended with code %d\n", rc);
+    }
+    std::vector<runtime::RemoteCommand> cleanup;
+    for (const io::HostEntry& h : hosts.hosts) {
+      cleanup.push_back({.host = &h, .command = "rm -rf " + runtime::shell_quote(workdir), .stdin_path = {}, .stdout_path = {},
+                         .open_master = false});
+    }
+    (void)runtime::run_on_hosts(cleanup, std::chrono::seconds(30), dir, interrupt, &interrupted);
+  }
+  return write_sweep_results(load_sweep(o.sweep_path, s.out_dir), engine_notes(s));
+}
+
+std::map<std::uint32_t, std::string> engine_notes(const SweepSetup& s) {
+  std::map<std::uint32_t, std::string> notes;
+  const std::string hosts_dir = s.out_dir + "/hosts";
+  if (const auto log = io::read_text_file(hosts_dir + "/joblog")) {
+    std::map<std::string, std::uint32_t> by_dir;
+    for (const io::SweepRun& r : s.runs) by_dir[fs::relative(r.dir, s.out_dir).string()] = r.index;
+    const std::string inputs = io::read_text_file(hosts_dir + "/points").value_or("");
+    std::vector<std::string> lines;
+    for (std::size_t start = 0; start < inputs.size();) {
+      const std::size_t end = inputs.find('\n', start);
+      lines.push_back(inputs.substr(start, end - start));
+      start = end == std::string::npos ? inputs.size() : end + 1;
+    }
+    for (const io::JoblogEntry& e : io::parse_joblog(*log)) {
+      if (e.seq == 0 || e.seq > lines.size()) continue;
+      const auto point = by_dir.find(lines[e.seq - 1]);
+      if (point != by_dir.end() && (e.exit_value != 0 || e.signal != 0)) notes[point->second] = io::parallel_note(e);
+    }
+  }
+  if (fs::exists(s.out_dir + "/slurm/jobs.tsv")) {
+    try {
+      SweepOptions o;
+      o.out_dir = s.out_dir;
+      o.sweep_path = s.plan.sweep_path;
+      SlurmSweep slurm(o, s);
+      slurm.refresh();
+      for (const auto& [point, note] : slurm.notes()) notes.try_emplace(point, note);
+    } catch (const BadInput&) {
+      // no squeue here (collected off the cluster): the records alone
+      for (const auto& [point, task] : io::read_task_records(io::read_text_file(s.out_dir + "/slurm/tasks.tsv").value_or(""))) {
+        notes.try_emplace(point, io::slurm_note(task));
+      }
+    }
+  }
+  return notes;
+}
+
+}  // namespace armada::tools
