@@ -17,6 +17,8 @@ packages=(
   python3-matplotlib python3-numpy  # armada report's figures (/usr/bin/python3)
   chromium                          # the live view's browser test
   rt-tests                          # cyclictest: the benchmark's scheduling anchor (deploy/bench.py)
+  slurm-wlm munge                   # armada sweep --slurm; its test's single-node Slurm (deploy/slurm-local.sh)
+  parallel rsync                    # armada sweep --hosts (GNU parallel over ssh, rsync for its transfers)
 )
 
 sudo_cmd=()

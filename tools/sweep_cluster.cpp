@@ -151,7 +151,9 @@ class SlurmSweep {
       return kExitOk;
     }
     follow();
-    return write_sweep_results(load_sweep(sweep_path(), s_.out_dir), notes());
+    SweepSetup after = load_sweep(sweep_path(), s_.out_dir);
+    after.resumed = s_.resumed;  // what this run did is not "resumed"
+    return write_sweep_results(after, notes());
   }
 
   // Each failed point's note: its task's last state, or that its files never came here.
@@ -164,6 +166,7 @@ class SlurmSweep {
       } else if (io::task_phase(task.state) != io::TaskPhase::kFailed) {
         note += " when last seen: not run yet";
       }
+      if (const std::string log = task_log(task); !log.empty() && fs::exists(log)) note += "; its log: " + log;
       out[point] = note;
     }
     return out;
@@ -181,7 +184,9 @@ class SlurmSweep {
       return;
     }
     seen_.clear();
-    for (const io::SlurmTask& t : io::parse_squeue(c.output)) {
+    const std::vector<io::SlurmTask> listed = io::parse_squeue(c.output);
+    for (const auto& [point, task] : io::vanished_tasks(jobs_.points, listed, records_)) record(point, task);
+    for (const io::SlurmTask& t : listed) {
       const auto job = jobs_.points.find(t.job);
       if (job == jobs_.points.end() || t.task >= job->second.size()) continue;
       seen_.insert(t.job);
@@ -191,6 +196,17 @@ class SlurmSweep {
 
  private:
   std::string sweep_path() const { return o_.sweep_path; }
+
+  // Where sbatch --output put a task's log: submission-N/logs/task-<part>-<task>.log, beside
+  // its points file submission-N/points-<part>.
+  std::string task_log(const io::SlurmTask& t) const {
+    const auto points = points_paths_.find(t.job);
+    if (points == points_paths_.end()) return {};
+    const fs::path path(points->second);
+    const std::string name = path.filename().string();
+    if (name.rfind("points-", 0) != 0) return {};
+    return (path.parent_path() / "logs" / ("task-" + name.substr(7) + "-" + std::to_string(t.task) + ".log")).string();
+  }
 
   bool still_queued(std::uint32_t point) const {
     const auto r = records_.find(point);
@@ -219,8 +235,9 @@ class SlurmSweep {
       const std::size_t tab = line.find('\t');
       if (tab == std::string::npos) continue;
       try {
-        jobs_.points[std::stoull(line.substr(0, tab))] =
-            io::read_points_file(io::read_text_file(line.substr(tab + 1)).value_or(""));
+        const std::uint64_t id = std::stoull(line.substr(0, tab));
+        jobs_.points[id] = io::read_points_file(io::read_text_file(line.substr(tab + 1)).value_or(""));
+        points_paths_[id] = line.substr(tab + 1);
       } catch (const std::exception&) {
         continue;  // a torn line of a killed submitter: that job is not followed
       }
@@ -288,6 +305,7 @@ class SlurmSweep {
       const std::uint64_t id = sbatch_job(sbatch, args);
       io::append_text_file(dir_ + "/jobs.tsv", std::to_string(id) + "\t" + points_path + "\n");
       jobs_.points[id] = points;
+      points_paths_[id] = points_path;
       markers_[id] = sub + "/markers";
       for (std::uint32_t t = 0; t < points.size(); ++t) {
         record(points[t], {.job = id, .task = t, .state = "PENDING", .reason = "submitted", .node = ""});
@@ -322,7 +340,7 @@ class SlurmSweep {
     const auto started = Clock::now();
     std::map<std::uint64_t, int> unseen_polls;
     std::map<std::pair<std::uint64_t, std::uint32_t>, Clock::time_point> completed_at;
-    std::string last_printed;
+    std::string line, last_printed;
     auto last_print_time = Clock::now() - std::chrono::hours(1);
     std::set<std::uint32_t> done_here;
     while (true) {
@@ -358,7 +376,7 @@ class SlurmSweep {
         }
       }
       p.done_this_time = done_here.size();
-      const std::string line = io::cluster_progress_line(p);
+      line = io::cluster_progress_line(p);
       if (tty) {
         std::fprintf(stderr, "\r%s   ", line.c_str());
         std::fflush(stderr);
@@ -370,7 +388,11 @@ class SlurmSweep {
       if (p.pending == 0 && p.running == 0) break;
       std::this_thread::sleep_for(kPollInterval);
     }
-    if (tty) std::fprintf(stderr, "\n");
+    if (tty) {
+      std::fprintf(stderr, "\n");
+    } else if (!o_.quiet && line != last_printed) {
+      std::fprintf(stderr, "armada sweep: %s\n", line.c_str());  // the last state, in a log too
+    }
   }
 
   // A task that completed wrote a marker first; not seeing it here means OUT is not shared.
@@ -391,6 +413,7 @@ class SlurmSweep {
   std::string dir_;
   std::string squeue_;
   SlurmJobs jobs_;
+  std::map<std::uint64_t, std::string> points_paths_;  // each array's points file
   std::map<std::uint64_t, std::string> markers_;  // this submission's arrays: where their markers go
   std::map<std::uint32_t, io::SlurmTask> records_;
   std::set<std::uint64_t> seen_;  // the jobs squeue listed at the last refresh
@@ -534,7 +557,9 @@ int run_sweep_on_hosts(const SweepOptions& options) {
     }
     (void)runtime::run_on_hosts(cleanup, std::chrono::seconds(30), dir, interrupt, &interrupted);
   }
-  return write_sweep_results(load_sweep(o.sweep_path, s.out_dir), engine_notes(s));
+  SweepSetup after = load_sweep(o.sweep_path, s.out_dir);
+  after.resumed = s.resumed;  // what this run did is not "resumed"
+  return write_sweep_results(after, engine_notes(after));
 }
 
 std::map<std::uint32_t, std::string> engine_notes(const SweepSetup& s) {

@@ -102,6 +102,36 @@ TaskPhase task_phase(std::string_view state) {
   return TaskPhase::kWaiting;
 }
 
+std::vector<std::pair<std::uint32_t, SlurmTask>> vanished_tasks(
+    const std::map<std::uint64_t, std::vector<std::uint32_t>>& arrays, const std::vector<SlurmTask>& listed,
+    const std::map<std::uint32_t, SlurmTask>& records) {
+  std::map<std::uint64_t, std::vector<bool>> seen;  // per listed array, which of its tasks are listed
+  for (const SlurmTask& t : listed) {
+    const auto array = arrays.find(t.job);
+    if (array == arrays.end() || t.task >= array->second.size()) continue;
+    std::vector<bool>& tasks = seen[t.job];
+    tasks.resize(array->second.size(), false);
+    tasks[t.task] = true;
+  }
+  std::vector<std::pair<std::uint32_t, SlurmTask>> out;
+  for (const auto& [job, tasks] : seen) {
+    const std::vector<std::uint32_t>& points = arrays.at(job);
+    for (std::uint32_t task = 0; task < points.size(); ++task) {
+      if (tasks[task]) continue;
+      const auto record = records.find(points[task]);
+      if (record == records.end() || record->second.job != job || record->second.task != task) continue;  // resubmitted since
+      const TaskPhase phase = task_phase(record->second.state);
+      if (phase == TaskPhase::kWaiting) {
+        out.push_back({points[task], {.job = job, .task = task, .state = "CANCELLED", .reason = "left the queue before it ran", .node = ""}});
+      } else if (phase == TaskPhase::kRunning) {
+        out.push_back({points[task], {.job = job, .task = task, .state = "UNKNOWN", .reason = "ended, then forgotten by Slurm",
+                                      .node = record->second.node}});
+      }
+    }
+  }
+  return out;
+}
+
 std::string slurm_note(const SlurmTask& t) {
   std::string note = "Slurm task " + std::to_string(t.job) + "_" + std::to_string(t.task);
   if (!t.node.empty()) note += " on node " + t.node;

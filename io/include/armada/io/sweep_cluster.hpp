@@ -53,6 +53,17 @@ struct SlurmTask {
 // expand) is skipped.
 [[nodiscard]] std::vector<SlurmTask> parse_squeue(std::string_view text);
 
+// The followed tasks that squeue's answer leaves out while it still lists their array. Slurm
+// (22.05) drops a pending task that is cancelled from its array without a record of its own, and
+// forgets an ended task MinJobAge after its end. Each comes back with the state it must have
+// reached: CANCELLED (reason "left the queue before it ran") when last seen waiting, UNKNOWN
+// (reason "ended, then forgotten by Slurm") when last seen running; a task last seen ended keeps
+// its record. `arrays`: each followed array's points in task order; `records`: each point's last
+// known task.
+[[nodiscard]] std::vector<std::pair<std::uint32_t, SlurmTask>> vanished_tasks(
+    const std::map<std::uint64_t, std::vector<std::uint32_t>>& arrays, const std::vector<SlurmTask>& listed,
+    const std::map<std::uint32_t, SlurmTask>& records);
+
 enum class TaskPhase { kWaiting, kRunning, kDone, kFailed };
 // Slurm's job states by what they mean here: COMPLETED is done; a state from which a job does
 // not come back (FAILED, CANCELLED, TIMEOUT, NODE_FAIL, OUT_OF_MEMORY, BOOT_FAIL, DEADLINE,
