@@ -18,6 +18,8 @@ add_executable(armada_io_tests test_scenario.cpp test_cli.cpp test_records.cpp t
                test_plant_journal.cpp)
 # The sweep's plan (io/sweep_plan.hpp) and the parameter table, without running a sweep.
 target_sources(armada_io_tests PRIVATE test_sweep_plan.cpp)
+# What armada sweep --slurm and --hosts decide (io/sweep_cluster.hpp), without Slurm or parallel.
+target_sources(armada_io_tests PRIVATE test_sweep_cluster.cpp)
 target_link_libraries(armada_io_tests PRIVATE armada_io GTest::gtest_main ZLIB::ZLIB)
 target_compile_options(armada_io_tests PRIVATE ${ARMADA_WARNINGS})
 target_compile_definitions(armada_io_tests PRIVATE
@@ -64,6 +66,19 @@ add_test(NAME ssh_hosts_up
 set_tests_properties(ssh_hosts_up PROPERTIES FIXTURES_SETUP ssh_hosts RESOURCE_LOCK ssh_hosts TIMEOUT 60)
 add_test(NAME ssh_hosts_down COMMAND /bin/bash ${PROJECT_SOURCE_DIR}/deploy/ssh-hosts.sh down ${ARMADA_SSH_HOSTS_DIR} --prefix armssh)
 set_tests_properties(ssh_hosts_down PROPERTIES FIXTURES_CLEANUP ssh_hosts RESOURCE_LOCK ssh_hosts TIMEOUT 60)
+# armada sweep --slurm against a real single-node Slurm of the tests' own (deploy/slurm-local.sh:
+# its own munge key and socket, slurm.conf and loopback ports), made before and stopped after.
+# Where slurmd cannot start the fixture says why and the test skips.
+set(ARMADA_SLURM_DIR ${CMAKE_BINARY_DIR}/slurm-local)
+armada_process_tests(armada_slurm_tests test_slurm.cpp TIMEOUT 240 FIXTURES_REQUIRED slurm_local RESOURCE_LOCK slurm_local)
+target_compile_definitions(armada_slurm_tests PRIVATE ARMADA_SLURM_DIR="${ARMADA_SLURM_DIR}")
+add_test(NAME slurm_local_up
+         COMMAND /bin/bash -c "bash \"$1\" down \"$2\" >/dev/null 2>&1; rm -rf \"$2\" \"$2.log\"; bash \"$1\" up \"$2\" >\"$2.log\" 2>&1; rc=$?; cat \"$2.log\"; if [ $rc -eq 77 ]; then rm -rf \"$2\"; exit 0; fi; exit $rc"
+                 up ${PROJECT_SOURCE_DIR}/deploy/slurm-local.sh ${ARMADA_SLURM_DIR})
+set_tests_properties(slurm_local_up PROPERTIES FIXTURES_SETUP slurm_local RESOURCE_LOCK slurm_local TIMEOUT 60)
+add_test(NAME slurm_local_down COMMAND /bin/bash -c "[ ! -d \"$1\" ] || bash \"$0\" down \"$1\""
+                 ${PROJECT_SOURCE_DIR}/deploy/slurm-local.sh ${ARMADA_SLURM_DIR})
+set_tests_properties(slurm_local_down PROPERTIES FIXTURES_CLEANUP slurm_local RESOURCE_LOCK slurm_local TIMEOUT 60)
 # Unscheduled deaths and signals of a run's processes (agents, observers, Ctrl-C to the group).
 armada_process_tests(armada_death_tests test_deaths.cpp TIMEOUT 300)
 # DDS Security: credentials made by deploy/security-init.sh (openssl) in a temporary directory.

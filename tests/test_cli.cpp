@@ -485,6 +485,63 @@ TEST(Cli, SweepsResumeWhatTheyCannotReadAndRefuseBadFiles) {
   EXPECT_NE(typo.output.find("no field named \"valuez\""), std::string::npos) << typo.output;
 }
 
+// What a Slurm task runs (--point) and what the dependent job runs (--collect), here without
+// Slurm; and the engines' options refused where they mean nothing.
+TEST(Cli, SweepRunsOnePointOrCollectsAndRefusesOptionsThatDoNotGoTogether) {
+  const std::string work = temp_dir("sweep-point");
+  std::filesystem::create_directories(work);
+  const std::string file = work + "/s.txtpb";
+  std::ofstream(file) << "scenario: \"" << scenario("paper-case1")
+                      << "\"\naxes { parameter: \"neighbour_delay_s\" values: [0, 0.001] }\nseeds: 2\nduration_s: 1\n";
+  const std::string out = work + "/out";
+  const Result one = run("sweep " + file + " --out " + out + " --point 2");
+  ASSERT_EQ(one.exit_code, 0) << one.output;
+  EXPECT_NE(one.output.find("point 2 ran"), std::string::npos) << one.output;
+  EXPECT_TRUE(std::filesystem::exists(out + "/runs/0002/summary.json"));
+  EXPECT_FALSE(std::filesystem::exists(out + "/runs/0001/summary.json"));  // that point only
+  EXPECT_FALSE(std::filesystem::exists(out + "/results.csv"));            // the rows are --collect's
+  const Result twice = run("sweep " + file + " --out " + out + " --point 2");
+  EXPECT_EQ(twice.exit_code, 0) << twice.output;  // a task run again (a requeue) does nothing
+  EXPECT_NE(twice.output.find("point 2 has its result already"), std::string::npos) << twice.output;
+  expect_refused("sweep " + file + " --out " + out + " --point 4", "--point 4 is not a point of the grid (0-3)");
+
+  // The rows of what is there: three points never ran, so three failed rows and exit 3.
+  const Result collected = run("sweep " + file + " --out " + out + " --collect");
+  EXPECT_EQ(collected.exit_code, 3) << collected.output;
+  EXPECT_NE(collected.output.find("4 runs (1 resumed)"), std::string::npos) << collected.output;
+  armada::sweep::SweepResults results;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(slurp(out + "/results.json"), &results).ok());
+  ASSERT_EQ(results.rows_size(), 4);
+  EXPECT_EQ(results.rows(0).status(), "failed");
+  EXPECT_NE(results.rows(2).status(), "failed");
+
+  for (const auto& [args, message] : std::vector<std::pair<std::string, std::string>>{
+           {"--wait", "--wait requires --slurm"},
+           {"--max-running 2", "--max-running requires --slurm"},
+           {"--slurm --jobs 2", "excludes"},
+           {"--slurm --hosts h.txtpb", "excludes"},
+           {"--point 1 --slurm", "excludes"},
+           {"--collect --hosts h.txtpb", "excludes"},
+           {"--slurm --time-limit 1h", "'1h' is not a Slurm time"},
+           {"--slurm --max-running 0", "--max-running"},
+       }) {
+    const Result r = run("sweep " + file + " --out " + work + "/refused " + args);
+    EXPECT_EQ(r.exit_code, 2) << args << "\n" << r.output;
+    EXPECT_NE(r.output.find(message), std::string::npos) << args << "\n" << r.output;
+  }
+  // Without Slurm's or parallel's commands: what to install, not a crash.
+  const Result no_slurm = armada::test::shell("PATH=/nonexistent " + std::string(ARMADA_BINARY) + " sweep " + file +
+                                              " --out " + work + "/no-slurm --slurm");
+  EXPECT_EQ(no_slurm.exit_code, 2) << no_slurm.output;
+  EXPECT_NE(no_slurm.output.find("is not on PATH (Debian: apt-get install slurm-client)"), std::string::npos) << no_slurm.output;
+  std::ofstream(work + "/h.txtpb") << "host { name: \"w1\" ssh: \"w1\" address: \"10.0.0.2\" }\n";
+  const Result no_parallel = armada::test::shell("PATH=/nonexistent " + std::string(ARMADA_BINARY) + " sweep " + file +
+                                                 " --out " + work + "/no-parallel --hosts " + work + "/h.txtpb");
+  EXPECT_EQ(no_parallel.exit_code, 2) << no_parallel.output;
+  EXPECT_NE(no_parallel.output.find("parallel is not on PATH (Debian: apt-get install parallel)"), std::string::npos)
+      << no_parallel.output;
+}
+
 TEST(Cli, MisleadingInputsGetMessagesThatSayWhatTheyAre) {
   const std::string work = temp_dir("messages");
   std::filesystem::create_directories(work);

@@ -104,6 +104,31 @@ TEST(HostsFile, RefusesEachMistakeWithOneLineNamingIt) {
   }
 }
 
+// armada sweep --hosts reads the same file for where the points go: no roles asked for, `jobs`
+// points at once on a host (its cores when left out), and the same checks of everything else.
+TEST(HostsFile, ASweepAsksForNoRolesAndBoundsEachHostsJobs) {
+  const std::string two = R"(host { name: "w1" ssh: "w1" address: "10.0.0.2" jobs: 6 }
+                             host { name: "w2" ssh: "w2" address: "10.0.0.3" })";
+  const io::HostsFile f = io::parse_hosts(two, "hosts.txtpb", io::HostsUse::kSweep);
+  ASSERT_EQ(f.hosts.size(), 2u);
+  EXPECT_EQ(f.hosts[0].sweep_jobs, 6u);
+  EXPECT_EQ(f.hosts[1].sweep_jobs, 0u);  // GNU parallel counts the host's cores
+  EXPECT_NE(error_of(two).find("runs nothing"), std::string::npos);  // a run still needs its roles
+  const auto sweep_error = [](const std::string& text) {
+    try {
+      (void)io::parse_hosts(text, "hosts.txtpb", io::HostsUse::kSweep);
+    } catch (const HostsError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(sweep_error(R"(host { name: "w1" ssh: "w1" address: "10.0.0.2" jobs: 0 })").find("jobs 0 must be 1-"),
+            std::string::npos);
+  EXPECT_NE(sweep_error(R"(host { name: "w1" ssh: "w1" address: "10.0.0.2" jobs: 100000 })").find("jobs 100000 must be 1-"),
+            std::string::npos);
+  EXPECT_NE(sweep_error(R"(host { name: "w1" ssh: "-x" address: "10.0.0.2" })").find("not a destination"), std::string::npos);
+}
+
 runtime::RunOptions options_for(bool record, bool view) {
   runtime::RunOptions o;
   o.scenario_path = scenario_file("paper-case1");

@@ -4,6 +4,7 @@
 // workstation would be one of the hosts. Case 1 runs with the plant and the coordinator on h0,
 // agents 1–2 on h1 and 3–4 on h2. After every run no armada process may be left in any of the
 // namespaces, and the hosts' run directories must be gone.
+#include <algorithm>
 #include <filesystem>
 #include <functional>
 #include <regex>
@@ -13,6 +14,7 @@
 #include <sys/stat.h>
 
 #include "process_helpers.hpp"
+#include "sweep.pb.h"
 
 namespace armada::test {
 namespace {
@@ -419,6 +421,68 @@ TEST_F(SshHosts, AnInterruptOrALostConnectionLeavesNothingOnAnyHost) {
         << slurp(dir_ + "/lost.log");
     EXPECT_TRUE(remote_dirs_gone());
   }
+}
+
+// armada sweep --hosts: GNU parallel sends the grid's points to h1 (2 at once) and h2 (1 at
+// once) over the fixture's sshd, each host running its own bin_dir's armada (a wrapper that
+// says where it ran, and fails point 1 while told to); the runs come back, and the rows are the
+// local pool's byte for byte once the failed point has been run again, alone.
+TEST_F(SshHosts, SweepOverTheHostsWithGnuParallelGivesThePoolsRowsAndRerunsOnlyAFailedPoint) {
+  const std::string grid = dir_ + "/grid.txtpb";
+  std::ofstream(grid) << "scenario: \"" << scenario_file("paper-case1") << "\"\n"
+                      << "axes { parameter: \"state_delay_s\" values: [0, 0.001] }\nseeds: 2\nduration_s: 2\n";
+  const Process pool = spawn(binary("armada"), {"sweep", grid, "--out", dir_ + "/pool", "--quiet"}, dir_ + "/pool.log");
+  ASSERT_EQ(exit_code(wait_for(pool, seconds(120))), 0) << slurp(dir_ + "/pool.log");
+
+  std::string text;
+  for (const std::string host : {"h1", "h2"}) {
+    const std::string bin = dir_ + "/bin-" + host;
+    fs::create_directories(bin);
+    std::ofstream(bin + "/armada") << "#!/bin/sh\n"
+                                   << "[ \"$1\" != sim ] || echo " << host << " >>" << dir_ << "/ran-on\n"
+                                   << "case \"$*\" in *runs/0001/*) [ ! -e " << dir_ << "/fail ] || exit 3;; esac\n"
+                                   << "exec " << binary("armada") << " \"$@\"\n";
+    fs::permissions(bin + "/armada", fs::perms::owner_all);
+    const HostAddress& h = hosts_[host == "h1" ? 1 : 2];
+    text += "host { name: \"" + h.name + "\" ssh: \"" + h.name + "\" address: \"" + h.address + "\" ssh_option: [\"-F\", \"" +
+            kFixture + "/ssh_config\"] workdir: \"" + remote_parent_ + "\" bin_dir: \"" + bin + "\" jobs: " +
+            (host == "h1" ? "2" : "1") + " }\n";
+  }
+  const std::string hosts = dir_ + "/sweep-hosts.txtpb";
+  std::ofstream(hosts) << text;
+
+  const std::string out = dir_ + "/hosts";
+  std::ofstream(dir_ + "/fail") << "";
+  const Process first = on_h0({"sweep", grid, "--hosts", hosts, "--out", out}, dir_ + "/first.log");
+  ASSERT_EQ(exit_code(wait_for(first, seconds(120))), 3) << slurp(dir_ + "/first.log");  // a row failed
+  sweep::SweepResults failed, expected;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(slurp(out + "/results.json"), &failed).ok());
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(slurp(dir_ + "/pool/results.json"), &expected).ok());
+  ASSERT_EQ(failed.rows_size(), 4);
+  EXPECT_EQ(failed.rows(1).status(), "failed");
+  EXPECT_TRUE(std::regex_search(failed.rows(1).error(), std::regex("GNU parallel job 2 on h[12]: exited 3")))
+      << failed.rows(1).error();
+  for (const int i : {0, 2, 3}) {
+    std::string got, want;
+    (void)google::protobuf::util::MessageToJsonString(failed.rows(i), &got);
+    (void)google::protobuf::util::MessageToJsonString(expected.rows(i), &want);
+    EXPECT_EQ(got, want) << i;
+  }
+  const std::string ran_on = slurp(dir_ + "/ran-on");
+  EXPECT_NE(ran_on.find("h1"), std::string::npos) << ran_on;  // each host ran points, with its own bin_dir
+  EXPECT_NE(ran_on.find("h2"), std::string::npos) << ran_on;
+  EXPECT_EQ(std::count(ran_on.begin(), ran_on.end(), '\n'), 4) << ran_on;
+  EXPECT_TRUE(remote_dirs_gone());
+
+  fs::remove(dir_ + "/fail");
+  const Process again = on_h0({"sweep", grid, "--hosts", hosts, "--out", out}, dir_ + "/again.log");
+  ASSERT_EQ(exit_code(wait_for(again, seconds(120))), 0) << slurp(dir_ + "/again.log");
+  EXPECT_NE(slurp(dir_ + "/again.log").find("1 point(s) over 2 host(s)"), std::string::npos) << slurp(dir_ + "/again.log");
+  EXPECT_NE(slurp(dir_ + "/again.log").find("4 runs (3 resumed)"), std::string::npos) << slurp(dir_ + "/again.log");
+  const std::string ran_again = slurp(dir_ + "/ran-on");
+  EXPECT_EQ(std::count(ran_again.begin(), ran_again.end(), '\n'), 5) << ran_again;  // one more sim: point 1's
+  EXPECT_EQ(slurp(out + "/results.json"), slurp(dir_ + "/pool/results.json"));
+  EXPECT_TRUE(remote_dirs_gone());
 }
 
 }  // namespace

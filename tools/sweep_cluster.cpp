@@ -430,8 +430,8 @@ std::string random_tag() {
 }
 
 // The job each host runs for a point, in its workdir: `armada sim` as the pool runs it, its
-// output in the run's sim.log; exit 0 when the run got to its end (converged or not), so GNU
-// parallel's failures are runs that failed. Where hosts keep armada elsewhere, the host part of
+// output in the run's sim.log; exit 0 when the run got to its end (converged or not), else the
+// sim's own code, so GNU parallel's failures are runs that failed and its job log says how. Where hosts keep armada elsewhere, the host part of
 // the sshlogin ($PARALLEL_SSHHOST) picks the bin_dir.
 std::string parallel_job(const io::HostsFile& hosts, const std::string& local_bin_dir) {
   std::string choose = "case \"$PARALLEL_SSHHOST\" in ";
@@ -442,7 +442,7 @@ std::string parallel_job(const io::HostsFile& hosts, const std::string& local_bi
   choose += "*) echo \"armada sweep: no bin_dir for host $PARALLEL_SSHHOST\" >&2; exit 2;; esac; ";
   std::string sim;
   for (const std::string& word : sim_arguments("{}")) sim += " " + (word == "{}/scenario.txtpb" || word == "{}" ? word : runtime::shell_quote(word));
-  return choose + "\"$b/armada\"" + sim + " >{}/sim.log 2>&1; test $? -le 1";
+  return choose + "\"$b/armada\"" + sim + " >{}/sim.log 2>&1; rc=$?; [ $rc -le 1 ] || exit $rc";
 }
 
 }  // namespace

@@ -218,7 +218,11 @@ std::string pruned_joblog(std::string_view text, std::span<const std::uint32_t> 
 }
 
 std::string parallel_note(const JoblogEntry& e) {
-  std::string note = "GNU parallel job " + std::to_string(e.seq) + " on " + e.host + ": ";
+  // The log's host is the whole sshlogin ("2//usr/bin/ssh -F cfg -o … h1"): its destination names it.
+  std::string host = e.host;
+  while (!host.empty() && host.back() == ' ') host.pop_back();
+  host = host.substr(host.rfind(' ') == std::string::npos ? 0 : host.rfind(' ') + 1);
+  std::string note = "GNU parallel job " + std::to_string(e.seq) + " on " + host + ": ";
   note += e.signal != 0 ? "killed by signal " + std::to_string(e.signal) : "exited " + std::to_string(e.exit_value);
   if (e.exit_value == 255) note += " (ssh could not reach the host, or the command was not found there)";
   return note;

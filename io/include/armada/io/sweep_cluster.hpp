@@ -120,7 +120,8 @@ struct JoblogEntry {
 // the log.
 [[nodiscard]] std::string pruned_joblog(std::string_view text, std::span<const std::uint32_t> points,
                                         const std::vector<bool>& done);
-// What a failed row says for its job: "GNU parallel job 4 on h2 exited 3".
+// What a failed row says for its job: "GNU parallel job 4 on h2: exited 3" (the host as the
+// sshlogin's destination names it).
 [[nodiscard]] std::string parallel_note(const JoblogEntry& entry);
 
 }  // namespace armada::io
