@@ -15,7 +15,9 @@ Anchors, measured in the same run because this machine is shared and its speed d
     commit before a change), one after the other, so a change is judged against itself.
 
 Also: the plant's checkpoint, lockstep Case 1 and real time at 1 kHz with it and with
---no-checkpoint, in turn.
+--no-checkpoint, in turn; and one grid swept three ways in turn (the local pool, a Slurm job array
+on a single-node Slurm of its own, GNU parallel over namespaced ssh hosts): each way's cost per
+point, its rows checked equal to the pool's.
 
 Measured: lockstep steps/s for 4, 6, 8, 16, 32 arms (Case 1, hexa6-mixed, generated strips), and
 Case 1 again at --rt-priority 40 (SCHED_FIFO, an option of lockstep);
@@ -524,6 +526,86 @@ def checkpoint_cost(build, args, work, domain):
     return result
 
 
+SWEEP_HOSTS_PREFIX = "armbsw"
+SWEEP_HOSTS_SUBNET = "10.203.213.0/24"
+
+
+def sweep_engines(build, args, work):
+    """The same grid three ways, one after the other: the local pool (--jobs 2), a Slurm job
+    array on a single-node Slurm of the benchmark's own (deploy/slurm-local.sh, 2 CPUs, --wait),
+    and GNU parallel over two namespaced hosts with sshd (deploy/ssh-hosts.sh, jobs 1 each): 2
+    points at once in every way. Two grids: points of 0.01 simulated s, whose wall time is each
+    way's own cost per point (Slurm's scheduling, parallel's ssh and rsync), and points of a few
+    simulated seconds. Each way's rows must be the pool's (results.json byte for byte), else an
+    error. Skipped, with the reason, where Slurm or the hosts cannot be made."""
+    case1 = os.path.abspath(os.path.join(ROOT, "scenarios", "paper-case1.txtpb"))
+    points = 8 if args.quick else 24
+    grids = {"tiny": 0.01, "short": 1 if args.quick else 5}
+    result = {"points": points, "at_once": 2}
+    slurm_dir = os.path.join(work, "slurm-local")
+    fixture = os.path.join(work, "sweep-hosts")
+    up = subprocess.run(["bash", os.path.join(ROOT, "deploy", "slurm-local.sh"), "up", slurm_dir, "--cpus", "2"],
+                        capture_output=True, text=True, timeout=120)
+    slurm_env = None
+    if up.returncode == 0:
+        slurm_env = dict(os.environ, SLURM_CONF=os.path.join(slurm_dir, "slurm.conf"))
+    elif up.returncode == 77:
+        result["slurm_skipped"] = up.stderr.strip()
+    else:
+        return {"error": f"slurm-local.sh up exited {up.returncode}: {up.stderr.strip()[-300:]}"}
+    hosts = None
+    up = subprocess.run(["bash", os.path.join(ROOT, "deploy", "ssh-hosts.sh"), "up", fixture, "--prefix",
+                         SWEEP_HOSTS_PREFIX, "--subnet", SWEEP_HOSTS_SUBNET, "--hosts", "3"],
+                        capture_output=True, text=True, timeout=120)
+    try:
+        if up.returncode == 0:
+            lines = [l.split() for l in open(os.path.join(fixture, "hosts")).read().splitlines() if l.strip()]
+            hosts = os.path.join(work, "sweep-hosts.txtpb")
+            remote = os.path.join(work, "sweep-remote")
+            os.makedirs(remote, exist_ok=True)
+            with open(hosts, "w") as f:
+                for name, address, _ in lines[1:]:
+                    f.write(f'host {{ name: "{name}" ssh: "{name}" address: "{address}" '
+                            f'ssh_option: ["-F", "{fixture}/ssh_config"] workdir: "{remote}" jobs: 1 }}\n')
+        elif up.returncode == 77:
+            result["hosts_skipped"] = up.stderr.strip()
+        else:
+            return {"error": f"ssh-hosts.sh up exited {up.returncode}: {up.stderr.strip()[-300:]}"}
+        in_h0 = ["ip", "netns", "exec", f"{SWEEP_HOSTS_PREFIX}-h0"]
+        for grid, duration in grids.items():
+            path = os.path.join(work, f"sweep-engines-{grid}.txtpb")
+            values = ", ".join(f"{0.0001 * i:g}" for i in range(points))
+            with open(path, "w") as f:
+                f.write(f'scenario: "{case1}"\naxes {{ parameter: "neighbour_delay_s" values: [{values}] }}\n'
+                        f"duration_s: {duration}\n")
+            ways = [("pool", [], ["--jobs", "2"], None)]
+            if slurm_env:
+                ways.append(("slurm", [], ["--slurm", "--wait"], slurm_env))
+            if hosts:
+                ways.append(("parallel", in_h0, ["--hosts", hosts], None))
+            rows = {}
+            for way, prefix, extra, env in ways:
+                out = os.path.join(work, f"sweep-engines-{grid}-{way}")
+                start = time.monotonic()
+                proc = subprocess.run(prefix + [os.path.join(build, "armada"), "sweep", path, "--out", out, "--quiet",
+                                                *extra], capture_output=True, text=True, timeout=900, env=env)
+                wall = time.monotonic() - start
+                if proc.returncode != 0:
+                    return {"error": f"{grid} sweep by {way}: exit {proc.returncode}: {proc.stderr.strip()[-300:]}"}
+                rows[way] = open(os.path.join(out, "results.json")).read()
+                if rows[way] != rows["pool"]:
+                    return {"error": f"{grid} sweep by {way}: results.json differs from the local pool's"}
+                result[f"{grid}_{way}"] = {"simulated_s_each": duration, "wall_s": wall, "wall_s_per_point": wall / points}
+                log(f"  sweep of {points} x {duration:g} s by {way}: {result[f'{grid}_{way}']}")
+        return result
+    finally:
+        if os.path.exists(os.path.join(slurm_dir, "slurm.conf")):
+            subprocess.run(["bash", os.path.join(ROOT, "deploy", "slurm-local.sh"), "down", slurm_dir],
+                           capture_output=True, timeout=120)
+        subprocess.run(["bash", os.path.join(ROOT, "deploy", "ssh-hosts.sh"), "down", fixture, "--prefix",
+                        SWEEP_HOSTS_PREFIX], capture_output=True, timeout=120)
+
+
 def chain_rate(floor):
     """Steps/s of a three-hop causal chain (state → position → command) at ddsperf's one-way latency."""
     one_way = floor.get("one_way_p50_us")
@@ -598,6 +680,12 @@ def print_table(result):
         ]
     rows.append(("sim: simulated s per wall s", lambda b: b["sim"].get("sim_s_per_wall_s"), "{:.1f}"))
     rows.append(("sweep: runs per s", lambda b: b["sweep"].get("runs_per_s"), "{:.2f}"))
+    se = result.get("sweep_engines", {})
+    for grid in ("tiny", "short"):
+        for way, label in (("pool", "local pool"), ("slurm", "Slurm array"), ("parallel", "GNU parallel, 2 hosts")):
+            if f"{grid}_{way}" in se:
+                rows.append((f"sweep s per point, {se[f'{grid}_{way}']['simulated_s_each']:g} s points, {label}",
+                             lambda b, k=f"{grid}_{way}": se[k]["wall_s_per_point"], "{:.3f}"))
     for name, get, spec in rows:
         cells = ""
         for b in builds:
@@ -663,6 +751,8 @@ def main():
         result["hosts"] = across_hosts(primary, args, work)
         log("the plant's checkpoint, with and without")
         result["checkpoint"] = checkpoint_cost(primary, args, work, domain)
+        log("a sweep three ways: the local pool, a Slurm job array, GNU parallel over ssh hosts")
+        result["sweep_engines"] = sweep_engines(primary, args, work)
     floor = result["floor"]
     pattern = result["pattern_floor"]
     lk = result["runs"][0]["lockstep"]

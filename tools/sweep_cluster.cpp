@@ -13,6 +13,7 @@
 // parallel (rsync over the same ssh), with --joblog and --resume-failed.
 //
 // Both run only the points without a readable result, and write the rows as the local pool does.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -429,6 +430,28 @@ std::string random_tag() {
   return buf;
 }
 
+// One ssh master connection per host for the sweep, in a directory of its own (short: a socket
+// path is at most 107 bytes), closed and removed at the end however the sweep ends.
+class SshMasters {
+ public:
+  explicit SshMasters(const io::HostsFile& hosts) : hosts_(hosts), dir_("/tmp/armada-ssh-sweep-" + random_tag()) {
+    fs::create_directories(dir_);
+    fs::permissions(dir_, fs::perms::owner_all);
+  }
+  ~SshMasters() {
+    for (const io::HostEntry& h : hosts_.hosts) runtime::close_master(h, dir_);
+    std::error_code ignored;
+    fs::remove_all(dir_, ignored);
+  }
+  SshMasters(const SshMasters&) = delete;
+  SshMasters& operator=(const SshMasters&) = delete;
+  const std::string& dir() const { return dir_; }
+
+ private:
+  const io::HostsFile& hosts_;
+  std::string dir_;
+};
+
 // The job each host runs for a point, in its workdir: `armada sim` as the pool runs it, its
 // output in the run's sim.log; exit 0 when the run got to its end (converged or not), else the
 // sim's own code, so GNU parallel's failures are runs that failed and its job log says how. Where hosts keep armada elsewhere, the host part of
@@ -479,6 +502,8 @@ int run_sweep_on_hosts(const SweepOptions& options) {
   sigaddset(&interrupt, SIGTERM);
   int interrupted = 0;
   const std::string local_bin = runtime::executable_dir();
+  SshMasters masters(hosts);
+  const std::string& control_dir = masters.dir();
   std::vector<runtime::RemoteCommand> checks;
   for (const io::HostEntry& h : hosts.hosts) {
     const std::string bin = h.bin_dir.empty() ? local_bin : h.bin_dir;
@@ -487,9 +512,10 @@ int run_sweep_on_hosts(const SweepOptions& options) {
                                  runtime::shell_quote(bin + "/armada") + " --build-id",
                       .stdin_path = {},
                       .stdout_path = {},
-                      .open_master = false});
+                      .open_master = true});
   }
-  const std::vector<runtime::RemoteResult> answers = runtime::run_on_hosts(checks, std::chrono::seconds(30), dir, interrupt, &interrupted);
+  const std::vector<runtime::RemoteResult> answers =
+      runtime::run_on_hosts(checks, std::chrono::seconds(30), dir, interrupt, &interrupted, control_dir);
   const std::string own_id = runtime::build_id();
   for (std::size_t i = 0; i < hosts.hosts.size(); ++i) {
     const io::HostEntry& h = hosts.hosts[i];
@@ -523,8 +549,13 @@ int run_sweep_on_hosts(const SweepOptions& options) {
       ++todo;
     }
   }
+  // Every ssh of a point (the scenario sent, the run, its directory returned, the clean-up) is a
+  // session on one master connection per host, opened by the checks above: no key exchange per
+  // point. (parallel's own --controlmaster is off for sshlogins that name their ssh command.)
   std::string logins;
-  for (const io::HostEntry& h : hosts.hosts) logins += io::sshlogin_line(h, runtime::ssh_login_command(h)) + "\n";
+  for (const io::HostEntry& h : hosts.hosts) {
+    logins += io::sshlogin_line(h, runtime::ssh_login_command(h, {.control_dir = control_dir, .open_master = true})) + "\n";
+  }
   io::write_text_file(dir + "/sshlogins", logins);
 
   if (todo > 0) {
@@ -555,7 +586,7 @@ int run_sweep_on_hosts(const SweepOptions& options) {
       cleanup.push_back({.host = &h, .command = "rm -rf " + runtime::shell_quote(workdir), .stdin_path = {}, .stdout_path = {},
                          .open_master = false});
     }
-    (void)runtime::run_on_hosts(cleanup, std::chrono::seconds(30), dir, interrupt, &interrupted);
+    (void)runtime::run_on_hosts(cleanup, std::chrono::seconds(30), dir, interrupt, &interrupted, control_dir);
   }
   SweepSetup after = load_sweep(o.sweep_path, s.out_dir);
   after.resumed = s.resumed;  // what this run did is not "resumed"

@@ -275,7 +275,9 @@ namespace {
 constexpr std::array kSessionOptions = {"BatchMode=yes", "ServerAliveInterval=2", "ServerAliveCountMax=3", "ConnectTimeout=10"};
 }  // namespace
 
-std::vector<std::string> ssh_arguments(const io::HostEntry& host, const std::string& command, const Multiplex& mux) {
+namespace {
+// The host's options, the multiplexing, the session options: what every ssh to it starts with.
+std::vector<std::string> ssh_options(const io::HostEntry& host, const Multiplex& mux) {
   std::vector<std::string> args = host.ssh_options;
   if (!mux.control_dir.empty()) {
     args.insert(args.end(), {"-o", "ControlPath=" + mux.control_dir + "/%C", "-o",
@@ -283,14 +285,19 @@ std::vector<std::string> ssh_arguments(const io::HostEntry& host, const std::str
     if (mux.open_master) args.insert(args.end(), {"-o", "ControlPersist=15"});
   }
   for (const char* option : kSessionOptions) args.insert(args.end(), {"-o", option});
+  return args;
+}
+}  // namespace
+
+std::vector<std::string> ssh_arguments(const io::HostEntry& host, const std::string& command, const Multiplex& mux) {
+  std::vector<std::string> args = ssh_options(host, mux);
   args.insert(args.end(), {"-T", "--", host.ssh, command});
   return args;
 }
 
-std::string ssh_login_command(const io::HostEntry& host) {
-  std::vector<std::string> words = {ssh_binary()};
-  words.insert(words.end(), host.ssh_options.begin(), host.ssh_options.end());
-  for (const char* option : kSessionOptions) words.insert(words.end(), {"-o", option});
+std::string ssh_login_command(const io::HostEntry& host, const Multiplex& mux) {
+  std::vector<std::string> words = ssh_options(host, mux);
+  words.insert(words.begin(), ssh_binary());
   return shell_command(words);
 }
 

@@ -53,8 +53,9 @@ struct Multiplex {
 [[nodiscard]] std::vector<std::string> ssh_arguments(const io::HostEntry& host, const std::string& command,
                                                      const Multiplex& multiplex = {});
 // The ssh command that reaches the host, shell-quoted, without the destination: the host's
-// ssh_option, then the same batch mode and keepalives (GNU parallel's sshlogin lines).
-[[nodiscard]] std::string ssh_login_command(const io::HostEntry& host);
+// ssh_option, the multiplexing, then the same batch mode and keepalives (GNU parallel's
+// sshlogin lines).
+[[nodiscard]] std::string ssh_login_command(const io::HostEntry& host, const Multiplex& multiplex = {});
 // Ends the host's master connection, if one is open (ssh -O exit).
 void close_master(const io::HostEntry& host, const std::string& control_dir);
 
