@@ -540,7 +540,7 @@ def sweep_engines(build, args, work):
     error. Skipped, with the reason, where Slurm or the hosts cannot be made."""
     case1 = os.path.abspath(os.path.join(ROOT, "scenarios", "paper-case1.txtpb"))
     points = 8 if args.quick else 24
-    grids = {"tiny": 0.01, "short": 1 if args.quick else 5}
+    grids = {"tiny": 0.01, "short": 1 if args.quick else 60}
     result = {"points": points, "at_once": 2}
     slurm_dir = os.path.join(work, "slurm-local")
     fixture = os.path.join(work, "sweep-hosts")
