@@ -61,6 +61,11 @@ TEST(SweepCluster, TaskScriptRunsItsLinesPointAndWritesTheMarkerFirst) {
   const auto [missing, said] = run_task(3);  // past the points file: a clear error, not point ""
   EXPECT_EQ(missing, 2);
   EXPECT_NE(said.find("task 3 has no point"), std::string::npos) << said;
+  fs::remove(dir / "points");  // a node that does not share OUT
+  const auto [unshared, told] = run_task(0);
+  EXPECT_EQ(unshared, 2);
+  EXPECT_NE(told.find("OUT must be on a file system the nodes share"), std::string::npos) << told;
+  EXPECT_FALSE(fs::exists(dir / "markers" / "0"));
   fs::remove_all(dir);
 }
 

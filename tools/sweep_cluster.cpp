@@ -24,6 +24,7 @@
 #include <thread>
 
 #include <csignal>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include "armada/io/hosts.hpp"
@@ -152,6 +153,7 @@ class SlurmSweep {
       return kExitOk;
     }
     follow();
+    check_markers();
     SweepSetup after = load_sweep(sweep_path(), s_.out_dir);
     after.resumed = s_.resumed;  // what this run did is not "resumed"
     return write_sweep_results(after, notes());
@@ -340,7 +342,6 @@ class SlurmSweep {
     const bool tty = !o_.quiet && ::isatty(STDERR_FILENO) == 1;
     const auto started = Clock::now();
     std::map<std::uint64_t, int> unseen_polls;
-    std::map<std::pair<std::uint64_t, std::uint32_t>, Clock::time_point> completed_at;
     std::string line, last_printed;
     auto last_print_time = Clock::now() - std::chrono::hours(1);
     std::set<std::uint32_t> done_here;
@@ -372,7 +373,6 @@ class SlurmSweep {
           case io::TaskPhase::kDone:
             ++p.done;
             done_here.insert(r.index);
-            check_marker(t, completed_at);
             break;
         }
       }
@@ -396,17 +396,30 @@ class SlurmSweep {
     }
   }
 
-  // A task that completed wrote a marker first; not seeing it here means OUT is not shared.
-  void check_marker(const io::SlurmTask& t, std::map<std::pair<std::uint64_t, std::uint32_t>, Clock::time_point>& completed_at) {
-    const auto dir = markers_.find(t.job);
-    if (dir == markers_.end()) return;  // a job of an earlier submission: its own check was then
-    if (fs::exists(dir->second + "/" + std::to_string(t.task))) return;
-    const auto key = std::pair{t.job, t.task};
-    const auto first = completed_at.try_emplace(key, Clock::now()).first->second;
-    if (Clock::now() - first < kMarkerGrace) return;
-    throw std::runtime_error("armada sweep --slurm: task " + std::to_string(t.job) + "_" + std::to_string(t.task) +
-                             " completed on node " + t.node + ", but its marker is not in " + dir->second +
-                             ": OUT (" + s_.out_dir + ") must be on a file system the nodes share (docs/sweeps.md)");
+  // A task that ran (COMPLETED, FAILED) wrote a marker first, unless its node did not see OUT.
+  // Each of this submission's is awaited here for an NFS client's attribute cache at most; one
+  // still missing then means OUT is not shared, and no row could be read here.
+  void check_markers() const {
+    const auto until = Clock::now() + kMarkerGrace;
+    while (true) {
+      const io::SlurmTask* missing = nullptr;
+      std::size_t count = 0;
+      for (const auto& [point, t] : records_) {
+        const auto dir = markers_.find(t.job);
+        if (dir == markers_.end() || (t.state != "COMPLETED" && t.state != "FAILED")) continue;  // an earlier submission's, or never ran
+        if (fs::exists(dir->second + "/" + std::to_string(t.task))) continue;
+        ++count;
+        if (missing == nullptr) missing = &t;
+      }
+      if (missing == nullptr) return;
+      if (Clock::now() >= until) {
+        throw std::runtime_error("armada sweep --slurm: " + std::to_string(count) + " task(s) ran without their marker appearing in " +
+                                 markers_.at(missing->job) + " (task " + std::to_string(missing->job) + "_" +
+                                 std::to_string(missing->task) + " on node " + missing->node + "): OUT (" + s_.out_dir +
+                                 ") must be on a file system the nodes share (docs/sweeps.md)");
+      }
+      std::this_thread::sleep_for(kPollInterval);
+    }
   }
 
   const SweepOptions& o_;
@@ -429,6 +442,18 @@ std::string random_tag() {
   std::snprintf(buf, sizeof buf, "%08x%08x", device(), device());
   return buf;
 }
+
+// These signals blocked (to be taken with sigtimedwait) while it lives; the mask restored after.
+class BlockedSignals {
+ public:
+  explicit BlockedSignals(const sigset_t& signals) { ::sigprocmask(SIG_BLOCK, &signals, &old_); }
+  ~BlockedSignals() { ::sigprocmask(SIG_SETMASK, &old_, nullptr); }
+  BlockedSignals(const BlockedSignals&) = delete;
+  BlockedSignals& operator=(const BlockedSignals&) = delete;
+
+ private:
+  sigset_t old_{};
+};
 
 // One ssh master connection per host for the sweep, in a directory of its own (short: a socket
 // path is at most 107 bytes), closed and removed at the end however the sweep ends.
@@ -496,10 +521,15 @@ int run_sweep_on_hosts(const SweepOptions& options) {
   io::ensure_directory(dir);
 
   // Every host must answer, have rsync, and run this very build (the rows must be the local pool's).
+  // Ctrl-C or SIGTERM is taken in hand, not left to kill armada mid-way: the checks stop, GNU
+  // parallel is told to stop (it kills its running jobs), the hosts' directories are removed,
+  // and the rows of what ran are written before armada exits 128 + the signal.
   sigset_t interrupt;
   sigemptyset(&interrupt);
   sigaddset(&interrupt, SIGINT);
   sigaddset(&interrupt, SIGTERM);
+  sigaddset(&interrupt, SIGHUP);
+  BlockedSignals blocked(interrupt);
   int interrupted = 0;
   const std::string local_bin = runtime::executable_dir();
   SshMasters masters(hosts);
@@ -516,6 +546,7 @@ int run_sweep_on_hosts(const SweepOptions& options) {
   }
   const std::vector<runtime::RemoteResult> answers =
       runtime::run_on_hosts(checks, std::chrono::seconds(30), dir, interrupt, &interrupted, control_dir);
+  if (interrupted != 0) return 128 + interrupted;
   const std::string own_id = runtime::build_id();
   for (std::size_t i = 0; i < hosts.hosts.size(); ++i) {
     const io::HostEntry& h = hosts.hosts[i];
@@ -569,28 +600,46 @@ int run_sweep_on_hosts(const SweepOptions& options) {
     std::printf("armada sweep: %zu point(s) over %zu host(s) with GNU parallel (job log %s)\n", todo, hosts.hosts.size(),
                 joblog.c_str());
     std::fflush(stdout);
-    const int rc = runtime::run_child_to_end({.binary = "/usr/bin/env",
-                                              .args = args,
-                                              .env = {},
-                                              .log_path = {},
-                                              .append_log = false,
-                                              .stdin_path = "/dev/null",
-                                              .control_socket = false,
-                                              .stdout_path = {},
-                                              .own_process_group = false});
-    if (rc > 100 && rc != 101) {  // parallel: 1-100 is how many jobs failed, 101 more; above is its own error
+    const pid_t pid = runtime::start_child({.binary = "/usr/bin/env",
+                                            .args = args,
+                                            .env = {},
+                                            .log_path = {},
+                                            .append_log = false,
+                                            .stdin_path = "/dev/null",
+                                            .control_socket = false,
+                                            .stdout_path = {},
+                                            .own_process_group = false});
+    std::optional<int> status;
+    while (!(status = runtime::reap_child(pid))) {
+      const timespec tick{.tv_sec = 0, .tv_nsec = 100'000'000};
+      const int sig = ::sigtimedwait(&interrupt, nullptr, &tick);
+      if (sig > 0) {
+        if (interrupted == 0) std::fprintf(stderr, "\narmada sweep: interrupted: stopping GNU parallel and its jobs\n");
+        interrupted = sig;
+        ::kill(pid, SIGINT);  // parallel: SIGINT kills its running jobs (--termseq) and ends it
+      }
+    }
+    const int rc = WIFEXITED(*status) ? WEXITSTATUS(*status) : 128 + WTERMSIG(*status);
+    if (interrupted == 0 && rc > 101) {  // parallel: 1-100 is how many jobs failed, 101 more; above is its own error
       std::fprintf(stderr, "armada sweep --hosts: GNU parallel ended with code %d\n", rc);
     }
+    const int stopped_by = interrupted;
     std::vector<runtime::RemoteCommand> cleanup;
     for (const io::HostEntry& h : hosts.hosts) {
       cleanup.push_back({.host = &h, .command = "rm -rf " + runtime::shell_quote(workdir), .stdin_path = {}, .stdout_path = {},
                          .open_master = false});
     }
     (void)runtime::run_on_hosts(cleanup, std::chrono::seconds(30), dir, interrupt, &interrupted, control_dir);
+    if (stopped_by != 0) interrupted = stopped_by;
   }
   SweepSetup after = load_sweep(o.sweep_path, s.out_dir);
   after.resumed = s.resumed;  // what this run did is not "resumed"
-  return write_sweep_results(after, engine_notes(after));
+  const int code = write_sweep_results(after, engine_notes(after));
+  if (interrupted != 0) {
+    std::fprintf(stderr, "armada sweep: interrupted; the points that ran are kept: run the same command to go on\n");
+    return 128 + interrupted;
+  }
+  return code;
 }
 
 std::map<std::uint32_t, std::string> engine_notes(const SweepSetup& s) {

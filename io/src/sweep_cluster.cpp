@@ -66,6 +66,8 @@ std::string slurm_task_script(const SlurmScript& s) {
       << "# Written by armada sweep --slurm: array task i runs the grid point on line i + 1 of the\n"
       << "# points file, as `armada sweep --point` (the local pool's code path).\n"
       << "set -eu\n"
+      << "[ -r " << q(s.points_path) << " ] || { echo \"armada sweep: node $(hostname) does not see " << s.points_path
+      << ": OUT must be on a file system the nodes share\" >&2; exit 2; }\n"
       << "point=$(sed -n \"$((SLURM_ARRAY_TASK_ID + 1))p\" " << q(s.points_path) << ")\n"
       << "[ -n \"$point\" ] || { echo \"armada sweep: task $SLURM_ARRAY_TASK_ID has no point in the points file\" >&2; exit 2; }\n"
       << "# The marker says this node sees OUT: the submitter reads it back.\n"
