@@ -45,7 +45,7 @@ stop_by_pidfile() {
   if kill -0 "$pid" 2>/dev/null; then
     kill -TERM "$pid" 2>/dev/null || true
     for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
-    kill -KILL "$pid" 2>/dev/null || true
+    if kill -0 "$pid" 2>/dev/null; then kill -KILL "$pid" 2>/dev/null || true; fi
   fi
   rm -f "$file"
 }
@@ -61,7 +61,7 @@ if [ "$cmd" = down ]; then
   exit 0
 fi
 
-for tool in munged slurmctld slurmd sbatch squeue scontrol; do
+for tool in munged slurmctld slurmd sbatch squeue scontrol sinfo; do
   command -v "$tool" >/dev/null || { echo "slurm-local: skipped: $tool is not installed (apt-get install slurm-wlm munge)" >&2; exit $EXIT_UNSUPPORTED; }
 done
 mkdir -p "$dir/state" "$dir/spool"

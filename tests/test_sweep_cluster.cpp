@@ -57,6 +57,10 @@ TEST(SweepCluster, TaskScriptRunsItsLinesPointAndWritesTheMarkerFirst) {
   EXPECT_EQ(code, 0) << printed;
   EXPECT_EQ(printed, "sweep /study/grid.txtpb --out /shared/out --point 3 --quiet\n");
   EXPECT_TRUE(fs::exists(dir / "markers" / "1"));
+  EXPECT_EQ(read_text_file((dir / "markers" / "1.exit").string()), "0\n");  // its end, kept beside the marker
+  write_text_file((dir / "armada").string(), "#!/bin/sh\nexit 3\n");
+  EXPECT_EQ(run_task(2).first, 3);  // armada's exit is the task's, so Slurm says FAILED
+  EXPECT_EQ(read_text_file((dir / "markers" / "2.exit").string()), "3\n");
   EXPECT_FALSE(fs::exists(dir / "markers" / "0"));
   const auto [missing, said] = run_task(3);  // past the points file: a clear error, not point ""
   EXPECT_EQ(missing, 2);
@@ -87,6 +91,7 @@ TEST(SweepCluster, EveryStateHasItsPhase) {
   }
   for (const char* s : {"RUNNING", "COMPLETING", "SUSPENDED"}) EXPECT_EQ(task_phase(s), TaskPhase::kRunning) << s;
   for (const char* s : {"PENDING", "CONFIGURING", "REQUEUED"}) EXPECT_EQ(task_phase(s), TaskPhase::kWaiting) << s;
+  EXPECT_EQ(task_phase("UNKNOWN"), TaskPhase::kFailed);  // ours: a follower must not wait for it
   EXPECT_EQ(slurm_note({.job = 17, .task = 3, .state = "TIMEOUT", .reason = "TimeLimit", .node = "n4"}),
             "Slurm task 17_3 on node n4: TIMEOUT (reason TimeLimit)");
   EXPECT_EQ(slurm_note({.job = 17, .task = 3, .state = "CANCELLED", .reason = "None", .node = ""}), "Slurm task 17_3: CANCELLED");
@@ -113,6 +118,20 @@ TEST(SweepCluster, ATaskGoneFromAListedArrayWasCancelledOrForgotten) {
   EXPECT_EQ(gone[1].second.state, "UNKNOWN");
   EXPECT_EQ(gone[1].second.node, "n2");
   EXPECT_TRUE(vanished_tasks(arrays, {}, records).empty());
+
+  // With what the tasks left in OUT: task 0 started on n3 and exited 3, task 1 started and was
+  // killed before it could write its exit.
+  const auto traced = vanished_tasks(arrays, listed, records, [](std::uint64_t, std::uint32_t task) {
+    return task == 0 ? TaskTrace{.node = "n3", .exit_code = 3} : TaskTrace{.node = "n2", .exit_code = std::nullopt};
+  });
+  ASSERT_EQ(traced.size(), 2u);
+  EXPECT_EQ(traced[0].second.state, "FAILED");
+  EXPECT_EQ(traced[0].second.reason, "exit 3");
+  EXPECT_EQ(traced[0].second.node, "n3");
+  EXPECT_EQ(traced[1].second.state, "UNKNOWN");
+  EXPECT_NE(traced[1].second.reason.find("without an exit status"), std::string::npos);
+  EXPECT_EQ(task_from_trace(5, 0, {.node = "n1", .exit_code = 0})->state, "COMPLETED");
+  EXPECT_FALSE(task_from_trace(5, 0, {}).has_value());  // no marker: it never started
 }
 
 TEST(SweepCluster, TaskRecordsKeepEachPointsLastLineAndSkipATornOne) {
@@ -166,10 +185,20 @@ TEST(SweepCluster, JoblogIsReadAndPrunedToTheJobsWhoseResultsAreHere) {
   const std::vector<std::uint32_t> points = {0, 1, 2, 3};
   const std::string pruned = pruned_joblog(kJoblog, points, {true, true, true, false});
   const std::vector<JoblogEntry> kept = parse_joblog(pruned);
-  ASSERT_EQ(kept.size(), 1u);  // job 2 only: 1 and 3 failed, 4's result is not here
-  EXPECT_EQ(kept[0].seq, 2u);
+  // Job 2's own line, and lines made for points 0 and 2, done since (job 1 failed, 3 was killed,
+  // but their results are here now); point 3 runs again.
+  ASSERT_EQ(kept.size(), 3u);
+  EXPECT_EQ(kept[0].seq, 1u);
+  EXPECT_EQ(kept[0].exit_value, 0);
+  EXPECT_EQ(kept[1].seq, 2u);
+  EXPECT_EQ(kept[1].host, "ssh h1");
+  EXPECT_EQ(kept[2].seq, 3u);
   EXPECT_EQ(pruned.rfind("Seq\tHost", 0), 0u);  // the header parallel expects
-  EXPECT_EQ(parse_joblog(pruned_joblog("", points, {true, true, true, true})).size(), 0u);
+  // A new log over an OUT the pool half ran: the done points are not run again.
+  const std::vector<JoblogEntry> fresh = parse_joblog(pruned_joblog("", points, {true, false, true, false}));
+  ASSERT_EQ(fresh.size(), 2u);
+  EXPECT_EQ(fresh[0].seq, 1u);
+  EXPECT_EQ(fresh[1].seq, 3u);
 }
 
 }  // namespace

@@ -76,7 +76,7 @@ CLI::App* add_sweep_command(CLI::App& app, SweepOptions& o) {
 
 std::string armada_binary() { return std::filesystem::read_symlink("/proc/self/exe").string(); }
 
-SweepSetup load_sweep(const std::string& sweep_path, const std::string& out_dir) {
+SweepSetup load_sweep(const std::string& sweep_path, const std::string& out_dir, std::optional<std::size_t> only) {
   SweepSetup s{.plan = io::read_sweep(sweep_path), .runs = {}, .out_dir = out_dir, .done = {}, .resumed = 0};
   s.runs = io::expand_grid(s.plan, out_dir);
   if (std::all_of(s.runs.begin(), s.runs.end(), [](const io::SweepRun& r) { return !r.invalid.empty(); })) {
@@ -86,6 +86,7 @@ SweepSetup load_sweep(const std::string& sweep_path, const std::string& out_dir)
   io::ensure_directory(out_dir + "/runs");
   s.done.assign(s.runs.size(), false);
   for (std::size_t i = 0; i < s.runs.size(); ++i) {
+    if (only && i != *only) continue;
     if (!s.runs[i].invalid.empty()) {
       s.done[i] = true;
     } else if (io::done_before(s.runs[i])) {
@@ -155,7 +156,7 @@ void report_failed_run(const io::SweepRun& r, int status) {
 // --point I: the one run, as the pool runs it; exit 0 when it ran to its end (converged or not),
 // 3 when it did not, so a scheduler's "failed" means the run failed.
 int run_one_point(const SweepOptions& o) {
-  const SweepSetup s = load_sweep(o.sweep_path, o.out_dir);
+  const SweepSetup s = load_sweep(o.sweep_path, o.out_dir, static_cast<std::size_t>(o.point));
   if (static_cast<std::size_t>(o.point) >= s.runs.size()) {
     throw io::ScenarioError(o.sweep_path + ": --point " + std::to_string(o.point) + " is not a point of the grid (0-" +
                             std::to_string(s.runs.size() - 1) + ")");

@@ -17,6 +17,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <optional>
 #include <random>
@@ -103,8 +104,9 @@ std::string last_line(std::string text) {
 // scripts' quoting, so it is refused.
 std::string absolute_path(const std::string& path, const std::string& what) {
   const std::string abs = fs::weakly_canonical(fs::absolute(path)).string();
-  if (abs.find_first_of("'\n") != std::string::npos) {
-    throw BadInput("armada sweep: " + what + " '" + abs + "' holds a quote or a newline; give a plainer path");
+  // A quote, $, ` or \ would break the scripts' quoting; % is a pattern in sbatch's --output.
+  if (abs.find_first_of("'\"$`\\%\n") != std::string::npos) {
+    throw BadInput("armada sweep: " + what + " '" + abs + "' holds one of ' \" $ ` \\ % or a newline; give a plainer path");
   }
   return abs;
 }
@@ -127,7 +129,8 @@ class SlurmSweep {
 
   int run() {
     const std::string sbatch = program_on_path("sbatch", "--slurm", "slurm-client");
-    refresh();
+    if (!refresh()) throw std::runtime_error("armada sweep --slurm: squeue did not answer; is slurmctld up? (scontrol ping)");
+    forget_unlisted(unlisted());  // jobs of earlier submissions Slurm has forgotten
     std::vector<std::uint32_t> todo;
     std::size_t queued = 0;
     for (const io::SweepRun& r : s_.runs) {
@@ -166,8 +169,10 @@ class SlurmSweep {
       std::string note = io::slurm_note(task);
       if (task.state == "COMPLETED") {
         note += ", but its files are not here: is OUT on a file system the nodes share?";
-      } else if (io::task_phase(task.state) != io::TaskPhase::kFailed) {
+      } else if (io::task_phase(task.state) == io::TaskPhase::kWaiting) {
         note += " when last seen: not run yet";
+      } else if (io::task_phase(task.state) == io::TaskPhase::kRunning) {
+        note += " when last seen: its end was not seen here";
       }
       if (const std::string log = task_log(task); !log.empty() && fs::exists(log)) note += "; its log: " + log;
       out[point] = note;
@@ -176,25 +181,54 @@ class SlurmSweep {
   }
 
   // Slurm's answers for the known jobs into the records (a job squeue no longer knows keeps its
-  // last recorded states).
-  void refresh() {
-    if (jobs_.points.empty()) return;
+  // last recorded states until forget_unlisted). False when squeue itself failed (slurmctld
+  // restarting, a timeout): nothing is concluded from its silence then.
+  bool refresh() {
+    if (jobs_.points.empty()) return true;
     std::string ids;
     for (const auto& [job, points] : jobs_.points) ids += (ids.empty() ? "" : ",") + std::to_string(job);
     const Captured c = capture(squeue_, {"-h", "-r", "-t", "all", "-j", ids, "-o", "%F|%K|%T|%r|%N"}, dir_ + "/squeue");
     if (c.exit_code != 0 && c.output.empty()) {
-      seen_.clear();  // every job forgotten ("Invalid job id"): nothing is listed
-      return;
+      if (c.errors.find("Invalid job id") == std::string::npos) return false;
+      seen_.clear();  // every job forgotten: nothing is listed
+      return true;
     }
     seen_.clear();
     const std::vector<io::SlurmTask> listed = io::parse_squeue(c.output);
-    for (const auto& [point, task] : io::vanished_tasks(jobs_.points, listed, records_)) record(point, task);
+    for (const auto& [point, task] : io::vanished_tasks(jobs_.points, listed, records_, trace())) record(point, task);
     for (const io::SlurmTask& t : listed) {
       const auto job = jobs_.points.find(t.job);
       if (job == jobs_.points.end() || t.task >= job->second.size()) continue;
       seen_.insert(t.job);
-      record(job->second[t.task], t);
+      const std::uint32_t point = job->second[t.task];
+      const auto current = records_.find(point);
+      if (current != records_.end() && current->second.job > t.job) continue;  // resubmitted since: the old task is history
+      record(point, t);
     }
+    return true;
+  }
+
+  // The open tasks of jobs squeue no longer lists at all: what their traces show, else UNKNOWN.
+  void forget_unlisted(const std::set<std::uint64_t>& jobs) {
+    const auto traced = trace();
+    for (const std::uint64_t job : jobs) {
+      const std::vector<std::uint32_t>& points = jobs_.points.at(job);
+      for (std::uint32_t t = 0; t < points.size(); ++t) {
+        const auto r = records_.find(points[t]);
+        if (r == records_.end() || r->second.job != job || r->second.task != t || !still_queued(points[t])) continue;
+        record(points[t], io::task_from_trace(job, t, traced(job, t))
+                              .value_or(io::SlurmTask{.job = job, .task = t, .state = "UNKNOWN",
+                                                      .reason = "forgotten by Slurm, without a trace in OUT", .node = ""}));
+      }
+    }
+  }
+  // After a refresh: the known jobs squeue did not list.
+  std::set<std::uint64_t> unlisted() const {
+    std::set<std::uint64_t> out;
+    for (const auto& [job, points] : jobs_.points) {
+      if (!seen_.contains(job)) out.insert(job);
+    }
+    return out;
   }
 
  private:
@@ -209,6 +243,25 @@ class SlurmSweep {
     const std::string name = path.filename().string();
     if (name.rfind("points-", 0) != 0) return {};
     return (path.parent_path() / "logs" / ("task-" + name.substr(7) + "-" + std::to_string(t.task) + ".log")).string();
+  }
+
+  // What a task left in its submission's markers directory (io::TaskTrace).
+  std::function<io::TaskTrace(std::uint64_t, std::uint32_t)> trace() const {
+    return [this](std::uint64_t job, std::uint32_t task) {
+      io::TaskTrace out;
+      const auto points = points_paths_.find(job);
+      if (points == points_paths_.end()) return out;
+      const std::string base = (fs::path(points->second).parent_path() / "markers" / std::to_string(task)).string();
+      if (const auto node = io::read_text_file(base)) out.node = last_line(*node);
+      if (const auto code = io::read_text_file(base + ".exit")) {
+        try {
+          out.exit_code = std::stoi(*code);
+        } catch (const std::exception&) {
+          // torn: as if it had not been written
+        }
+      }
+      return out;
+    };
   }
 
   bool still_queued(std::uint32_t point) const {
@@ -303,6 +356,9 @@ class SlurmSweep {
       args.insert(args.end(), {"--job-name=armada-sweep", "--array=" + io::slurm_array_spec(points.size(), o_.max_running),
                                "--output=" + sub + "/logs/task-" + tag + "-%a.log"});
       if (!o_.time_limit.empty()) args.push_back("--time=" + o_.time_limit);
+      // --max-running holds for the whole sweep: a grid split over several arrays runs them one
+      // after the other, each throttled.
+      if (o_.max_running > 0 && !ids.empty()) args.push_back("--dependency=afterany:" + std::to_string(ids.back()));
       args.insert(args.end(), o_.sbatch_args.begin(), o_.sbatch_args.end());
       args.push_back(script_path);
       const std::uint64_t id = sbatch_job(sbatch, args);
@@ -346,13 +402,13 @@ class SlurmSweep {
     auto last_print_time = Clock::now() - std::chrono::hours(1);
     std::set<std::uint32_t> done_here;
     while (true) {
-      refresh();
-      for (const auto& [job, points] : jobs_.points) {
-        unseen_polls[job] = seen_.contains(job) ? 0 : unseen_polls[job] + 1;
-        if (unseen_polls[job] < kVanishedPolls) continue;
-        for (std::uint32_t t = 0; t < points.size(); ++t) {  // forgotten by Slurm: its open tasks are lost
-          if (still_queued(points[t])) record(points[t], {.job = job, .task = t, .state = "UNKNOWN", .reason = "forgotten by Slurm", .node = ""});
+      if (refresh()) {
+        std::set<std::uint64_t> forgotten;
+        for (const auto& [job, points] : jobs_.points) {
+          unseen_polls[job] = seen_.contains(job) ? 0 : unseen_polls[job] + 1;
+          if (unseen_polls[job] >= kVanishedPolls) forgotten.insert(job);
         }
+        forget_unlisted(forgotten);
       }
       io::ClusterProgress p{.total = 0, .done = 0, .running = 0, .pending = 0, .failed = 0, .done_this_time = 0,
                             .elapsed_s = std::chrono::duration<double>(Clock::now() - started).count()};
@@ -464,7 +520,11 @@ class SshMasters {
     fs::permissions(dir_, fs::perms::owner_all);
   }
   ~SshMasters() {
-    for (const io::HostEntry& h : hosts_.hosts) runtime::close_master(h, dir_);
+    try {
+      for (const io::HostEntry& h : hosts_.hosts) runtime::close_master(h, dir_);
+    } catch (const std::exception&) {
+      // a fork that failed: the masters end on their own after ControlPersist
+    }
     std::error_code ignored;
     fs::remove_all(dir_, ignored);
   }
@@ -499,6 +559,7 @@ int run_sweep_on_slurm(const SweepOptions& options) {
   SweepOptions o = options;
   o.out_dir = absolute_path(o.out_dir, "--out");
   o.sweep_path = absolute_path(o.sweep_path, "the sweep file");
+  (void)absolute_path(armada_binary(), "armada's own path");
   SlurmSweep sweep(o, load_sweep(o.sweep_path, o.out_dir));
   return sweep.run();
 }
@@ -509,7 +570,20 @@ int run_sweep_on_hosts(const SweepOptions& options) {
   const io::HostsFile hosts = io::load_hosts(o.hosts_path, io::HostsUse::kSweep);
   const std::string parallel = program_on_path("parallel", "--hosts", "parallel");
   (void)program_on_path("rsync", "--hosts", "rsync");  // parallel sends and returns files with it
+  std::set<std::string> destinations;
   for (const io::HostEntry& h : hosts.hosts) {
+    for (const std::string& option : h.ssh_options) {
+      if (option.find(',') != std::string::npos) {
+        throw io::HostsError(hosts.path + ": host '" + h.name + "': its ssh_option '" + option +
+                             "' holds a comma, which GNU parallel takes as the end of an sshlogin: put it in an ssh "
+                             "config file and give [\"-F\", \"FILE\"]");
+      }
+    }
+    const std::string destination = h.ssh.substr(h.ssh.find('@') + 1);
+    if (!destinations.insert(destination).second) {
+      throw io::HostsError(hosts.path + ": two hosts reach '" + destination +
+                           "': a sweep tells its hosts apart by their ssh destination (give each its own alias)");
+    }
     if (h.workdir_parent != hosts.hosts.front().workdir_parent) {
       throw io::HostsError(hosts.path + ": host '" + h.name + "' has workdir " + h.workdir_parent + ", host '" +
                            hosts.hosts.front().name + "' " + hosts.hosts.front().workdir_parent +
@@ -667,7 +741,7 @@ std::map<std::uint32_t, std::string> engine_notes(const SweepSetup& s) {
       o.out_dir = s.out_dir;
       o.sweep_path = s.plan.sweep_path;
       SlurmSweep slurm(o, s);
-      slurm.refresh();
+      if (slurm.refresh()) slurm.forget_unlisted(slurm.unlisted());
       for (const auto& [point, note] : slurm.notes()) notes.try_emplace(point, note);
     } catch (const BadInput&) {
       // no squeue here (collected off the cluster): the records alone

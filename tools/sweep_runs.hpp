@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -21,9 +22,11 @@ struct SweepSetup {
   std::vector<bool> done;  // refused by the checks, or with a readable result already: not run
   std::size_t resumed = 0;
 };
-// Reads the sweep, lays out its grid in out_dir/runs and sees what is done. A grid whose every
+// Reads the sweep, lays out its grid in out_dir/runs and sees what is done (of `only` alone when
+// given: a Slurm task reads its own point's summary, not the whole grid's). A grid whose every
 // point is refused is the mistake, not each point (ScenarioError, exit 2).
-[[nodiscard]] SweepSetup load_sweep(const std::string& sweep_path, const std::string& out_dir);
+[[nodiscard]] SweepSetup load_sweep(const std::string& sweep_path, const std::string& out_dir,
+                                    std::optional<std::size_t> only = std::nullopt);
 
 // The run's directory, without an old summary, with its scenario.txtpb.
 void prepare_run_dir(const io::SweepRun& run);

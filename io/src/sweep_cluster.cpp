@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <charconv>
+#include <functional>
 #include <regex>
 #include <sstream>
 
@@ -66,14 +67,18 @@ std::string slurm_task_script(const SlurmScript& s) {
       << "# Written by armada sweep --slurm: array task i runs the grid point on line i + 1 of the\n"
       << "# points file, as `armada sweep --point` (the local pool's code path).\n"
       << "set -eu\n"
-      << "[ -r " << q(s.points_path) << " ] || { echo \"armada sweep: node $(hostname) does not see " << s.points_path
-      << ": OUT must be on a file system the nodes share\" >&2; exit 2; }\n"
+      << "[ -r " << q(s.points_path) << " ] || { echo \"armada sweep: node $(hostname) does not see \"" << q(s.points_path)
+      << "\": OUT must be on a file system the nodes share\" >&2; exit 2; }\n"
       << "point=$(sed -n \"$((SLURM_ARRAY_TASK_ID + 1))p\" " << q(s.points_path) << ")\n"
       << "[ -n \"$point\" ] || { echo \"armada sweep: task $SLURM_ARRAY_TASK_ID has no point in the points file\" >&2; exit 2; }\n"
-      << "# The marker says this node sees OUT: the submitter reads it back.\n"
+      << "# The marker says this node sees OUT: the submitter reads it back. Its exit status goes\n"
+      << "# beside it, so the task's end is known after Slurm has forgotten the task.\n"
       << "hostname > " << q(s.marker_dir) << "/\"$SLURM_ARRAY_TASK_ID\"\n"
-      << "exec " << q(s.armada) << " sweep " << q(s.sweep_path) << " --out " << q(s.out_dir)
-      << " --point \"$point\" --quiet\n";
+      << "set +e\n"
+      << q(s.armada) << " sweep " << q(s.sweep_path) << " --out " << q(s.out_dir) << " --point \"$point\" --quiet\n"
+      << "status=$?\n"
+      << "echo \"$status\" > " << q(s.marker_dir) << "/\"$SLURM_ARRAY_TASK_ID.exit\"\n"
+      << "exit \"$status\"\n";
   return out.str();
 }
 
@@ -94,7 +99,7 @@ TaskPhase task_phase(std::string_view state) {
   if (state == "COMPLETED") return TaskPhase::kDone;
   for (const std::string_view final_state :
        {"FAILED", "CANCELLED", "TIMEOUT", "NODE_FAIL", "OUT_OF_MEMORY", "BOOT_FAIL", "DEADLINE", "PREEMPTED", "SPECIAL_EXIT",
-        "REVOKED"}) {
+        "REVOKED", "UNKNOWN"}) {
     if (state == final_state) return TaskPhase::kFailed;
   }
   for (const std::string_view running :
@@ -104,9 +109,20 @@ TaskPhase task_phase(std::string_view state) {
   return TaskPhase::kWaiting;
 }
 
+std::optional<SlurmTask> task_from_trace(std::uint64_t job, std::uint32_t task, const TaskTrace& trace) {
+  if (!trace.node) return std::nullopt;  // no marker: it never started, or its node did not see OUT
+  if (!trace.exit_code) {
+    return SlurmTask{.job = job, .task = task, .state = "UNKNOWN",
+                     .reason = "started, then ended without an exit status (killed: a time limit, a cancel, memory or its node)",
+                     .node = *trace.node};
+  }
+  if (*trace.exit_code == 0) return SlurmTask{.job = job, .task = task, .state = "COMPLETED", .reason = "None", .node = *trace.node};
+  return SlurmTask{.job = job, .task = task, .state = "FAILED", .reason = "exit " + std::to_string(*trace.exit_code), .node = *trace.node};
+}
+
 std::vector<std::pair<std::uint32_t, SlurmTask>> vanished_tasks(
     const std::map<std::uint64_t, std::vector<std::uint32_t>>& arrays, const std::vector<SlurmTask>& listed,
-    const std::map<std::uint32_t, SlurmTask>& records) {
+    const std::map<std::uint32_t, SlurmTask>& records, const std::function<TaskTrace(std::uint64_t, std::uint32_t)>& trace) {
   std::map<std::uint64_t, std::vector<bool>> seen;  // per listed array, which of its tasks are listed
   for (const SlurmTask& t : listed) {
     const auto array = arrays.find(t.job);
@@ -123,9 +139,12 @@ std::vector<std::pair<std::uint32_t, SlurmTask>> vanished_tasks(
       const auto record = records.find(points[task]);
       if (record == records.end() || record->second.job != job || record->second.task != task) continue;  // resubmitted since
       const TaskPhase phase = task_phase(record->second.state);
-      if (phase == TaskPhase::kWaiting) {
+      if (phase != TaskPhase::kWaiting && phase != TaskPhase::kRunning) continue;  // its end is known
+      if (const std::optional<SlurmTask> ended = task_from_trace(job, task, trace ? trace(job, task) : TaskTrace{})) {
+        out.push_back({points[task], *ended});
+      } else if (phase == TaskPhase::kWaiting) {
         out.push_back({points[task], {.job = job, .task = task, .state = "CANCELLED", .reason = "left the queue before it ran", .node = ""}});
-      } else if (phase == TaskPhase::kRunning) {
+      } else {
         out.push_back({points[task], {.job = job, .task = task, .state = "UNKNOWN", .reason = "ended, then forgotten by Slurm",
                                       .node = record->second.node}});
       }
@@ -210,12 +229,22 @@ std::vector<JoblogEntry> parse_joblog(std::string_view text) {
 }
 
 std::string pruned_joblog(std::string_view text, std::span<const std::uint32_t> points, const std::vector<bool>& done) {
-  std::string out = "Seq\tHost\tStarttime\tJobRuntime\tSend\tReceive\tExitval\tSignal\tCommand\n";
+  std::map<std::uint64_t, std::string> kept;  // by sequence number
   for (const JoblogEntry& e : parse_joblog(text)) {
     if (e.exit_value != 0 || e.signal != 0 || e.seq == 0 || e.seq > points.size()) continue;
     const std::uint32_t point = points[e.seq - 1];
-    if (point < done.size() && done[point]) out += e.line + "\n";
+    if (point < done.size() && done[point]) kept[e.seq] = e.line;
   }
+  // A point done some other way (the pool, Slurm, an earlier grid) gets a successful line too,
+  // which is all --resume-failed reads: the sequence number and the exit value.
+  for (std::uint64_t seq = 1; seq <= points.size(); ++seq) {
+    const std::uint32_t point = points[seq - 1];
+    if (point < done.size() && done[point] && !kept.contains(seq)) {
+      kept[seq] = std::to_string(seq) + "\t:\t0\t0\t0\t0\t0\t0\tarmada sweep: its result is in OUT already";
+    }
+  }
+  std::string out = "Seq\tHost\tStarttime\tJobRuntime\tSend\tReceive\tExitval\tSignal\tCommand\n";
+  for (const auto& [seq, line] : kept) out += line + "\n";
   return out;
 }
 

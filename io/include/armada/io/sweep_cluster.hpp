@@ -8,6 +8,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <optional>
 #include <span>
@@ -53,22 +54,35 @@ struct SlurmTask {
 // expand) is skipped.
 [[nodiscard]] std::vector<SlurmTask> parse_squeue(std::string_view text);
 
+// What a task left in OUT: its marker (the node's name, written when it started) and its exit
+// file (the exit status of `armada sweep --point`, written when that ended).
+struct TaskTrace {
+  std::optional<std::string> node;
+  std::optional<int> exit_code;
+};
+// The state a task's trace shows once Slurm no longer says: COMPLETED (exit 0), FAILED ("exit
+// N"), or UNKNOWN when it started but never wrote its exit (killed: a time limit, a cancel, memory,
+// its node); nothing without a marker.
+[[nodiscard]] std::optional<SlurmTask> task_from_trace(std::uint64_t job, std::uint32_t task, const TaskTrace& trace);
+
 // The followed tasks that squeue's answer leaves out while it still lists their array. Slurm
 // (22.05) drops a pending task that is cancelled from its array without a record of its own, and
-// forgets an ended task MinJobAge after its end. Each comes back with the state it must have
-// reached: CANCELLED (reason "left the queue before it ran") when last seen waiting, UNKNOWN
-// (reason "ended, then forgotten by Slurm") when last seen running; a task last seen ended keeps
-// its record. `arrays`: each followed array's points in task order; `records`: each point's last
-// known task.
+// forgets an ended task MinJobAge after its end. Each comes back with the state its trace shows
+// (task_from_trace), else the state it must have reached: CANCELLED (reason "left the queue
+// before it ran") when last seen waiting, UNKNOWN (reason "ended, then forgotten by Slurm") when
+// last seen running; a task last seen ended keeps its record. `arrays`: each followed array's
+// points in task order; `records`: each point's last known task; `trace`: what a task left.
 [[nodiscard]] std::vector<std::pair<std::uint32_t, SlurmTask>> vanished_tasks(
     const std::map<std::uint64_t, std::vector<std::uint32_t>>& arrays, const std::vector<SlurmTask>& listed,
-    const std::map<std::uint32_t, SlurmTask>& records);
+    const std::map<std::uint32_t, SlurmTask>& records,
+    const std::function<TaskTrace(std::uint64_t, std::uint32_t)>& trace = {});
 
 enum class TaskPhase { kWaiting, kRunning, kDone, kFailed };
 // Slurm's job states by what they mean here: COMPLETED is done; a state from which a job does
 // not come back (FAILED, CANCELLED, TIMEOUT, NODE_FAIL, OUT_OF_MEMORY, BOOT_FAIL, DEADLINE,
 // PREEMPTED) is failed; RUNNING, COMPLETING, SUSPENDED, STOPPED, SIGNALING and the like are
-// running; everything else (PENDING, CONFIGURING, REQUEUED, RESIZING) is waiting.
+// running; everything else (PENDING, CONFIGURING, REQUEUED, RESIZING) is waiting. UNKNOWN (ours:
+// a task whose end Slurm forgot and left no trace of) is failed.
 [[nodiscard]] TaskPhase task_phase(std::string_view state);
 
 // What a failed row says for its task: "Slurm task 17_3 on node n4: TIMEOUT (reason TimeLimit)".
@@ -114,10 +128,11 @@ struct JoblogEntry {
 };
 // The header is skipped, and so is a line that does not parse.
 [[nodiscard]] std::vector<JoblogEntry> parse_joblog(std::string_view text);
-// The job log as --resume-failed should see it: its header, and the lines whose job succeeded
-// and whose point (points[seq - 1]) has a readable result here (`done(point)`). Every other job
-// runs again; a job whose result is gone (removed, torn, or of an edited sweep) is not trusted to
-// the log.
+// The job log as --resume-failed should see it: its header, and a successful line for every
+// point (points[seq - 1]) with a readable result here (`done[point]`): the log's own line where
+// it has one, else a line made for it (a point done by the pool, by Slurm, or under an earlier
+// grid). Every other job runs again; a job whose result is gone (removed, torn, or of an edited
+// sweep) is not trusted to the log.
 [[nodiscard]] std::string pruned_joblog(std::string_view text, std::span<const std::uint32_t> points,
                                         const std::vector<bool>& done);
 // What a failed row says for its job: "GNU parallel job 4 on h2: exited 3" (the host as the
