@@ -54,7 +54,8 @@ add_library(armada_core STATIC
   core/src/faults.cpp
   core/src/plant_core.cpp
   core/src/digest.cpp
-  core/src/verdict.cpp)
+  core/src/verdict.cpp
+  core/src/explain.cpp)
 target_include_directories(armada_core PUBLIC core/include)
 target_link_libraries(armada_core PUBLIC Eigen3::Eigen)
 target_compile_options(armada_core PRIVATE ${ARMADA_WARNINGS})

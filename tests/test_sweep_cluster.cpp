@@ -45,7 +45,8 @@ TEST(SweepCluster, TaskScriptRunsItsLinesPointAndWritesTheMarkerFirst) {
                                                                   .sweep_path = "/study/grid.txtpb",
                                                                   .out_dir = "/shared/out",
                                                                   .points_path = (dir / "points").string(),
-                                                                  .marker_dir = (dir / "markers").string()}));
+                                                                  .marker_dir = (dir / "markers").string(),
+                                                                  .no_explain = false}));
   const auto run_task = [&](int task) {
     const std::string out = (dir / ("out-" + std::to_string(task))).string();
     const std::string command = "SLURM_ARRAY_TASK_ID=" + std::to_string(task) + " sh " + (dir / "task.sh").string() + " >" +

@@ -385,12 +385,12 @@ TEST(SweepPlan, ResultRowsSayWhatEachRunCameTo) {
   EXPECT_EQ(results.rows(4).index(), 4u);
   // The columns and number formats of results.csv as sweeps have always written them.
   EXPECT_EQ(results_csv(results),
-            "index,kp,seed,status,settle_time_s,max_distance_error_m,messages_dropped,error,verdict,draw\n"
-            "0,800,1,converged,12.5,0.0004,7,\"\",converged,0\n"
-            "1,800,1,not-converged,,0.05,7,\"\",still-converging,0\n"
-            "2,800,1,diverged,,1e+300,7,\"\",diverged,0\n"
-            "3,-5,1,invalid,,1e+300,0,\"grid point: kp must be > 0\",refused,0\n"
-            "4,800,2,failed,,1e+300,0,\"no readable summary: see out/runs/0004/sim.log\",,0\n");
+            "index,kp,seed,status,settle_time_s,max_distance_error_m,messages_dropped,error,verdict,draw,verdict_check\n"
+            "0,800,1,converged,12.5,0.0004,7,\"\",converged,0,\"\"\n"
+            "1,800,1,not-converged,,0.05,7,\"\",still-converging,0,\"\"\n"
+            "2,800,1,diverged,,1e+300,7,\"\",diverged,0,\"\"\n"
+            "3,-5,1,invalid,,1e+300,0,\"grid point: kp must be > 0\",refused,0,\"\"\n"
+            "4,800,2,failed,,1e+300,0,\"no readable summary: see out/runs/0004/sim.log\",,0,\"\"\n");
 }
 
 TEST(SweepPlan, ResumesOnlyARunWithTheSameScenarioAndAReadableSummary) {

@@ -10,6 +10,7 @@
 
 #include "armada/core/closed_loop.hpp"
 #include "armada/core/delay_analysis.hpp"
+#include "armada/core/explain.hpp"
 #include "armada/core/verdict.hpp"
 #include "armada/io/scenario.hpp"
 
@@ -84,7 +85,8 @@ TEST(Verdict, InaccurateIntegrationNamesTheArmAndTheDrift) {
       judged(case1_with("timing { control_period_s: 0.001 substeps: 1 integrator: SEMI_IMPLICIT_EULER duration_s: 5 }"));
   ASSERT_EQ(r.verdict, Verdict::kInaccurate) << r.text;
   EXPECT_NE(r.text.find("arm 4"), std::string::npos) << r.text;
-  EXPECT_NE(r.text.find("substeps"), std::string::npos) << r.text;
+  EXPECT_NE(r.text.find("with SEMI_IMPLICIT_EULER x 1 at 1 ms"), std::string::npos) << r.text;  // how it integrated
+  EXPECT_EQ(r.text.find("raise substeps"), std::string::npos) << r.text;  // no remedy before a rerun shows one
   // Converged but drifting: a warning, not a verdict.
   const VerdictReport converged =
       judged(case1_with("timing { control_period_s: 0.001 substeps: 1 integrator: SEMI_IMPLICIT_EULER duration_s: 20 }"));
@@ -243,6 +245,106 @@ TEST(Verdict, NotConvergedWhenNoCauseIsSeen) {
   stats.kinetic_final_j = 1.0;
   stats.trend.back().max_error_m = 0.04;
   EXPECT_EQ(judge(spec, stats).verdict, Verdict::kStillConverging);
+}
+
+// ---- The cause confirmed by rerun (core/explain.hpp): one purpose-built run per case. ----
+
+VerdictReport confirmed(const SystemSpec& spec, bool converged_too = false) {
+  const RunStats stats = simulate(spec);
+  const VerdictReport first = judge(spec, stats);
+  EXPECT_TRUE(converged_too || first.verdict != Verdict::kConverged) << first.text;
+  return confirm(spec, stats, first, rerun_finer_and_shorter(spec));
+}
+
+bool mentions(const VerdictReport& r, const std::string& what) {
+  bool found = r.text.find(what) != std::string::npos;
+  for (const std::string& w : r.warnings) found = found || w.find(what) != std::string::npos;
+  return found;
+}
+
+// A far start of Case 1: joints turn radians in one period with the torque held. RK4 x 64 at
+// 1 ms fails as RK4 x 4 does; 0.1 ms converges. The sampled loop, not the integration.
+TEST(Explain, ARunOnlyAShorterPeriodSavesIsSampling) {
+  const SystemSpec spec = io::load_scenario(source("scenarios/verdicts/case1-far-sampling.txtpb")).spec;
+  const VerdictReport r = confirmed(spec);
+  ASSERT_EQ(r.verdict, Verdict::kSampling) << r.text;
+  EXPECT_NE(r.text.find("in one control period of 1 ms with the torque held"), std::string::npos) << r.text;
+  EXPECT_NE(r.text.find("at RK4 x 64: not converged either"), std::string::npos) << r.text;
+  EXPECT_NE(r.text.find("at 0.1 ms: converged in"), std::string::npos) << r.text;
+  EXPECT_NE(r.text.find("shorten the control period"), std::string::npos) << r.text;
+  // Advice that holds: nothing the reruns did not show to help.
+  EXPECT_EQ(r.text.find("substeps:"), std::string::npos) << r.text;
+  EXPECT_EQ(r.text.find("DORMAND_PRINCE_45"), std::string::npos) << r.text;
+  ASSERT_TRUE(r.suggested_period_s.has_value());
+  EXPECT_DOUBLE_EQ(*r.suggested_period_s, 1e-4);
+  EXPECT_STREQ(verdict_name(r.verdict), "sampling");
+}
+
+// The violent transient of EnergyBalanceTellsTheIntegratorsApart, run with --explain (it
+// converges): at RK4 x 4 the integration is confirmed to matter (RK4 x 64 ends the arms
+// 4.2e-4 m away, measured), and the turn per period is a note (0.1 ms converges as well).
+// Dormand–Prince has no integration warning, and its finer rerun is not tried: it is
+// error-controlled already.
+TEST(Explain, AViolentTransientIsAnIntegrationMatterForRk4x4AndNotForDormandPrince) {
+  const std::string base = R"(name: "fast-transient"
+gains { kp: 800 kd: 600 }
+arms { id: 1 actuation: FULLY_ACTUATED base { x: 0 y: 0 } q0_rad: [-0.6, 1.0] }
+arms { id: 2 actuation: FULLY_ACTUATED base { x: 1 y: 0 } q0_rad: [0.0, 1.0] }
+arms { id: 3 actuation: FULLY_ACTUATED base { x: 2 y: 0 } q0_rad: [0.6, 1.0] }
+formation {
+  edges { tail: 1 head: 2 distance_m: 3.0 }
+  edges { tail: 2 head: 3 distance_m: 3.0 }
+  edges { tail: 3 head: 1 distance_m: 3.0 }
+}
+)";
+  const SystemSpec rk4 = io::parse_scenario(base + "timing { control_period_s: 0.001 substeps: 4 duration_s: 5 }", "rk4").spec;
+  const VerdictReport r = confirmed(rk4, true);
+  ASSERT_EQ(r.verdict, Verdict::kConverged) << r.text;
+  EXPECT_TRUE(mentions(r, "integration inaccurate, confirmed by rerun (at RK4 x 64 the arms end 0.00042 m")) << r.warnings.size();
+  EXPECT_TRUE(mentions(r, "a note (at 0.1 ms: converged")) << r.warnings.size();
+  const SystemSpec dopri = io::parse_scenario(
+      base + "timing { control_period_s: 0.001 substeps: 4 integrator: DORMAND_PRINCE_45 duration_s: 5 }", "dopri").spec;
+  const VerdictReport d = confirmed(dopri, true);
+  ASSERT_EQ(d.verdict, Verdict::kConverged) << d.text;
+  EXPECT_FALSE(mentions(d, "integration inaccurate")) << d.text;
+  ASSERT_EQ(d.reruns.size(), 2u);
+  EXPECT_NE(d.reruns[0].find("not tried (the run is error-controlled already"), std::string::npos) << d.reruns[0];
+}
+
+// Case 1 at 1.2 ms pumps energy; a tenth of the period converges: the verdict stays energy
+// pumping (what the loop does), its remedy now one a rerun showed, and no text calls the period
+// untried.
+TEST(Explain, EnergyPumpingIsConfirmedByTheShorterPeriod) {
+  const VerdictReport r = confirmed(case1_with("timing { control_period_s: 0.0012 substeps: 4 integrator: RK4 duration_s: 20 }"));
+  ASSERT_EQ(r.verdict, Verdict::kEnergyPumping) << r.text;
+  EXPECT_NE(r.text.find("confirmed by rerun"), std::string::npos) << r.text;
+  EXPECT_NE(r.text.find("at 0.12 ms: converged in"), std::string::npos) << r.text;
+  EXPECT_FALSE(mentions(r, kPeriodNotTried)) << r.text;
+  // Unconfirmed (--no-explain), the period is named as not tried.
+  const SystemSpec spec = case1_with("timing { control_period_s: 0.0012 substeps: 4 integrator: RK4 duration_s: 20 }");
+  EXPECT_NE(judged(spec).text.find("is not tried by a rerun"), std::string::npos) << judged(spec).text;
+}
+
+// Case 1 stopped at 5 s is still converging: neither rerun converges in 5 s either, so that
+// stays the verdict, with what each gave.
+TEST(Explain, AStillConvergingRunStaysSoWithWhatTheRerunsGave) {
+  const VerdictReport r = confirmed(case1_with("timing { control_period_s: 0.001 substeps: 4 integrator: RK4 duration_s: 5 }"));
+  ASSERT_EQ(r.verdict, Verdict::kStillConverging) << r.text;
+  ASSERT_EQ(r.reruns.size(), 2u);
+  EXPECT_EQ(r.reruns[0], "at RK4 x 64: not converged either (still-converging)");
+  EXPECT_EQ(r.reruns[1], "at 0.1 ms: not converged either (still-converging)");
+  EXPECT_NE(r.text.find("(at RK4 x 64: not converged either"), std::string::npos) << r.text;
+}
+
+// A rerun beyond kRerunWork is not tried, and says so: 1,000 s of Case 1 would be 2.6e8
+// arm-substeps at RK4 x 64.
+TEST(Explain, ARerunBeyondItsWorkIsNotTriedAndSaysSo) {
+  const Explanation e =
+      rerun_finer_and_shorter(case1_with("timing { control_period_s: 0.001 substeps: 4 integrator: RK4 duration_s: 1000 }"));
+  EXPECT_FALSE(e.finer.tried);
+  EXPECT_FALSE(e.shorter.tried);
+  EXPECT_EQ(describe(e.finer), "at RK4 x 64: not tried (it would integrate 256e6 arm-substeps, more than the 30e6 a rerun may)");
+  EXPECT_EQ(finer_spec(case1_with("timing { control_period_s: 0.001 substeps: 8 integrator: RK4 duration_s: 1 }")).substeps, 128);
 }
 
 // The error-controlled integrator is an option, not the default: on the paper's Case 1 it and the

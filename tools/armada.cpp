@@ -35,7 +35,7 @@ using armada::tools::kExitOk;
 
 int run_sim(const std::string& scenario_path, std::optional<double> duration,
             const std::string& out_dir, int csv_every, bool quiet, bool record,
-            const armada::io::NetworkOverrides& network) {
+            const armada::io::NetworkOverrides& network, armada::io::Explain explain) {
   armada::io::LoadedScenario scenario = armada::io::load_scenario(scenario_path);
   const std::string as_given = armada::io::scenario_text(scenario);
   if (network.any()) scenario = armada::io::with_overrides(scenario, network);
@@ -83,7 +83,7 @@ int run_sim(const std::string& scenario_path, std::optional<double> duration,
   if (show_progress) std::fprintf(stderr, "\r%80s\r", "");
   trajectory.finish();
   if (recorder) recorder->finish(stats.duration_s);
-  const armada::record::RunSummary summary = armada::io::make_summary(scenario, stats, "sim");
+  const armada::record::RunSummary summary = armada::io::make_summary(scenario, stats, "sim", explain);
   armada::io::write_text_file(out_dir + "/summary.json", armada::io::to_json(summary));
   if (!quiet) {
     std::printf("%s", armada::io::describe(summary).c_str());
@@ -193,6 +193,14 @@ int main(int argc, char** argv) {
                 "(protobuf channels; Foxglove and PlotJuggler open it)");
   armada::io::NetworkOverrides sim_network;
   armada::tools::add_network_options(*sim, sim_network);
+  bool explain_always = false, explain_never = false;
+  CLI::Option* explain = sim->add_flag(
+      "--explain", explain_always,
+      "Confirm the verdict by rerunning in-process even when the run converged: once integrated more finely, once "
+      "at a tenth of the period (docs/verdicts.md); by default only a run that did not converge is rerun");
+  sim->add_flag("--no-explain", explain_never,
+                "Do not rerun a run that did not converge to confirm its verdict (summary.json says it is not confirmed)")
+      ->excludes(explain);
 
   bool json = false;
   CLI::App* analyze = app.add_subcommand("analyze", "Check rigidity, assumptions A1/A2/1, singular points, reachability.");
@@ -270,7 +278,12 @@ int main(int argc, char** argv) {
     }
   }
   return armada::runtime::run_process(app, argc, argv, "armada", [&] {
-    if (sim->parsed()) return run_sim(scenario_path, duration, out_dir, csv_every, quiet, record, sim_network);
+    if (sim->parsed()) {
+      const armada::io::Explain how = explain_always  ? armada::io::Explain::kAlways
+                                      : explain_never ? armada::io::Explain::kOff
+                                                      : armada::io::Explain::kOnFailure;
+      return run_sim(scenario_path, duration, out_dir, csv_every, quiet, record, sim_network, how);
+    }
     if (analyze->parsed()) return run_analyze(scenario_path, json, delay);
     if (run->parsed()) return armada::tools::run_distributed(run_options);
     if (generate->parsed()) return run_generate(strip, scenario_out);

@@ -28,6 +28,7 @@ struct SweepOptions {
   std::string out_dir = "out/sweep";
   int jobs = 0;
   bool quiet = false;
+  bool no_explain = false;  // each point's armada sim --no-explain
   // One grid point only (a Slurm array task runs this), or the results of what OUT holds.
   int point = -1;
   bool collect = false;

@@ -37,6 +37,9 @@ CLI::App* add_sweep_command(CLI::App& app, SweepOptions& o) {
   CLI::Option* jobs = sweep->add_option("--jobs", o.jobs, "Parallel runs here (default: the sweep file's, else the core count)")
                           ->check(armada::runtime::number_in(1, io::kMaxSweepJobs));
   sweep->add_flag("--quiet", o.quiet, "No progress bar (the closing line is still printed)");
+  sweep->add_flag("--no-explain", o.no_explain,
+                  "Do not rerun a point that did not converge to confirm its verdict (armada sim --no-explain): "
+                  "cheaper per failed point; its row's verdict_check says it is not confirmed");
 
   CLI::Option* point = sweep->add_option("--point", o.point, "Run only this grid point (its index) into OUT/runs/, as a Slurm task does")
                            ->check(armada::runtime::number_in(0, io::kMaxSweepRuns - 1));
@@ -103,8 +106,10 @@ void prepare_run_dir(const io::SweepRun& run) {
   io::write_text_file(run.dir + "/scenario.txtpb", run.scenario_text);
 }
 
-std::vector<std::string> sim_arguments(const std::string& run_dir) {
-  return {"sim", run_dir + "/scenario.txtpb", "--out", run_dir, "--quiet", "--csv-every", "100"};
+std::vector<std::string> sim_arguments(const std::string& run_dir, bool explain) {
+  std::vector<std::string> args = {"sim", run_dir + "/scenario.txtpb", "--out", run_dir, "--quiet", "--csv-every", "100"};
+  if (!explain) args.push_back("--no-explain");
+  return args;
 }
 
 int write_sweep_results(const SweepSetup& s, const std::map<std::uint32_t, std::string>& notes) {
@@ -133,10 +138,10 @@ int write_sweep_results(const SweepSetup& s, const std::map<std::uint32_t, std::
 
 namespace {
 
-pid_t start_sim(const io::SweepRun& r) {
+pid_t start_sim(const io::SweepRun& r, bool explain) {
   prepare_run_dir(r);
   return runtime::start_child({.binary = armada_binary(),
-                               .args = sim_arguments(r.dir),
+                               .args = sim_arguments(r.dir, explain),
                                .env = {},
                                .log_path = r.dir + "/sim.log",
                                .append_log = false,
@@ -171,7 +176,7 @@ int run_one_point(const SweepOptions& o) {
     std::printf("armada sweep: point %u has its result already (%s/summary.json)\n", r.index, r.dir.c_str());
     return kExitOk;
   }
-  const pid_t pid = start_sim(r);
+  const pid_t pid = start_sim(r, !o.no_explain);
   int status = 0;
   while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
   }
@@ -203,7 +208,7 @@ int run_local_pool(const SweepOptions& o) {
   while (finished < runs.size()) {
     while (running.size() < jobs && next < runs.size()) {
       const std::size_t i = next++;
-      if (!s.done[i]) running[start_sim(runs[i])] = i;
+      if (!s.done[i]) running[start_sim(runs[i], !o.no_explain)] = i;
     }
     progress();
     int status = 0;

@@ -350,7 +350,8 @@ class SlurmSweep {
                                                                .sweep_path = o_.sweep_path,
                                                                .out_dir = s_.out_dir,
                                                                .points_path = points_path,
-                                                               .marker_dir = sub + "/markers"}));
+                                                               .marker_dir = sub + "/markers",
+                                                               .no_explain = o_.no_explain}));
       for (const std::uint32_t p : points) prepare_run_dir(s_.runs[p]);  // the task finds its scenario ready
       std::vector<std::string> args = common_options();
       args.insert(args.end(), {"--job-name=armada-sweep", "--array=" + io::slurm_array_spec(points.size(), o_.max_running),
@@ -541,7 +542,7 @@ class SshMasters {
 // output in the run's sim.log; exit 0 when the run got to its end (converged or not), else the
 // sim's own code, so GNU parallel's failures are runs that failed and its job log says how. Where hosts keep armada elsewhere, the host part of
 // the sshlogin ($PARALLEL_SSHHOST) picks the bin_dir.
-std::string parallel_job(const io::HostsFile& hosts, const std::string& local_bin_dir) {
+std::string parallel_job(const io::HostsFile& hosts, const std::string& local_bin_dir, bool explain) {
   std::string choose = "case \"$PARALLEL_SSHHOST\" in ";
   for (const io::HostEntry& h : hosts.hosts) {
     const std::string host_part = h.ssh.substr(h.ssh.find('@') + 1);
@@ -549,7 +550,7 @@ std::string parallel_job(const io::HostsFile& hosts, const std::string& local_bi
   }
   choose += "*) echo \"armada sweep: no bin_dir for host $PARALLEL_SSHHOST\" >&2; exit 2;; esac; ";
   std::string sim;
-  for (const std::string& word : sim_arguments("{}")) sim += " " + (word == "{}/scenario.txtpb" || word == "{}" ? word : runtime::shell_quote(word));
+  for (const std::string& word : sim_arguments("{}", explain)) sim += " " + (word == "{}/scenario.txtpb" || word == "{}" ? word : runtime::shell_quote(word));
   return choose + "\"$b/armada\"" + sim + " >{}/sim.log 2>&1; rc=$?; [ $rc -le 1 ] || exit $rc";
 }
 
@@ -670,7 +671,7 @@ int run_sweep_on_hosts(const SweepOptions& options) {
                                      "--transferfile", "{}/scenario.txtpb", "--return", "{}", "--cleanup",
                                      "--halt", "never", "-a", points_path};
     if (!o.quiet && ::isatty(STDERR_FILENO) == 1) args.push_back("--bar");
-    args.push_back(parallel_job(hosts, local_bin));
+    args.push_back(parallel_job(hosts, local_bin, !o.no_explain));
     std::printf("armada sweep: %zu point(s) over %zu host(s) with GNU parallel (job log %s)\n", todo, hosts.hosts.size(),
                 joblog.c_str());
     std::fflush(stdout);

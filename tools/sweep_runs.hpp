@@ -32,7 +32,9 @@ struct SweepSetup {
 void prepare_run_dir(const io::SweepRun& run);
 // `armada sim` on a run's directory, as every way runs it: the arguments after the program (the
 // directory as given: OUT/runs/0003 here, runs/0003 in a remote host's workdir).
-[[nodiscard]] std::vector<std::string> sim_arguments(const std::string& run_dir);
+// `explain` false: --no-explain (the sweep's --no-explain: no reruns to confirm a failed run's
+// verdict, and its row says so).
+[[nodiscard]] std::vector<std::string> sim_arguments(const std::string& run_dir, bool explain);
 
 // results.csv, results.json and the figures; a failed row's error gets the engine's note for its
 // point (Slurm's state and reason, GNU parallel's exit). Prints the closing line; returns

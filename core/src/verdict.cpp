@@ -26,37 +26,53 @@ std::string sci(double v) {
   return buf;
 }
 
-// The worst drift of a conserved quantity, named, or nothing within the bounds.
+}  // namespace
+
+std::string integration_name(const SystemSpec& spec) {
+  switch (spec.integrator) {
+    case Integrator::kRk4: return "RK4 x " + std::to_string(spec.substeps);
+    case Integrator::kSemiImplicitEuler: return "SEMI_IMPLICIT_EULER x " + std::to_string(spec.substeps);
+    case Integrator::kDormandPrince45: return "DORMAND_PRINCE_45";
+  }
+  return "RK4";
+}
+
+std::string period_name(double period_s) { return ms(period_s); }
+
+// The worst drift of a conserved quantity, named, or nothing within the bounds. No remedy: what
+// would help is what a rerun shows (core/explain.hpp).
 std::optional<std::string> integration_drift(const SystemSpec& spec, const RunStats& stats) {
+  const std::string how = " with " + integration_name(spec) + " at " + ms(spec.control_period_s);
   for (std::size_t i = 0; i < stats.arms.size(); ++i) {
     const ArmStats& a = stats.arms[i];
-    const std::string advice = " (the period " + ms(spec.control_period_s) + " in " + std::to_string(spec.substeps) +
-                               " substeps is too coarse for this motion: raise substeps, use integrator DORMAND_PRINCE_45 (error-controlled) or shorten the period)";
     if (a.lemma_deviation_max_rad && *a.lemma_deviation_max_rad > kLemmaDriftRad) {
       return "arm " + std::to_string(a.id) + "'s |q1 - f(q2)| reached " + sci(*a.lemma_deviation_max_rad) +
-             " rad (Lemma 2.1 keeps it 0; bound " + sci(kLemmaDriftRad) + ")" + advice;
+             " rad (Lemma 2.1 keeps it 0; bound " + sci(kLemmaDriftRad) + ")" + how;
     }
     if (a.joint1_momentum_drift && *a.joint1_momentum_drift > kMomentumDrift) {
       return "arm " + std::to_string(a.id) + "'s joint-1 momentum, conserved while joint 1 gets no torque, drifted by " +
-             sci(*a.joint1_momentum_drift) + " kg m^2/s (bound " + sci(kMomentumDrift) + ")" + advice;
+             sci(*a.joint1_momentum_drift) + " kg m^2/s (bound " + sci(kMomentumDrift) + ")" + how;
     }
   }
   if (stats.energy_balance_error_j > kEnergyBalanceFraction * std::max(stats.energy_initial, 1e-300)) {
     return "a period's energy balance (the kinetic energy must change by exactly the held torque's work) is off by " +
            sci(stats.energy_balance_error_j) + " J at t = " + seconds(stats.energy_balance_error_at_s) + " (bound " +
-           sci(kEnergyBalanceFraction) + " of U at the start, " + sci(stats.energy_initial) +
-           " J): the period " + ms(spec.control_period_s) + " in " + std::to_string(spec.substeps) +
-           " substeps is too coarse for this motion: raise substeps, use integrator DORMAND_PRINCE_45 (error-controlled) "
-           "or shorten the period";
-  }
-  const double turn = stats.max_joint_speed_rad_s * spec.control_period_s;
-  if (turn > kMaxTurnPerPeriodRad) {
-    return "a joint reached " + sci(stats.max_joint_speed_rad_s) + " rad/s at t = " + seconds(stats.max_joint_speed_at_s) +
-           ", " + sci(turn) + " rad in one control period of " + ms(spec.control_period_s) + " (bound " +
-           format_number(kMaxTurnPerPeriodRad) + " rad): the torques are too large for this period";
+           sci(kEnergyBalanceFraction) + " of U at the start, " + sci(stats.energy_initial) + " J)" + how;
   }
   return std::nullopt;
 }
+
+// A joint turning a large angle while its torque is held for one period: the sampled-data loop
+// cannot follow the motion, however finely it is integrated.
+std::optional<std::string> sampling_cause(const SystemSpec& spec, const RunStats& stats) {
+  const double turn = stats.max_joint_speed_rad_s * spec.control_period_s;
+  if (turn <= kMaxTurnPerPeriodRad) return std::nullopt;
+  return "a joint turned " + sci(turn) + " rad in one control period of " + ms(spec.control_period_s) +
+         " with the torque held (" + sci(stats.max_joint_speed_rad_s) + " rad/s at t = " +
+         seconds(stats.max_joint_speed_at_s) + "; bound " + format_number(kMaxTurnPerPeriodRad) + " rad)";
+}
+
+namespace {
 
 // U rose by more than the bound above its running minimum at some time.
 bool energy_rose(const RunStats& stats) {
@@ -76,11 +92,9 @@ std::string pumping_text(const SystemSpec& spec, const RunStats& stats, std::opt
                      interval(stats.energy_rise_from_s, stats.energy_rise_to_s) + " at a control period of " +
                      ms(spec.control_period_s);
   if (critical && *critical < spec.control_period_s) {
-    text += "; where a finer run settles the loop is stable below " + ms(*critical) + ": use a shorter period";
-  } else {
-    text += "; try a shorter control period (armada analyze --delay gives the critical one)";
+    text += "; where a finer run settles the loop is stable below " + ms(*critical);
   }
-  return text;
+  return text + kPeriodNotTried;
 }
 
 // The last fifth of the run's trend, within its last revision.
@@ -169,6 +183,7 @@ const char* verdict_name(Verdict verdict) {
     case Verdict::kNotConverged: return "not-converged";
     case Verdict::kNoData: return "no-data";
     case Verdict::kHeld: return "held";
+    case Verdict::kSampling: return "sampling";
   }
   return "not-converged";
 }
@@ -195,13 +210,15 @@ std::string held_text(const RunStats& stats, const Held& h) {
          "command link was cut)";
 }
 
-VerdictReport judge(const SystemSpec& spec, const RunStats& stats, std::optional<double> critical_period_s) {
+VerdictReport judge(const SystemSpec& spec, const RunStats& stats, std::optional<double> critical_period_s,
+                    bool accuracy_monitors) {
   VerdictReport r;
   const Held held = longest_held(stats);
   if (held.arm != nullptr && held.fraction >= kHeldWarningFraction && !(held.fraction >= kHeldFraction && !stats.converged)) {
     r.warnings.push_back(held_text(stats, held));
   }
-  const std::optional<std::string> drift = integration_drift(spec, stats);
+  const std::optional<std::string> drift = accuracy_monitors ? integration_drift(spec, stats) : std::nullopt;
+  const std::optional<std::string> sampled = accuracy_monitors ? sampling_cause(spec, stats) : std::nullopt;
   const bool blown_up = stats.diverged_at_s || (!stats.trend.empty() && stats.max_joint_speed_rad_s > kDivergedSpeedRadS &&
                                                  stats.trend.back().kinetic_j > stats.energy_initial);
   const std::vector<LinkCount> links = link_counts(stats.links);
@@ -210,6 +227,7 @@ VerdictReport judge(const SystemSpec& spec, const RunStats& stats, std::optional
     if (silent) r.warnings.push_back(*silent);
     r.verdict = Verdict::kConverged;
     r.text = "converged";
+    if (sampled) r.warnings.push_back("sampling: " + *sampled);
     if (drift) r.warnings.push_back("integration inaccurate: " + *drift);
     if (energy_rose(stats)) r.warnings.push_back(pumping_text(spec, stats, critical_period_s));
     return r;
@@ -246,6 +264,12 @@ VerdictReport judge(const SystemSpec& spec, const RunStats& stats, std::optional
     r.verdict = Verdict::kEnergyPumping;
     r.text = pumping_text(spec, stats, critical_period_s);
     if (critical_period_s && *critical_period_s < spec.control_period_s) r.suggested_period_s = critical_period_s;
+    if (drift) r.warnings.push_back("integration inaccurate too: " + *drift);
+    return r;
+  }
+  if (sampled) {
+    r.verdict = Verdict::kSampling;
+    r.text = "sampling: " + *sampled;
     if (drift) r.warnings.push_back("integration inaccurate too: " + *drift);
     return r;
   }

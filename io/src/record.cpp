@@ -1,5 +1,7 @@
 #include "armada/io/record.hpp"
 
+#include "armada/core/explain.hpp"
+
 #include "armada/core/verdict.hpp"
 
 
@@ -46,7 +48,7 @@ std::string format_double(double v, int precision) {
 }  // namespace
 
 armada::record::RunSummary make_summary(const LoadedScenario& scenario, const core::RunStats& stats,
-                                        const std::string& source) {
+                                        const std::string& source, Explain explain) {
   const core::SystemSpec& spec = scenario.spec;
   armada::record::RunSummary s;
   s.set_scenario(scenario.proto.name().empty() ? scenario.path : scenario.proto.name());
@@ -117,7 +119,17 @@ armada::record::RunSummary make_summary(const LoadedScenario& scenario, const co
       if (settled.fine_run_converged) critical = settled.critical_period_s;
     }
   }
-  const core::VerdictReport verdict = critical ? core::judge(spec, stats, critical) : first;
+  core::VerdictReport verdict = critical ? core::judge(spec, stats, critical) : first;
+  // The cause confirmed by rerunning: what a finer integration and a shorter period each give.
+  const bool failed = verdict.verdict != core::Verdict::kConverged && verdict.verdict != core::Verdict::kNoData &&
+                      verdict.verdict != core::Verdict::kHeld;
+  if (explain == Explain::kAlways || (explain == Explain::kOnFailure && failed)) {
+    verdict = core::confirm(spec, stats, verdict, core::rerun_finer_and_shorter(spec), critical);
+    s.set_verdict_check("confirmed by rerun");
+  } else {
+    s.set_verdict_check(explain == Explain::kOff && failed ? "not confirmed (reruns off)" : "not needed");
+  }
+  for (const std::string& line : verdict.reruns) s.add_verdict_reruns(line);
   s.set_verdict(core::verdict_name(verdict.verdict));
   s.set_verdict_text(verdict.text);
   if (verdict.time_left_s) s.set_time_left_s(*verdict.time_left_s);
@@ -206,6 +218,8 @@ void judge_links_again(record::RunSummary& summary) {
   if (const std::optional<std::string> cause = core::no_data_cause(links)) {
     summary.set_verdict(core::verdict_name(core::Verdict::kNoData));
     summary.set_verdict_text(*cause);
+    summary.set_verdict_check("not needed");  // nothing came: no rerun says more
+    summary.clear_verdict_reruns();
   }
 }
 

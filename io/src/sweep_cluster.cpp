@@ -75,7 +75,8 @@ std::string slurm_task_script(const SlurmScript& s) {
       << "# beside it, so the task's end is known after Slurm has forgotten the task.\n"
       << "hostname > " << q(s.marker_dir) << "/\"$SLURM_ARRAY_TASK_ID\"\n"
       << "set +e\n"
-      << q(s.armada) << " sweep " << q(s.sweep_path) << " --out " << q(s.out_dir) << " --point \"$point\" --quiet\n"
+      << q(s.armada) << " sweep " << q(s.sweep_path) << " --out " << q(s.out_dir) << " --point \"$point\" --quiet"
+      << (s.no_explain ? " --no-explain" : "") << "\n"
       << "status=$?\n"
       << "echo \"$status\" > " << q(s.marker_dir) << "/\"$SLURM_ARRAY_TASK_ID.exit\"\n"
       << "exit \"$status\"\n";

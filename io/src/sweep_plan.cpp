@@ -250,6 +250,7 @@ SweepResult result_of(const SweepRun& run, const std::optional<record::RunSummar
     result.status = summary->converged() ? SweepStatus::kConverged
                                          : (diverged ? SweepStatus::kDiverged : SweepStatus::kNotConverged);
     row.set_verdict(summary->verdict());
+    row.set_verdict_check(summary->verdict_check());
     if (summary->has_settle_time_s() && summary->converged()) row.set_settle_time_s(summary->settle_time_s());
     row.set_max_distance_error_m(diverged ? kNoDistanceM : err);
     std::uint64_t dropped = 0;
@@ -279,14 +280,14 @@ std::string results_csv(const sweep::SweepResults& results) {
   std::ostringstream csv;
   csv << "index";
   for (const std::string& p : results.parameters()) csv << "," << p;
-  csv << ",seed,status,settle_time_s,max_distance_error_m,messages_dropped,error,verdict,draw\n";
+  csv << ",seed,status,settle_time_s,max_distance_error_m,messages_dropped,error,verdict,draw,verdict_check\n";
   for (const sweep::SweepRow& row : results.rows()) {
     csv << row.index();
     for (double v : row.values()) csv << "," << core::format_number(v);
     csv << "," << row.seed() << "," << row.status() << ","
         << (row.has_settle_time_s() ? core::format_number(row.settle_time_s()) : "") << ","
         << core::format_number(row.max_distance_error_m()) << "," << row.messages_dropped() << ","
-        << csv_quoted(row.error()) << "," << row.verdict() << "," << row.draw() << "\n";
+        << csv_quoted(row.error()) << "," << row.verdict() << "," << row.draw() << "," << csv_quoted(row.verdict_check()) << "\n";
   }
   return csv.str();
 }

@@ -4,9 +4,10 @@
 //   energy pumping     U = K_P V + kinetic rose by more than kPumpingRise of its value at the
 //                      revision's start above its running minimum: the sampled-data loop feeds
 //                      energy in (the continuous-time law only takes it out);
+//   sampling           the sampled-data loop, not the integration: a joint turned more than
+//                      kMaxTurnPerPeriodRad in one control period with the torque held;
 //   inaccurate         a conserved quantity drifted: a PA arm's |q1 − f(q2)| beyond
 //                      kLemmaDriftRad, or a free joint 1's momentum beyond kMomentumDrift; or a
-//                      joint turned more than kMaxTurnPerPeriodRad in one control period; or a
 //                      period's energy balance off by more than kEnergyBalanceFraction of U;
 //   stalled            at rest (kinetic energy below kRestFraction of U at the start) with the
 //                      distance error no longer falling: an equilibrium that is not the
@@ -15,6 +16,8 @@
 //                      fifth, the time it would take to reach the tolerance;
 //   not converged      none of these (moving, but not towards the formation).
 // A converged run is `converged`; an inaccurate integration or an energy rise then is a warning.
+// These are what the run's monitors saw; core/explain.hpp confirms the cause by rerunning, and a
+// remedy appears in a text only once a rerun showed it changes the outcome.
 // Thresholds and their reasons are in docs/verdicts.md; the paper's cases sit orders of
 // magnitude inside each.
 // Before all of these, `no data`: every link of one kind (the states to the agents, the
@@ -34,11 +37,12 @@
 namespace armada::core {
 
 enum class Verdict {
-  kConverged, kStillConverging, kStalled, kEnergyPumping, kInaccurate, kDiverged, kNotConverged, kNoData, kHeld
+  kConverged, kStillConverging, kStalled, kEnergyPumping, kInaccurate, kDiverged, kNotConverged, kNoData, kHeld,
+  kSampling
 };
 
 // "converged", "still-converging", "stalled", "energy-pumping", "inaccurate", "diverged",
-// "not-converged", "no-data", "held": what summary.json and sweep rows carry.
+// "not-converged", "no-data", "held", "sampling": what summary.json and sweep rows carry.
 [[nodiscard]] const char* verdict_name(Verdict verdict);
 
 inline constexpr double kPumpingRise = 0.01;      // paper cases: ≤ 1e-5 of U(0) (the zero-order hold)
@@ -55,12 +59,18 @@ inline constexpr double kStillFallingRatio = 0.99;  // error over the last fifth
 inline constexpr double kHeldFraction = 0.1;
 inline constexpr double kHeldWarningFraction = 0.01;  // beside any verdict, worth a look
 
+// What an energy-pumping text says of the period until a rerun has tried one (core/explain.hpp
+// takes it out once one has).
+inline constexpr const char* kPeriodNotTried =
+    "; a shorter control period is not tried by a rerun (armada analyze --delay gives the critical one)";
+
 struct VerdictReport {
   Verdict verdict = Verdict::kNotConverged;
   std::string text;  // one line: the cause and the number that shows it
   std::optional<double> time_left_s;          // still converging: estimated time to the tolerance
   std::optional<double> suggested_period_s;   // energy pumping: a period that would hold it (if known)
   std::vector<std::string> warnings;          // for a converged run: what still deserves a look
+  std::vector<std::string> reruns;            // what the confirming reruns gave (core/explain.hpp)
 };
 
 // What the no-data verdict reads of a link: the run's own LinkStats, or the records a distributed
@@ -78,7 +88,17 @@ struct LinkCount {
 
 // `critical_period_s`: the control period below which the loop is stable where a run settles,
 // when the caller computed it (settled_critical_period); the pumping verdict names it.
+// `accuracy_monitors` false: the verdict without the sampling and inaccurate monitors (when
+// reruns showed that what they saw changed nothing).
 [[nodiscard]] VerdictReport judge(const SystemSpec& spec, const RunStats& stats,
-                                  std::optional<double> critical_period_s = std::nullopt);
+                                  std::optional<double> critical_period_s = std::nullopt, bool accuracy_monitors = true);
+// The monitors' findings alone, or nothing: the turn per period (sampling), a conserved
+// quantity's drift (integration).
+[[nodiscard]] std::optional<std::string> sampling_cause(const SystemSpec& spec, const RunStats& stats);
+[[nodiscard]] std::optional<std::string> integration_drift(const SystemSpec& spec, const RunStats& stats);
+// "RK4 x 4", "DORMAND_PRINCE_45", "SEMI_IMPLICIT_EULER x 8": how the run integrates.
+[[nodiscard]] std::string integration_name(const SystemSpec& spec);
+// "1 ms", "0.1 ms".
+[[nodiscard]] std::string period_name(double period_s);
 
 }  // namespace armada::core

@@ -12,9 +12,14 @@
 
 namespace armada::io {
 
+// Whether a run's verdict is confirmed by rerunning it in-process (core/explain.hpp): when it
+// did not converge (the default), for every run (--explain), or never (--no-explain, and real
+// time, which a rerun does not reproduce).
+enum class Explain { kOnFailure, kAlways, kOff };
 [[nodiscard]] armada::record::RunSummary make_summary(const LoadedScenario& scenario,
                                                       const core::RunStats& stats,
-                                                      const std::string& source);
+                                                      const std::string& source,
+                                                      Explain explain = Explain::kOnFailure);
 // A distributed run's summary once the agents' link records are merged in (the plant judged with
 // its own links only): the no-data verdict and the silent-links warning from every link, as
 // armada sim judges them.

@@ -39,6 +39,7 @@ struct SlurmScript {
   std::string out_dir;      // absolute, on a shared file system
   std::string points_path;  // one grid index per line
   std::string marker_dir;   // a task writes <marker_dir>/<task>
+  bool no_explain = false;  // the sweep's --no-explain, passed on
 };
 [[nodiscard]] std::string slurm_task_script(const SlurmScript& script);
 

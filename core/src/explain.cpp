@@ -1,0 +1,174 @@
+#include "armada/core/explain.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include "armada/core/closed_loop.hpp"
+#include "armada/core/format.hpp"
+
+namespace armada::core {
+namespace {
+
+// Arm-substeps a run of this spec integrates (Dormand–Prince's own steps are not known ahead:
+// its first step's count stands for them).
+double work_of(const SystemSpec& spec) {
+  return static_cast<double>(spec.arm_count()) * static_cast<double>(spec.step_count()) * spec.substeps;
+}
+
+std::string sci_text(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.2g", v);
+  return buf;
+}
+
+std::string seconds_text(double s) { return format_number(std::round(s * 10.0) / 10.0) + " s"; }
+
+Rerun run(const SystemSpec& spec, std::string setting) {
+  Rerun r;
+  r.setting = std::move(setting);
+  if (work_of(spec) > kRerunWork) {
+    r.not_tried = "it would integrate " + format_number(std::round(work_of(spec) / 1e6)) + "e6 arm-substeps, more than the " +
+                  format_number(kRerunWork / 1e6) + "e6 a rerun may";
+    return r;
+  }
+  const RunStats stats = simulate(spec);
+  r.tried = true;
+  r.converged = stats.converged;
+  r.settle_time_s = stats.settle_time_s;
+  r.max_error_final_m = stats.max_distance_error_m;
+  r.verdict = judge(spec, stats).verdict;
+  for (const ArmStats& a : stats.arms) r.ee_final.push_back(a.p_world_ee_final);
+  return r;
+}
+
+bool converged(const Rerun& r) { return r.tried && r.converged; }
+
+}  // namespace
+
+double motion_difference_m(const SystemSpec& spec) { return 0.1 * spec.tolerance_m; }
+
+double ends_apart_m(const RunStats& stats, const Rerun& rerun) {
+  double apart = 0.0;
+  for (std::size_t i = 0; i < stats.arms.size() && i < rerun.ee_final.size(); ++i) {
+    apart = std::max(apart, (stats.arms[i].p_world_ee_final - rerun.ee_final[i]).norm());
+  }
+  return apart;
+}
+
+SystemSpec finer_spec(const SystemSpec& spec) {
+  SystemSpec finer = spec;
+  finer.integrator = Integrator::kRk4;
+  finer.substeps = std::max(kFinerMinSubsteps, kFinerFactor * spec.substeps);
+  return finer;
+}
+
+SystemSpec shorter_spec(const SystemSpec& spec) {
+  SystemSpec shorter = spec;
+  shorter.control_period_s = spec.control_period_s / kShorterDivisor;
+  return shorter;
+}
+
+Explanation rerun_finer_and_shorter(const SystemSpec& spec) {
+  Explanation e;
+  const SystemSpec finer = finer_spec(spec);
+  if (spec.integrator == Integrator::kDormandPrince45) {
+    // Error-controlled already, at 1e-10 relative: a fixed-step rerun would not be finer.
+    e.finer.setting = integration_name(spec);
+    e.finer.not_tried = "the run is error-controlled already (DORMAND_PRINCE_45 at 1e-10 relative)";
+  } else {
+    e.finer = run(finer, integration_name(finer));
+  }
+  const SystemSpec shorter = shorter_spec(spec);
+  e.shorter = run(shorter, period_name(shorter.control_period_s));
+  return e;
+}
+
+std::string describe(const Rerun& r) {
+  if (!r.tried) return "at " + r.setting + ": not tried (" + r.not_tried + ")";
+  if (r.converged) {
+    return "at " + r.setting + ": converged" + (r.settle_time_s ? " in " + seconds_text(*r.settle_time_s) : std::string());
+  }
+  return "at " + r.setting + ": not converged either (" + verdict_name(r.verdict) + ")";
+}
+
+namespace {
+
+// Once a rerun has tried a shorter period, no text says it is untried.
+void drop_untried_period(VerdictReport& r) {
+  const std::string untried = kPeriodNotTried;
+  const auto drop = [&](std::string& text) {
+    for (std::size_t at = text.find(untried); at != std::string::npos; at = text.find(untried)) text.erase(at, untried.size());
+  };
+  drop(r.text);
+  for (std::string& w : r.warnings) drop(w);
+}
+
+}  // namespace
+
+VerdictReport confirm(const SystemSpec& spec, const RunStats& stats, const VerdictReport& first, const Explanation& e,
+                      std::optional<double> critical_period_s) {
+  VerdictReport r = first;
+  if (e.shorter.tried) drop_untried_period(r);
+  r.reruns = {describe(e.finer), describe(e.shorter)};
+  if (first.verdict == Verdict::kNoData || first.verdict == Verdict::kHeld) return r;
+  if (first.verdict == Verdict::kConverged) {
+    for (std::string& w : r.warnings) {
+      if (w.starts_with("integration inaccurate: ") && e.finer.tried) {
+        const double apart = ends_apart_m(stats, e.finer);
+        w = apart > motion_difference_m(spec)
+                ? "integration inaccurate, confirmed by rerun (at " + e.finer.setting + " the arms end " + sci_text(apart) +
+                      " m from this run's ends): " + w.substr(24)
+                : "a note (at " + e.finer.setting + " the arms end within " + sci_text(apart) +
+                      " m of this run's ends: it changed nothing that matters): " + w;
+      } else if (w.starts_with("sampling: ") && e.shorter.tried) {
+        w = "a note (" + describe(e.shorter) + " as well: the period changed nothing that matters): " + w;
+      }
+    }
+    return r;
+  }
+  const std::string both = describe(e.finer) + "; " + describe(e.shorter);
+  if (converged(e.finer)) {
+    // The same held torques integrated more accurately reach the formation: the integration.
+    const std::optional<std::string> drift = integration_drift(spec, stats);
+    const std::string seen = drift ? *drift : "the run's own integration (" + integration_name(spec) + ") did not follow the motion";
+    if (first.verdict != Verdict::kDiverged) r.verdict = Verdict::kInaccurate;
+    r.text = (first.verdict == Verdict::kDiverged ? r.text + "; the cause, integration: " : "integration inaccurate: ") + seen +
+             "; confirmed by rerun: " + both + ": integrate more finely (" +
+             (spec.integrator == Integrator::kRk4 ? std::string() : "integrator: RK4, ") +
+             "substeps: " + std::to_string(finer_spec(spec).substeps) + " converges)";
+    return r;
+  }
+  if (converged(e.shorter)) {
+    // Only a shorter period helps: the torque held for a period is what fails.
+    const std::string remedy = "; confirmed by rerun: " + both + ": shorten the control period (" +
+                               period_name(shorter_spec(spec).control_period_s) + " converges)";
+    if (first.verdict == Verdict::kEnergyPumping || first.verdict == Verdict::kDiverged) {
+      r.text += remedy;
+      if (!r.suggested_period_s) r.suggested_period_s = shorter_spec(spec).control_period_s;
+      return r;
+    }
+    const std::optional<std::string> sampled = sampling_cause(spec, stats);
+    r.verdict = Verdict::kSampling;
+    r.text = "sampling: " + (sampled ? *sampled : "the loop sampled at " + period_name(spec.control_period_s) + " did not converge") +
+             remedy;
+    r.suggested_period_s = shorter_spec(spec).control_period_s;
+    return r;
+  }
+  const bool accuracy_verdict = first.verdict == Verdict::kInaccurate || first.verdict == Verdict::kSampling;
+  const bool finer_known = e.finer.tried || spec.integrator == Integrator::kDormandPrince45;
+  if (accuracy_verdict && finer_known && e.shorter.tried) {
+    // What the monitors saw changed nothing: a note; the verdict is what else the run shows.
+    VerdictReport without = judge(spec, stats, critical_period_s, false);
+    if (e.shorter.tried) drop_untried_period(without);
+    without.warnings.insert(without.warnings.begin(),
+                            "a note, not the cause (a finer integration and a shorter period did not change the outcome): " +
+                                r.text);
+    without.reruns = r.reruns;
+    return without;
+  }
+  r.text += " (" + both + ")";
+  return r;
+}
+
+}  // namespace armada::core
