@@ -311,6 +311,30 @@ formation {
   EXPECT_NE(d.reruns[0].find("not tried (the run is error-controlled already"), std::string::npos) << d.reruns[0];
 }
 
+// A far start of Case 1 at 0.5 ms comes to rest away from the formation; on the way a joint
+// turned 0.95 rad in one period and the PA arm's Lemma 2.1 deviation reached 1.4e-6 rad, just
+// past its bound. Neither rerun changes the outcome: stalled, with both as notes.
+TEST(Explain, AStallWithASmallDeviationIsAStallAndTheDeviationANote) {
+  const SystemSpec spec = io::load_scenario(source("scenarios/verdicts/case1-far-stall.txtpb")).spec;
+  const RunStats stats = simulate(spec);
+  ASSERT_TRUE(stats.arms[3].lemma_deviation_max_rad.has_value());
+  EXPECT_GT(*stats.arms[3].lemma_deviation_max_rad, kLemmaDriftRad);
+  EXPECT_LT(*stats.arms[3].lemma_deviation_max_rad, 10 * kLemmaDriftRad);  // small: 1.4e-6 rad measured
+  EXPECT_EQ(judge(spec, stats).verdict, Verdict::kSampling);  // what the monitors alone said
+  const VerdictReport r = confirm(spec, stats, judge(spec, stats), rerun_finer_and_shorter(spec));
+  ASSERT_EQ(r.verdict, Verdict::kStalled) << r.text;
+  ASSERT_GE(r.warnings.size(), 2u);
+  EXPECT_EQ(r.warnings[0].rfind("a note, not the cause (a finer integration and a shorter period did not change the outcome): "
+                                "sampling: a joint turned 0.949 rad",
+                                0),
+            0u)
+      << r.warnings[0];
+  EXPECT_NE(r.warnings[1].find("integration inaccurate: arm 4's |q1 - f(q2)| reached 1.4e-06 rad"), std::string::npos)
+      << r.warnings[1];
+  EXPECT_EQ(r.reruns, (std::vector<std::string>{"at RK4 x 64: not converged either (sampling)",
+                                                "at 0.05 ms: not converged either (stalled)"}));
+}
+
 // Case 1 at 1.2 ms pumps energy; a tenth of the period converges: the verdict stays energy
 // pumping (what the loop does), its remedy now one a rerun showed, and no text calls the period
 // untried.
@@ -343,7 +367,7 @@ TEST(Explain, ARerunBeyondItsWorkIsNotTriedAndSaysSo) {
       rerun_finer_and_shorter(case1_with("timing { control_period_s: 0.001 substeps: 4 integrator: RK4 duration_s: 1000 }"));
   EXPECT_FALSE(e.finer.tried);
   EXPECT_FALSE(e.shorter.tried);
-  EXPECT_EQ(describe(e.finer), "at RK4 x 64: not tried (it would integrate 256e6 arm-substeps, more than the 30e6 a rerun may)");
+  EXPECT_EQ(describe(e.finer), "at RK4 x 64: not tried (it would integrate 256e6 arm-substeps, more than the 50e6 a rerun may)");
   EXPECT_EQ(finer_spec(case1_with("timing { control_period_s: 0.001 substeps: 8 integrator: RK4 duration_s: 1 }")).substeps, 128);
 }
 

@@ -128,8 +128,9 @@ VerdictReport confirm(const SystemSpec& spec, const RunStats& stats, const Verdi
     return r;
   }
   const std::string both = describe(e.finer) + "; " + describe(e.shorter);
-  if (converged(e.finer)) {
-    // The same held torques integrated more accurately reach the formation: the integration.
+  // The same held torques integrated more accurately reach the formation, and the integration
+  // was off (a monitor saw it, or the finer run moved the arms elsewhere): the integration.
+  if (converged(e.finer) && (integration_drift(spec, stats) || ends_apart_m(stats, e.finer) > motion_difference_m(spec))) {
     const std::optional<std::string> drift = integration_drift(spec, stats);
     const std::string seen = drift ? *drift : "the run's own integration (" + integration_name(spec) + ") did not follow the motion";
     if (first.verdict != Verdict::kDiverged) r.verdict = Verdict::kInaccurate;
@@ -161,9 +162,12 @@ VerdictReport confirm(const SystemSpec& spec, const RunStats& stats, const Verdi
     // What the monitors saw changed nothing: a note; the verdict is what else the run shows.
     VerdictReport without = judge(spec, stats, critical_period_s, false);
     if (e.shorter.tried) drop_untried_period(without);
-    without.warnings.insert(without.warnings.begin(),
-                            "a note, not the cause (a finer integration and a shorter period did not change the outcome): " +
-                                r.text);
+    const std::string note = "a note, not the cause (a finer integration and a shorter period did not change the outcome): ";
+    std::vector<std::string> notes = {note + r.text};
+    for (const std::string& w : r.warnings) {
+      if (w.starts_with("integration inaccurate too: ")) notes.push_back(note + "integration inaccurate: " + w.substr(28));
+    }
+    without.warnings.insert(without.warnings.begin(), notes.begin(), notes.end());
     without.reruns = r.reruns;
     return without;
   }

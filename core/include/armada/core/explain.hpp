@@ -24,9 +24,10 @@ inline constexpr int kFinerMinSubsteps = 64;
 inline constexpr int kFinerFactor = 16;
 // The shorter rerun's period: the run's divided by this.
 inline constexpr int kShorterDivisor = 10;
-// Arm-substeps a rerun may integrate: about 10 s of CPU on the CI machine kind (Case 1 runs
-// about 3e6 arm-substeps a second with RK4); a 60 s Case 1 run's reruns fit, twice over.
-inline constexpr double kRerunWork = 3e7;
+// Arm-substeps a rerun may integrate: about 15 s of CPU on the CI machine kind (Case 1 runs
+// about 3e6 arm-substeps a second with RK4); both reruns of a 60 s Case 1 run at 0.5 ms fit
+// (3.1e7 at RK4 x 64, 1.9e7 at 0.05 ms).
+inline constexpr double kRerunWork = 5e7;
 
 struct Rerun {
   std::string setting;       // "RK4 x 64" (at the run's period), "0.1 ms" (with the run's integration)
