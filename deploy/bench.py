@@ -328,9 +328,18 @@ def realtime(build, scenario, work, label, domain, busy, period_s, seconds):
             "steal_ms": steal.ms, "cyclictest": anchor}
 
 
+def no_explain(build):
+    """["--no-explain"] where the build has it (a --compare build from before the reruns does not)."""
+    helped = subprocess.run([os.path.join(build, "armada"), "sim", "--help"], capture_output=True, text=True)
+    return ["--no-explain"] if "--no-explain" in helped.stdout else []
+
+
 def sim_speed(build, scenario, duration, work):
+    # --no-explain: the figure is the simulator's speed; a short run that has not converged would
+    # otherwise add its confirming reruns (docs/verdicts.md) to the wall time.
     proc, wall = run_armada(build, ["sim", scenario, "--duration", f"{duration:g}", "--out",
-                                    os.path.join(work, "sim"), "--csv-every", "1000", "--quiet"], timeout=600)
+                                    os.path.join(work, "sim"), "--csv-every", "1000", "--quiet", *no_explain(build)],
+                            timeout=600)
     if proc.returncode not in (0, 1):
         return {"error": f"armada sim exited {proc.returncode}"}
     return {"simulated_s": duration, "wall_s": wall, "sim_s_per_wall_s": duration / wall}
@@ -343,7 +352,8 @@ def sweep_speed(build, scenario, points, duration, work):
         f.write(f'scenario: "{os.path.abspath(scenario)}"\n'
                 f'axes {{ parameter: "neighbour_delay_s" values: [{values}] }}\n'
                 f"duration_s: {duration}\n")
-    proc, wall = run_armada(build, ["sweep", path, "--out", os.path.join(work, "sweep")], timeout=900)
+    proc, wall = run_armada(build, ["sweep", path, "--out", os.path.join(work, "sweep"), *no_explain(build)],
+                            timeout=900)
     if proc.returncode not in (0, 1):
         return {"error": f"armada sweep exited {proc.returncode}: {proc.stderr.strip().splitlines()[-1:]}"}
     return {"runs": points, "simulated_s_each": duration, "wall_s": wall, "runs_per_s": points / wall}
