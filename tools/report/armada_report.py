@@ -55,7 +55,8 @@ KNOWN_FIGURES = ("trajectories", "distance_errors", "joints", "lemma", "energy",
                  "heatmap", "settle_time", "verdicts")
 # Verdicts (docs/verdicts.md) in the order the verdict figure stacks them, with their colours.
 VERDICT_COLOURS = (("converged", "tab:green"), ("still-converging", "yellowgreen"), ("stalled", "tab:purple"),
-                   ("energy-pumping", "tab:red"), ("inaccurate", "tab:orange"), ("diverged", "black"),
+                   ("energy-pumping", "tab:red"), ("sampling", "tab:olive"), ("inaccurate", "tab:orange"),
+                   ("diverged", "black"),
                    ("not-converged", "tab:brown"), ("no-data", "tab:cyan"), ("held", "tab:pink"), ("refused", "0.75"), ("failed", "0.45"))
 
 plt.rcParams.update({
