@@ -101,6 +101,29 @@ TEST_F(Distributed, ARunWhoseNeighbourLinksDeliverNothingIsJudgedAsInSim) {
   EXPECT_EQ(from_run.verdict_text(), from_sim.verdict_text());
 }
 
+// A lockstep run that fails gets its verdict confirmed by rerun as sim's does, by armada run after
+// the run (the plant ends at once on its DONE, with the others): the far start that stalls, whose
+// monitors had said sampling. The same verdict, text, notes and reruns as sim's.
+TEST_F(Distributed, ALockstepRunsVerdictIsConfirmedByRerunAsSimsIs) {
+  const std::string dir = fresh_dir("confirmed");
+  const std::string scenario = scenario_file("verdicts/case1-far-stall");
+  const Process sim = spawn(binary("armada"), {"sim", scenario, "--out", dir + "/sim", "--quiet"}, dir + "/sim.log");
+  ASSERT_EQ(exit_code(wait_for(sim, seconds(120))), 1) << slurp(dir + "/sim.log");
+  const Process run = spawn(binary("armada"), {"run", scenario, "--out", dir + "/run", "--domain", domain_arg(), "--quiet"},
+                            dir + "/run.log");
+  ASSERT_EQ(exit_code(wait_for(run, seconds(240))), 1) << slurp(dir + "/run.log");
+  const record::RunSummary from_sim = read_summary(dir + "/sim"), from_run = read_summary(dir + "/run");
+  EXPECT_EQ(from_sim.verdict(), "stalled") << from_sim.verdict_text();
+  EXPECT_EQ(from_sim.verdict_check(), "confirmed by rerun");
+  EXPECT_EQ(from_run.verdict(), from_sim.verdict()) << from_run.verdict_text();
+  EXPECT_EQ(from_run.verdict_text(), from_sim.verdict_text());
+  EXPECT_EQ(from_run.verdict_check(), from_sim.verdict_check());
+  ASSERT_EQ(from_run.verdict_reruns_size(), 2);
+  EXPECT_EQ(from_run.verdict_reruns(1), from_sim.verdict_reruns(1));
+  ASSERT_GE(from_run.verdict_warnings_size(), 1);
+  EXPECT_EQ(from_run.verdict_warnings(0), from_sim.verdict_warnings(0));
+}
+
 // The benchmark's anchor (bench/pattern_floor.cpp): lockstep's messages with no work in them.
 // A run that ends has moved every message of every step (a missing one stalls the next step);
 // the count is the pattern's: 3 states, 3 commands and 2 positions per edge of the triangle.

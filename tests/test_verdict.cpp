@@ -269,7 +269,7 @@ TEST(Explain, ARunOnlyAShorterPeriodSavesIsSampling) {
   const VerdictReport r = confirmed(spec);
   ASSERT_EQ(r.verdict, Verdict::kSampling) << r.text;
   EXPECT_NE(r.text.find("in one control period of 1 ms with the torque held"), std::string::npos) << r.text;
-  EXPECT_NE(r.text.find("at RK4 x 64: not converged either"), std::string::npos) << r.text;
+  EXPECT_NE(r.text.find("at RK4 x 64: not converged"), std::string::npos) << r.text;
   EXPECT_NE(r.text.find("at 0.1 ms: converged in"), std::string::npos) << r.text;
   EXPECT_NE(r.text.find("shorten the control period"), std::string::npos) << r.text;
   // Advice that holds: nothing the reruns did not show to help.
@@ -278,6 +278,7 @@ TEST(Explain, ARunOnlyAShorterPeriodSavesIsSampling) {
   ASSERT_TRUE(r.suggested_period_s.has_value());
   EXPECT_DOUBLE_EQ(*r.suggested_period_s, 1e-4);
   EXPECT_STREQ(verdict_name(r.verdict), "sampling");
+  EXPECT_EQ(r.check, "confirmed by rerun");
 }
 
 // The violent transient of EnergyBalanceTellsTheIntegratorsApart, run with --explain (it
@@ -301,7 +302,7 @@ formation {
   const VerdictReport r = confirmed(rk4, true);
   ASSERT_EQ(r.verdict, Verdict::kConverged) << r.text;
   EXPECT_TRUE(mentions(r, "integration inaccurate, confirmed by rerun (at RK4 x 64 the arms end 0.00042 m")) << r.warnings.size();
-  EXPECT_TRUE(mentions(r, "a note (at 0.1 ms: converged")) << r.warnings.size();
+  EXPECT_TRUE(mentions(r, "a note (at 0.1 ms it converges as well")) << r.warnings.size();
   const SystemSpec dopri = io::parse_scenario(
       base + "timing { control_period_s: 0.001 substeps: 4 integrator: DORMAND_PRINCE_45 duration_s: 5 }", "dopri").spec;
   const VerdictReport d = confirmed(dopri, true);
@@ -331,8 +332,8 @@ TEST(Explain, AStallWithASmallDeviationIsAStallAndTheDeviationANote) {
       << r.warnings[0];
   EXPECT_NE(r.warnings[1].find("integration inaccurate: arm 4's |q1 - f(q2)| reached 1.4e-06 rad"), std::string::npos)
       << r.warnings[1];
-  EXPECT_EQ(r.reruns, (std::vector<std::string>{"at RK4 x 64: not converged either (sampling)",
-                                                "at 0.05 ms: not converged either (stalled)"}));
+  EXPECT_EQ(r.reruns, (std::vector<std::string>{"at RK4 x 64: not converged (sampling)",
+                                                "at 0.05 ms: not converged (stalled)"}));
 }
 
 // Case 1 at 1.2 ms pumps energy; a tenth of the period converges: the verdict stays energy
@@ -355,9 +356,10 @@ TEST(Explain, AStillConvergingRunStaysSoWithWhatTheRerunsGave) {
   const VerdictReport r = confirmed(case1_with("timing { control_period_s: 0.001 substeps: 4 integrator: RK4 duration_s: 5 }"));
   ASSERT_EQ(r.verdict, Verdict::kStillConverging) << r.text;
   ASSERT_EQ(r.reruns.size(), 2u);
-  EXPECT_EQ(r.reruns[0], "at RK4 x 64: not converged either (still-converging)");
-  EXPECT_EQ(r.reruns[1], "at 0.1 ms: not converged either (still-converging)");
-  EXPECT_NE(r.text.find("(at RK4 x 64: not converged either"), std::string::npos) << r.text;
+  EXPECT_EQ(r.reruns[0], "at RK4 x 64: not converged (still-converging)");
+  EXPECT_EQ(r.reruns[1], "at 0.1 ms: not converged (still-converging)");
+  EXPECT_NE(r.text.find("(at RK4 x 64: not converged"), std::string::npos) << r.text;
+  EXPECT_EQ(r.check, "checked by rerun (neither rerun converges)");
 }
 
 // A rerun beyond kRerunWork is not tried, and says so: 1,000 s of Case 1 would be 2.6e8

@@ -30,6 +30,7 @@
 #include <unistd.h>
 
 #include "armada/dds/dds.hpp"
+#include "armada/core/closed_loop.hpp"
 #include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
 #include "armada/runtime/launcher.hpp"
@@ -310,6 +311,18 @@ int finish_run(const RunOptions& o, const io::LoadedScenario& scenario, const re
   record::RunSummary& summary = *read;
   runtime::merge_link_reports(summary, scenario.spec, o.out_dir + "/links");
   io::judge_links_again(summary);
+  // A lockstep run is sim's step for step, so its verdict is confirmed here as sim's is: by
+  // rerunning (docs/verdicts.md), after the run rather than in the plant, whose DONE the others
+  // have acted on. A run that is not sim's (an agent restarted with messages in flight) is not.
+  const std::string& verdict = summary.verdict();
+  if (o.mode == "lockstep" && verdict != "converged" && verdict != "no-data" && verdict != "held") {
+    const core::RunStats stats = core::simulate(scenario.spec);
+    if (stats.steps == static_cast<std::int64_t>(summary.steps()) && stats.max_distance_error_m == summary.max_distance_error_m()) {
+      io::confirm_verdict(summary, scenario, stats);
+    } else {
+      summary.set_verdict_check("not confirmed (this run is not sim's, which the reruns repeat)");
+    }
+  }
   for (const auto& e : events.process_events()) *summary.add_process_events() = e;
   for (const auto& r : events.restarts()) *summary.add_restarts() = r;
   for (const auto& h : hosts) *summary.add_hosts() = h;

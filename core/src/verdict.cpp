@@ -258,12 +258,15 @@ VerdictReport judge(const SystemSpec& spec, const RunStats& stats, std::optional
     if (pumping(stats) && critical_period_s && *critical_period_s < spec.control_period_s) {
       r.suggested_period_s = critical_period_s;
     }
+    if (sampled) r.warnings.push_back("sampling too: " + *sampled);
+    if (drift) r.warnings.push_back("integration inaccurate too: " + *drift);
     return r;
   }
   if (pumping(stats)) {
     r.verdict = Verdict::kEnergyPumping;
     r.text = pumping_text(spec, stats, critical_period_s);
     if (critical_period_s && *critical_period_s < spec.control_period_s) r.suggested_period_s = critical_period_s;
+    if (sampled) r.warnings.push_back("sampling too: " + *sampled);
     if (drift) r.warnings.push_back("integration inaccurate too: " + *drift);
     return r;
   }

@@ -45,7 +45,44 @@ std::string format_double(double v, int precision) {
   return buf;
 }
 
+// The verdict into the summary; when the loop pumps energy, where a finer run settles says which
+// period holds; then, as asked, the cause confirmed by rerunning (core/explain.hpp).
+void set_verdict(armada::record::RunSummary& s, const core::SystemSpec& spec, const core::RunStats& stats, Explain explain) {
+  std::optional<double> critical;
+  const core::VerdictReport first = core::judge(spec, stats);
+  if (first.verdict == core::Verdict::kEnergyPumping || first.verdict == core::Verdict::kDiverged ||
+      !first.warnings.empty()) {
+    if (stats.energy_rise > core::kPumpingRise * std::max(stats.energy_rise_base, 1e-300)) {
+      const core::SettledStability settled = core::settled_stability(spec);
+      if (settled.fine_run_converged) critical = settled.critical_period_s;
+    }
+  }
+  core::VerdictReport verdict = critical ? core::judge(spec, stats, critical) : first;
+  const bool failed = verdict.verdict != core::Verdict::kConverged && verdict.verdict != core::Verdict::kNoData &&
+                      verdict.verdict != core::Verdict::kHeld;
+  if (explain == Explain::kAlways || (explain == Explain::kOnFailure && failed)) {
+    verdict = core::confirm(spec, stats, verdict, core::rerun_finer_and_shorter(spec), critical);
+  } else {
+    verdict.check = explain == Explain::kOff && failed ? "not confirmed (reruns off)" : "not needed";
+  }
+  s.clear_verdict_reruns();
+  for (const std::string& line : verdict.reruns) s.add_verdict_reruns(line);
+  s.set_verdict_check(verdict.check);
+  s.set_verdict(core::verdict_name(verdict.verdict));
+  s.set_verdict_text(verdict.text);
+  s.clear_time_left_s();
+  if (verdict.time_left_s) s.set_time_left_s(*verdict.time_left_s);
+  s.clear_suggested_period_s();
+  if (verdict.suggested_period_s) s.set_suggested_period_s(*verdict.suggested_period_s);
+  s.clear_verdict_warnings();
+  for (const std::string& w : verdict.warnings) s.add_verdict_warnings(w);
+}
+
 }  // namespace
+
+void confirm_verdict(armada::record::RunSummary& summary, const LoadedScenario& scenario, const core::RunStats& stats) {
+  set_verdict(summary, scenario.spec, stats, Explain::kOnFailure);
+}
 
 armada::record::RunSummary make_summary(const LoadedScenario& scenario, const core::RunStats& stats,
                                         const std::string& source, Explain explain) {
@@ -109,32 +146,7 @@ armada::record::RunSummary make_summary(const LoadedScenario& scenario, const co
     if (r.settle_time_s) out->set_settle_time_s(*r.settle_time_s);
     out->set_max_error_final_m(r.max_error_final_m);
   }
-  // The verdict; when the loop pumps energy, where a finer run settles says which period holds.
-  std::optional<double> critical;
-  const core::VerdictReport first = core::judge(spec, stats);
-  if (first.verdict == core::Verdict::kEnergyPumping || first.verdict == core::Verdict::kDiverged ||
-      !first.warnings.empty()) {
-    if (stats.energy_rise > core::kPumpingRise * std::max(stats.energy_rise_base, 1e-300)) {
-      const core::SettledStability settled = core::settled_stability(spec);
-      if (settled.fine_run_converged) critical = settled.critical_period_s;
-    }
-  }
-  core::VerdictReport verdict = critical ? core::judge(spec, stats, critical) : first;
-  // The cause confirmed by rerunning: what a finer integration and a shorter period each give.
-  const bool failed = verdict.verdict != core::Verdict::kConverged && verdict.verdict != core::Verdict::kNoData &&
-                      verdict.verdict != core::Verdict::kHeld;
-  if (explain == Explain::kAlways || (explain == Explain::kOnFailure && failed)) {
-    verdict = core::confirm(spec, stats, verdict, core::rerun_finer_and_shorter(spec), critical);
-    s.set_verdict_check("confirmed by rerun");
-  } else {
-    s.set_verdict_check(explain == Explain::kOff && failed ? "not confirmed (reruns off)" : "not needed");
-  }
-  for (const std::string& line : verdict.reruns) s.add_verdict_reruns(line);
-  s.set_verdict(core::verdict_name(verdict.verdict));
-  s.set_verdict_text(verdict.text);
-  if (verdict.time_left_s) s.set_time_left_s(*verdict.time_left_s);
-  if (verdict.suggested_period_s) s.set_suggested_period_s(*verdict.suggested_period_s);
-  for (const std::string& w : verdict.warnings) s.add_verdict_warnings(w);
+  set_verdict(s, spec, stats, explain);
   s.set_energy_rise(stats.energy_rise);
   s.set_energy_rise_from_s(stats.energy_rise_from_s);
   s.set_energy_rise_to_s(stats.energy_rise_to_s);
@@ -587,6 +599,11 @@ std::string describe(const armada::record::RunSummary& s) {
       << " s, " << s.steps() << " steps of " << format_double(s.control_period_s() * 1e3, 3)
       << " ms\n";
   for (const std::string& w : s.verdict_warnings()) out << "  warning: " << w << "\n";
+  // What the confirming reruns gave (docs/verdicts.md), and what they made of the verdict.
+  for (const std::string& line : s.verdict_reruns()) out << "  rerun " << line << "\n";
+  if (!s.verdict_reruns().empty() || s.verdict_check().starts_with("not confirmed")) {
+    out << "  verdict " << s.verdict_check() << "\n";
+  }
   for (const auto& e : s.edges()) {
     out << "  edge (" << e.tail() << ", " << e.head() << "): distance "
         << format_double(e.distance_final_m(), 6) << " m, desired "

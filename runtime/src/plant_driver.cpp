@@ -624,10 +624,10 @@ int PlantDriver::write_outputs(double wall_time_s) {
   core::RunStats with_links = stats;
   with_links.links = core_.link_stats();  // the agents' links are merged in by armada run
   with_links.watchdog = core_.watchdog_stats();
-  // Lockstep is sim's run step for step, so reruns confirm its verdict as they do sim's; a
-  // real-time run's timing is not what a rerun reproduces.
-  record::RunSummary summary =
-      io::make_summary(scenario_, with_links, "run", options_.realtime ? io::Explain::kOff : io::Explain::kOnFailure);
+  // No reruns here: the other processes end on the plant's DONE, and armada run confirms a
+  // lockstep run's verdict after the run (io::confirm_verdict); a real-time run's timing is not
+  // what a rerun reproduces.
+  record::RunSummary summary = io::make_summary(scenario_, with_links, "run", io::Explain::kOff);
   rejections_.add_to(summary.mutable_rejections());
   for (const record::PlantResume& r : resumes_) *summary.add_plant_resumes() = r;
   wall_time_s += earlier_wall_s_;

@@ -28,6 +28,8 @@ inline constexpr int kShorterDivisor = 10;
 // about 3e6 arm-substeps a second with RK4); both reruns of a 60 s Case 1 run at 0.5 ms fit
 // (3.1e7 at RK4 x 64, 1.9e7 at 0.05 ms).
 inline constexpr double kRerunWork = 5e7;
+// A Dormand–Prince rerun's work, per period, as this many times its substeps (it adapts its steps).
+inline constexpr double kDopriWorkFactor = 8.0;
 
 struct Rerun {
   std::string setting;       // "RK4 x 64" (at the run's period), "0.1 ms" (with the run's integration)
@@ -58,7 +60,7 @@ struct Explanation {
 // Runs both reruns (each within kRerunWork, else not tried).
 [[nodiscard]] Explanation rerun_finer_and_shorter(const SystemSpec& spec);
 
-// "at RK4 x 64: converged in 12.3 s", "at 0.1 ms: not converged either (stalled)", "...: not tried (…)".
+// "at RK4 x 64: converged in 12.3 s", "at 0.1 ms: not converged (stalled)", "...: not tried (…)".
 [[nodiscard]] std::string describe(const Rerun& rerun);
 
 // The verdict the reruns support, from the run's own (`first`, judge's):

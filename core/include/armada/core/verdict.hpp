@@ -71,6 +71,9 @@ struct VerdictReport {
   std::optional<double> suggested_period_s;   // energy pumping: a period that would hold it (if known)
   std::vector<std::string> warnings;          // for a converged run: what still deserves a look
   std::vector<std::string> reruns;            // what the confirming reruns gave (core/explain.hpp)
+  // What the reruns made of the verdict: "confirmed by rerun", "checked by rerun (neither rerun
+  // converges)", "not confirmed (a rerun not tried)", "not needed"; empty before any rerun.
+  std::string check;
 };
 
 // What the no-data verdict reads of a link: the run's own LinkStats, or the records a distributed

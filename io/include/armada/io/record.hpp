@@ -20,6 +20,10 @@ enum class Explain { kOnFailure, kAlways, kOff };
                                                       const core::RunStats& stats,
                                                       const std::string& source,
                                                       Explain explain = Explain::kOnFailure);
+// A lockstep run's verdict confirmed after the run, by `armada run` (not in the plant, whose DONE
+// the other processes have acted on): `stats` are the run's own, which sim reproduces step for
+// step; the verdict fields are judged again from them and rerun as sim's are on failure.
+void confirm_verdict(armada::record::RunSummary& summary, const LoadedScenario& scenario, const core::RunStats& stats);
 // A distributed run's summary once the agents' link records are merged in (the plant judged with
 // its own links only): the no-data verdict and the silent-links warning from every link, as
 // armada sim judges them.
