@@ -32,6 +32,20 @@ SystemSpec case1_with(const std::string& timing) {
   return io::parse_scenario(text, "case1 variant").spec;
 }
 
+// Three FA arms pulled 2.5 m apart at once (joints reach 1,300 rad/s in the first steps), without
+// its timing line.
+constexpr const char* kFastTransient = R"(name: "fast-transient"
+gains { kp: 800 kd: 600 }
+arms { id: 1 actuation: FULLY_ACTUATED base { x: 0 y: 0 } q0_rad: [-0.6, 1.0] }
+arms { id: 2 actuation: FULLY_ACTUATED base { x: 1 y: 0 } q0_rad: [0.0, 1.0] }
+arms { id: 3 actuation: FULLY_ACTUATED base { x: 2 y: 0 } q0_rad: [0.6, 1.0] }
+formation {
+  edges { tail: 1 head: 2 distance_m: 3.0 }
+  edges { tail: 2 head: 3 distance_m: 3.0 }
+  edges { tail: 3 head: 1 distance_m: 3.0 }
+}
+)";
+
 VerdictReport judged(const SystemSpec& spec, std::optional<double> critical = std::nullopt) {
   return judge(spec, simulate(spec), critical);
 }
@@ -161,17 +175,7 @@ TEST(Verdict, StalledAtAnEquilibriumThatIsNotTheFormation) {
 // 4 substeps misses the period's energy balance by hundreds of J; the error-controlled
 // integrator keeps it, and the only warning left is the turn per period.
 TEST(Verdict, EnergyBalanceTellsTheIntegratorsApart) {
-  const std::string base = R"(name: "fast-transient"
-gains { kp: 800 kd: 600 }
-arms { id: 1 actuation: FULLY_ACTUATED base { x: 0 y: 0 } q0_rad: [-0.6, 1.0] }
-arms { id: 2 actuation: FULLY_ACTUATED base { x: 1 y: 0 } q0_rad: [0.0, 1.0] }
-arms { id: 3 actuation: FULLY_ACTUATED base { x: 2 y: 0 } q0_rad: [0.6, 1.0] }
-formation {
-  edges { tail: 1 head: 2 distance_m: 3.0 }
-  edges { tail: 2 head: 3 distance_m: 3.0 }
-  edges { tail: 3 head: 1 distance_m: 3.0 }
-}
-)";
+  const std::string base = kFastTransient;
   const SystemSpec rk4 = io::parse_scenario(base + "timing { control_period_s: 0.001 substeps: 4 duration_s: 5 }", "rk4").spec;
   const SystemSpec dopri = io::parse_scenario(
       base + "timing { control_period_s: 0.001 substeps: 4 integrator: DORMAND_PRINCE_45 duration_s: 5 }", "dopri").spec;
@@ -287,17 +291,7 @@ TEST(Explain, ARunOnlyAShorterPeriodSavesIsSampling) {
 // Dormand–Prince has no integration warning, and its finer rerun is not tried: it is
 // error-controlled already.
 TEST(Explain, AViolentTransientIsAnIntegrationMatterForRk4x4AndNotForDormandPrince) {
-  const std::string base = R"(name: "fast-transient"
-gains { kp: 800 kd: 600 }
-arms { id: 1 actuation: FULLY_ACTUATED base { x: 0 y: 0 } q0_rad: [-0.6, 1.0] }
-arms { id: 2 actuation: FULLY_ACTUATED base { x: 1 y: 0 } q0_rad: [0.0, 1.0] }
-arms { id: 3 actuation: FULLY_ACTUATED base { x: 2 y: 0 } q0_rad: [0.6, 1.0] }
-formation {
-  edges { tail: 1 head: 2 distance_m: 3.0 }
-  edges { tail: 2 head: 3 distance_m: 3.0 }
-  edges { tail: 3 head: 1 distance_m: 3.0 }
-}
-)";
+  const std::string base = kFastTransient;
   const SystemSpec rk4 = io::parse_scenario(base + "timing { control_period_s: 0.001 substeps: 4 duration_s: 5 }", "rk4").spec;
   const VerdictReport r = confirmed(rk4, true);
   ASSERT_EQ(r.verdict, Verdict::kConverged) << r.text;
