@@ -56,17 +56,11 @@ constexpr std::size_t kDefaultMaxArraySize = 1001;
 
 // A program on PATH, or a one-line error naming what to install.
 std::string program_on_path(const std::string& name, const std::string& needed_for, const std::string& package) {
-  const char* path = std::getenv("PATH");
-  std::string dirs = path ? path : "/usr/bin:/bin";
-  std::size_t start = 0;
-  while (start <= dirs.size()) {
-    const std::size_t end = dirs.find(':', start);
-    const std::string dir = dirs.substr(start, end == std::string::npos ? std::string::npos : end - start);
-    if (!dir.empty() && ::access((dir + "/" + name).c_str(), X_OK) == 0) return dir + "/" + name;
-    if (end == std::string::npos) break;
-    start = end + 1;
+  std::string path = runtime::find_on_path(name);
+  if (path.empty()) {
+    throw BadInput("armada sweep " + needed_for + ": " + name + " is not on PATH (Debian: apt-get install " + package + ")");
   }
-  throw BadInput("armada sweep " + needed_for + ": " + name + " is not on PATH (Debian: apt-get install " + package + ")");
+  return path;
 }
 
 struct Captured {
@@ -142,8 +136,7 @@ class SlurmSweep {
       }
     }
     if (queued > 0) std::printf("armada sweep: %zu point(s) still queued or running in Slurm: not submitted again\n", queued);
-    std::vector<std::uint64_t> submitted;
-    if (!todo.empty()) submitted = submit(sbatch, todo);
+    if (!todo.empty()) submit(sbatch, todo);
     if (todo.empty() && queued == 0) {
       std::printf("armada sweep: every point has its result already\n");
       return write_sweep_results(s_, notes());
@@ -331,7 +324,7 @@ class SlurmSweep {
                              last_line(c.errors.empty() ? c.output : c.errors));
   }
 
-  std::vector<std::uint64_t> submit(const std::string& sbatch, const std::vector<std::uint32_t>& todo) {
+  void submit(const std::string& sbatch, const std::vector<std::uint32_t>& todo) {
     std::size_t n = 1;
     while (fs::exists(dir_ + "/submission-" + std::to_string(n))) ++n;
     const std::string sub = dir_ + "/submission-" + std::to_string(n);
@@ -375,8 +368,6 @@ class SlurmSweep {
                   points.size(), o_.max_running > 0 ? (", at most " + std::to_string(o_.max_running) + " at once").c_str() : "");
     }
     std::fflush(stdout);
-    submitted_ = ids;
-    return ids;
   }
 
   std::string submit_collect(const std::string& sbatch) {
@@ -488,7 +479,6 @@ class SlurmSweep {
   std::map<std::uint64_t, std::string> markers_;  // this submission's arrays: where their markers go
   std::map<std::uint32_t, io::SlurmTask> records_;
   std::set<std::uint64_t> seen_;  // the jobs squeue listed at the last refresh
-  std::vector<std::uint64_t> submitted_;
 };
 
 // ---- GNU parallel --------------------------------------------------------------------------

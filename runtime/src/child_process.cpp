@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <cerrno>
 #include <csignal>
+#include <cstdlib>
 #include <cstring>
+#include <sstream>
 #include <stdexcept>
 
 #include <fcntl.h>
@@ -103,6 +105,16 @@ std::optional<int> reap_child(pid_t pid) {
   int status = 0;
   if (::waitpid(pid, &status, WNOHANG) == pid) return status;
   return std::nullopt;
+}
+
+std::string find_on_path(const std::string& name) {
+  const char* env_path = std::getenv("PATH");
+  std::stringstream dirs(env_path != nullptr && *env_path != '\0' ? env_path : "/usr/bin:/bin");
+  for (std::string dir; std::getline(dirs, dir, ':');) {
+    const std::string candidate = (dir.empty() ? "." : dir) + "/" + name;
+    if (::access(candidate.c_str(), X_OK) == 0) return candidate;
+  }
+  return {};
 }
 
 std::string executable_dir() {

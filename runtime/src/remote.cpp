@@ -257,15 +257,7 @@ std::string shell_command(const std::vector<std::string>& argv) {
 }
 
 const std::string& ssh_binary() {
-  static const std::string path = [] {
-    const char* env_path = std::getenv("PATH");
-    std::stringstream dirs(env_path != nullptr && *env_path != '\0' ? env_path : "/usr/bin:/bin");
-    for (std::string dir; std::getline(dirs, dir, ':');) {
-      const std::string candidate = (dir.empty() ? "." : dir) + "/ssh";
-      if (::access(candidate.c_str(), X_OK) == 0) return candidate;
-    }
-    return std::string();
-  }();
+  static const std::string path = find_on_path("ssh");
   if (path.empty()) throw BadInput("no ssh client on this host's PATH (install openssh-client)");
   return path;
 }

@@ -39,6 +39,8 @@ struct ChildSpec {
 pid_t start_child(const ChildSpec& spec, int* control_fd = nullptr);
 // The child's wait status once it has ended (reaping it), nothing while it runs.
 [[nodiscard]] std::optional<int> reap_child(pid_t pid);
+// The first executable `name` in $PATH's directories (an empty PATH: /usr/bin:/bin), or empty.
+[[nodiscard]] std::string find_on_path(const std::string& name);
 // The directory this process's executable is in (where armada finds its processes and scripts).
 [[nodiscard]] std::string executable_dir();
 
