@@ -78,14 +78,20 @@ target_compile_options(armada_io PRIVATE ${ARMADA_WARNINGS})
 
 # DDS: wire types, the RAII layer, and what the three processes share.
 add_subdirectory(dds)
-add_library(armada_runtime STATIC runtime/src/wire.cpp runtime/src/status.cpp runtime/src/topic_owner.cpp runtime/src/process.cpp
-            runtime/src/domain_lease.cpp runtime/src/node.cpp runtime/src/rejections.cpp
-            runtime/src/realtime.cpp runtime/src/adapters.cpp runtime/src/plant_presence.cpp
-            runtime/src/scenario_check.cpp runtime/src/agent_step.cpp runtime/src/agent_node.cpp
-            runtime/src/child_process.cpp runtime/src/view_state.cpp
-            runtime/src/watcher.cpp runtime/src/plant_driver.cpp runtime/src/options.cpp
-            runtime/src/launcher.cpp runtime/src/tcp_listen.cpp
-            runtime/src/remote.cpp runtime/src/hosts_launch.cpp)
+# runtime/ by role (runtime/README.md): what every process shares, the plant's, the agent's,
+# armada run's launch and supervision, and the observers'.
+add_library(armada_runtime STATIC
+  runtime/src/shared/topics.cpp runtime/src/shared/qos.cpp runtime/src/shared/formation_book.cpp
+  runtime/src/shared/adapters.cpp runtime/src/shared/status.cpp runtime/src/shared/topic_owner.cpp
+  runtime/src/shared/node.cpp runtime/src/shared/checks.cpp runtime/src/shared/options.cpp
+  runtime/src/shared/process.cpp runtime/src/shared/domain_lease.cpp runtime/src/shared/rejections.cpp
+  runtime/src/shared/realtime.cpp runtime/src/shared/plant_presence.cpp
+  runtime/src/plant/plant_driver.cpp runtime/src/plant/scenario_check.cpp
+  runtime/src/agent/agent_step.cpp runtime/src/agent/agent_node.cpp
+  runtime/src/launch/plan.cpp runtime/src/launch/supervise.cpp runtime/src/launch/process_faults.cpp
+  runtime/src/launch/link_reports.cpp runtime/src/launch/child_process.cpp runtime/src/launch/remote.cpp
+  runtime/src/launch/hosts_launch.cpp
+  runtime/src/observe/watcher.cpp runtime/src/observe/view_state.cpp runtime/src/observe/tcp_listen.cpp)
 target_include_directories(armada_runtime PUBLIC runtime/include)
 target_link_libraries(armada_runtime PUBLIC armada_io armada_dds CLI11::CLI11 spdlog::spdlog
                       PRIVATE nlohmann_json::nlohmann_json)

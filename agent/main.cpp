@@ -20,10 +20,10 @@
 
 #include "armada/core/digest.hpp"
 #include "armada/io/scenario.hpp"
-#include "armada/runtime/agent_node.hpp"
-#include "armada/runtime/node.hpp"
-#include "armada/runtime/process.hpp"
-#include "armada/runtime/topic_owner.hpp"
+#include "armada/runtime/agent/agent_node.hpp"
+#include "armada/runtime/shared/node.hpp"
+#include "armada/runtime/shared/process.hpp"
+#include "armada/runtime/shared/topic_owner.hpp"
 
 namespace armada {
 namespace {
@@ -52,7 +52,7 @@ class Agent {
         formation_(options.arm_id),
         shutdown_(shutdown),
         housekeeping_(options.arm_id, options.idle_timeout_s, options.plant_lost_timeout_s, *log_),
-        node_(common.domain_id, armada_wire_ROLE_AGENT, options.arm_id, shutdown),
+        node_(common.domain_id(), armada_wire_ROLE_AGENT, options.arm_id, shutdown),
         state_topic_(node_.participant, armada_wire_JointState_desc, runtime::state_topic(options.arm_id),
                      runtime::per_step_qos(mode_)),
         command_topic_(node_.participant, armada_wire_TorqueCommand_desc, runtime::command_topic(options.arm_id),
@@ -85,7 +85,7 @@ class Agent {
     }
     const runtime::PeerStatus* older = node_.board.older_agent_with_same_id(node_.status.identity());
     if (auto why = runtime::duplicate_refusal(options_.arm_id, older)) throw runtime::StartRefused(*why);
-    formation_.begin_wait(SteadyClock::now(), common_.start_timeout_s);
+    formation_.begin_wait(SteadyClock::now(), common_.start_timeout_s());
     while (formation_.waiting(SteadyClock::now(), shutdown_.requested())) {
       pump(DDS_MSECS(50));
       take_formation();
@@ -300,7 +300,9 @@ int main(int argc, char** argv) {
          return options.arm_ids.size() == 1 ? "agent " + std::to_string(options.arm_ids.front())
                                             : std::string("agents");
        },
-       .in_the_loop = true},
+       .in_the_loop = true,
+       .keeps_up_in_lockstep = false,
+       .role = armada::runtime::options::kAgent},
       [&](CLI::App& app) { armada::runtime::add_agent_options(app, options); },
       [&](const armada::runtime::CommonOptions& common, armada::dds::ShutdownSignal& shutdown) {
     armada::runtime::check_agent_ids(options);
@@ -311,6 +313,7 @@ int main(int argc, char** argv) {
     return armada::runtime::run_each_agent(options.arm_ids, [&](std::uint32_t id) {
       armada::runtime::AgentOptions own = options;
       own.arm_id = id;
+      own.neighbour_wait_s = armada::runtime::options::kNeighbourWait.of(common.shared);
       const auto& arm = scenario.spec.arms[static_cast<std::size_t>(scenario.spec.index_of_id(id))];
       return armada::Agent(common, own, scenario.spec, arm, shutdown).run();
     });

@@ -35,8 +35,9 @@
 #include "armada.h"
 #include "armada/dds/dds.hpp"
 #include "armada/io/scenario.hpp"
-#include "armada/runtime/realtime.hpp"
-#include "armada/runtime/wire.hpp"
+#include "armada/runtime/shared/realtime.hpp"
+#include "armada/runtime/shared/formation_book.hpp"
+#include "armada/runtime/shared/qos.hpp"
 
 namespace {
 

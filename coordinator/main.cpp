@@ -12,10 +12,11 @@
 #include <spdlog/spdlog.h>
 
 #include "armada/io/scenario.hpp"
-#include "armada/runtime/process.hpp"
-#include "armada/runtime/node.hpp"
-#include "armada/runtime/scenario_check.hpp"
-#include "armada/runtime/topic_owner.hpp"
+#include "armada/runtime/shared/adapters.hpp"
+#include "armada/runtime/shared/process.hpp"
+#include "armada/runtime/shared/node.hpp"
+#include "armada/runtime/plant/scenario_check.hpp"
+#include "armada/runtime/shared/topic_owner.hpp"
 
 namespace armada {
 namespace {
@@ -45,7 +46,7 @@ class Coordinator {
       : common_(common),
         spec_(scenario.spec),
         shutdown_(shutdown),
-        node_(common.domain_id, armada_wire_ROLE_COORDINATOR, 0, shutdown),
+        node_(common.domain_id(), armada_wire_ROLE_COORDINATOR, 0, shutdown),
         formation_writer_(node_.participant, node_.formation_topic, runtime::owner_qos(armada_wire_ROLE_COORDINATOR, 0)),
         latest_(spec_.arms.size()) {
     for (const core::ArmSpec& arm : spec_.arms) {
@@ -120,7 +121,7 @@ class Coordinator {
   // Settle times it logs are therefore resolved to about 100 ms of wall time; the plant's
   // summary has them to the step.
   int watch() {
-    const auto no_plant_limit = std::chrono::duration<double>(common_.start_timeout_s);
+    const auto no_plant_limit = std::chrono::duration<double>(common_.start_timeout_s());
     const auto started = SteadyClock::now();
     bool plant_seen = false;
     auto plant_last_seen = started;
@@ -162,7 +163,7 @@ class Coordinator {
           return kExitRuntime;
         }
       } else if (!plant_seen && SteadyClock::now() - started > no_plant_limit) {
-        spdlog::error("no plant appeared within {} s", common_.start_timeout_s);
+        spdlog::error("no plant appeared within {} s", common_.start_timeout_s());
         return kExitRuntime;
       } else if (plant_seen && SteadyClock::now() - plant_last_seen > kPlantGoneAfter) {
         // It ended without a word (killed, or failed before it could say so): the run is over.
@@ -207,7 +208,9 @@ int main(int argc, char** argv) {
       {.program = "armada-coordinator",
        .about = "armada-coordinator: publishes the desired formation (and its schedule) and watches convergence.",
        .log_name = [] { return std::string("coordinator"); },
-       .in_the_loop = false},
+       .in_the_loop = false,
+       .keeps_up_in_lockstep = false,
+       .role = armada::runtime::options::kCoordinator},
       {}, [](const armada::runtime::CommonOptions& common, armada::dds::ShutdownSignal& shutdown) {
         const armada::io::LoadedScenario scenario = armada::io::load_scenario(common.scenario_path);
         armada::Coordinator coordinator(common, scenario, shutdown);

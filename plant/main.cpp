@@ -17,26 +17,22 @@
 
 #include <spdlog/spdlog.h>
 
-#include "armada/runtime/adapters.hpp"
-#include "armada/runtime/node.hpp"
-#include "armada/runtime/options.hpp"
-#include "armada/runtime/plant_driver.hpp"
-#include "armada/runtime/process.hpp"
-#include "armada/runtime/scenario_check.hpp"
-#include "armada/runtime/topic_owner.hpp"
+#include "armada/runtime/shared/adapters.hpp"
+#include "armada/runtime/shared/node.hpp"
+#include "armada/runtime/shared/options.hpp"
+#include "armada/runtime/plant/plant_driver.hpp"
+#include "armada/runtime/shared/process.hpp"
+#include "armada/runtime/plant/scenario_check.hpp"
+#include "armada/runtime/shared/topic_owner.hpp"
 
 namespace armada {
 namespace {
 
 using runtime::SteadyClock;
 
+// The plant's own options; the ones it shares with armada run are in CommonOptions::shared.
 struct PlantOptions {
   std::string out_dir = "out";
-  int csv_every = runtime::options::kCsvEvery.default_value;
-  std::optional<double> duration_s;
-  double command_deadline_fraction = runtime::options::kCommandDeadline.default_value;  // realtime
-  double step_timeout_s = 10.0;  // a step with a command missing this long fails
-  std::string late_policy{runtime::options::kLatePolicy.default_value};  // realtime: a late command's arm gets
   bool wait_for_recorder = false;           // start only once a recorder hears every writer
   bool no_checkpoint = false;
   std::string resume_dir;                   // --resume DIR: go on from DIR/plant.journal
@@ -68,7 +64,7 @@ class Plant final : public runtime::PlantPorts {
         shutdown_(shutdown),
         run_nonce_(checkpoint ? std::optional(checkpoint->header().run_nonce) : std::nullopt),
         driver_(scenario, driver_options, *this),
-        node_(common.domain_id, armada_wire_ROLE_PLANT, 0, shutdown, run_nonce_),
+        node_(common.domain_id(), armada_wire_ROLE_PLANT, 0, shutdown, run_nonce_),
         formation_reader_(node_.participant, node_.formation_topic, runtime::formation_reader_qos()) {
     for (std::size_t i = 0; i < spec_.arms.size(); ++i) {
       const std::uint32_t id = spec_.arms[i].id;
@@ -190,13 +186,13 @@ class Plant final : public runtime::PlantPorts {
     if (const runtime::PeerStatus* other = node_.board.other_plant(node_.status.identity())) {
       throw runtime::StartRefused(fmt::format(
           "DDS domain {} already has a running plant (pid {} on {}): another run is using it; choose another --domain",
-          common_.domain_id, other->status.pid, other->status.host));
+          common_.domain_id(), other->status.pid, other->status.host));
     }
   }
 
   void wait_for_peers() {
     const auto until = SteadyClock::now() + std::chrono::duration_cast<SteadyClock::duration>(
-                                                std::chrono::duration<double>(common_.start_timeout_s));
+                                                std::chrono::duration<double>(common_.start_timeout_s()));
     // Recorded: each state writer also serves the recorder, which must hear step 0.
     const std::uint32_t state_readers = options_.wait_for_recorder ? 2 : 1;
     while (true) {
@@ -219,7 +215,7 @@ class Plant final : public runtime::PlantPorts {
       const std::optional<std::string> blocker = runtime::plant_start_blocker(view);
       if (!blocker) return;
       if (SteadyClock::now() > until) {
-        throw std::runtime_error(*blocker + " within " + fmt::format("{:g}", common_.start_timeout_s) + " s");
+        throw std::runtime_error(*blocker + " within " + fmt::format("{:g}", common_.start_timeout_s()) + " s");
       }
     }
   }
@@ -255,39 +251,20 @@ class Plant final : public runtime::PlantPorts {
 }  // namespace armada
 
 int main(int argc, char** argv) {
-  namespace options = armada::runtime::options;
   armada::PlantOptions plant_options;
-  std::vector<const CLI::Option*> realtime_only, lockstep_only;  // to refuse the other mode's
   const CLI::Option* out_option = nullptr;
   return armada::runtime::process_main(
       argc, argv,
       {.program = "armada-plant",
        .about = "armada-plant: simulates every manipulator's dynamics and serves the agents over DDS.",
        .log_name = [] { return std::string("plant"); },
-       .in_the_loop = true},
+       .in_the_loop = true,
+       .keeps_up_in_lockstep = false,
+       .role = armada::runtime::options::kPlant},
       [&](CLI::App& app) {
         armada::PlantOptions& o = plant_options;
         out_option = app.add_option("--out", o.out_dir, "Directory for summary.json, trajectory.csv and plant.journal")
                          ->capture_default_str();
-        options::kCsvEvery.add_to(app, o.csv_every);
-        options::kDuration.add_to(app, o.duration_s);
-        realtime_only = {options::kCommandDeadline.add_to(app, o.command_deadline_fraction),
-                         options::kLatePolicy.add_to(app, o.late_policy)};
-        lockstep_only = {app.add_option("--step-timeout", o.step_timeout_s, "lockstep: fail when a step's commands take longer (s)")
-                             ->capture_default_str()
-                             ->check(armada::runtime::number_above_at_most(0, armada::runtime::kMaxWaitS))};
-        // An option of the other mode would do nothing: refused as armada run refuses it, while
-        // parsing (before the process takes its scheduling and says so).
-        app.parse_complete_callback([&app, &realtime_only, &lockstep_only] {
-          const CLI::Option* mode = app.get_option("--mode");
-          const bool realtime = mode->count() > 0 && mode->as<std::string>() == "realtime";
-          for (const CLI::Option* option : realtime ? lockstep_only : realtime_only) {
-            if (option->count() > 0) {
-              throw CLI::ValidationError(option->get_name(),
-                                         std::string("applies to --mode ") + (realtime ? "lockstep" : "realtime") + " only");
-            }
-          }
-        });
         app.add_flag("--wait-for-recorder", o.wait_for_recorder,
                      "Start stepping only once an armada-recorder on the domain hears every writer (armada run "
                      "--record)");
@@ -300,9 +277,6 @@ int main(int argc, char** argv) {
             ->excludes(no_checkpoint);
       },
       [&](const armada::runtime::CommonOptions& common, armada::dds::ShutdownSignal& shutdown) {
-        armada::io::LoadedScenario scenario = armada::io::load_scenario(common.scenario_path);
-        if (plant_options.duration_s) scenario.spec.duration_s = *plant_options.duration_s;
-        armada::io::check_run_length(scenario.spec, plant_options.csv_every);
         armada::PlantOptions& o = plant_options;
         if (!o.resume_dir.empty()) {
           // The run's outputs are where its checkpoint is.
@@ -312,16 +286,9 @@ int main(int argc, char** argv) {
           }
           o.out_dir = o.resume_dir;
         }
-        const armada::runtime::PlantDriverOptions driver_options{
-            .realtime = common.mode() == armada::runtime::Mode::kRealtime,
-            .mode_name = common.mode_name,
-            .command_deadline_fraction = o.command_deadline_fraction,
-            .step_timeout_s = o.step_timeout_s,
-            .late_policy = o.late_policy == "hold" ? armada::core::LatePolicy::kHold : armada::core::LatePolicy::kZero,
-            .out_dir = o.out_dir,
-            .csv_every = o.csv_every,
-            .checkpoint = !o.no_checkpoint,
-            .run_nonce = 0};
+        const armada::io::LoadedScenario scenario = armada::runtime::load_plant_scenario(common);
+        const armada::runtime::PlantDriverOptions driver_options =
+            armada::runtime::plant_driver_options(common, o.out_dir, !o.no_checkpoint);
         // A checkpoint that cannot be resumed is refused before anything joins the domain.
         std::unique_ptr<armada::io::JournalReader> checkpoint;
         if (!o.resume_dir.empty()) checkpoint = armada::runtime::open_checkpoint(o.out_dir, scenario, driver_options);

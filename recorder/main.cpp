@@ -19,11 +19,12 @@
 
 #include "armada/io/scenario.hpp"
 #include "armada/io/telemetry.hpp"
-#include "armada/runtime/adapters.hpp"
-#include "armada/runtime/process.hpp"
-#include "armada/runtime/status.hpp"
-#include "armada/runtime/topic_owner.hpp"
-#include "armada/runtime/wire.hpp"
+#include "armada/runtime/shared/adapters.hpp"
+#include "armada/runtime/shared/process.hpp"
+#include "armada/runtime/shared/status.hpp"
+#include "armada/runtime/shared/topic_owner.hpp"
+#include "armada/runtime/shared/formation_book.hpp"
+#include "armada/runtime/shared/qos.hpp"
 
 namespace armada {
 namespace {
@@ -68,7 +69,7 @@ class Recorder {
       : spec_(scenario.spec),
         record_(out, spec_, "run", continue_record),
         scheduled_(io::scheduled_events(spec_)),
-        participant_(common.domain_id),
+        participant_(common.domain_id()),
         formation_topic_(participant_, armada_wire_Formation_desc, runtime::kFormationTopic, runtime::formation_qos()),
         status_topic_(participant_, armada_wire_Status_desc, runtime::kStatusTopic, runtime::status_writer_qos()),
         formation_reader_(participant_, formation_topic_, runtime::formation_reader_qos()),
@@ -361,7 +362,8 @@ int main(int argc, char** argv) {
        .about = "armada record: writes record.mcap of a distributed run from what crosses DDS (subscribes only).",
        .log_name = [] { return std::string("recorder"); },
        .in_the_loop = false,  // an observer: never above the loop
-       .keeps_up_in_lockstep = true},
+       .keeps_up_in_lockstep = true,
+       .role = armada::runtime::options::kRecorder},
       [&](CLI::App& app) {
         app.add_option("--out", out, "MCAP file to write")->capture_default_str();
         app.add_flag("--continue", continue_record,
@@ -373,6 +375,6 @@ int main(int argc, char** argv) {
             armada::io::load_scenario(common.scenario_path, {.check_reachability = false});
         armada::io::check_record_destination(out, common.scenario_path);
         armada::Recorder recorder(common, scenario, out, continue_record);
-        return recorder.run(shutdown, common.start_timeout_s);
+        return recorder.run(shutdown, common.start_timeout_s());
       });
 }

@@ -21,8 +21,9 @@
 
 #include <CLI/CLI.hpp>
 
-#include "armada/runtime/topic_owner.hpp"
-#include "armada/runtime/wire.hpp"
+#include "armada/runtime/shared/topic_owner.hpp"
+#include "armada/runtime/shared/formation_book.hpp"
+#include "armada/runtime/shared/qos.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app{"armada_inject: writes malformed samples into a run (tests only)."};

@@ -17,7 +17,7 @@
 #include <unistd.h>
 
 #include "shell.hpp"
-#include "armada/runtime/child_process.hpp"
+#include "armada/runtime/launch/child_process.hpp"
 #include "record.pb.h"
 
 namespace armada::test {

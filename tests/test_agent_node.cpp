@@ -20,8 +20,8 @@
 
 #include "armada/io/exit_codes.hpp"
 #include "armada/io/scenario.hpp"
-#include "armada/runtime/agent_node.hpp"
-#include "armada/runtime/process.hpp"
+#include "armada/runtime/agent/agent_node.hpp"
+#include "armada/runtime/shared/process.hpp"
 
 namespace armada::runtime {
 namespace {

@@ -10,8 +10,8 @@
 
 #include <gtest/gtest.h>
 
-#include "armada/runtime/domain_lease.hpp"
-#include "armada/runtime/tcp_listen.hpp"
+#include "armada/runtime/shared/domain_lease.hpp"
+#include "armada/runtime/observe/tcp_listen.hpp"
 #include "process_helpers.hpp"
 
 namespace armada::test {

@@ -14,8 +14,8 @@
 
 #include <gtest/gtest.h>
 
-#include "armada/runtime/domain_lease.hpp"
-#include "armada/runtime/rejections.hpp"
+#include "armada/runtime/shared/domain_lease.hpp"
+#include "armada/runtime/shared/rejections.hpp"
 #include "process_helpers.hpp"
 #include "record.pb.h"
 

@@ -15,8 +15,9 @@
 
 #include "armada/io/hosts.hpp"
 #include "armada/io/scenario.hpp"
-#include "armada/runtime/hosts_launch.hpp"
-#include "armada/runtime/remote.hpp"
+#include "armada/runtime/launch/hosts_launch.hpp"
+#include "armada/runtime/launch/remote.hpp"
+#include "armada/runtime/launch/supervise.hpp"
 #include "process_helpers.hpp"
 
 namespace armada::test {

@@ -2,6 +2,8 @@
 // and environment, the refusals, the fault schedule in given time, how a child's end counts,
 // supervision of tiny shell children, and the merge of the agents' link reports.
 #include <algorithm>
+#include <set>
+#include <string_view>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -18,10 +20,13 @@
 #include <unistd.h>
 
 #include "armada/io/record.hpp"
-#include "armada/runtime/launcher.hpp"
-#include "armada/runtime/options.hpp"
-#include "armada/runtime/process.hpp"
-#include "armada/runtime/realtime.hpp"
+#include "armada/runtime/launch/link_reports.hpp"
+#include "armada/runtime/launch/plan.hpp"
+#include "armada/runtime/launch/process_faults.hpp"
+#include "armada/runtime/launch/supervise.hpp"
+#include "armada/runtime/shared/options.hpp"
+#include "armada/runtime/shared/process.hpp"
+#include "armada/runtime/shared/realtime.hpp"
 
 namespace armada::runtime {
 namespace {
@@ -73,73 +78,96 @@ Args concat(Args head, const Args& tail) {
   return head;
 }
 
+// Parses `args` (after the scenario) as the process `who` does.
+std::string parse_child(CommonOptions& c, options::Process who, Args args) {
+  CLI::App child;
+  add_common_options(child, c, who, "armada-test");
+  args.insert(args.begin(), "s.txtpb");
+  std::reverse(args.begin(), args.end());
+  try {
+    child.parse(args);
+  } catch (const CLI::ParseError& e) {
+    return std::string(e.what());
+  }
+  return std::string();
+}
+
 TEST(Options, ChildrenStartAtTheDefaultsAndRefuseWhatTheCheckRefuses) {
-  CLI::App app;
   CommonOptions common;
-  common.mode_name = "realtime";  // add_to resets it: the default is the descriptor's
-  std::string late_policy;
-  double deadline = 0.0;
-  add_common_options(app, common);
-  options::kLatePolicy.add_to(app, late_policy);
-  options::kCommandDeadline.add_to(app, deadline);
-  app.parse(Args{"s.txtpb"});
-  EXPECT_EQ(common.mode_name, "lockstep");
-  EXPECT_EQ(common.domain_id, 0);
-  EXPECT_EQ(common.start_timeout_s, 20.0);
-  EXPECT_EQ(common.rt_priority, -1);
-  EXPECT_EQ(late_policy, "zero");
-  EXPECT_EQ(deadline, 0.6);
+  ASSERT_EQ(parse_child(common, options::kPlant, {}), "");
+  EXPECT_EQ(common.mode_name(), "lockstep");
+  EXPECT_EQ(common.domain_id(), 0);
+  EXPECT_EQ(common.start_timeout_s(), 20.0);
+  EXPECT_EQ(common.rt_priority(), -1);
+  EXPECT_EQ(options::kLatePolicy.of(common.shared), "zero");
+  EXPECT_EQ(options::kCommandDeadline.of(common.shared), 0.6);
+  EXPECT_EQ(options::kStepTimeout.of(common.shared), 10.0);
+  EXPECT_FALSE(common.shared.command_deadline_fraction.has_value());  // unset: armada run would not pass it
 
   const auto refusal = [](Args args) {
-    CLI::App child;
     CommonOptions c;
-    double d = 0.0;
-    add_common_options(child, c);
-    options::kCommandDeadline.add_to(child, d);
-    args.insert(args.begin(), "s.txtpb");
-    std::reverse(args.begin(), args.end());
-    try {
-      child.parse(args);
-    } catch (const CLI::ParseError& e) {
-      return std::string(e.what());
-    }
-    return std::string();
+    return parse_child(c, options::kPlant, std::move(args));
   };
-  EXPECT_NE(refusal({"--command-deadline", "2"}).find("2 is not in [0.05, 0.95]"), std::string::npos);
+  EXPECT_NE(refusal({"--mode", "realtime", "--command-deadline", "2"}).find("2 is not in [0.05, 0.95]"), std::string::npos);
   EXPECT_NE(refusal({"--domain", "231"}).find("231 is not in [0, 230]"), std::string::npos);
   EXPECT_NE(refusal({"--start-timeout", "0"}).find("0 is not in (0, 1e+06]"), std::string::npos);
   EXPECT_NE(refusal({"--start-timeout", "1e10"}).find("1e10 is not in (0, 1e+06]"), std::string::npos);  // overflows ns
   EXPECT_NE(refusal({"--mode", "fast"}).find("fast"), std::string::npos);
-  EXPECT_EQ(refusal({"--domain", "230", "--command-deadline", "0.05"}), "");
+  EXPECT_EQ(refusal({"--domain", "230", "--mode", "realtime", "--command-deadline", "0.05"}), "");
+  // An option of the other mode, and one this process does not take, are refused by name.
+  EXPECT_NE(refusal({"--command-deadline", "0.5"}).find("--command-deadline: applies to --mode realtime only"),
+            std::string::npos);
+  EXPECT_NE(refusal({"--mode", "realtime", "--step-timeout", "3"}).find("--step-timeout: applies to --mode lockstep only"),
+            std::string::npos);
+  EXPECT_NE(refusal({"--neighbour-wait", "0.1"}).find("--neighbour-wait: does nothing for armada-test"),
+            std::string::npos);
+}
+
+// Each field of Values has one descriptor in for_each: a field added without one is found here
+// (the fields' sizes add up to the struct's only when every one is visited once).
+TEST(Options, EveryValueHasADescriptor) {
+  std::size_t visited = 0;
+  std::set<std::string_view> names;
+  options::for_each([&](const auto& option) {
+    visited += sizeof(options::Values{}.*(option.field));
+    names.insert(option.name);
+  });
+  EXPECT_EQ(visited, sizeof(options::Values));
+  std::size_t count = 0;
+  options::for_each([&](const auto&) { ++count; });
+  EXPECT_EQ(names.size(), count);  // no name twice
 }
 
 TEST(Options, NumbersReachAChildAsTheVeryDoubleTheParentHolds) {
-  EXPECT_EQ(options::kNeighbourWait.arg(5e-7), (Args{"--neighbour-wait", "5e-07"}));  // to_string: 0.000000
-  EXPECT_EQ(options::kCommandDeadline.arg(std::optional<double>()), Args{});
-  EXPECT_EQ(options::kDomain.arg(12), (Args{"--domain", "12"}));
+  options::Values given;
+  given.neighbour_wait_s = 5e-7;
+  EXPECT_EQ(options::kNeighbourWait.arg(given), (Args{"--neighbour-wait", "5e-07"}));  // to_string: 0.000000
+  EXPECT_EQ(options::kCommandDeadline.arg(given), Args{});  // not given: not passed
+  given.domain_id = 12;
+  EXPECT_EQ(options::kDomain.arg(given), (Args{"--domain", "12"}));
   for (const double x : {0.1, 1.0 / 3.0, 5e-7, 0.95, 0.75}) {
-    CLI::App child;
-    double back = -1.0;
-    options::kNeighbourWait.add_to(child, back);
-    Args args = options::kNeighbourWait.arg(x);
-    std::reverse(args.begin(), args.end());
-    child.parse(args);
-    EXPECT_EQ(back, x) << options::kNeighbourWait.arg(x)[1];  // exact: bit for bit, no tolerance
+    options::Values parent;
+    parent.mode = "realtime";
+    parent.neighbour_wait_s = x;
+    CommonOptions child;
+    ASSERT_EQ(parse_child(child, options::kAgent, options::args_for(parent, options::kAgent)), "");
+    EXPECT_EQ(options::kNeighbourWait.of(child.shared), x) << options::kNeighbourWait.arg(parent)[1];  // exact: bit for bit, no tolerance
   }
 }
 
 TEST(Launcher, EachChildGetsTheSharedArgumentsAndItsOwnByDefault) {
   const RunOptions o = parse_run({"s.txtpb"});
-  EXPECT_FALSE(o.domain_id.has_value());
+  EXPECT_FALSE(o.shared.domain_id.has_value());
   const std::vector<ChildPlan> plans = plan_children(o, three_arms(), layout_for_tests());
   std::vector<std::string> names;
   for (const ChildPlan& p : plans) names.push_back(p.name);
   EXPECT_EQ(names, (Args{"coordinator", "plant", "agent 1", "agent 2", "agent 3"}));
-  const Args common = {"s.txtpb", "--domain", "7", "--mode", "lockstep", "--start-timeout", "20"};
+  // Only what was given is passed (a child's defaults are the same descriptors'), and the
+  // leased domain.
+  const Args common = {"s.txtpb", "--domain", "7"};
   EXPECT_EQ(plan_named(plans, "coordinator").spec.args, common);
   EXPECT_EQ(plan_named(plans, "coordinator").spec.binary, "/bin/armada-coordinator");
-  EXPECT_EQ(plan_named(plans, "plant").spec.args,
-            concat(common, {"--out", "o", "--csv-every", "1"}));  // --late-policy only when given (realtime)
+  EXPECT_EQ(plan_named(plans, "plant").spec.args, concat(common, {"--out", "o"}));
   EXPECT_EQ(plan_named(plans, "agent 2").spec.args, concat(common, {"--id", "2", "--stats-file", "o/links/agent-2.json"}));
   EXPECT_EQ(plan_named(plans, "agent 2").spec.log_path, "o/logs/agent-2.log");
   for (const ChildPlan& p : plans) EXPECT_TRUE(p.spec.env.empty()) << p.name;
@@ -150,37 +178,35 @@ TEST(Launcher, WhatWasGivenReachesTheChildrenThatUseIt) {
                                   "0.35", "--late-policy", "hold", "--rt-priority", "0", "--duration", "2.5",
                                   "--start-timeout", "7.25", "--cpu-affinity", "0", "--record", "--view",
                                   "--view-port", "9000", "--domain", "9"});
-  ASSERT_EQ(o.domain_id, 9);
+  ASSERT_EQ(o.shared.domain_id, 9);
   const std::vector<ChildPlan> plans = plan_children(o, three_arms(), layout_for_tests());
   ASSERT_EQ(plans.size(), 7u);
   EXPECT_EQ(plans[0].name, "recorder");  // observers first: they hear the others from the start
   EXPECT_EQ(plans[1].name, "view");
-  const Args common = {"s.txtpb", "--domain", "7", "--mode", "realtime", "--start-timeout", "7.25",
+  const Args common = {"s.txtpb", "--mode", "realtime", "--domain", "7", "--start-timeout", "7.25",
                        "--cpu-affinity", "0"};
-  EXPECT_EQ(plans[0].spec.args, concat(common, {"--out", "o/record.mcap"}));
+  EXPECT_EQ(plans[0].spec.args, concat(common, {"--out", "o/record.mcap"}));  // real time: no --rt-priority
   // The view waits for no one and reads either mode: it takes neither --mode nor --start-timeout.
   EXPECT_EQ(plans[1].spec.args, Args({"s.txtpb", "--domain", "7", "--cpu-affinity", "0", "--port", "9000"}));
   EXPECT_EQ(plan_named(plans, "plant").spec.args,
-            concat(common, {"--out", "o", "--csv-every", "1", "--late-policy", "hold", "--wait-for-recorder",
-                            "--rt-priority", "0", "--duration", "2.5", "--command-deadline", "0.35"}));
+            concat(common, {"--rt-priority", "0", "--duration", "2.5", "--command-deadline", "0.35", "--late-policy",
+                            "hold", "--out", "o", "--wait-for-recorder"}));
   EXPECT_EQ(plan_named(plans, "agent 3").spec.args,
-            concat(common, {"--id", "3", "--stats-file", "o/links/agent-3.json", "--rt-priority", "0",
-                            "--neighbour-wait", "5e-07"}));
+            concat(common, {"--rt-priority", "0", "--neighbour-wait", "5e-07", "--id", "3", "--stats-file",
+                            "o/links/agent-3.json"}));
 
   // The agent reads back exactly what armada run was given.
   CLI::App agent;
   agent.allow_extras();
   CommonOptions common_options;
-  double neighbour_wait = -1.0;
-  add_common_options(agent, common_options);
-  options::kNeighbourWait.add_to(agent, neighbour_wait);
+  add_common_options(agent, common_options, options::kAgent, "armada-agent");
   Args args = plan_named(plans, "agent 3").spec.args;
   std::reverse(args.begin(), args.end());
   agent.parse(args);
-  EXPECT_EQ(neighbour_wait, 5e-7);
-  EXPECT_EQ(common_options.start_timeout_s, 7.25);
+  EXPECT_EQ(options::kNeighbourWait.of(common_options.shared), 5e-7);
+  EXPECT_EQ(common_options.start_timeout_s(), 7.25);
   EXPECT_EQ(common_options.mode(), Mode::kRealtime);
-  EXPECT_EQ(common_options.rt_priority, 0);
+  EXPECT_EQ(common_options.rt_priority(), 0);
 }
 
 // The recorder keeps the loop's pace in lockstep at the loop's priority: an explicit one reaches
@@ -190,13 +216,13 @@ TEST(Launcher, TheRecorderGetsAnExplicitPriorityInLockstepOnly) {
     const std::vector<ChildPlan> plans = plan_children(parse_run(given), three_arms(), layout_for_tests());
     return plan_named(plans, "recorder").spec.args;
   };
-  const Args common = {"s.txtpb", "--domain", "7", "--mode", "lockstep", "--start-timeout", "20"};
+  const Args common = {"s.txtpb", "--domain", "7"};
   EXPECT_EQ(recorder_args({"s.txtpb", "--record"}), concat(common, {"--out", "o/record.mcap"}));
   EXPECT_EQ(recorder_args({"s.txtpb", "--record", "--rt-priority", "30"}),
-            concat(common, {"--out", "o/record.mcap", "--rt-priority", "30"}));
+            concat(common, {"--rt-priority", "30", "--out", "o/record.mcap"}));
   EXPECT_EQ(recorder_args({"s.txtpb", "--record", "--rt-priority", "0"}),
-            concat(common, {"--out", "o/record.mcap", "--rt-priority", "0"}));
-  const Args realtime = {"s.txtpb", "--domain", "7", "--mode", "realtime", "--start-timeout", "20"};
+            concat(common, {"--rt-priority", "0", "--out", "o/record.mcap"}));
+  const Args realtime = {"s.txtpb", "--mode", "realtime", "--domain", "7"};
   EXPECT_EQ(recorder_args({"s.txtpb", "--mode", "realtime", "--record", "--rt-priority", "30"}),
             concat(realtime, {"--out", "o/record.mcap"}));
 }
@@ -229,16 +255,16 @@ TEST(Launcher, RefusalsAreOneLineBadInput) {
   EXPECT_NO_THROW(check_run(o, spec));  // without security both are fine
   // The real-time options in lockstep would do nothing: refused, named.
   o.record = o.view = false;
-  o.late_policy = "hold";
+  o.shared.late_policy = "hold";
   EXPECT_EQ(message(o), "--late-policy applies to --mode realtime only: lockstep has no deadline, waits for every "
                         "message and holds no late command");
-  o.mode = "realtime";
+  o.shared.mode = "realtime";
   EXPECT_NO_THROW(check_run(o, spec));
   // An agent killed for good: real time goes on without it, lockstep would wait for it for ever.
-  o.late_policy.reset();
+  o.shared.late_policy.reset();
   spec.faults.processes[0].restart_after_s.reset();
   EXPECT_NO_THROW(check_run(o, spec));
-  o.mode = "lockstep";
+  o.shared.mode = "lockstep";
   EXPECT_EQ(message(o), "faults: agent 2 is killed at t = 1 s and never restarted, and a lockstep run cannot step "
                         "without it (every step waits for every agent): give restart_after_s, or run --mode realtime");
 }

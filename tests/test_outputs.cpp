@@ -19,7 +19,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
-#include "armada/runtime/realtime.hpp"
+#include "armada/runtime/shared/realtime.hpp"
 #include "process_helpers.hpp"
 
 namespace {

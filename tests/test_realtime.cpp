@@ -6,8 +6,8 @@
 #include <iostream>
 #include <thread>
 
-#include "armada/runtime/domain_lease.hpp"
-#include "armada/runtime/process.hpp"
+#include "armada/runtime/shared/domain_lease.hpp"
+#include "armada/runtime/shared/process.hpp"
 #include "process_helpers.hpp"
 #include "record.pb.h"
 #include "wakeup_floor.hpp"

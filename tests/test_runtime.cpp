@@ -23,17 +23,18 @@
 #include <unistd.h>
 
 #include "armada/io/scenario.hpp"
-#include "armada/runtime/adapters.hpp"
-#include "armada/runtime/domain_lease.hpp"
-#include "armada/runtime/plant_presence.hpp"
-#include "armada/runtime/process.hpp"
-#include "armada/runtime/rejections.hpp"
-#include "armada/runtime/scenario_check.hpp"
-#include "armada/runtime/realtime.hpp"
-#include "armada/runtime/tcp_listen.hpp"
-#include "armada/runtime/view_state.hpp"
-#include "armada/runtime/topic_owner.hpp"
-#include "armada/runtime/wire.hpp"
+#include "armada/runtime/shared/adapters.hpp"
+#include "armada/runtime/shared/domain_lease.hpp"
+#include "armada/runtime/shared/plant_presence.hpp"
+#include "armada/runtime/shared/process.hpp"
+#include "armada/runtime/shared/rejections.hpp"
+#include "armada/runtime/plant/scenario_check.hpp"
+#include "armada/runtime/shared/realtime.hpp"
+#include "armada/runtime/observe/tcp_listen.hpp"
+#include "armada/runtime/observe/view_state.hpp"
+#include "armada/runtime/shared/topic_owner.hpp"
+#include "armada/runtime/shared/formation_book.hpp"
+#include "armada/runtime/shared/qos.hpp"
 
 namespace armada::runtime {
 namespace {
@@ -70,19 +71,19 @@ TEST(Scheduling, PriorityZeroChangesNothing) {
 
 TEST(Scheduling, EachModeHasItsDefaultPriorityAndAnExplicitOneWins) {
   CommonOptions options;  // --rt-priority not given: the sentinel -1
-  options.mode_name = "realtime";
+  options.shared.mode = "realtime";
   EXPECT_EQ(effective_rt_priority(options), kDefaultRealtimePriority);
-  options.mode_name = "lockstep";
+  options.shared.mode = "lockstep";
   // Lockstep is CPU-bound: at SCHED_FIFO by default it would starve the host's normal work.
   EXPECT_EQ(effective_rt_priority(options), 0);
   EXPECT_EQ(kDefaultLockstepPriority, 0);
   // The priority the docs suggest for a faster lockstep run never takes the CPU from a real-time one.
   EXPECT_GT(kSuggestedLockstepPriority, 0);
   EXPECT_LT(kSuggestedLockstepPriority, kDefaultRealtimePriority);
-  options.rt_priority = 0;
+  options.shared.rt_priority = 0;
   EXPECT_EQ(effective_rt_priority(options), 0);
-  options.rt_priority = 7;
-  options.mode_name = "realtime";
+  options.shared.rt_priority = 7;
+  options.shared.mode = "realtime";
   EXPECT_EQ(effective_rt_priority(options), 7);
 }
 
@@ -529,7 +530,7 @@ TEST(ScenarioCheck, TheSameFileAgreesAndEachChangedPartIsNamed) {
 }  // namespace
 }  // namespace armada::runtime
 
-#include "armada/runtime/agent_step.hpp"
+#include "armada/runtime/agent/agent_step.hpp"
 
 namespace armada::runtime {
 namespace {
@@ -771,7 +772,7 @@ TEST(Rejections, CountByReasonAndLogOnlyTheFirstFew) {
 }  // namespace
 }  // namespace armada::runtime
 
-#include "armada/runtime/status.hpp"
+#include "armada/runtime/shared/status.hpp"
 
 namespace armada::runtime {
 namespace {

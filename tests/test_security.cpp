@@ -6,7 +6,7 @@
 
 #include <gtest/gtest.h>
 
-#include "armada/runtime/domain_lease.hpp"
+#include "armada/runtime/shared/domain_lease.hpp"
 #include "process_helpers.hpp"
 
 namespace armada::test {

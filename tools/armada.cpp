@@ -21,9 +21,9 @@
 #include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
 #include "armada/io/telemetry.hpp"
-#include "armada/runtime/child_process.hpp"
-#include "armada/runtime/process.hpp"
-#include "armada/runtime/remote.hpp"
+#include "armada/runtime/launch/child_process.hpp"
+#include "armada/runtime/shared/process.hpp"
+#include "armada/runtime/launch/remote.hpp"
 #include "tools/commands.hpp"
 #include "tools/run_parts.hpp"
 

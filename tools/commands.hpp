@@ -7,7 +7,7 @@
 
 #include "armada/io/exit_codes.hpp"
 #include "armada/io/scenario.hpp"
-#include "armada/runtime/launcher.hpp"
+#include "armada/runtime/launch/plan.hpp"
 
 namespace CLI {
 class App;
@@ -20,7 +20,7 @@ using armada::kExitNotConverged;
 using armada::kExitOk;
 using armada::kExitRuntime;
 
-// armada run's options: runtime/launcher.hpp, where the launcher that reads them is.
+// armada run's options: runtime/launch/plan.hpp, where the plan that reads them is.
 using RunOptions = runtime::RunOptions;
 
 struct SweepOptions {

@@ -9,7 +9,7 @@
 #include <CLI/CLI.hpp>
 
 #include "armada/io/report.hpp"
-#include "armada/runtime/child_process.hpp"
+#include "armada/runtime/launch/child_process.hpp"
 #include "tools/commands.hpp"
 
 namespace armada::tools {

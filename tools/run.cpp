@@ -13,7 +13,7 @@
 // gets CYCLONEDDS_URI = this run's loopback profile + DIR/<process>.xml.
 //
 // This file is the wiring; the decisions (refusals, each child's arguments, supervision, the
-// fault schedule, merging the agents' reports) are in runtime/launcher.hpp, tested there.
+// fault schedule, merging the agents' reports) are in runtime/launch/ (plan, supervise, process_faults, link_reports), tested there.
 #include <algorithm>
 #include <chrono>
 #include <csignal>
@@ -33,11 +33,14 @@
 #include "armada/core/closed_loop.hpp"
 #include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
-#include "armada/runtime/launcher.hpp"
-#include "armada/runtime/process.hpp"
-#include "armada/runtime/realtime.hpp"
-#include "armada/runtime/tcp_listen.hpp"
-#include "armada/runtime/watcher.hpp"
+#include "armada/runtime/launch/link_reports.hpp"
+#include "armada/runtime/launch/plan.hpp"
+#include "armada/runtime/launch/process_faults.hpp"
+#include "armada/runtime/launch/supervise.hpp"
+#include "armada/runtime/shared/process.hpp"
+#include "armada/runtime/shared/realtime.hpp"
+#include "armada/runtime/observe/tcp_listen.hpp"
+#include "armada/runtime/observe/watcher.hpp"
 #include "tools/commands.hpp"
 #include "tools/run_parts.hpp"
 
@@ -156,9 +159,9 @@ PreparedRun prepare_run(const RunOptions& o) {
   p.scenario_path = o.network.any() || !regular ? o.out_dir + "/scenario.txtpb" : o.scenario_path;
   // The plant runs the file for --duration; the scenario with that duration is checked here (a
   // schedule change or a fault after the new end is refused, as in the file), not by the plant later.
-  p.as_run = o.duration_s ? io::with_duration(p.scenario, *o.duration_s) : p.scenario;
+  p.as_run = o.shared.duration_s ? io::with_duration(p.scenario, *o.shared.duration_s) : p.scenario;
   for (const std::string& w : p.as_run.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
-  io::check_run_length(p.as_run.spec, o.csv_every);
+  io::check_run_length(p.as_run.spec, runtime::options::kCsvEvery.of(o.shared));
   runtime::check_run(o, p.as_run.spec);
   // Found here, not as the view's exit after the plant has started (which read as the plant's failure).
   if (o.view) {
@@ -172,7 +175,7 @@ PreparedRun prepare_run(const RunOptions& o) {
 runtime::DomainLease lease_domain(const RunOptions& o) {
   // An explicit domain is leased too: a second run on it is refused at once, not let in to
   // destroy the first (and automatic choices skip it). One expression: a lease is not copied.
-  return o.domain_id ? runtime::DomainLease(*o.domain_id, runtime::DomainLease::Exactly{})
+  return o.shared.domain_id ? runtime::DomainLease(*o.shared.domain_id, runtime::DomainLease::Exactly{})
                      : runtime::DomainLease(1 + static_cast<int>(::getpid() % 200));
 }
 
@@ -207,8 +210,7 @@ sigset_t block_run_signals() {
 void apply_launcher_scheduling(const RunOptions& o) {
   // Real-time scheduling: the children apply it; whether it will be refused is said once here.
   runtime::CommonOptions as_child;
-  as_child.mode_name = o.mode;
-  as_child.rt_priority = o.rt_priority;
+  as_child.shared = o.shared;
   const int rt_priority = runtime::effective_rt_priority(as_child);
   if (rt_priority <= 0) return;
   const bool lockstep = as_child.mode() == runtime::Mode::kLockstep;
@@ -242,7 +244,7 @@ runtime::SupervisionEnd supervise_run(const RunOptions& o, const io::LoadedScena
   const auto started = std::chrono::steady_clock::now();
   std::optional<ProgressLine> progress;
   if (follow_dds && !o.quiet && ::isatty(STDERR_FILENO) == 1) {
-    progress.emplace(scenario, domain, o.duration_s.value_or(scenario.spec.duration_s));
+    progress.emplace(scenario, domain, o.shared.duration_s.value_or(scenario.spec.duration_s));
   }
   const auto print_logs = [&] {
     if (!follower) return;
@@ -315,7 +317,7 @@ int finish_run(const RunOptions& o, const io::LoadedScenario& scenario, const re
   // rerunning (docs/verdicts.md), after the run rather than in the plant, whose DONE the others
   // have acted on. A run that is not sim's (an agent restarted with messages in flight) is not.
   const std::string& verdict = summary.verdict();
-  if (o.mode == "lockstep" && verdict != "converged" && verdict != "no-data" && verdict != "held") {
+  if (o.mode() == "lockstep" && verdict != "converged" && verdict != "no-data" && verdict != "held") {
     const core::RunStats stats = core::simulate(scenario.spec);
     if (stats.steps == static_cast<std::int64_t>(summary.steps()) && stats.max_distance_error_m == summary.max_distance_error_m()) {
       io::confirm_verdict(summary, scenario, stats);
@@ -373,7 +375,7 @@ int run_distributed(const RunOptions& o) {
   for (const runtime::ChildPlan& plan : plans) supervisor.spawn(plan);
   if (!o.quiet) {
     std::printf("armada run: %s, %s mode, DDS domain %d (loopback), %zu agents; logs in %s\n",
-                scenario.proto.name().c_str(), o.mode.c_str(), layout.domain, scenario.spec.arms.size(),
+                scenario.proto.name().c_str(), o.mode().c_str(), layout.domain, scenario.spec.arms.size(),
                 layout.logs_dir.c_str());
     if (o.view) std::printf("armada run: live view at http://127.0.0.1:%d/\n", o.view_port);
     std::fflush(stdout);

@@ -30,8 +30,8 @@
 #include "armada/core/format.hpp"
 #include "armada/io/hosts.hpp"
 #include "armada/io/record.hpp"
-#include "armada/runtime/hosts_launch.hpp"
-#include "armada/runtime/remote.hpp"
+#include "armada/runtime/launch/hosts_launch.hpp"
+#include "armada/runtime/launch/remote.hpp"
 #include "tools/run_parts.hpp"
 
 namespace armada::tools {
@@ -194,14 +194,14 @@ class HostsRun {
       c.set_round_trip_s(offset->round_trip_s);
       // Only what the measurement can tell apart from zero counts.
       const double beyond = std::fabs(offset->offset_s) - 0.5 * offset->round_trip_s;
-      if (o_.mode == "realtime" && beyond > refuse_above) {
+      if (o_.mode() == "realtime" && beyond > refuse_above) {
         throw BadInput("host " + h.entry->name + ": its clock is " + core::format_number(offset->offset_s * 1e3) +
                        " ms off this one's (± " + core::format_number(0.5e3 * offset->round_trip_s) +
                        " ms), beyond --max-clock-offset " + core::format_number(refuse_above) +
                        " s: in real time emulated delays are stamped by the sender's clock; synchronise the clocks "
                        "(chrony, NTP) or raise --max-clock-offset");
       }
-      if (o_.mode == "realtime" && beyond > 0.1 * refuse_above && !o_.quiet) {
+      if (o_.mode() == "realtime" && beyond > 0.1 * refuse_above && !o_.quiet) {
         std::fprintf(stderr, "armada run: warning: host %s: its clock is %.3g ms off this one's, more than a tenth of "
                      "--max-clock-offset (%.3g s): emulated delays from it are that much off\n",
                      h.entry->name.c_str(), offset->offset_s * 1e3, refuse_above);
@@ -360,7 +360,7 @@ int run_across_hosts(RunOptions o) {
           where += "\n  " + h.entry->name + " (" + h.entry->address + "): " + names;
         }
         std::printf("armada run: %s, %s mode, DDS domain %d across %zu hosts, %zu agents; logs in %s/logs/<host>%s\n",
-                    prepared.scenario.proto.name().c_str(), o.mode.c_str(), lease.domain_id(), hosts.hosts.size(),
+                    prepared.scenario.proto.name().c_str(), o.mode().c_str(), lease.domain_id(), hosts.hosts.size(),
                     prepared.scenario.spec.arms.size(), o.out_dir.c_str(), where.c_str());
         if (o.view) std::printf("armada run: live view at http://127.0.0.1:%d/\n", o.view_port);
         std::fflush(stdout);

@@ -8,8 +8,11 @@
 #include <vector>
 
 #include "armada/io/scenario.hpp"
-#include "armada/runtime/domain_lease.hpp"
-#include "armada/runtime/launcher.hpp"
+#include "armada/runtime/shared/domain_lease.hpp"
+#include "armada/runtime/launch/link_reports.hpp"
+#include "armada/runtime/launch/plan.hpp"
+#include "armada/runtime/launch/process_faults.hpp"
+#include "armada/runtime/launch/supervise.hpp"
 #include "record.pb.h"
 #include "tools/commands.hpp"
 

@@ -20,8 +20,8 @@
 #include "armada/io/record.hpp"
 #include "armada/io/sweep_cluster.hpp"
 #include "armada/io/sweep_plan.hpp"
-#include "armada/runtime/child_process.hpp"
-#include "armada/runtime/process.hpp"
+#include "armada/runtime/launch/child_process.hpp"
+#include "armada/runtime/shared/process.hpp"
 #include "tools/commands.hpp"
 #include "tools/sweep_runs.hpp"
 

@@ -31,9 +31,9 @@
 #include "armada/io/hosts.hpp"
 #include "armada/io/record.hpp"
 #include "armada/io/sweep_cluster.hpp"
-#include "armada/runtime/child_process.hpp"
-#include "armada/runtime/process.hpp"
-#include "armada/runtime/remote.hpp"
+#include "armada/runtime/launch/child_process.hpp"
+#include "armada/runtime/shared/process.hpp"
+#include "armada/runtime/launch/remote.hpp"
 #include "tools/sweep_runs.hpp"
 
 namespace armada::tools {

@@ -10,9 +10,9 @@
 #include <spdlog/spdlog.h>
 
 #include "armada/io/scenario.hpp"
-#include "armada/runtime/process.hpp"
-#include "armada/runtime/tcp_listen.hpp"
-#include "armada/runtime/watcher.hpp"
+#include "armada/runtime/shared/process.hpp"
+#include "armada/runtime/observe/tcp_listen.hpp"
+#include "armada/runtime/observe/watcher.hpp"
 #include "view_page.hpp"  // kViewPage: view/web/index.html, embedded by the build
 
 // Last: it includes <resolv.h>, whose `_res` macro would rewrite Eigen's parameters of that name.
@@ -31,7 +31,7 @@ constexpr std::chrono::milliseconds kPollPeriod{20};
 int run_view(const runtime::CommonOptions& common, const std::string& bind, int port, dds::ShutdownSignal& shutdown) {
   const io::LoadedScenario scenario = io::load_scenario(common.scenario_path, {.check_reachability = false});
   if (const std::optional<std::string> problem = runtime::tcp_listen_problem(bind, port)) throw BadInput(*problem);
-  runtime::Watcher viewer(scenario.spec, scenario.proto.name(), common.domain_id);
+  runtime::Watcher viewer(scenario.spec, scenario.proto.name(), common.domain_id());
   httplib::Server server;
   // Without it, Nagle's algorithm and the browser's delayed ACK hold each kept-alive answer for
   // about 40 ms, which caps the page at about 20 updates a second.
@@ -57,7 +57,7 @@ int run_view(const runtime::CommonOptions& common, const std::string& bind, int 
     return kExitBadInput;
   }
   std::thread http([&] { server.listen_after_bind(); });
-  spdlog::info("live view of {} on domain {}: http://{}:{}/", scenario.proto.name(), common.domain_id, bind, bound);
+  spdlog::info("live view of {} on domain {}: http://{}:{}/", scenario.proto.name(), common.domain_id(), bind, bound);
   std::printf("armada view: http://%s:%d/\n", bind.c_str(), bound);
   std::fflush(stdout);
   while (!shutdown.requested()) {
@@ -81,24 +81,17 @@ int main(int argc, char** argv) {
       {.program = "armada view",
        .about = "armada view: a live view of a run in the browser; subscribes only, so it never slows the run.",
        .log_name = [] { return std::string("view"); },
-       .in_the_loop = false},  // an observer: never above the loop
+       .in_the_loop = false,  // an observer: never above the loop
+       .keeps_up_in_lockstep = false,
+       // It waits for no one and reads the watch topics of either mode alike: --mode and
+       // --start-timeout are refused, not silently ignored.
+       .role = armada::runtime::options::kView},
       [&](CLI::App& app) {
         app.add_option("--port", port, "TCP port of the page (0: any free one, printed)")
             ->capture_default_str()
             ->check(armada::runtime::number_in(0, 65535));
         app.add_option("--bind", bind, "Address to serve on; keep the default unless others must see the page")
             ->capture_default_str();
-        // Options every process shares that mean nothing to an observer which waits for no one and
-        // reads the watch topics of either mode alike: refused, not silently ignored.
-        for (const char* name : {"--mode", "--start-timeout"}) app.get_option(name)->group("");  // not in --help
-        app.parse_complete_callback([&app] {
-          for (const char* name : {"--mode", "--start-timeout"}) {
-            if (app.get_option(name)->count() > 0) {
-              throw CLI::ValidationError(name, "does nothing for armada view (it follows a run of either mode and "
-                                               "waits for no process)");
-            }
-          }
-        });
       },
       [&](const armada::runtime::CommonOptions& common, armada::dds::ShutdownSignal& shutdown) {
         return armada::run_view(common, bind, port, shutdown);
