@@ -69,7 +69,7 @@ target_include_directories(armada_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR}/proto
 target_link_libraries(armada_proto PUBLIC protobuf::libprotobuf)
 
 add_library(armada_io STATIC io/src/scenario.cpp io/src/record.cpp io/src/generate.cpp io/src/mcap.cpp
-            io/src/telemetry.cpp io/src/report.cpp io/src/hosts.cpp io/src/plant_journal.cpp)
+            io/src/telemetry.cpp io/src/telemetry_messages.cpp io/src/report.cpp io/src/hosts.cpp io/src/plant_journal.cpp)
 # The table of scenario parameters (sweep axes, command-line overrides) and armada sweep's plan.
 target_sources(armada_io PRIVATE io/src/parameters.cpp io/src/sweep_plan.cpp io/src/sweep_cluster.cpp)
 target_include_directories(armada_io PUBLIC io/include)
@@ -85,7 +85,7 @@ add_library(armada_runtime STATIC
   runtime/src/shared/adapters.cpp runtime/src/shared/status.cpp runtime/src/shared/topic_owner.cpp
   runtime/src/shared/node.cpp runtime/src/shared/checks.cpp runtime/src/shared/options.cpp
   runtime/src/shared/process.cpp runtime/src/shared/domain_lease.cpp runtime/src/shared/rejections.cpp
-  runtime/src/shared/realtime.cpp runtime/src/shared/plant_presence.cpp
+  runtime/src/shared/realtime.cpp runtime/src/shared/plant_presence.cpp runtime/src/shared/plant_life.cpp
   runtime/src/plant/plant_driver.cpp runtime/src/plant/scenario_check.cpp
   runtime/src/agent/agent_step.cpp runtime/src/agent/agent_node.cpp
   runtime/src/launch/plan.cpp runtime/src/launch/supervise.cpp runtime/src/launch/process_faults.cpp

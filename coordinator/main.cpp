@@ -12,10 +12,11 @@
 #include <spdlog/spdlog.h>
 
 #include "armada/io/scenario.hpp"
-#include "armada/runtime/shared/adapters.hpp"
-#include "armada/runtime/shared/process.hpp"
-#include "armada/runtime/shared/node.hpp"
+#include "armada/runtime/observe/watcher.hpp"
 #include "armada/runtime/plant/scenario_check.hpp"
+#include "armada/runtime/shared/node.hpp"
+#include "armada/runtime/shared/plant_life.hpp"
+#include "armada/runtime/shared/process.hpp"
 #include "armada/runtime/shared/topic_owner.hpp"
 
 namespace armada {
@@ -27,12 +28,6 @@ using runtime::SteadyClock;
 // A plant heard of once and then silent this long is gone (its heartbeat comes every 200 ms and
 // counts as lost after 1.5 s; the agents give a lost plant 5 s to come back, so do we).
 constexpr std::chrono::seconds kPlantGoneAfter{5};
-
-struct Watch {
-  std::unique_ptr<dds::Topic<armada_wire_ArmWatch>> topic;
-  std::unique_ptr<dds::Reader<armada_wire_ArmWatch>> reader;
-  std::unique_ptr<runtime::TopicOwner> owner;  // the arm's agent
-};
 
 struct RevisionProgress {
   std::optional<double> within_since_s;  // start of the current stretch within tolerance
@@ -48,15 +43,8 @@ class Coordinator {
         shutdown_(shutdown),
         node_(common.domain_id(), armada_wire_ROLE_COORDINATOR, 0, shutdown),
         formation_writer_(node_.participant, node_.formation_topic, runtime::owner_qos(armada_wire_ROLE_COORDINATOR, 0)),
+        watcher_(spec_, scenario.proto.name(), common.domain_id(), node_),
         latest_(spec_.arms.size()) {
-    for (const core::ArmSpec& arm : spec_.arms) {
-      Watch w;
-      w.topic = std::make_unique<dds::Topic<armada_wire_ArmWatch>>(
-          node_.participant, armada_wire_ArmWatch_desc, runtime::watch_topic(arm.id), runtime::watch_qos());
-      w.reader = std::make_unique<dds::Reader<armada_wire_ArmWatch>>(node_.participant, *w.topic, runtime::watch_qos());
-      w.owner = std::make_unique<runtime::TopicOwner>(armada_wire_ROLE_AGENT, arm.id);
-      watches_.push_back(std::move(w));
-    }
     progress_.resize(spec_.formations.size());
     const std::uint64_t digest = core::formation_digest(spec_);  // the plant checks it against its own
     node_.status.set_digests(&digest, 1, runtime::kFormationDigestSlot);
@@ -98,7 +86,7 @@ class Coordinator {
     const core::FormationRevision& revision = spec_.revision_at(t);
     Eigen::VectorXd p(2 * spec_.arm_count());
     for (std::size_t i = 0; i < latest_.size(); ++i) {
-      p.segment<2>(2 * static_cast<Eigen::Index>(i)) = core::Vec2(latest_[i]->p_world_m[0], latest_[i]->p_world_m[1]);
+      p.segment<2>(2 * static_cast<Eigen::Index>(i)) = latest_[i]->p;
     }
     const double err = core::Formation(spec_.arm_count(), revision.edges).distance_errors(p).cwiseAbs().maxCoeff();
     RevisionProgress& pr = progress_[revision.revision - 1];
@@ -121,57 +109,41 @@ class Coordinator {
   // Settle times it logs are therefore resolved to about 100 ms of wall time; the plant's
   // summary has them to the step.
   int watch() {
-    const auto no_plant_limit = std::chrono::duration<double>(common_.start_timeout_s());
-    const auto started = SteadyClock::now();
-    bool plant_seen = false;
-    auto plant_last_seen = started;
+    runtime::PlantLife plant({.appear_within = std::chrono::duration<double>(common_.start_timeout_s()),
+                              .gone_after = kPlantGoneAfter},
+                             SteadyClock::now());
+    const runtime::WatcherHooks hooks{.on_watch = [this](const armada_wire_ArmWatch& w) { take(w); },
+                                      .on_formation = {}};
     while (!shutdown_.requested()) {
       (void)node_.waitset.wait(DDS_MSECS(100));
-      for (std::size_t i = 0; i < watches_.size(); ++i) {
-        Watch& watch = watches_[i];
-        (void)watch.reader->take_with([&](const armada_wire_ArmWatch& w, const dds_sample_info_t& info) {
-          if (!watch.owner->wrote(watch.reader->handle(), info)) return;  // an observer's view: dropped, not counted
-          if (w.arm_id != spec_.arms[i].id || !runtime::all_finite(w.p_world_m, 2)) return;
-          if (latest_[i] && w.step < latest_[i]->step) return;
-          armada_wire_EePosition e{};  // the position only: the sample's sequence is not kept
-          e.arm_id = w.arm_id;
-          e.step = w.step;
-          e.p_world_m[0] = w.p_world_m[0];
-          e.p_world_m[1] = w.p_world_m[1];
-          e.stamp_ns = w.stamp_ns;
-          latest_[i] = e;
-        });
-      }
-      const bool all = std::all_of(latest_.begin(), latest_.end(), [](const auto& l) { return l.has_value(); });
-      if (all) {
-        const std::uint64_t step = latest_.front()->step;
-        const bool same = std::all_of(latest_.begin(), latest_.end(), [step](const auto& l) { return l->step == step; });
-        if (same && (step > last_step_ || !evaluated_any_)) {
-          evaluate(step);
-          last_step_ = step;
-          evaluated_any_ = true;
-        }
-      }
-      node_.board.poll();
-      node_.status.heartbeat();
-      if (const runtime::PeerStatus* plant = node_.board.plant()) {
-        plant_seen = true;
-        plant_last_seen = SteadyClock::now();
-        if (plant->status.state == armada_wire_STATE_DONE) return kExitOk;
-        if (plant->status.state == armada_wire_STATE_FAILED) {
-          spdlog::error("the plant failed: {}", plant->status.text);
-          return kExitRuntime;
-        }
-      } else if (!plant_seen && SteadyClock::now() - started > no_plant_limit) {
-        spdlog::error("no plant appeared within {} s", common_.start_timeout_s());
-        return kExitRuntime;
-      } else if (plant_seen && SteadyClock::now() - plant_last_seen > kPlantGoneAfter) {
-        // It ended without a word (killed, or failed before it could say so): the run is over.
-        spdlog::error("the plant has been silent for {} s: the run is over", kPlantGoneAfter.count());
-        return kExitRuntime;
+      watcher_.poll(hooks);
+      evaluate_if_complete();
+      node_.pump_status();
+      if (plant.update(SteadyClock::now(), node_.board.plant()) != runtime::PlantLife::End::kNone) {
+        if (!plant.why().empty()) spdlog::error("{}", plant.why());
+        return plant.exit_code();
       }
     }
     return kExitOk;
+  }
+
+  // A checked watch sample (runtime::Watcher): the position only, the newest step of each arm.
+  void take(const armada_wire_ArmWatch& w) {
+    const auto i = static_cast<std::size_t>(spec_.index_of_id(w.arm_id));
+    if (latest_[i] && w.step < latest_[i]->step) return;
+    latest_[i] = Position{.step = w.step, .p = core::Vec2(w.p_world_m[0], w.p_world_m[1])};
+  }
+
+  // Once every arm has reported the same step, newer than the last evaluated.
+  void evaluate_if_complete() {
+    if (!std::all_of(latest_.begin(), latest_.end(), [](const auto& l) { return l.has_value(); })) return;
+    const std::uint64_t step = latest_.front()->step;
+    const bool same = std::all_of(latest_.begin(), latest_.end(), [step](const auto& l) { return l->step == step; });
+    if (same && (step > last_step_ || !evaluated_any_)) {
+      evaluate(step);
+      last_step_ = step;
+      evaluated_any_ = true;
+    }
   }
 
   void report() const {
@@ -192,8 +164,12 @@ class Coordinator {
   dds::ShutdownSignal& shutdown_;
   runtime::Node node_;
   dds::Writer<armada_wire_Formation> formation_writer_;
-  std::vector<Watch> watches_;
-  std::vector<std::optional<armada_wire_EePosition>> latest_;  // per arm, in scenario order
+  runtime::Watcher watcher_;
+  struct Position {
+    std::uint64_t step = 0;
+    core::Vec2 p = core::Vec2::Zero();
+  };
+  std::vector<std::optional<Position>> latest_;  // per arm, in scenario order
   std::vector<RevisionProgress> progress_;
   std::uint64_t last_step_ = 0;
   bool evaluated_any_ = false;

@@ -14,6 +14,7 @@ packages=(
   procps iproute2 openssl curl
   openssh-client openssh-server     # armada run --hosts (ssh, tar over it); its tests' sshd per namespace
   python3
+  universal-ctags                   # deploy/long-functions.py: where each function starts and ends (a test holds the limit)
   python3-matplotlib python3-numpy  # armada report's figures (/usr/bin/python3)
   chromium                          # the live view's browser test
   rt-tests                          # cyclictest: the benchmark's scheduling anchor (deploy/bench.py)

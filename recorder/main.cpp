@@ -19,12 +19,13 @@
 
 #include "armada/io/scenario.hpp"
 #include "armada/io/telemetry.hpp"
+#include "armada/io/telemetry_messages.hpp"
+#include "armada/runtime/observe/watcher.hpp"
 #include "armada/runtime/shared/adapters.hpp"
+#include "armada/runtime/shared/node.hpp"
+#include "armada/runtime/shared/plant_life.hpp"
 #include "armada/runtime/shared/process.hpp"
-#include "armada/runtime/shared/status.hpp"
 #include "armada/runtime/shared/topic_owner.hpp"
-#include "armada/runtime/shared/formation_book.hpp"
-#include "armada/runtime/shared/qos.hpp"
 
 namespace armada {
 namespace {
@@ -65,21 +66,21 @@ Subscription<T> subscribe(const dds::Participant& p, const dds_topic_descriptor_
 class Recorder {
  public:
   Recorder(const runtime::CommonOptions& common, const io::LoadedScenario& scenario, const std::string& out,
-           bool continue_record)
+           bool continue_record, dds::ShutdownSignal& shutdown)
       : spec_(scenario.spec),
         record_(out, spec_, "run", continue_record),
         scheduled_(io::scheduled_events(spec_)),
-        participant_(common.domain_id()),
-        formation_topic_(participant_, armada_wire_Formation_desc, runtime::kFormationTopic, runtime::formation_qos()),
-        status_topic_(participant_, armada_wire_Status_desc, runtime::kStatusTopic, runtime::status_writer_qos()),
-        formation_reader_(participant_, formation_topic_, runtime::formation_reader_qos()),
-        status_reader_(participant_, status_topic_, runtime::status_reader_qos()),
-        status_(participant_, status_topic_, runtime::make_identity(armada_wire_ROLE_RECORDER, 0)) {
+        node_(common.domain_id(), armada_wire_ROLE_RECORDER, 0, shutdown),
+        watcher_(spec_, scenario.proto.name(), common.domain_id(), node_),
+        status_reader_(node_.participant, node_.status_topic, runtime::status_reader_qos()),
+        plant_({.appear_within = std::chrono::duration<double>(common.start_timeout_s()), .gone_after = std::nullopt},
+               SteadyClock::now()) {
     const runtime::Mode mode = common.mode();
     for (const core::ArmSpec& arm : spec_.arms) {
       Arm a;
       a.id = arm.id;
       const dds::Qos per_step = runtime::per_step_qos(mode), per_step_reader = runtime::per_step_reader_qos(mode);
+      const dds::Participant& participant_ = node_.participant;
       a.state = subscribe<armada_wire_JointState>(participant_, armada_wire_JointState_desc, runtime::state_topic(arm.id),
                                                   per_step, per_step_reader, armada_wire_ROLE_PLANT, 0);
       a.command = subscribe<armada_wire_TorqueCommand>(participant_, armada_wire_TorqueCommand_desc,
@@ -87,12 +88,9 @@ class Recorder {
                                                        armada_wire_ROLE_AGENT, arm.id);
       a.ee = subscribe<armada_wire_EePosition>(participant_, armada_wire_EePosition_desc, runtime::ee_topic(arm.id),
                                                per_step, per_step_reader, armada_wire_ROLE_AGENT, arm.id);
-      a.watch = subscribe<armada_wire_ArmWatch>(participant_, armada_wire_ArmWatch_desc, runtime::watch_topic(arm.id),
-                                                runtime::watch_qos(), runtime::watch_qos(), armada_wire_ROLE_AGENT,
-                                                arm.id);
       arms_.push_back(std::move(a));
     }
-    (void)status_.publish(armada_wire_STATE_STARTING, 0, 0, "waiting for every writer");
+    (void)node_.status.publish(armada_wire_STATE_STARTING, 0, 0, "waiting for every writer");
     if (const io::McapContinued& c = record_.continued(); c.continued) {
       // Each channel runs forward in log time: the continued record's go on from where it ended.
       const double last_t_s = static_cast<double>(c.last_log_time_ns) * 1e-9;
@@ -104,34 +102,34 @@ class Recorder {
   }
 
   // Records until the plant is done (or shutdown); returns the exit code.
-  int run(dds::ShutdownSignal& shutdown, double start_timeout_s) {
-    const auto started = SteadyClock::now();
+  int run(dds::ShutdownSignal& shutdown) {
     std::optional<SteadyClock::time_point> plant_done;
     while (!shutdown.requested()) {
       poll();
       if (!ready_ && hears_every_writer()) {
         ready_ = true;
-        (void)status_.publish(armada_wire_STATE_READY, 0, 0, "recording");
+        (void)node_.status.publish(armada_wire_STATE_READY, 0, 0, "recording");
         if (gap_from_t_s_) mark_gap();
       }
-      status_.heartbeat();
-      if (plant_finished_ && !plant_done) plant_done = SteadyClock::now();
-      if (plant_done && SteadyClock::now() - *plant_done > kDrain) break;
-      if (!plant_seen_ && SteadyClock::now() - started > std::chrono::duration<double>(start_timeout_s)) {
-        spdlog::error("no plant on this domain within {} s: nothing to record (nothing written)", start_timeout_s);
+      node_.pump_status();
+      const runtime::PlantLife::End end = plant_.update(SteadyClock::now(), node_.board.plant());
+      if (end == runtime::PlantLife::End::kNeverAppeared) {
+        spdlog::error("{}: nothing to record (nothing written)", plant_.why());
         record_.abandon();  // an earlier record at this path stays as it was
         return kExitRuntime;
       }
-      std::this_thread::sleep_for(kPollPeriod);
+      if (end != runtime::PlantLife::End::kNone && !plant_done) plant_done = SteadyClock::now();
+      if (plant_done && SteadyClock::now() - *plant_done > kDrain) break;
+      (void)node_.waitset.wait(DDS_MSECS(kPollPeriod.count()));
     }
     poll();
     // A record says how its run ended: with the plant's DONE it takes its final name; otherwise
     // (stopped by a signal, the plant failed or vanished) a last event says so, and it keeps the
     // .partial name, as the run's trajectory does.
-    const bool whole = plant_finished_ && !plant_failed_;
+    const bool whole = plant_.end() == runtime::PlantLife::End::kDone;
     if (!whole) {
       const std::string why =
-          plant_failed_ ? "the plant FAILED: the run did not finish; this record ends there"
+          plant_.end() == runtime::PlantLife::End::kFailed ? "the plant FAILED: the run did not finish; this record ends there"
                         : "recorder stopped" +
                               (shutdown.signal_number() > 0 ? " by signal " + std::to_string(shutdown.signal_number()) : "") +
                               " before the plant's end: the run did not finish; this record is cut short";
@@ -144,8 +142,8 @@ class Recorder {
       spdlog::warn("{}", why);
     }
     record_.finish(whole);
-    (void)status_.publish(armada_wire_STATE_DONE, 0, 0, "wrote " + std::to_string(record_.message_count()) + " messages");
-    spdlog::info("wrote {} messages ({} rejected samples){}", record_.message_count(), rejected_,
+    (void)node_.status.publish(armada_wire_STATE_DONE, 0, 0, "wrote " + std::to_string(record_.message_count()) + " messages");
+    spdlog::info("wrote {} messages ({} rejected samples){}", record_.message_count(), rejected_ + watcher_.rejected(),
                  whole ? "" : " into the .partial record");
     return kExitOk;
   }
@@ -156,7 +154,6 @@ class Recorder {
     Subscription<armada_wire_JointState> state;
     Subscription<armada_wire_TorqueCommand> command;
     Subscription<armada_wire_EePosition> ee;
-    Subscription<armada_wire_ArmWatch> watch;
   };
 
   // Every arm's joint-state, command and position writer is matched (the plant waits for this
@@ -172,74 +169,26 @@ class Recorder {
     for (Arm& a : arms_) {
       (void)a.state.reader->take_with([&](const armada_wire_JointState& s, const dds_sample_info_t& info) {
         if (!a.state.from_owner(info) || runtime::check(s, a.id) != nullptr) return (void)++rejected_;
-        tm::JointState m;
-        m.set_arm_id(s.arm_id);
-        m.set_step(s.step);
-        m.set_t_s(s.t_s);
-        m.set_q1_rad(s.q_rad[0]);
-        m.set_q2_rad(s.q_rad[1]);
-        m.set_q1_dot_rad_s(s.q_dot_rad_s[0]);
-        m.set_q2_dot_rad_s(s.q_dot_rad_s[1]);
-        m.set_stamp_ns(s.stamp_ns);
-        record_.write(m);
+        record_.write(io::joint_state_message(s.arm_id, s.step, s.t_s, runtime::from_wire(s), s.stamp_ns));
         plant_t_s_ = std::max(plant_t_s_, s.t_s);
       });
       (void)a.command.reader->take_with([&](const armada_wire_TorqueCommand& c, const dds_sample_info_t& info) {
         if (!a.command.from_owner(info) || runtime::check(c, a.id) != nullptr) return (void)++rejected_;
-        tm::TorqueCommand m;
-        m.set_arm_id(c.arm_id);
-        m.set_step(c.step);
-        m.set_t_s(spec_.time_of_step(static_cast<std::int64_t>(c.step)));
-        m.set_tau1_nm(c.tau_nm[0]);
-        m.set_tau2_nm(c.tau_nm[1]);
-        m.set_formation_revision(c.formation_revision);
-        m.set_stamp_ns(c.stamp_ns);
-        record_.write(m);
+        record_.write(io::command_message(c.arm_id, c.step, time_of(c.step), runtime::torque_from_wire(c),
+                                          c.formation_revision, c.stamp_ns));
       });
       (void)a.ee.reader->take_with([&](const armada_wire_EePosition& p, const dds_sample_info_t& info) {
         if (!a.ee.from_owner(info) || runtime::check(p, a.id) != nullptr) return (void)++rejected_;
-        tm::EePosition m;
-        m.set_arm_id(p.arm_id);
-        m.set_step(p.step);
-        m.set_t_s(spec_.time_of_step(static_cast<std::int64_t>(p.step)));
-        m.set_x_m(p.p_world_m[0]);
-        m.set_y_m(p.p_world_m[1]);
-        m.set_stamp_ns(p.stamp_ns);
-        record_.write(m);
-      });
-      // Link health from the watch samples (best effort: a lost sample only delays an event).
-      (void)a.watch.reader->take_with([&](const armada_wire_ArmWatch& w, const dds_sample_info_t& info) {
-        if (!a.watch.from_owner(info) || runtime::check(w, a.id) != nullptr) return (void)++rejected_;
-        core::NeighbourAges ages;
-        for (std::uint32_t i = 0; i < w.neighbours._length; ++i) {
-          ages.emplace_back(w.neighbours._buffer[i].arm_id, w.neighbours._buffer[i].steps_behind);
-        }
-        std::vector<tm::Event> changes;
-        links_.observe(w.arm_id, static_cast<std::int64_t>(w.step), ages, changes);
-        for (tm::Event& e : changes) {
-          e.set_stamp_ns(w.stamp_ns);
-          write_in_order(e, events_t_s_);
-        }
+        record_.write(io::position_message(p.arm_id, p.step, time_of(p.step), runtime::position_from_wire(p), p.stamp_ns));
       });
     }
-    (void)formation_reader_.take_with([&](const armada_wire_Formation& f, const dds_sample_info_t& info) {
-      if (!formation_owner_.wrote(formation_reader_.handle(), info)) return (void)++rejected_;
-      const runtime::WireRevision r = runtime::from_wire(f);
-      if (runtime::revision_problem(r) || !revisions_seen_.insert(r.revision).second) return;
-      tm::Formation m;
-      m.set_revision(r.revision);
-      m.set_t_effective_s(r.t_effective_s);
-      for (const runtime::WireEdge& e : r.edges) {
-        tm::FormationEdge* edge = m.add_edges();
-        edge->set_tail(e.tail);
-        edge->set_head(e.head);
-        edge->set_distance_m(e.distance_m);
-      }
-      m.set_t_s(plant_t_s_);
-      m.set_stamp_ns(f.stamp_ns);
-      record_.write(m);
+    watcher_.poll({.on_watch = [this](const armada_wire_ArmWatch& w) { take_watch(w); },
+                   .on_formation = [this](const armada_wire_Formation& f) { take_formation(f); }});
+    (void)status_reader_.take_with([&](const armada_wire_Status& s) {
+      io::StatusLog::Written written = statuses_.take(runtime::heard_status(s, time_of(s.step)));
+      if (written.status) write_in_order(*written.status, status_t_s_);
+      for (tm::Event& e : written.events) write_in_order(e, events_t_s_);
     });
-    (void)status_reader_.take_with([&](const armada_wire_Status& s) { take_status(s); });
     while (next_event_ < scheduled_.size() && scheduled_[next_event_].t_s() <= plant_t_s_) {
       tm::Event e = scheduled_[next_event_++];
       e.set_stamp_ns(wall_ns());
@@ -247,52 +196,27 @@ class Recorder {
     }
   }
 
-  // A status is recorded when it says something new (heartbeats repeat the last one).
-  void take_status(const armada_wire_Status& s) {
-    const std::string role = runtime::role_label(s.role);
-    const std::string text(s.text, strnlen(s.text, sizeof s.text));
-    const auto key = std::make_tuple(s.role, s.arm_id, s.nonce);
-    const auto said = std::make_tuple(s.state, text);
-    if (const auto it = last_status_.find(key); it != last_status_.end() && it->second == said) return;
-    last_status_[key] = said;
-    if (s.role == armada_wire_ROLE_PLANT) {
-      plant_seen_ = true;
-      if (s.state == armada_wire_STATE_DONE || s.state == armada_wire_STATE_FAILED) plant_finished_ = true;
-      if (s.state == armada_wire_STATE_FAILED) plant_failed_ = true;
+  [[nodiscard]] double time_of(std::uint64_t step) const { return spec_.time_of_step(static_cast<std::int64_t>(step)); }
+
+  // Link health from the watch samples (best effort: a lost sample only delays an event).
+  void take_watch(const armada_wire_ArmWatch& w) {
+    core::NeighbourAges ages;
+    for (std::uint32_t i = 0; i < w.neighbours._length; ++i) {
+      ages.emplace_back(w.neighbours._buffer[i].arm_id, w.neighbours._buffer[i].steps_behind);
     }
-    const double t = spec_.time_of_step(static_cast<std::int64_t>(s.step));
-    tm::Status m;
-    m.set_role(role);
-    m.set_arm_id(s.arm_id);
-    m.set_state(runtime::state_name(s.state));
-    m.set_step(s.step);
-    m.set_formation_revision(s.formation_revision);
-    m.set_text(text);
-    m.set_pid(s.pid);
-    m.set_host(std::string(s.host, strnlen(s.host, sizeof s.host)));
-    m.set_t_s(t);
-    m.set_stamp_ns(s.stamp_ns);
-    write_in_order(m, status_t_s_);
-    tm::Event e;
-    e.set_t_s(t);
-    e.set_kind("process");
-    e.set_subject(runtime::role_name(s.role, s.arm_id));
-    e.set_text(runtime::role_name(s.role, s.arm_id) + " " + runtime::state_name(s.state) + (text.empty() ? "" : ": " + text));
-    e.set_stamp_ns(s.stamp_ns);
-    // Another process for the same role: the earlier one ended (a death and a start again under
-    // --respawn, a scheduled restart, or a plant resumed from its checkpoint).
-    const std::string host(s.host, strnlen(s.host, sizeof s.host));
-    const auto process = std::make_pair(s.pid, host);
-    auto& seen = processes_[{s.role, s.arm_id}];
-    if (seen && *seen != process) {
-      tm::Event again = e;
-      again.set_kind("restart");
-      again.set_text(runtime::role_name(s.role, s.arm_id) + " started again as pid " + std::to_string(s.pid) +
-                     " on " + host + ": pid " + std::to_string(seen->first) + " on " + seen->second + " ended");
-      write_in_order(again, events_t_s_);
+    std::vector<tm::Event> changes;
+    links_.observe(w.arm_id, static_cast<std::int64_t>(w.step), ages, changes);
+    for (tm::Event& e : changes) {
+      e.set_stamp_ns(w.stamp_ns);
+      write_in_order(e, events_t_s_);
     }
-    seen = process;
-    write_in_order(e, events_t_s_);
+  }
+
+  // Each revision once, as the processes accept it.
+  void take_formation(const armada_wire_Formation& f) {
+    const runtime::WireRevision r = runtime::from_wire(f);
+    if (runtime::revision_problem(r) || !revisions_seen_.insert(r.revision).second) return;
+    record_.write(io::formation_message(r.revision, r.t_effective_s, r.edges, plant_t_s_, f.stamp_ns));
   }
 
   // A continued record: what was not recorded (the dead recorder's buffer, and while none ran)
@@ -326,27 +250,19 @@ class Recorder {
   io::TelemetryRecord record_;
   std::vector<tm::Event> scheduled_;
   std::size_t next_event_ = 0;
-  bool plant_failed_ = false;
-  dds::Participant participant_;
-  dds::Topic<armada_wire_Formation> formation_topic_;
-  dds::Topic<armada_wire_Status> status_topic_;
-  dds::Reader<armada_wire_Formation> formation_reader_;
-  runtime::TopicOwner formation_owner_{armada_wire_ROLE_COORDINATOR, 0};
-  dds::Reader<armada_wire_Status> status_reader_;
-  runtime::StatusPublisher status_;
+  runtime::Node node_;
+  runtime::Watcher watcher_;  // the watch samples and the formation
+  dds::Reader<armada_wire_Status> status_reader_;  // every status, to record (the node's board keeps the latest)
+  runtime::PlantLife plant_;
   bool ready_ = false;
   std::vector<Arm> arms_;
   std::set<std::uint32_t> revisions_seen_;
   io::LinkEvents links_{spec_};
-  std::map<std::tuple<std::uint32_t, std::uint32_t, std::uint64_t>, std::tuple<std::uint32_t, std::string>> last_status_;
+  io::StatusLog statuses_;
   double plant_t_s_ = 0.0;
   double status_t_s_ = 0.0;  // the latest log time of each channel write_in_order keeps forward
   double events_t_s_ = 0.0;
   std::optional<double> gap_from_t_s_;  // a continued record's end, until its gap is marked
-  // The process each role was last heard from, (pid, host), to see it replaced.
-  std::map<std::pair<std::uint32_t, std::uint32_t>, std::optional<std::pair<std::int32_t, std::string>>> processes_;
-  bool plant_seen_ = false;
-  bool plant_finished_ = false;
   std::uint64_t rejected_ = 0;
 };
 
@@ -374,7 +290,7 @@ int main(int argc, char** argv) {
         const armada::io::LoadedScenario scenario =
             armada::io::load_scenario(common.scenario_path, {.check_reachability = false});
         armada::io::check_record_destination(out, common.scenario_path);
-        armada::Recorder recorder(common, scenario, out, continue_record);
-        return recorder.run(shutdown, common.start_timeout_s());
+        armada::Recorder recorder(common, scenario, out, continue_record, shutdown);
+        return recorder.run(shutdown);
       });
 }

@@ -17,6 +17,7 @@
 
 #include "armada/core/analysis.hpp"
 #include "armada/core/format.hpp"
+#include "armada/io/limits.hpp"
 #include "armada/io/parameters.hpp"
 
 namespace armada::io {
@@ -100,9 +101,6 @@ constexpr double kMaxMassKg = 1e6, kMaxLengthM = 1e3, kMaxInertiaKgM2 = 1e9, kMa
 constexpr double kMaxCoordinateM = 1e6, kMaxAngleRad = 1e3, kMaxRateRadS = 1e3;
 // Above a tenth of the shortest desired distance "converged" would say little of the shape.
 constexpr double kMaxToleranceShare = 0.1;
-// Waits and timeouts in seconds: 1e6 s (11.6 days) is longer than any run may be; beyond it a
-// time only overflows the clocks' nanoseconds.
-constexpr double kMaxWaitS = 1e6;
 
 void check_link(const core::LinkParams& link, const std::string& what, const std::string& origin) {
   if (!(link.mass_kg > 0.0 && link.mass_kg <= kMaxMassKg)) {

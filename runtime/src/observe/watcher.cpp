@@ -4,39 +4,66 @@
 
 namespace armada::runtime {
 
+struct Watcher::Own {
+  explicit Own(int domain_id)
+      : participant(domain_id),
+        formation_topic(participant, armada_wire_Formation_desc, kFormationTopic, formation_qos()),
+        status_topic(participant, armada_wire_Status_desc, kStatusTopic, status_writer_qos()),
+        board(participant, status_topic) {}
+
+  dds::Participant participant;
+  dds::Topic<armada_wire_Formation> formation_topic;
+  dds::Topic<armada_wire_Status> status_topic;
+  StatusBoard board;
+};
+
 Watcher::Watcher(const core::SystemSpec& spec, const std::string& scenario_name, int domain_id)
-    : state_(spec, scenario_name, domain_id),
-      participant_(domain_id),
-      formation_topic_(participant_, armada_wire_Formation_desc, kFormationTopic, formation_qos()),
-      status_topic_(participant_, armada_wire_Status_desc, kStatusTopic, status_writer_qos()),
-      formation_reader_(participant_, formation_topic_, formation_reader_qos()),
-      board_(participant_, status_topic_) {
+    : state_(spec, scenario_name, domain_id), own_(std::make_unique<Own>(domain_id)) {
+  board_ = &own_->board;
+  polls_board_ = true;
+  subscribe(spec, own_->participant, own_->formation_topic);
+}
+
+Watcher::Watcher(const core::SystemSpec& spec, const std::string& scenario_name, int domain_id, Node& node)
+    : state_(spec, scenario_name, domain_id) {
+  board_ = &node.board;
+  subscribe(spec, node.participant, node.formation_topic);
+}
+
+Watcher::~Watcher() = default;
+
+void Watcher::subscribe(const core::SystemSpec& spec, const dds::Participant& participant,
+                        const dds::Topic<armada_wire_Formation>& formation_topic) {
+  formation_reader_ = std::make_unique<dds::Reader<armada_wire_Formation>>(participant, formation_topic,
+                                                                           formation_reader_qos());
   for (const core::ArmSpec& arm : spec.arms) {
     Watch w;
     w.id = arm.id;
-    w.topic = std::make_unique<dds::Topic<armada_wire_ArmWatch>>(participant_, armada_wire_ArmWatch_desc,
+    w.topic = std::make_unique<dds::Topic<armada_wire_ArmWatch>>(participant, armada_wire_ArmWatch_desc,
                                                                  watch_topic(arm.id), watch_qos());
-    w.reader = std::make_unique<dds::Reader<armada_wire_ArmWatch>>(participant_, *w.topic, watch_qos());
+    w.reader = std::make_unique<dds::Reader<armada_wire_ArmWatch>>(participant, *w.topic, watch_qos());
     w.owner = std::make_unique<TopicOwner>(armada_wire_ROLE_AGENT, arm.id);
     watches_.push_back(std::move(w));
   }
 }
 
-void Watcher::poll() {
+void Watcher::poll(const WatcherHooks& hooks) {
   const std::int64_t now = steady_now_ns();
-  board_.poll();
+  if (polls_board_) board_->poll();
   std::lock_guard lock(mutex_);
   for (Watch& w : watches_) {
     (void)w.reader->take_with([&](const armada_wire_ArmWatch& sample, const dds_sample_info_t& info) {
-      if (w.owner->wrote(w.reader->handle(), info) && check(sample, w.id) == nullptr) state_.take_watch(sample, now);
-      else ++rejected_;
+      if (!w.owner->wrote(w.reader->handle(), info) || check(sample, w.id) != nullptr) return (void)++rejected_;
+      state_.take_watch(sample, now);
+      if (hooks.on_watch) hooks.on_watch(sample);
     });
   }
-  (void)formation_reader_.take_with([&](const armada_wire_Formation& f, const dds_sample_info_t& info) {
-    if (formation_owner_.wrote(formation_reader_.handle(), info)) state_.take_revision(from_wire(f));
-    else ++rejected_;
+  (void)formation_reader_->take_with([&](const armada_wire_Formation& f, const dds_sample_info_t& info) {
+    if (!formation_owner_.wrote(formation_reader_->handle(), info)) return (void)++rejected_;
+    state_.take_revision(from_wire(f));
+    if (hooks.on_formation) hooks.on_formation(f);
   });
-  state_.take_processes(board_.present(), SteadyClock::now());
+  state_.take_processes(board_->present(), SteadyClock::now());
 }
 
 std::string Watcher::state_json() {

@@ -1,5 +1,9 @@
 #include "armada/runtime/shared/adapters.hpp"
 
+#include <cstring>
+
+#include "armada/runtime/shared/peers.hpp"
+
 #include <cmath>
 
 #include "armada/runtime/shared/rejections.hpp"
@@ -103,6 +107,22 @@ void incident_edges(const WireRevision& revision, std::uint32_t self, std::vecto
     if (e.tail == self) out.push_back({e.head, e.distance_m});
     if (e.head == self) out.push_back({e.tail, e.distance_m});
   }
+}
+
+io::HeardStatus heard_status(const armada_wire_Status& s, double t_s) {
+  return io::HeardStatus{.role = s.role,
+                         .arm_id = s.arm_id,
+                         .nonce = s.nonce,
+                         .role_label = role_label(s.role),
+                         .process = role_name(s.role, s.arm_id),
+                         .state = state_name(s.state),
+                         .step = s.step,
+                         .formation_revision = s.formation_revision,
+                         .text = std::string(s.text, strnlen(s.text, sizeof s.text)),
+                         .pid = s.pid,
+                         .host = std::string(s.host, strnlen(s.host, sizeof s.host)),
+                         .t_s = t_s,
+                         .stamp_ns = s.stamp_ns};
 }
 
 }  // namespace armada::runtime

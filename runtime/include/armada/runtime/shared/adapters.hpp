@@ -12,6 +12,7 @@
 
 #include "armada/core/agent_core.hpp"
 #include "armada.h"
+#include "armada/io/telemetry_messages.hpp"
 #include "armada/runtime/shared/formation_book.hpp"
 
 namespace armada::runtime {
@@ -43,6 +44,9 @@ namespace armada::runtime {
 
 // Another arm's id, a non-finite time, angle or position, or more neighbours than an arm can have.
 [[nodiscard]] const char* check(const armada_wire_ArmWatch& w, std::uint32_t topic_arm_id);
+
+// A status as a record keeps it (io::StatusLog), at the simulated time of its step.
+[[nodiscard]] io::HeardStatus heard_status(const armada_wire_Status& s, double t_s);
 
 // Where a step stands against the newest one taken (−1: none yet).
 enum class StepOrder { kNew, kRepeat, kBackwards };
