@@ -2,7 +2,7 @@
 
 #include <cmath>
 
-#include "armada/core/system.hpp"
+#include "armada/core/arm_spec.hpp"
 
 namespace armada::core {
 

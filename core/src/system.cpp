@@ -18,11 +18,6 @@ int SystemSpec::index_of_id(std::uint32_t id) const {
   return -1;
 }
 
-Vec2 applied_torque(Actuation actuation, const Vec2& tau_commanded) {
-  if (actuation == Actuation::kPassiveActive) return Vec2(0.0, tau_commanded[1]);
-  return tau_commanded;
-}
-
 std::vector<IncidentEdge> incident_edges(const SystemSpec& spec, const FormationRevision& revision,
                                          std::uint32_t id) {
   const int self = spec.index_of_id(id);

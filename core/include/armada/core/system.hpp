@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "armada/core/arm_spec.hpp"
 #include "armada/core/control.hpp"
 #include "armada/core/faults.hpp"
 #include "armada/core/formation.hpp"
@@ -12,15 +13,6 @@
 #include "armada/core/network.hpp"
 
 namespace armada::core {
-
-struct ArmSpec {
-  std::uint32_t id = 0;
-  ArmModel model;
-  Actuation actuation = Actuation::kFullyActuated;
-  Gains gains;
-  bool joint1_encoder = true;
-  ArmState initial;
-};
 
 struct SystemSpec {
   std::vector<ArmSpec> arms;
@@ -48,9 +40,6 @@ struct SystemSpec {
 // (the launcher's FaultSchedule::due kills at t ≥ t_s), ascending: the plant announces its time
 // at once at these steps, not only with its heartbeat.
 [[nodiscard]] std::vector<std::uint64_t> process_fault_steps(const SystemSpec& spec);
-
-// The torque the physical joint receives: a PA arm's passive joint has no actuator.
-[[nodiscard]] Vec2 applied_torque(Actuation actuation, const Vec2& tau_commanded);
 
 // Arm `id`'s edges in a revision, in the revision's edge order (the order the gradient sums in).
 [[nodiscard]] std::vector<IncidentEdge> incident_edges(const SystemSpec& spec, const FormationRevision& revision,
