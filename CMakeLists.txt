@@ -46,6 +46,7 @@ add_library(armada_core STATIC
   core/src/monitor.cpp
   core/src/closed_loop.cpp
   core/src/analysis.cpp
+  core/src/levenberg_marquardt.cpp
   core/src/format.cpp
   core/src/network.cpp
   core/src/agent_core.cpp

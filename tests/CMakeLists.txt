@@ -6,6 +6,7 @@ add_executable(armada_core_tests
   test_integrator.cpp
   test_closed_loop.cpp
   test_analysis.cpp
+  test_levenberg_marquardt.cpp
   test_network.cpp
   test_delay.cpp
   test_faults.cpp
