@@ -43,23 +43,21 @@ void RunMonitor::close_revision() {
   stats_.revisions.push_back(current_);
 }
 
-void RunMonitor::observe(std::int64_t step, double t_s, std::span<const ArmState> states,
-                         std::span<const Vec2> tau_applied, const Eigen::VectorXd& p_world_ee,
-                         const FormationRevision& formation) {
-  const bool new_revision = !have_revision_ || formation.revision != current_.revision;
-  if (new_revision) {
-    // Built once per revision: observe() runs every control step of the plant.
-    graph_.emplace(spec_.arm_count(), formation.edges);
-    close_revision();
-    current_ = RevisionStats{};
-    current_.revision = formation.revision;
-    current_.t_start_s = t_s;
-    have_revision_ = true;
-    all_below_ = false;
-    current_edges_ = formation.edges;
-  }
+bool RunMonitor::start_revision_if_new(double t_s, const FormationRevision& formation) {
+  if (have_revision_ && formation.revision == current_.revision) return false;
+  // Built once per revision: observe() runs every control step of the plant.
+  graph_.emplace(spec_.arm_count(), formation.edges);
+  close_revision();
+  current_ = RevisionStats{};
+  current_.revision = formation.revision;
+  current_.t_start_s = t_s;
+  have_revision_ = true;
+  all_below_ = false;
+  current_edges_ = formation.edges;
+  return true;
+}
 
-  const Eigen::VectorXd errors = graph_->distance_errors(p_world_ee);
+void RunMonitor::track_errors(double t_s, const Eigen::VectorXd& errors, const FormationRevision& formation) {
   const bool below = errors.size() == 0 || errors.cwiseAbs().maxCoeff() < spec_.tolerance_m;
   if (below && !all_below_) current_.settle_time_s = t_s;
   all_below_ = below;
@@ -68,8 +66,10 @@ void RunMonitor::observe(std::int64_t step, double t_s, std::span<const ArmState
   for (std::size_t k = 0; k < formation.edges.size(); ++k) {
     last_distances_[static_cast<Eigen::Index>(k)] += formation.edges[k].distance_m;
   }
+}
 
-  const double potential = graph_->potential(p_world_ee);
+double RunMonitor::track_arms(std::span<const ArmState> states, std::span<const Vec2> tau_applied,
+                              const Eigen::VectorXd& p_world_ee) {
   double kinetic = 0.0;
   kinetic_now_.resize(states.size());
   for (std::size_t i = 0; i < states.size(); ++i) {
@@ -88,10 +88,10 @@ void RunMonitor::observe(std::int64_t step, double t_s, std::span<const ArmState
       a.lemma_deviation_max_rad = std::max(a.lemma_deviation_max_rad.value_or(0.0), deviation);
     }
   }
-  const double lyapunov = common_kp_ ? *common_kp_ * potential + kinetic : 0.0;
+  return kinetic;
+}
 
-  // The verdict's energy: its rise above the running minimum, within a revision.
-  const double energy = energy_kp_ * potential + kinetic;
+void RunMonitor::track_energy(double t_s, double energy, double kinetic, bool new_revision) {
   if (new_revision || !have_previous_) {
     revision_energy_start_ = energy;
     energy_min_ = energy;
@@ -110,7 +110,9 @@ void RunMonitor::observe(std::int64_t step, double t_s, std::span<const ArmState
   stats_.energy_final = energy;
   stats_.energy_min_last = energy_min_;
   stats_.kinetic_final_j = kinetic;
-  // The energy balance of the period that just ended (the physical torque was held over it).
+}
+
+void RunMonitor::track_energy_balance(double t_s, std::span<const ArmState> states, std::span<const Vec2> tau_applied) {
   if (!last_states_.empty()) {
     double imbalance = 0.0;
     for (std::size_t i = 0; i < states.size(); ++i) {
@@ -125,7 +127,9 @@ void RunMonitor::observe(std::int64_t step, double t_s, std::span<const ArmState
   last_states_.assign(states.begin(), states.end());
   last_tau_.assign(tau_applied.begin(), tau_applied.end());
   last_kinetic_ = kinetic_now_;
-  // Divergence and the conserved joint-1 momentum of arms whose joint 1 runs free.
+}
+
+void RunMonitor::track_divergence_and_momentum(double t_s, std::span<const ArmState> states) {
   for (std::size_t i = 0; i < states.size(); ++i) {
     const ArmState& s = states[i];
     const bool finite = s.q.allFinite() && s.q_dot.allFinite();
@@ -145,18 +149,9 @@ void RunMonitor::observe(std::int64_t step, double t_s, std::span<const ArmState
     ArmStats& a = stats_.arms[i];
     a.joint1_momentum_drift = std::max(a.joint1_momentum_drift.value_or(0.0), std::abs(p1 - joint1_momentum_start_[i]));
   }
-  if (step % trend_every_ == 0 || step == spec_.step_count()) {
-    TrendSample sample{.t_s = t_s,
-                       .potential = potential,
-                       .energy = energy,
-                       .kinetic_j = kinetic,
-                       .max_error_m = errors.size() ? errors.cwiseAbs().maxCoeff() : 0.0,
-                       .revision = formation.revision,
-                       .q = {}};
-    for (const ArmState& s : states) sample.q.push_back(s.q);
-    stats_.trend.push_back(std::move(sample));
-  }
+}
 
+void RunMonitor::track_monotonicity(double potential, double lyapunov, bool new_revision) {
   if (!have_previous_) {
     stats_.potential_initial = potential;
     first_lyapunov_ = lyapunov;
@@ -171,6 +166,36 @@ void RunMonitor::observe(std::int64_t step, double t_s, std::span<const ArmState
       if (du > kMonotoneRelativeSlack * first_lyapunov_) stats_.lyapunov_monotone = false;
     }
   }
+}
+
+void RunMonitor::observe(std::int64_t step, double t_s, std::span<const ArmState> states,
+                         std::span<const Vec2> tau_applied, const Eigen::VectorXd& p_world_ee,
+                         const FormationRevision& formation) {
+  const bool new_revision = start_revision_if_new(t_s, formation);
+  const Eigen::VectorXd errors = graph_->distance_errors(p_world_ee);
+  track_errors(t_s, errors, formation);
+  const double potential = graph_->potential(p_world_ee);
+  const double kinetic = track_arms(states, tau_applied, p_world_ee);
+  const double lyapunov = common_kp_ ? *common_kp_ * potential + kinetic : 0.0;
+  // The verdict's energy: its rise above the running minimum, within a revision.
+  const double energy = energy_kp_ * potential + kinetic;
+  track_energy(t_s, energy, kinetic, new_revision);
+  // The energy balance of the period that just ended (the physical torque was held over it).
+  track_energy_balance(t_s, states, tau_applied);
+  // Divergence and the conserved joint-1 momentum of arms whose joint 1 runs free.
+  track_divergence_and_momentum(t_s, states);
+  if (step % trend_every_ == 0 || step == spec_.step_count()) {
+    TrendSample sample{.t_s = t_s,
+                       .potential = potential,
+                       .energy = energy,
+                       .kinetic_j = kinetic,
+                       .max_error_m = errors.size() ? errors.cwiseAbs().maxCoeff() : 0.0,
+                       .revision = formation.revision,
+                       .q = {}};
+    for (const ArmState& s : states) sample.q.push_back(s.q);
+    stats_.trend.push_back(std::move(sample));
+  }
+  track_monotonicity(potential, lyapunov, new_revision);
   have_previous_ = true;
   last_potential_ = potential;
   last_lyapunov_ = lyapunov;

@@ -120,6 +120,16 @@ class RunMonitor {
 
  private:
   void close_revision();
+  // The parts of observe(), in its order. A new revision closes the one before it: true then.
+  bool start_revision_if_new(double t_s, const FormationRevision& formation);
+  void track_errors(double t_s, const Eigen::VectorXd& errors, const FormationRevision& formation);
+  // Each arm's joint range, lemma deviation and final values; the kinetic energy, summed [J].
+  double track_arms(std::span<const ArmState> states, std::span<const Vec2> tau_applied,
+                    const Eigen::VectorXd& p_world_ee);
+  void track_energy(double t_s, double energy, double kinetic, bool new_revision);
+  void track_energy_balance(double t_s, std::span<const ArmState> states, std::span<const Vec2> tau_applied);
+  void track_divergence_and_momentum(double t_s, std::span<const ArmState> states);
+  void track_monotonicity(double potential, double lyapunov, bool new_revision);
 
   const SystemSpec& spec_;
   std::vector<std::optional<PaLemmaCurve>> lemma_curves_;
