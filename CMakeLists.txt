@@ -69,8 +69,9 @@ protobuf_generate(TARGET armada_proto IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}/id
 target_include_directories(armada_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR}/proto ${CMAKE_CURRENT_BINARY_DIR}/proto/idl)
 target_link_libraries(armada_proto PUBLIC protobuf::libprotobuf)
 
-add_library(armada_io STATIC io/src/scenario.cpp io/src/record.cpp io/src/generate.cpp io/src/mcap.cpp
-            io/src/telemetry.cpp io/src/report.cpp io/src/hosts.cpp io/src/plant_journal.cpp)
+add_library(armada_io STATIC io/src/scenario.cpp io/src/files.cpp io/src/summary.cpp io/src/trajectory_csv.cpp
+            io/src/analysis_report.cpp io/src/generate.cpp io/src/mcap.cpp io/src/telemetry.cpp io/src/report.cpp
+            io/src/hosts.cpp io/src/plant_journal.cpp)
 # The table of scenario parameters (sweep axes, command-line overrides) and armada sweep's plan.
 target_sources(armada_io PRIVATE io/src/parameters.cpp io/src/sweep_plan.cpp io/src/sweep_cluster.cpp)
 target_include_directories(armada_io PUBLIC io/include)

@@ -17,6 +17,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "armada/io/files.hpp"
 #include "armada/runtime/adapters.hpp"
 #include "armada/runtime/node.hpp"
 #include "armada/runtime/options.hpp"

@@ -17,7 +17,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include "armada/io/record.hpp"
+#include "armada/io/files.hpp"
+#include "armada/io/summary.hpp"
 #include "armada/runtime/launcher.hpp"
 #include "armada/runtime/options.hpp"
 #include "armada/runtime/process.hpp"

@@ -11,6 +11,7 @@
 #include "armada/core/closed_loop.hpp"
 #include "armada/io/exit_codes.hpp"
 #include "armada/io/scenario.hpp"
+#include "armada/io/trajectory_csv.hpp"
 #include "armada/runtime/plant_driver.hpp"
 
 namespace armada::runtime {

@@ -14,10 +14,11 @@
 #include <zlib.h>
 
 #include "armada/core/formation.hpp"
+#include "armada/io/analysis_report.hpp"
 #include "armada/io/exit_codes.hpp"
 #include "armada/io/mcap.hpp"
-#include "armada/io/record.hpp"
 #include "armada/io/report.hpp"
+#include "armada/io/trajectory_csv.hpp"
 #include "telemetry.pb.h"
 
 namespace armada::io {

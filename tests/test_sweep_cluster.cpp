@@ -13,7 +13,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include "armada/io/record.hpp"
+#include "armada/io/files.hpp"
 #include "armada/io/sweep_cluster.hpp"
 
 namespace armada::io {

@@ -14,8 +14,9 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "armada/io/files.hpp"
 #include "armada/io/parameters.hpp"
-#include "armada/io/record.hpp"
+#include "armada/io/summary.hpp"
 #include "armada/io/sweep_plan.hpp"
 
 namespace armada::io {

@@ -16,11 +16,14 @@
 #include <unistd.h>
 
 #include "armada/core/closed_loop.hpp"
+#include "armada/io/analysis_report.hpp"
+#include "armada/io/files.hpp"
 #include "armada/io/generate.hpp"
 #include "armada/io/parameters.hpp"
-#include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
+#include "armada/io/summary.hpp"
 #include "armada/io/telemetry.hpp"
+#include "armada/io/trajectory_csv.hpp"
 #include "armada/runtime/child_process.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/remote.hpp"

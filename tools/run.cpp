@@ -31,8 +31,9 @@
 
 #include "armada/dds/dds.hpp"
 #include "armada/core/closed_loop.hpp"
-#include "armada/io/record.hpp"
+#include "armada/io/files.hpp"
 #include "armada/io/scenario.hpp"
+#include "armada/io/summary.hpp"
 #include "armada/runtime/launcher.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/realtime.hpp"

@@ -28,8 +28,8 @@
 #include <unistd.h>
 
 #include "armada/core/format.hpp"
+#include "armada/io/files.hpp"
 #include "armada/io/hosts.hpp"
-#include "armada/io/record.hpp"
 #include "armada/runtime/hosts_launch.hpp"
 #include "armada/runtime/remote.hpp"
 #include "tools/run_parts.hpp"

@@ -17,7 +17,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include "armada/io/record.hpp"
+#include "armada/io/files.hpp"
+#include "armada/io/summary.hpp"
 #include "armada/io/sweep_cluster.hpp"
 #include "armada/io/sweep_plan.hpp"
 #include "armada/runtime/child_process.hpp"

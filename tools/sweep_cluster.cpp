@@ -28,8 +28,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "armada/io/files.hpp"
 #include "armada/io/hosts.hpp"
-#include "armada/io/record.hpp"
 #include "armada/io/sweep_cluster.hpp"
 #include "armada/runtime/child_process.hpp"
 #include "armada/runtime/process.hpp"

@@ -15,7 +15,7 @@
 
 #include "armada/core/arm.hpp"
 #include "armada/core/format.hpp"
-#include "armada/io/record.hpp"
+#include "armada/io/files.hpp"
 #include "armada/io/scenario.hpp"
 #include "armada/io/telemetry.hpp"
 
@@ -212,26 +212,29 @@ bool is_sweep_directory(const std::string& dir) {
   return std::filesystem::exists(dir + "/results.json") && !std::filesystem::exists(dir + "/summary.json");
 }
 
-std::string prepare_run_report(const std::string& run_dir, const std::string& out_dir) {
+namespace {
+
+// Refuses a directory without a run's summary.json, saying what it holds instead.
+void check_run_directory(const std::string& run_dir) {
   if (!std::filesystem::is_directory(run_dir)) throw ReportError(run_dir + ": not a directory");
-  if (!std::filesystem::exists(run_dir + "/summary.json")) {
-    // A sweep writes results.json when its last run ends: an interrupted one has runs/ only.
-    if (std::filesystem::is_directory(run_dir + "/runs")) {
-      throw ReportError(run_dir + ": a sweep without results.json (interrupted?): run the same armada sweep again "
-                        "to finish it, or report one of its runs, " + run_dir + "/runs/NNNN");
-    }
-    // A run that did not finish (stopped, killed, failed) leaves its trajectory as .partial and
-    // no summary: an output directory, of an interrupted run.
-    if (std::filesystem::exists(run_dir + "/trajectory.csv.partial")) {
-      throw ReportError(run_dir + ": a run that did not finish (trajectory.csv.partial, no summary.json): it was "
-                        "stopped or failed before its end; see its logs/, and run it again to report it");
-    }
-    throw ReportError(run_dir + ": neither a run's summary.json nor a sweep's results.json: give the --out "
-                      "directory of armada sim, run or sweep");
+  if (std::filesystem::exists(run_dir + "/summary.json")) return;
+  // A sweep writes results.json when its last run ends: an interrupted one has runs/ only.
+  if (std::filesystem::is_directory(run_dir + "/runs")) {
+    throw ReportError(run_dir + ": a sweep without results.json (interrupted?): run the same armada sweep again "
+                      "to finish it, or report one of its runs, " + run_dir + "/runs/NNNN");
   }
-  const json summary = parse_json(run_dir + "/summary.json");
-  if (!summary.is_object() || !summary.contains("arms")) throw ReportError(run_dir + "/summary.json: not a run's summary");
-  const std::string scenario_path = run_dir + "/scenario.txtpb";
+  // A run that did not finish (stopped, killed, failed) leaves its trajectory as .partial and
+  // no summary: an output directory, of an interrupted run.
+  if (std::filesystem::exists(run_dir + "/trajectory.csv.partial")) {
+    throw ReportError(run_dir + ": a run that did not finish (trajectory.csv.partial, no summary.json): it was "
+                      "stopped or failed before its end; see its logs/, and run it again to report it");
+  }
+  throw ReportError(run_dir + ": neither a run's summary.json nor a sweep's results.json: give the --out "
+                    "directory of armada sim, run or sweep");
+}
+
+// The run's scenario.txtpb, refused when it is missing or of another scenario than the summary.
+LoadedScenario load_run_scenario(const std::string& run_dir, const std::string& scenario_path, const json& summary) {
   if (!std::filesystem::exists(scenario_path)) {
     throw ReportError(scenario_path + ": missing (runs made before armada report existed lack it: run again)");
   }
@@ -243,28 +246,17 @@ std::string prepare_run_report(const std::string& run_dir, const std::string& ou
   } catch (const ScenarioError& e) {
     throw ReportError(e.what());
   }
-  const core::SystemSpec& spec = scenario.spec;
   // (A scenario without a name is named by its path in the summary: nothing to compare.)
   if (!scenario.proto.name().empty() && summary.contains("scenario") && summary["scenario"].is_string() &&
       summary["scenario"] != scenario.proto.name()) {
     throw ReportError(run_dir + "/summary.json is of scenario " + summary["scenario"].get<std::string>() + ", " +
                       scenario_path + " is " + scenario.proto.name() + ": files of different runs");
   }
-  const Trajectory trajectory = read_trajectory(run_dir + "/trajectory.csv", spec);
-  ensure_directory(out_dir);
-  write_series(out_dir + "/series.csv", spec, trajectory);
+  return scenario;
+}
 
-  json data;
-  data["kind"] = "run";
-  data["scenario"] = summary.value("scenario", scenario.proto.name());
-  data["source"] = summary.value("source", "sim");
-  data["run_dir"] = std::filesystem::absolute(run_dir).lexically_normal().string();
-  data["trajectory_csv"] = std::filesystem::absolute(run_dir + "/trajectory.csv").lexically_normal().string();
-  data["series_csv"] = std::filesystem::absolute(out_dir + "/series.csv").lexically_normal().string();
-  data["summary"] = summary;
-  data["scenario_text"] = read_file(scenario_path);
-  data["control_period_s"] = spec.control_period_s;
-  data["tolerance_m"] = spec.tolerance_m;
+// Per arm: base, link lengths, and a PA arm's reachable curve.
+json arms_json(const core::SystemSpec& spec) {
   json arms = json::array();
   for (const core::ArmSpec& a : spec.arms) {
     json arm;
@@ -286,7 +278,11 @@ std::string prepare_run_report(const std::string& run_dir, const std::string& ou
     arm["reachable_curve_m"] = curve;
     arms.push_back(arm);
   }
-  data["arms"] = arms;
+  return arms;
+}
+
+// Per formation revision: its start, edges, and from the summary whether and when it settled.
+json revisions_json(const core::SystemSpec& spec, const json& summary) {
   json revisions = json::array();
   for (const core::FormationRevision& r : spec.formations) {
     json revision;
@@ -308,9 +304,12 @@ std::string prepare_run_report(const std::string& run_dir, const std::string& ou
     revision["edges"] = edges;
     revisions.push_back(revision);
   }
-  data["revisions"] = revisions;
-  // The desired shape drawn where the arms ended: the last row's revision, realised nearest to
-  // the final end-effector positions.
+  return revisions;
+}
+
+// The desired shape drawn where the arms ended: the last row's revision, realised nearest to
+// the final end-effector positions.
+void add_desired_final(json& data, const core::SystemSpec& spec, const Trajectory& trajectory) {
   // A run that diverged ends in NaN rows: its shape is drawn where the arms last were.
   std::size_t last_row = trajectory.states.size() - 1;
   while (last_row > 0 && !ee_positions(spec, trajectory.states[last_row]).allFinite()) --last_row;
@@ -321,12 +320,20 @@ std::string prepare_run_report(const std::string& run_dir, const std::string& ou
   for (int i = 0; i < spec.arm_count(); ++i) desired_points.push_back(point(desired.segment<2>(2 * i)));
   data["desired_final_m"] = desired_points;
   data["desired_revision"] = last.revision;
+}
+
+// The scenario's scheduled events, then the processes' (kills, restarts) from the summary.
+json events_json(const core::SystemSpec& spec, const json& summary) {
   json events = json::array();
   for (const armada::telemetry::Event& e : scheduled_events(spec)) events.push_back({{"t_s", e.t_s()}, {"label", e.text()}});
   for (const json& p : summary.value("process_events", json::array())) {
     events.push_back({{"t_s", p.value("t_s", 0.0)}, {"label", p.value("process", "") + " " + p.value("event", "")}});
   }
-  data["events"] = events;
+  return events;
+}
+
+// The links' counts and delays, or none when every link was ideal (nothing to plot).
+json links_json(const json& summary) {
   json links = json::array();
   for (const json& l : summary.value("links", json::array())) {
     const auto count = [&](const char* key) {
@@ -342,11 +349,41 @@ std::string prepare_run_report(const std::string& run_dir, const std::string& ou
                      {"delay_p99_s", l.value("delay_p99_s", 0.0)},
                      {"delay_max_s", l.value("delay_max_s", 0.0)}});
   }
-  // Ideal links (nothing dropped, nothing delayed) have nothing to plot.
   const bool impaired = std::any_of(links.begin(), links.end(), [](const json& l) {
     return l["dropped"].get<double>() > 0 || l["delay_max_s"].get<double>() > 0;
   });
-  data["links"] = impaired ? links : json::array();
+  return impaired ? links : json::array();
+}
+
+}  // namespace
+
+std::string prepare_run_report(const std::string& run_dir, const std::string& out_dir) {
+  check_run_directory(run_dir);
+  const json summary = parse_json(run_dir + "/summary.json");
+  if (!summary.is_object() || !summary.contains("arms")) throw ReportError(run_dir + "/summary.json: not a run's summary");
+  const std::string scenario_path = run_dir + "/scenario.txtpb";
+  const LoadedScenario scenario = load_run_scenario(run_dir, scenario_path, summary);
+  const core::SystemSpec& spec = scenario.spec;
+  const Trajectory trajectory = read_trajectory(run_dir + "/trajectory.csv", spec);
+  ensure_directory(out_dir);
+  write_series(out_dir + "/series.csv", spec, trajectory);
+
+  json data;
+  data["kind"] = "run";
+  data["scenario"] = summary.value("scenario", scenario.proto.name());
+  data["source"] = summary.value("source", "sim");
+  data["run_dir"] = std::filesystem::absolute(run_dir).lexically_normal().string();
+  data["trajectory_csv"] = std::filesystem::absolute(run_dir + "/trajectory.csv").lexically_normal().string();
+  data["series_csv"] = std::filesystem::absolute(out_dir + "/series.csv").lexically_normal().string();
+  data["summary"] = summary;
+  data["scenario_text"] = read_file(scenario_path);
+  data["control_period_s"] = spec.control_period_s;
+  data["tolerance_m"] = spec.tolerance_m;
+  data["arms"] = arms_json(spec);
+  data["revisions"] = revisions_json(spec, summary);
+  add_desired_final(data, spec, trajectory);
+  data["events"] = events_json(spec, summary);
+  data["links"] = links_json(summary);
   const std::string path = out_dir + "/report-data.json";
   write_text_file(path, data.dump(1) + "\n");
   return path;

@@ -15,7 +15,8 @@
 
 #include "armada/core/format.hpp"
 #include "armada/io/exit_codes.hpp"
-#include "armada/io/record.hpp"
+#include "armada/io/files.hpp"
+#include "armada/io/summary.hpp"
 
 namespace armada::io {
 

@@ -9,7 +9,8 @@
 #include <spdlog/spdlog.h>
 
 #include "armada/io/exit_codes.hpp"
-#include "armada/io/record.hpp"
+#include "armada/io/files.hpp"
+#include "armada/io/summary.hpp"
 #include "armada/runtime/adapters.hpp"
 #include "armada/runtime/options.hpp"
 #include "armada/runtime/process.hpp"

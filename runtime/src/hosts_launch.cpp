@@ -8,7 +8,7 @@
 
 #include <unistd.h>
 
-#include "armada/io/record.hpp"
+#include "armada/io/files.hpp"
 
 namespace armada::runtime {
 

@@ -14,7 +14,7 @@
 
 #include "armada/core/format.hpp"
 #include "armada/dds/dds.hpp"
-#include "armada/io/record.hpp"
+#include "armada/io/files.hpp"
 #include "armada/runtime/process.hpp"
 #include "armada/runtime/realtime.hpp"
 #include "armada/runtime/remote.hpp"

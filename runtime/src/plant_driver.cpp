@@ -13,6 +13,7 @@
 #include "armada/core/digest.hpp"
 #include "armada/dds/dds.hpp"
 #include "armada/io/exit_codes.hpp"
+#include "armada/io/files.hpp"
 #include "armada/runtime/process.hpp"
 
 #include <google/protobuf/io/coded_stream.h>

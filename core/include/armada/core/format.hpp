@@ -11,5 +11,7 @@ namespace armada::core {
 // The shortest text that reads back as the same double: "5e-07" (to_string: "0.000000"),
 // "0.1", "20". Numbers passed on a child's command line and written for plots.
 [[nodiscard]] std::string format_exact(double value);
+// `digits` significant digits, as printf's %.*g prints them: the terminal reports' numbers.
+[[nodiscard]] std::string format_significant(double value, int digits);
 
 }  // namespace armada::core
