@@ -17,12 +17,13 @@
 
 #include <spdlog/spdlog.h>
 
+#include "armada/io/files.hpp"
+#include "armada/runtime/plant/plant_driver.hpp"
+#include "armada/runtime/plant/scenario_check.hpp"
 #include "armada/runtime/shared/adapters.hpp"
 #include "armada/runtime/shared/node.hpp"
 #include "armada/runtime/shared/options.hpp"
-#include "armada/runtime/plant/plant_driver.hpp"
 #include "armada/runtime/shared/process.hpp"
-#include "armada/runtime/plant/scenario_check.hpp"
 #include "armada/runtime/shared/topic_owner.hpp"
 
 namespace armada {

@@ -6,6 +6,7 @@ add_executable(armada_core_tests
   test_integrator.cpp
   test_closed_loop.cpp
   test_analysis.cpp
+  test_levenberg_marquardt.cpp
   test_network.cpp
   test_delay.cpp
   test_faults.cpp
@@ -20,6 +21,8 @@ add_executable(armada_io_tests test_scenario.cpp test_cli.cpp test_records.cpp t
 target_sources(armada_io_tests PRIVATE test_sweep_plan.cpp)
 # What armada sweep --slurm and --hosts decide (io/sweep_cluster.hpp), without Slurm or parallel.
 target_sources(armada_io_tests PRIVATE test_sweep_cluster.cpp)
+# The tree's layout as the docs state it (runtime/README.md, docs/architecture.md).
+target_sources(armada_io_tests PRIVATE test_layout.cpp)
 target_link_libraries(armada_io_tests PRIVATE armada_io GTest::gtest_main ZLIB::ZLIB)
 target_compile_options(armada_io_tests PRIVATE ${ARMADA_WARNINGS})
 target_compile_definitions(armada_io_tests PRIVATE
@@ -27,6 +30,10 @@ target_compile_definitions(armada_io_tests PRIVATE
   ARMADA_BINARY="$<TARGET_FILE:armada>")
 add_dependencies(armada_io_tests armada)
 gtest_discover_tests(armada_io_tests DISCOVERY_TIMEOUT 30)
+# No function in core, io, runtime or dds over 100 code lines (deploy/long-functions.py).
+add_test(NAME Layout.NoFunctionOverAHundredLines
+         COMMAND python3 ${PROJECT_SOURCE_DIR}/deploy/long-functions.py --limit 100 core io runtime dds
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 
 # Tests that start armada's processes: they find the binaries next to `armada`.
 function(armada_process_tests target source)

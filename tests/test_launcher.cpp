@@ -19,7 +19,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include "armada/io/record.hpp"
+#include "armada/io/files.hpp"
+#include "armada/io/summary.hpp"
 #include "armada/runtime/launch/link_reports.hpp"
 #include "armada/runtime/launch/plan.hpp"
 #include "armada/runtime/launch/process_faults.hpp"

@@ -16,14 +16,17 @@
 #include <unistd.h>
 
 #include "armada/core/closed_loop.hpp"
+#include "armada/io/analysis_report.hpp"
+#include "armada/io/files.hpp"
 #include "armada/io/generate.hpp"
 #include "armada/io/parameters.hpp"
-#include "armada/io/record.hpp"
 #include "armada/io/scenario.hpp"
+#include "armada/io/summary.hpp"
 #include "armada/io/telemetry.hpp"
+#include "armada/io/trajectory_csv.hpp"
 #include "armada/runtime/launch/child_process.hpp"
-#include "armada/runtime/shared/process.hpp"
 #include "armada/runtime/launch/remote.hpp"
+#include "armada/runtime/shared/process.hpp"
 #include "tools/commands.hpp"
 #include "tools/run_parts.hpp"
 

@@ -4,7 +4,7 @@
 
 #include <google/protobuf/util/json_util.h>
 
-#include "armada/io/record.hpp"
+#include "armada/io/files.hpp"
 
 namespace armada::runtime {
 

@@ -10,6 +10,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "armada/core/format.hpp"
+#include "armada/io/files.hpp"
 #include "armada/runtime/launch/remote.hpp"
 #include "armada/runtime/shared/process.hpp"
 
