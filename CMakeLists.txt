@@ -88,12 +88,12 @@ add_library(armada_runtime STATIC
   runtime/src/shared/node.cpp runtime/src/shared/checks.cpp runtime/src/shared/options.cpp
   runtime/src/shared/process.cpp runtime/src/shared/domain_lease.cpp runtime/src/shared/rejections.cpp
   runtime/src/shared/realtime.cpp runtime/src/shared/plant_presence.cpp runtime/src/shared/plant_life.cpp
-  runtime/src/plant/plant_driver.cpp runtime/src/plant/scenario_check.cpp
-  runtime/src/agent/agent_step.cpp runtime/src/agent/agent_node.cpp
+  runtime/src/plant/plant_driver.cpp runtime/src/plant/plant_process.cpp runtime/src/plant/scenario_check.cpp
+  runtime/src/agent/agent_step.cpp runtime/src/agent/agent_node.cpp runtime/src/agent/agent_process.cpp
   runtime/src/launch/plan.cpp runtime/src/launch/supervise.cpp runtime/src/launch/process_faults.cpp
   runtime/src/launch/link_reports.cpp runtime/src/launch/child_process.cpp runtime/src/launch/remote.cpp
   runtime/src/launch/hosts_launch.cpp
-  runtime/src/observe/watcher.cpp runtime/src/observe/view_state.cpp runtime/src/observe/tcp_listen.cpp)
+  runtime/src/observe/watcher.cpp runtime/src/observe/recorder.cpp runtime/src/observe/view_state.cpp runtime/src/observe/tcp_listen.cpp)
 target_include_directories(armada_runtime PUBLIC runtime/include)
 target_link_libraries(armada_runtime PUBLIC armada_io armada_dds CLI11::CLI11 spdlog::spdlog
                       PRIVATE nlohmann_json::nlohmann_json)

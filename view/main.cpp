@@ -13,6 +13,7 @@
 #include "armada/runtime/shared/process.hpp"
 #include "armada/runtime/observe/tcp_listen.hpp"
 #include "armada/runtime/observe/watcher.hpp"
+#include "armada/runtime/shared/plant_life.hpp"
 #include "view_page.hpp"  // kViewPage: view/web/index.html, embedded by the build
 
 // Last: it includes <resolv.h>, whose `_res` macro would rewrite Eigen's parameters of that name.
@@ -60,8 +61,15 @@ int run_view(const runtime::CommonOptions& common, const std::string& bind, int 
   spdlog::info("live view of {} on domain {}: http://{}:{}/", scenario.proto.name(), common.domain_id(), bind, bound);
   std::printf("armada view: http://%s:%d/\n", bind.c_str(), bound);
   std::fflush(stdout);
+  // The view waits for no plant and outlives it: the run's end is said, and its last state served.
+  runtime::PlantLife plant({.appear_within = std::nullopt, .gone_after = std::nullopt}, runtime::SteadyClock::now());
   while (!shutdown.requested()) {
     viewer.poll();
+    if (plant.end() == runtime::PlantLife::End::kNone &&
+        plant.update(runtime::SteadyClock::now(), viewer.plant()) != runtime::PlantLife::End::kNone) {
+      spdlog::info("the run ended ({}); serving its last state until stopped",
+                   plant.why().empty() ? "the plant is done" : plant.why());
+    }
     std::this_thread::sleep_for(kPollPeriod);
   }
   server.stop();

@@ -175,16 +175,13 @@ bool AgentHousekeeping::begins_running(bool answered_any) {
 AgentHousekeeping::Verdict AgentHousekeeping::update(SteadyClock::time_point now, const Peers& peers,
                                                      std::int64_t last_progress_ns) {
   Verdict v;
+  // The plant's DONE or FAILED ends the agent (runtime::PlantLife, as every process of the run).
+  if (life_.update(now, peers.plant) != PlantLife::End::kNone) {
+    if (!life_.why().empty()) log_.error("{}", life_.why());
+    v.exit_code = life_.exit_code();
+    return v;
+  }
   if (const PeerStatus* plant = peers.plant) {
-    if (plant->status.state == armada_wire_STATE_DONE) {
-      v.exit_code = kExitOk;
-      return v;
-    }
-    if (plant->status.state == armada_wire_STATE_FAILED) {
-      log_.error("the plant failed: {}", plant->status.text);
-      v.exit_code = kExitRuntime;
-      return v;
-    }
     if (!plant_nonce_) plant_nonce_ = plant->status.nonce;
     if (*plant_nonce_ != plant->status.nonce) {
       log_.error("a new plant (pid {} on {}) started on this domain; this agent belongs to the previous run: "

@@ -26,6 +26,7 @@
 #include "armada/core/system.hpp"
 #include "armada/runtime/agent/agent_step.hpp"
 #include "armada/runtime/shared/options.hpp"
+#include "armada/runtime/shared/plant_life.hpp"
 #include "armada/runtime/shared/plant_presence.hpp"
 #include "armada/runtime/shared/rejections.hpp"
 #include "armada/runtime/shared/status.hpp"
@@ -182,6 +183,8 @@ class AgentHousekeeping {
   bool running_ = false;
   std::optional<std::uint64_t> plant_nonce_;  // the plant of this run, from its first heartbeat
   PlantPresence presence_;
+  // Its end only: the agent's start is the plant's gate, and a lost plant presence_'s to judge.
+  PlantLife life_{{.appear_within = std::nullopt, .gone_after = std::nullopt}, SteadyClock::now()};
 };
 
 // Where the stats of arm `id` go: `pattern` with its {id} replaced by the id.
