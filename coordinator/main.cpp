@@ -41,7 +41,7 @@ class Coordinator {
       : common_(common),
         spec_(scenario.spec),
         shutdown_(shutdown),
-        node_(common.domain_id(), armada_wire_ROLE_COORDINATOR, 0, shutdown),
+        node_(common, armada_wire_ROLE_COORDINATOR, 0, shutdown),
         formation_writer_(node_.participant, node_.formation_topic, runtime::owner_qos(armada_wire_ROLE_COORDINATOR, 0)),
         watcher_(spec_, scenario.proto.name(), common.domain_id(), node_),
         latest_(spec_.arms.size()) {

@@ -135,7 +135,7 @@ TEST(Scheduling, CycloneRunsItsThreadsAtThePriorityTheOverlayGives) {
   EXPECT_GT(participant.handle(), 0);
 }
 
-// Restores CYCLONEDDS_URI and the config overlay, and removes the profile, however the test ends.
+// Restores CYCLONEDDS_URI and removes the profile, however the test ends.
 class ProfileInCycloneddsUri {
  public:
   explicit ProfileInCycloneddsUri(const std::string& path) : path_(path) {
@@ -144,7 +144,6 @@ class ProfileInCycloneddsUri {
     ::setenv("CYCLONEDDS_URI", ("file://" + path_).c_str(), 1);
   }
   ~ProfileInCycloneddsUri() {
-    dds::set_config_overlay("");
     if (saved_) {
       ::setenv("CYCLONEDDS_URI", saved_->c_str(), 1);
     } else {
@@ -166,15 +165,15 @@ TEST(Scheduling, TheOverlayAddsToAProfileGivenInCycloneddsUri) {
   // dds_create_domain is given, so such a process could not start at SCHED_FIFO until the value
   // itself went in. The overlay here asks for default scheduling: it needs no privilege.
   const ProfileInCycloneddsUri profile(::testing::TempDir() + "armada-overlay-profile.xml");
-  dds::set_config_overlay(
+  const std::string overlay =
       "<CycloneDDS xmlns=\"https://cdds.io/config\"><Domain id=\"any\"><Threads><Thread Name=\"tev\"><Scheduling>"
-      "<Class>default</Class></Scheduling></Thread></Threads></Domain></CycloneDDS>");
-  const std::optional<std::string> config = dds::default_config();
+      "<Class>default</Class></Scheduling></Thread></Threads></Domain></CycloneDDS>";
+  const std::optional<std::string> config = dds::default_config(overlay);
   ASSERT_TRUE(config.has_value());
   EXPECT_EQ(config->find("${"), std::string::npos) << *config;
   EXPECT_EQ(config->rfind("file://", 0), 0u) << *config;
   const DomainLease lease(1 + static_cast<int>(::getpid() % 200));
-  dds::Participant participant(lease.domain_id());  // throws, naming dds_create_domain, if refused
+  dds::Participant participant(lease.domain_id(), config);  // throws, naming dds_create_domain, if refused
   EXPECT_GT(participant.handle(), 0);
 }
 

@@ -32,7 +32,7 @@ constexpr std::chrono::milliseconds kPollPeriod{20};
 int run_view(const runtime::CommonOptions& common, const std::string& bind, int port, dds::ShutdownSignal& shutdown) {
   const io::LoadedScenario scenario = io::load_scenario(common.scenario_path, {.check_reachability = false});
   if (const std::optional<std::string> problem = runtime::tcp_listen_problem(bind, port)) throw BadInput(*problem);
-  runtime::Watcher viewer(scenario.spec, scenario.proto.name(), common.domain_id());
+  runtime::Watcher viewer(scenario.spec, scenario.proto.name(), common.domain_id(), dds::default_config(common.dds_overlay));
   httplib::Server server;
   // Without it, Nagle's algorithm and the browser's delayed ACK hold each kept-alive answer for
   // about 40 ms, which caps the page at about 20 updates a second.

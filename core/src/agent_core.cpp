@@ -79,64 +79,9 @@ Vec2 AgentCore::command(std::int64_t step, std::span<const IncidentEdge> edges, 
   return (degraded ? *degraded_ : controller_).torque(state.q, state.q_dot, terms_);
 }
 
-namespace {
-// What is still in an inbox at the end was due after the run: sent and not lost, but never
-// delivered within it.
-template <typename Payload>
-LinkStats at_end(LinkStats stats, const Inbox<Payload>& inbox) {
-  stats.in_flight_at_end = inbox.in_flight();
-  stats.delivered -= std::min<std::uint64_t>(stats.delivered, stats.in_flight_at_end);
-  return stats;
-}
-}  // namespace
-
 std::vector<LinkStats> AgentCore::link_stats() const {
-  std::vector<LinkStats> out{at_end(state_channel_.stats(), state_inbox_)};
-  for (const auto& [id, link] : neighbours_) out.push_back(at_end(link.channel.stats(), link.inbox));
-  return out;
-}
-
-CommandInbox::CommandInbox(const std::vector<ArmSpec>& arms, const NetworkSpec& network, double period_s,
-                           LinkClock clock)
-    : clock_(clock) {
-  for (const ArmSpec& arm : arms) {
-    const LinkId link{LinkKind::kAgentToPlant, arm.id, 0};
-    links_.push_back(Link{LinkChannel(link, network.impairment_of(link), network.seed, period_s), {}});
-  }
-}
-
-void CommandInbox::receive(std::size_t arm, std::int64_t step, const Vec2& tau, std::int64_t now_ns) {
-  Link& link = links_[arm];
-  const Fate fate = link.channel.decide(step);
-  if (!fate.dropped) link.inbox.push(step, arrival_key(clock_, fate, step, now_ns), tau);
-}
-
-std::int64_t CommandInbox::delivered_step(std::size_t arm, std::int64_t now_ns) {
-  const auto* newest = links_[arm].inbox.at(now_ns);
-  return newest ? newest->sent_step : -1;
-}
-
-std::optional<std::int64_t> CommandInbox::next_arrival() const {
-  std::optional<std::int64_t> first;
-  for (const Link& l : links_) {
-    const auto a = l.inbox.next_arrival();
-    if (a && (!first || *a < *first)) first = a;
-  }
-  return first;
-}
-
-Vec2 CommandInbox::current(std::size_t arm, std::int64_t step, std::int64_t now_ns, std::int64_t* sent_step) {
-  Link& link = links_[arm];
-  const auto* newest = link.inbox.at(clock_ == LinkClock::kSteps ? step : now_ns);
-  if (sent_step != nullptr) *sent_step = newest ? newest->sent_step : -1;
-  if (newest == nullptr) return Vec2::Zero();
-  link.channel.record_use(step - newest->sent_step);
-  return newest->payload;
-}
-
-std::vector<LinkStats> CommandInbox::link_stats() const {
-  std::vector<LinkStats> out;
-  for (const Link& l : links_) out.push_back(at_end(l.channel.stats(), l.inbox));
+  std::vector<LinkStats> out{stats_at_end(state_channel_.stats(), state_inbox_)};
+  for (const auto& [id, link] : neighbours_) out.push_back(stats_at_end(link.channel.stats(), link.inbox));
   return out;
 }
 

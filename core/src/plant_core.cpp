@@ -4,6 +4,50 @@
 
 namespace armada::core {
 
+CommandInbox::CommandInbox(const std::vector<ArmSpec>& arms, const NetworkSpec& network, double period_s,
+                           LinkClock clock)
+    : clock_(clock) {
+  for (const ArmSpec& arm : arms) {
+    const LinkId link{LinkKind::kAgentToPlant, arm.id, 0};
+    links_.push_back(Link{LinkChannel(link, network.impairment_of(link), network.seed, period_s), {}});
+  }
+}
+
+void CommandInbox::receive(std::size_t arm, std::int64_t step, const Vec2& tau, std::int64_t now_ns) {
+  Link& link = links_[arm];
+  const Fate fate = link.channel.decide(step);
+  if (!fate.dropped) link.inbox.push(step, arrival_key(clock_, fate, step, now_ns), tau);
+}
+
+std::int64_t CommandInbox::delivered_step(std::size_t arm, std::int64_t now_ns) {
+  const auto* newest = links_[arm].inbox.at(now_ns);
+  return newest ? newest->sent_step : -1;
+}
+
+std::optional<std::int64_t> CommandInbox::next_arrival() const {
+  std::optional<std::int64_t> first;
+  for (const Link& l : links_) {
+    const auto a = l.inbox.next_arrival();
+    if (a && (!first || *a < *first)) first = a;
+  }
+  return first;
+}
+
+Vec2 CommandInbox::current(std::size_t arm, std::int64_t step, std::int64_t now_ns, std::int64_t* sent_step) {
+  Link& link = links_[arm];
+  const auto* newest = link.inbox.at(clock_ == LinkClock::kSteps ? step : now_ns);
+  if (sent_step != nullptr) *sent_step = newest ? newest->sent_step : -1;
+  if (newest == nullptr) return Vec2::Zero();
+  link.channel.record_use(step - newest->sent_step);
+  return newest->payload;
+}
+
+std::vector<LinkStats> CommandInbox::link_stats() const {
+  std::vector<LinkStats> out;
+  for (const Link& l : links_) out.push_back(stats_at_end(l.channel.stats(), l.inbox));
+  return out;
+}
+
 PlantCore::PlantCore(const SystemSpec& spec, LinkClock clock, LatePolicy late_policy)
     : spec_(spec),
       clock_(clock),

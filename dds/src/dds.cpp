@@ -160,22 +160,7 @@ Qos& Qos::resource_limits(std::int32_t max_samples, std::int32_t max_instances,
 
 std::string loopback_config() { return detail::kLoopbackProfile; }
 
-namespace {
-std::mutex overlay_mutex;
-std::string config_overlay;  // appended to every profile; empty: none
-}  // namespace
-
-void set_config_overlay(std::string xml) {
-  const std::lock_guard lock(overlay_mutex);
-  config_overlay = std::move(xml);
-}
-
-std::optional<std::string> default_config() {
-  std::string overlay;
-  {
-    const std::lock_guard lock(overlay_mutex);
-    overlay = config_overlay;
-  }
+std::optional<std::string> default_config(const std::string& overlay) {
   const char* uri = std::getenv("CYCLONEDDS_URI");
   if (uri != nullptr && uri[0] != '\0') {
     if (overlay.empty()) return std::nullopt;

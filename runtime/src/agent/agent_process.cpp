@@ -41,7 +41,7 @@ class Agent {
         formation_(options.arm_id),
         shutdown_(shutdown),
         housekeeping_(options.arm_id, options.idle_timeout_s, options.plant_lost_timeout_s, *log_),
-        node_(common.domain_id(), armada_wire_ROLE_AGENT, options.arm_id, shutdown),
+        node_(common, armada_wire_ROLE_AGENT, options.arm_id, shutdown),
         state_topic_(node_.participant, armada_wire_JointState_desc, runtime::state_topic(options.arm_id),
                      runtime::per_step_qos(mode_)),
         command_topic_(node_.participant, armada_wire_TorqueCommand_desc, runtime::command_topic(options.arm_id),

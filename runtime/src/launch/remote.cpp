@@ -10,6 +10,8 @@
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
+#include <string>
+#include <vector>
 
 #include <arpa/inet.h>
 #include <fcntl.h>
@@ -75,10 +77,17 @@ char tether_letter(int sig) {
   }
 }
 
-int tether_main(int argc, char** argv) {
+namespace {
+
+struct TetherArgs {
   double grace_s = 3.0;
   std::string cd;
   std::vector<std::string> env;
+  std::vector<char*> child_argv;  // the program and its arguments, null-terminated
+};
+
+TetherArgs parse_tether_args(int argc, char** argv) {
+  TetherArgs args;
   int i = 0;
   for (; i < argc; ++i) {
     const std::string a = argv[i];
@@ -89,45 +98,44 @@ int tether_main(int argc, char** argv) {
     if (i + 1 >= argc) tether_usage(a + " needs a value, or '--' is missing");
     if (a == "--grace") {
       char* end = nullptr;
-      grace_s = std::strtod(argv[++i], &end);
-      if (end == argv[i] || *end != '\0' || !(grace_s >= 0 && grace_s <= 600)) tether_usage("--grace takes 0 to 600 s");
+      args.grace_s = std::strtod(argv[++i], &end);
+      if (end == argv[i] || *end != '\0' || !(args.grace_s >= 0 && args.grace_s <= 600)) tether_usage("--grace takes 0 to 600 s");
     } else if (a == "--cd") {
-      cd = argv[++i];
+      args.cd = argv[++i];
     } else if (a == "--env") {
-      env.emplace_back(argv[++i]);
-      if (env.back().find('=') == std::string::npos) tether_usage("--env takes NAME=VALUE");
+      args.env.emplace_back(argv[++i]);
+      if (args.env.back().find('=') == std::string::npos) tether_usage("--env takes NAME=VALUE");
     } else {
       tether_usage("unknown option '" + a + "'");
     }
   }
   if (i >= argc) tether_usage("no program given");
-  std::vector<char*> child_argv(argv + i, argv + argc);
-  child_argv.push_back(nullptr);
-  const std::string program = argv[i];
+  args.child_argv.assign(argv + i, argv + argc);
+  args.child_argv.push_back(nullptr);
+  return args;
+}
 
-  // Everything arrives through one poll: the channel (stdin) and these signals.
-  sigset_t handled;
-  sigemptyset(&handled);
-  for (const int sig : {SIGCHLD, SIGTERM, SIGINT, SIGHUP}) sigaddset(&handled, sig);
-  ::sigprocmask(SIG_BLOCK, &handled, nullptr);
-  ::signal(SIGPIPE, SIG_IGN);  // a lost channel must not end tether before its process
-  const int signals = ::signalfd(-1, &handled, SFD_CLOEXEC);
-  if (signals < 0) {
-    std::fprintf(stderr, "armada tether: error: signalfd: %s\n", std::strerror(errno));
-    return kExitRuntime;
-  }
+// The program started, or the exit code tether ends with when it could not be (said on stderr).
+struct Started {
+  std::optional<pid_t> pid;
+  int exit_code = 0;
+};
+
+// Starts the program in a process group of its own, tied to this one's life.
+Started start_tethered(const TetherArgs& args) {
+  const std::string program = args.child_argv.front();
   const int null_fd = ::open("/dev/null", O_RDONLY | O_CLOEXEC);
   // Closed by a successful exec, or carrying its errno: tether knows which before it says anything.
   int exec_report[2];
   if (::pipe2(exec_report, O_CLOEXEC) != 0) {
     std::fprintf(stderr, "armada tether: error: pipe: %s\n", std::strerror(errno));
-    return kExitRuntime;
+    return {.pid = std::nullopt, .exit_code = kExitRuntime};
   }
   const pid_t parent = ::getpid();
   const pid_t pid = ::fork();
   if (pid < 0) {
     std::fprintf(stderr, "armada tether: error: fork: %s\n", std::strerror(errno));
-    return kExitRuntime;
+    return {.pid = std::nullopt, .exit_code = kExitRuntime};
   }
   if (pid == 0) {
     ::close(exec_report[0]);
@@ -139,12 +147,12 @@ int tether_main(int argc, char** argv) {
     ::sigprocmask(SIG_SETMASK, &none, nullptr);
     ::signal(SIGPIPE, SIG_DFL);
     if (null_fd >= 0) ::dup2(null_fd, STDIN_FILENO);
-    for (const std::string& e : env) ::putenv(const_cast<char*>(e.c_str()));
+    for (const std::string& e : args.env) ::putenv(const_cast<char*>(e.c_str()));
     int error = 0;
-    if (!cd.empty() && ::chdir(cd.c_str()) != 0) {
+    if (!args.cd.empty() && ::chdir(args.cd.c_str()) != 0) {
       error = errno;
     } else {
-      ::execv(program.c_str(), child_argv.data());
+      ::execv(program.c_str(), args.child_argv.data());
       error = errno;
     }
     (void)!::write(exec_report[1], &error, sizeof error);
@@ -161,11 +169,16 @@ int tether_main(int argc, char** argv) {
   if (reported == static_cast<ssize_t>(sizeof exec_error)) {
     ::waitpid(pid, nullptr, 0);
     std::fprintf(stderr, "armada tether: error: cannot start %s%s: %s\n", program.c_str(),
-                 cd.empty() ? "" : (" in " + cd).c_str(), std::strerror(exec_error));
-    return 127;
+                 args.cd.empty() ? "" : (" in " + args.cd).c_str(), std::strerror(exec_error));
+    return {.pid = std::nullopt, .exit_code = 127};
   }
   std::fprintf(stderr, "armada tether: %s runs as pid %d on %s\n", program.c_str(), pid, host_name().c_str());
+  return {.pid = pid, .exit_code = 0};
+}
 
+// Until the process ends: signals (SIGTERM, SIGINT, SIGHUP) and the channel's end begin its
+// end (SIGTERM to its group, SIGKILL after the grace); the channel's letters are signals to it.
+int follow_tethered(pid_t pid, const std::string& program, double grace_s, int signals) {
   std::optional<Clock::time_point> kill_at;  // SIGKILL to the group then, once ending began
   bool channel_open = true;
   const auto end_group = [&](const char* why) {
@@ -216,6 +229,26 @@ int tether_main(int argc, char** argv) {
       }
     }
   }
+}
+
+}  // namespace
+
+int tether_main(int argc, char** argv) {
+  const TetherArgs args = parse_tether_args(argc, argv);
+  // Everything arrives through one poll: the channel (stdin) and these signals.
+  sigset_t handled;
+  sigemptyset(&handled);
+  for (const int sig : {SIGCHLD, SIGTERM, SIGINT, SIGHUP}) sigaddset(&handled, sig);
+  ::sigprocmask(SIG_BLOCK, &handled, nullptr);
+  ::signal(SIGPIPE, SIG_IGN);  // a lost channel must not end tether before its process
+  const int signals = ::signalfd(-1, &handled, SFD_CLOEXEC);
+  if (signals < 0) {
+    std::fprintf(stderr, "armada tether: error: signalfd: %s\n", std::strerror(errno));
+    return kExitRuntime;
+  }
+  const Started started = start_tethered(args);
+  if (!started.pid) return started.exit_code;
+  return follow_tethered(*started.pid, args.child_argv.front(), args.grace_s, signals);
 }
 
 int clock_echo_main() {

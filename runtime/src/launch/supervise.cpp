@@ -10,8 +10,6 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include "armada/core/format.hpp"
-#include "armada/io/files.hpp"
 #include "armada/runtime/launch/remote.hpp"
 #include "armada/runtime/shared/process.hpp"
 
@@ -253,152 +251,182 @@ void wind_down(Supervisor& supervisor, const SupervisionHooks& hooks) {
 
 }  // namespace
 
-SupervisionEnd supervise(Supervisor& supervisor, const SupervisionHooks& hooks) {
-  int plant_code = -1;
-  std::vector<const Child*> failures;  // in the order they ended
-  // Ends that count only if the plant does not finish soon after: a process may see the plant's
-  // DONE (and exit 0) before the launcher reaps the plant.
+namespace {
+
+// One run's supervision: what has ended, what waits to be judged or started again.
+class Supervision {
+ public:
+  Supervision(Supervisor& supervisor, const SupervisionHooks& hooks) : supervisor_(supervisor), hooks_(hooks) {}
+
+  SupervisionEnd run() {
+    while (supervisor_.any_running() || (!due_.empty() && plant_code_ < 0)) {
+      if (hooks_.before_wait) hooks_.before_wait();
+      if (const int sig = supervisor_.wait_event(hooks_.poll); sig != 0) {
+        before(hooks_);
+        std::fprintf(stderr, "armada run: %s: stopping every process\n", strsignal(sig));
+        supervisor_.stop_all(kStopGrace);
+        return with_observers({.plant_finished = false, .code = 128 + sig, .observers_lost = {}, .recorder_lost = false});
+      }
+      if (hooks_.after_wait) hooks_.after_wait();
+      for (Child* c : supervisor_.reap()) take_end(c);
+      if (plant_code_ < 0) {
+        const auto now = SteadyClock::now();
+        judge_pending(now);
+        start_due(now);
+      }
+      if (gave_up_) return with_observers(*gave_up_);
+      if (!failures_.empty()) return with_observers(report_failure(supervisor_, failures_, hooks_));
+      if (plant_code_ >= 0) {
+        wind_down(supervisor_, hooks_);
+        break;
+      }
+    }
+    return with_observers({.plant_finished = true, .code = plant_code_, .observers_lost = {}, .recorder_lost = false});
+  }
+
+ private:
+  // An end that counts only if the plant does not finish soon after: a process may see the
+  // plant's DONE (and exit 0) before the launcher reaps the plant.
   struct Pending {
     const Child* child;
     EndKind kind;
     SteadyClock::time_point at;
   };
-  std::vector<Pending> pending;
-  std::vector<std::string> observers_lost;
-  bool recorder_lost = false;
-  // --respawn: each process's deaths, the starts again that are due, and the end past the limit.
-  std::map<std::string, DeathCount> deaths;
-  struct Due {
+  struct Due {  // a start again (--respawn)
     std::string name;
     SteadyClock::time_point at;
   };
-  std::vector<Due> due;
-  std::optional<SupervisionEnd> gave_up;
-  const auto died = [&](const Child* c) {
-    if (gave_up) return;  // everyone is being stopped already
-    const std::string cause = c->connection_lost ? "lost its ssh connection (ssh " + describe_exit(c->status) + ")"
-                                                 : describe_exit(c->status);
-    before(hooks);
-    DeathCount& count = deaths[c->name];
-    const auto window_s = std::chrono::duration<double>(hooks.respawn.window).count();
-    if (!count.record(SteadyClock::now(), hooks.respawn)) {
-      std::fprintf(stderr,
-                   "armada run: error: %s died %zu times in %g s, the last time %s: past --respawn-limit %d in "
-                   "--respawn-window %g s; stopping every process\n%s",
-                   c->name.c_str(), count.in_window(), window_s, cause.c_str(), hooks.respawn.limit, window_s,
-                   last_lines(c->spec.log_path, 3).c_str());
-      supervisor.stop_all(kStopGrace);
-      std::fprintf(stderr, "armada run: stopped every process; logs in %s\n", hooks.logs_dir.c_str());
-      gave_up = SupervisionEnd{.plant_finished = false, .code = kExitRuntime, .observers_lost = {}, .recorder_lost = false};
-      return;
+
+  SupervisionEnd with_observers(SupervisionEnd end) const {
+    end.observers_lost = observers_lost_;
+    end.recorder_lost = recorder_lost_;
+    return end;
+  }
+
+  void take_end(Child* c) {
+    const EndKind kind = classify_end(*c, plant_code_ >= 0);
+    switch (kind) {
+      case EndKind::kFaultKill:
+        return;
+      case EndKind::kPlantResult:
+        plant_code_ = WEXITSTATUS(c->status);
+        break;
+      case EndKind::kObserverDown:
+        // Killed or failed, it did not end on the plant's DONE: said at once (with exit 0 it
+        // may have, and waits as the others do).
+        if (!exited_with(c->status, kExitOk)) {
+          pending_.push_back({.child = c, .kind = kind, .at = SteadyClock::now() - kEarlyEndWindow});
+          break;
+        }
+        [[fallthrough]];
+      case EndKind::kCoordinatorDown:
+      case EndKind::kAgentEndedEarly:
+        pending_.push_back({.child = c, .kind = kind, .at = SteadyClock::now()});
+        break;
+      case EndKind::kFailure:
+        if (respawns(c)) {
+          died(c);
+        } else {
+          failures_.push_back(c);
+        }
+        break;
+      case EndKind::kFine:
+        break;
     }
-    std::fprintf(stderr, "armada run: %s; starting it again in %g s (--respawn: %zu of at most %d in %g s)\n",
-                 describe_end(*c).c_str(), std::chrono::duration<double>(hooks.respawn.delay).count(), count.in_window(),
-                 hooks.respawn.limit, window_s);
-    if (hooks.on_death) hooks.on_death(*c, cause);
-    due.push_back({.name = c->name, .at = SteadyClock::now() + hooks.respawn.delay});
-  };
+    c->killed_by_fault = false;
+  }
+
+  // The ends whose window has passed: a death to start again, a failure, or a warning.
+  void judge_pending(SteadyClock::time_point now) {
+    std::vector<Pending> still;
+    for (const Pending& p : pending_) {
+      if (now - p.at < kEarlyEndWindow && failures_.empty()) {
+        still.push_back(p);
+        continue;
+      }
+      if (respawns(p.child) && failures_.empty()) {
+        died(p.child);
+      } else if (p.kind == EndKind::kAgentEndedEarly) {
+        failures_.push_back(p.child);
+      } else if (failures_.empty()) {
+        before(hooks_);
+        const bool recorder = p.child->name == "recorder";
+        std::fprintf(stderr, "armada run: warning: %s; the run goes on without it%s\n", describe_end(*p.child).c_str(),
+                     recorder ? " (the record is cut short)" : "");
+        if (p.kind == EndKind::kObserverDown) observers_lost_.push_back(describe_end(*p.child));
+        recorder_lost_ = recorder_lost_ || recorder;
+      } else if (p.kind == EndKind::kCoordinatorDown) {
+        failures_.push_back(p.child);  // named beside the failure, as before
+      }
+    }
+    pending_.swap(still);
+  }
+
+  void start_due(SteadyClock::time_point now) {
+    for (auto it = due_.begin(); it != due_.end() && !gave_up_;) {
+      Child* c = supervisor_.find(it->name);
+      if (now < it->at || c == nullptr || c->running) {
+        ++it;
+        continue;
+      }
+      supervisor_.restart(*c);
+      std::fprintf(stderr, "armada run: %s started again (pid %d)\n", c->name.c_str(), c->pid);
+      it = due_.erase(it);
+    }
+  }
+
   // The plant only with its checkpoint to resume from (not under --no-checkpoint).
   // Not after exit 2: bad input or a refused start, which starting again cannot mend (systemd's
   // RestartPreventExitStatus=2 in armada's units).
-  const auto respawns = [&](const Child* c) {
+  [[nodiscard]] bool respawns(const Child* c) const {
     const std::string role = c->name.starts_with("agent ") ? "agent" : c->name;
-    return hooks.respawn.enabled && (hooks.respawn.roles.empty() || hooks.respawn.roles.contains(role)) &&
+    return hooks_.respawn.enabled && (hooks_.respawn.roles.empty() || hooks_.respawn.roles.contains(role)) &&
            (c->name != "plant" || c->restart_spec.has_value()) && !exited_with(c->status, kExitBadInput);
-  };
-  while (supervisor.any_running() || (!due.empty() && plant_code < 0)) {
-    if (hooks.before_wait) hooks.before_wait();
-    if (const int sig = supervisor.wait_event(hooks.poll); sig != 0) {
-      before(hooks);
-      std::fprintf(stderr, "armada run: %s: stopping every process\n", strsignal(sig));
-      supervisor.stop_all(kStopGrace);
-      return {.plant_finished = false, .code = 128 + sig, .observers_lost = observers_lost, .recorder_lost = recorder_lost};
-    }
-    if (hooks.after_wait) hooks.after_wait();
-    for (Child* c : supervisor.reap()) {
-      const EndKind kind = classify_end(*c, plant_code >= 0);
-      switch (kind) {
-        case EndKind::kFaultKill:
-          continue;
-        case EndKind::kPlantResult:
-          plant_code = WEXITSTATUS(c->status);
-          break;
-        case EndKind::kObserverDown:
-          // Killed or failed, it did not end on the plant's DONE: said at once (with exit 0 it
-          // may have, and waits as the others do).
-          if (!exited_with(c->status, kExitOk)) {
-            pending.push_back({.child = c, .kind = kind, .at = SteadyClock::now() - kEarlyEndWindow});
-            break;
-          }
-          [[fallthrough]];
-        case EndKind::kCoordinatorDown:
-        case EndKind::kAgentEndedEarly:
-          pending.push_back({.child = c, .kind = kind, .at = SteadyClock::now()});
-          break;
-        case EndKind::kFailure:
-          if (respawns(c)) {
-            died(c);
-          } else {
-            failures.push_back(c);
-          }
-          break;
-        case EndKind::kFine:
-          break;
-      }
-      c->killed_by_fault = false;
-    }
-    if (plant_code < 0) {
-      const auto now = SteadyClock::now();
-      std::vector<Pending> still;
-      for (const Pending& p : pending) {
-        if (now - p.at < kEarlyEndWindow && failures.empty()) {
-          still.push_back(p);
-          continue;
-        }
-        if (respawns(p.child) && failures.empty()) {
-          died(p.child);
-        } else if (p.kind == EndKind::kAgentEndedEarly) {
-          failures.push_back(p.child);
-        } else if (failures.empty()) {
-          before(hooks);
-          const bool recorder = p.child->name == "recorder";
-          std::fprintf(stderr, "armada run: warning: %s; the run goes on without it%s\n", describe_end(*p.child).c_str(),
-                       recorder ? " (the record is cut short)" : "");
-          if (p.kind == EndKind::kObserverDown) observers_lost.push_back(describe_end(*p.child));
-          recorder_lost = recorder_lost || recorder;
-        } else if (p.kind == EndKind::kCoordinatorDown) {
-          failures.push_back(p.child);  // named beside the failure, as before
-        }
-      }
-      pending.swap(still);
-      for (auto it = due.begin(); it != due.end() && !gave_up;) {
-        Child* c = supervisor.find(it->name);
-        if (now < it->at || c == nullptr || c->running) {
-          ++it;
-          continue;
-        }
-        supervisor.restart(*c);
-        std::fprintf(stderr, "armada run: %s started again (pid %d)\n", c->name.c_str(), c->pid);
-        it = due.erase(it);
-      }
-    }
-    if (gave_up) {
-      gave_up->observers_lost = observers_lost;
-      gave_up->recorder_lost = recorder_lost;
-      return *gave_up;
-    }
-    if (!failures.empty()) {
-      SupervisionEnd end = report_failure(supervisor, failures, hooks);
-      end.observers_lost = observers_lost;
-      end.recorder_lost = recorder_lost;
-      return end;
-    }
-    if (plant_code >= 0) {
-      wind_down(supervisor, hooks);
-      break;
-    }
   }
-  return {.plant_finished = true, .code = plant_code, .observers_lost = observers_lost, .recorder_lost = recorder_lost};
+
+  // An unscheduled death under --respawn: started again after the delay, or past the limit the
+  // run ends.
+  void died(const Child* c) {
+    if (gave_up_) return;  // everyone is being stopped already
+    const std::string cause = c->connection_lost ? "lost its ssh connection (ssh " + describe_exit(c->status) + ")"
+                                                 : describe_exit(c->status);
+    before(hooks_);
+    DeathCount& count = deaths_[c->name];
+    const auto window_s = std::chrono::duration<double>(hooks_.respawn.window).count();
+    if (!count.record(SteadyClock::now(), hooks_.respawn)) {
+      std::fprintf(stderr,
+                   "armada run: error: %s died %zu times in %g s, the last time %s: past --respawn-limit %d in "
+                   "--respawn-window %g s; stopping every process\n%s",
+                   c->name.c_str(), count.in_window(), window_s, cause.c_str(), hooks_.respawn.limit, window_s,
+                   last_lines(c->spec.log_path, 3).c_str());
+      supervisor_.stop_all(kStopGrace);
+      std::fprintf(stderr, "armada run: stopped every process; logs in %s\n", hooks_.logs_dir.c_str());
+      gave_up_ = SupervisionEnd{.plant_finished = false, .code = kExitRuntime, .observers_lost = {}, .recorder_lost = false};
+      return;
+    }
+    std::fprintf(stderr, "armada run: %s; starting it again in %g s (--respawn: %zu of at most %d in %g s)\n",
+                 describe_end(*c).c_str(), std::chrono::duration<double>(hooks_.respawn.delay).count(), count.in_window(),
+                 hooks_.respawn.limit, window_s);
+    if (hooks_.on_death) hooks_.on_death(*c, cause);
+    due_.push_back({.name = c->name, .at = SteadyClock::now() + hooks_.respawn.delay});
+  }
+
+  Supervisor& supervisor_;
+  const SupervisionHooks& hooks_;
+  int plant_code_ = -1;
+  std::vector<const Child*> failures_;  // in the order they ended
+  std::vector<Pending> pending_;
+  std::vector<std::string> observers_lost_;
+  bool recorder_lost_ = false;
+  std::map<std::string, DeathCount> deaths_;  // --respawn: each process's deaths
+  std::vector<Due> due_;
+  std::optional<SupervisionEnd> gave_up_;  // past the respawn limit
+};
+
+}  // namespace
+
+SupervisionEnd supervise(Supervisor& supervisor, const SupervisionHooks& hooks) {
+  return Supervision(supervisor, hooks).run();
 }
 
 }  // namespace armada::runtime

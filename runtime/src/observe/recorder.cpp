@@ -64,7 +64,7 @@ class Recorder {
       : spec_(scenario.spec),
         record_(out, spec_, "run", continue_record),
         scheduled_(io::scheduled_events(spec_)),
-        node_(common.domain_id(), armada_wire_ROLE_RECORDER, 0, shutdown),
+        node_(common, armada_wire_ROLE_RECORDER, 0, shutdown),
         watcher_(spec_, scenario.proto.name(), common.domain_id(), node_),
         status_reader_(node_.participant, node_.status_topic, runtime::status_reader_qos()),
         plant_({.appear_within = std::chrono::duration<double>(common.start_timeout_s()), .gone_after = std::nullopt},

@@ -5,8 +5,8 @@
 namespace armada::runtime {
 
 struct Watcher::Own {
-  explicit Own(int domain_id)
-      : participant(domain_id),
+  Own(int domain_id, std::optional<std::string> dds_config)
+      : participant(domain_id, std::move(dds_config)),
         formation_topic(participant, armada_wire_Formation_desc, kFormationTopic, formation_qos()),
         status_topic(participant, armada_wire_Status_desc, kStatusTopic, status_writer_qos()),
         board(participant, status_topic) {}
@@ -17,8 +17,9 @@ struct Watcher::Own {
   StatusBoard board;
 };
 
-Watcher::Watcher(const core::SystemSpec& spec, const std::string& scenario_name, int domain_id)
-    : state_(spec, scenario_name, domain_id), own_(std::make_unique<Own>(domain_id)) {
+Watcher::Watcher(const core::SystemSpec& spec, const std::string& scenario_name, int domain_id,
+                 std::optional<std::string> dds_config)
+    : state_(spec, scenario_name, domain_id), own_(std::make_unique<Own>(domain_id, std::move(dds_config))) {
   board_ = &own_->board;
   polls_board_ = true;
   subscribe(spec, own_->participant, own_->formation_topic);

@@ -45,7 +45,7 @@ class Plant final : public runtime::PlantPorts {
         shutdown_(shutdown),
         run_nonce_(checkpoint ? std::optional(checkpoint->header().run_nonce) : std::nullopt),
         driver_(scenario, driver_options, *this),
-        node_(common.domain_id(), armada_wire_ROLE_PLANT, 0, shutdown, run_nonce_),
+        node_(common, armada_wire_ROLE_PLANT, 0, shutdown, run_nonce_),
         formation_reader_(node_.participant, node_.formation_topic, runtime::formation_reader_qos()) {
     for (std::size_t i = 0; i < spec_.arms.size(); ++i) {
       const std::uint32_t id = spec_.arms[i].id;

@@ -2,9 +2,9 @@
 
 namespace armada::runtime {
 
-Node::Node(int domain_id, std::uint32_t role, std::uint32_t arm_id, dds::ShutdownSignal& shutdown,
+Node::Node(const CommonOptions& common, std::uint32_t role, std::uint32_t arm_id, dds::ShutdownSignal& shutdown,
            std::optional<std::uint64_t> nonce)
-    : participant(domain_id),
+    : participant(common.domain_id(), dds::default_config(common.dds_overlay)),
       formation_topic(participant, armada_wire_Formation_desc, kFormationTopic, formation_qos()),
       status_topic(participant, armada_wire_Status_desc, kStatusTopic, status_writer_qos()),
       status(participant, status_topic, make_identity(role, arm_id, nonce)),

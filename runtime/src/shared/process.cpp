@@ -46,7 +46,7 @@ int effective_rt_priority(const CommonOptions& options) {
   return options.mode() == Mode::kRealtime ? kDefaultRealtimePriority : kDefaultLockstepPriority;
 }
 
-void apply_scheduling(const CommonOptions& options, bool lock_memory) {
+std::string apply_scheduling(const CommonOptions& options, bool lock_memory) {
   SchedulingRequest request;
   request.priority = effective_rt_priority(options);
   request.lock_memory = lock_memory;
@@ -58,6 +58,7 @@ void apply_scheduling(const CommonOptions& options, bool lock_memory) {
     spdlog::info("scheduling: {}{}", result.describe(),
                  result.fifo ? fmt::format(" (priority {})", request.priority) : std::string());
   }
+  return result.dds_overlay;
 }
 
 void setup_logging(const std::string& name, const std::string& level) {
@@ -160,7 +161,7 @@ int process_main(int argc, char** argv, const ProcessInfo& info, const std::func
   return run_process(app, argc, argv, info.program, [&] {
     setup_logging(info.log_name(), common.log_level);
     if (!takes_the_loop_priority(info, common.mode()) && common.rt_priority() < 0) common.shared.rt_priority = 0;
-    apply_scheduling(common, info.in_the_loop);
+    common.dds_overlay = apply_scheduling(common, info.in_the_loop);
     return body(common, shutdown);
   });
 }

@@ -127,7 +127,7 @@ SchedulingResult apply_scheduling(const SchedulingRequest& request) {
       param.sched_priority = request.priority;
       if (const int rc = pthread_setschedparam(pthread_self(), SCHED_FIFO, &param); rc == 0) {
         result.fifo = true;
-        dds::set_config_overlay(thread_scheduling_xml(request.priority));
+        result.dds_overlay = thread_scheduling_xml(request.priority);
       } else {
         problems.push_back(std::string("SCHED_FIFO refused: ") + std::strerror(rc));
       }

@@ -5,6 +5,7 @@
 // makes the same decisions as the distributed run.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <optional>
 #include <string>
@@ -141,6 +142,15 @@ class Inbox {
   std::vector<std::pair<std::int64_t, Item>> in_flight_;
   std::optional<Item> newest_;
 };
+
+// A link's stats at the end of a run: what is still in its inbox was due after the run (sent and
+// not lost, but never delivered within it).
+template <typename Payload>
+[[nodiscard]] LinkStats stats_at_end(LinkStats stats, const Inbox<Payload>& inbox) {
+  stats.in_flight_at_end = inbox.in_flight();
+  stats.delivered -= std::min<std::uint64_t>(stats.delivered, stats.in_flight_at_end);
+  return stats;
+}
 
 // How current the neighbour data an agent's command used was, for observers (the live view, the
 // records' link events): ok at most kLinkOkSteps behind its own step (lockstep is 0, real time

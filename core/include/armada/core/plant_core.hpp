@@ -20,11 +20,37 @@
 #include <optional>
 #include <vector>
 
-#include "armada/core/agent_core.hpp"
+#include "armada/core/network.hpp"
 #include "armada/core/faults.hpp"
 #include "armada/core/system.hpp"
 
 namespace armada::core {
+
+// The plant's end of the agent → plant links: the torque each arm holds at step k is the newest
+// command delivered by then (zero before the first).
+class CommandInbox {
+ public:
+  CommandInbox(const std::vector<ArmSpec>& arms, const NetworkSpec& network, double period_s,
+               LinkClock clock = LinkClock::kSteps);
+
+  void receive(std::size_t arm, std::int64_t step, const Vec2& tau, std::int64_t now_ns = 0);
+  // `sent_step` (optional) gets the step of that command, −1 before the first.
+  [[nodiscard]] Vec2 current(std::size_t arm, std::int64_t step, std::int64_t now_ns = 0,
+                             std::int64_t* sent_step = nullptr);
+  // Real time: the step of the newest command delivered by now (−1 before any), and the next
+  // arrival still in flight on any link.
+  [[nodiscard]] std::int64_t delivered_step(std::size_t arm, std::int64_t now_ns);
+  [[nodiscard]] std::optional<std::int64_t> next_arrival() const;
+  [[nodiscard]] std::vector<LinkStats> link_stats() const;
+
+ private:
+  struct Link {
+    LinkChannel channel;
+    Inbox<Vec2> inbox;
+  };
+  LinkClock clock_;
+  std::vector<Link> links_;
+};
 
 enum class LatePolicy { kZero, kHold };
 

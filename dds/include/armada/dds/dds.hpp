@@ -147,12 +147,11 @@ std::string loopback_config();
 // The configuration a Participant uses by default: std::nullopt when CYCLONEDDS_URI is set and
 // non-empty (Cyclone then reads it), loopback_config() otherwise. So a process never leaves
 // loopback unless the user asks for it through CYCLONEDDS_URI.
-std::optional<std::string> default_config();
-
-// An XML fragment (a whole <CycloneDDS> document) added after the profile of every domain this
-// process creates from now on: the real-time thread scheduling, say. default_config() then
-// also covers CYCLONEDDS_URI, which it names as ${CYCLONEDDS_URI} for Cyclone to expand.
-void set_config_overlay(std::string xml);
+//
+// `overlay`: an XML fragment (a whole <CycloneDDS> document) added after the profile, e.g. the
+// real-time thread scheduling; passed by whoever creates the participant, never kept here. With
+// CYCLONEDDS_URI set, the overlay goes after the variable's own value.
+std::optional<std::string> default_config(const std::string& overlay = {});
 
 namespace detail {
 

@@ -34,8 +34,9 @@ struct WatcherHooks {
 
 class Watcher {
  public:
-  // On a participant of its own.
-  Watcher(const core::SystemSpec& spec, const std::string& scenario_name, int domain_id);
+  // On a participant of its own, configured by `dds_config` (dds::default_config's).
+  Watcher(const core::SystemSpec& spec, const std::string& scenario_name, int domain_id,
+          std::optional<std::string> dds_config = dds::default_config());
   // On `node`'s participant, topics and status board (the caller polls the board).
   Watcher(const core::SystemSpec& spec, const std::string& scenario_name, int domain_id, Node& node);
   ~Watcher();

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 
+#include "armada/runtime/shared/process.hpp"
 #include "armada/runtime/shared/status.hpp"
 #include "armada/runtime/shared/formation_book.hpp"
 #include "armada/runtime/shared/qos.hpp"
@@ -12,8 +13,8 @@
 namespace armada::runtime {
 
 struct Node {
-  // `nonce`: make_identity's.
-  Node(int domain_id, std::uint32_t role, std::uint32_t arm_id, dds::ShutdownSignal& shutdown,
+  // On `common`'s domain, with its DDS configuration overlay; `nonce`: make_identity's.
+  Node(const CommonOptions& common, std::uint32_t role, std::uint32_t arm_id, dds::ShutdownSignal& shutdown,
        std::optional<std::uint64_t> nonce = std::nullopt);
 
   // Takes what arrived on the status topic and sends a heartbeat when one is due.

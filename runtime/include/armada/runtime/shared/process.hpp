@@ -22,6 +22,9 @@ struct CommonOptions {
   std::string scenario_path;
   std::string log_level = "info";
   options::Values shared;
+  // Set by process_main after scheduling: what this process's participants add to their DDS
+  // configuration (dds::default_config(dds_overlay)); empty: nothing.
+  std::string dds_overlay;
 
   [[nodiscard]] Mode mode() const {
     return options::kMode.of(shared) == "realtime" ? Mode::kRealtime : Mode::kLockstep;
@@ -54,7 +57,8 @@ inline constexpr int kSuggestedLockstepPriority = 40;
 // logs what is in force, or in one warning line why real-time scheduling is not. Memory is
 // locked with real-time priority only where lock_memory says (the loop's processes: a process
 // whose memory grows through a run, the recorder, would fail mid-run at RLIMIT_MEMLOCK).
-void apply_scheduling(const CommonOptions& options, bool lock_memory = true);
+// Returns the DDS configuration overlay that goes with it (SchedulingResult::dds_overlay).
+[[nodiscard]] std::string apply_scheduling(const CommonOptions& options, bool lock_memory = true);
 
 // stderr logger named after the process ("agent 3"); level one of trace..off.
 void setup_logging(const std::string& name, const std::string& level);

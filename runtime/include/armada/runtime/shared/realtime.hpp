@@ -27,6 +27,9 @@ struct SchedulingResult {
   bool memory_locked = false;
   bool pinned = false;
   std::string problem;        // why something asked for did not happen (one line); empty: none
+  // With SCHED_FIFO: the DDS configuration overlay that gives Cyclone's threads the same
+  // priority (thread_scheduling_xml), for dds::default_config of this process's participants.
+  std::string dds_overlay;
   [[nodiscard]] std::string describe() const;
 };
 
