@@ -43,7 +43,7 @@ class Coordinator {
         shutdown_(shutdown),
         node_(common, armada_wire_ROLE_COORDINATOR, 0, shutdown),
         formation_writer_(node_.participant, node_.formation_topic, runtime::owner_qos(armada_wire_ROLE_COORDINATOR, 0)),
-        watcher_(spec_, scenario.proto.name(), common.domain_id(), node_),
+        watcher_(spec_, scenario.proto.name(), common.domain_id(), node_, runtime::Watcher::FormationReader::kNone),
         latest_(spec_.arms.size()) {
     progress_.resize(spec_.formations.size());
     const std::uint64_t digest = core::formation_digest(spec_);  // the plant checks it against its own

@@ -47,7 +47,7 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PROFILE = os.path.join(ROOT, "deploy", "cyclonedds-loopback.xml")
 # What the plant runs at in --mode realtime: SCHED_FIFO priority (kDefaultRealtimePriority in
-# runtime/include/armada/runtime/process.hpp) and the part of a tick it waits for commands
+# runtime/include/armada/runtime/shared/process.hpp) and the part of a tick it waits for commands
 # (command_deadline_fraction in plant/main.cpp). The cyclictest anchor uses the same.
 PLANT_RT_PRIORITY = 50
 COMMAND_DEADLINE_FRACTION = 0.6

@@ -254,7 +254,7 @@ sign "$gov"
 # The per-step, watch and formation topics are in the default partition: a rule without a
 # <partitions> element covers exactly that. armada_status is written in a partition per process
 # (armada-plant, armada-agent-3, ...) and read by most processes with the wildcard "*"
-# (runtime/wire.hpp): each process may write its status in its own partition only (an agent's
+# (runtime/shared/topics.hpp): each process may write its status in its own partition only (an agent's
 # credentials cannot speak as the plant there) and read it in any.
 topics_xml() {  # topic names/patterns -> <topics> block
   echo "          <topics>"
@@ -267,7 +267,7 @@ status_xml() {  # publish or subscribe, partition -> a rule for armada_status in
   echo "          <partitions><partition>$2</partition></partitions>"
   echo "        </$1>"
 }
-status_partition_of() {  # process -> the partition its status is written in (runtime/wire.cpp)
+status_partition_of() {  # process -> the partition its status is written in (runtime/src/shared/topics.cpp)
   echo "armada-$1"  # armada-plant, armada-coordinator, armada-agent-3
 }
 

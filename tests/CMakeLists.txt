@@ -2,6 +2,7 @@ include(GoogleTest)
 
 add_executable(armada_core_tests
   test_arm.cpp
+  test_control.cpp
   test_formation.cpp
   test_integrator.cpp
   test_closed_loop.cpp
@@ -100,7 +101,7 @@ armada_process_tests(armada_realtime_tests test_realtime.cpp TIMEOUT 300 RUN_SER
 armada_process_tests(armada_output_tests test_outputs.cpp TIMEOUT 300 RUN_SERIAL TRUE)
 
 # runtime/ without other processes: scheduling, CPU lists, listeners (one in-process domain).
-add_executable(armada_runtime_tests test_runtime.cpp test_plant_driver.cpp test_launcher.cpp
+add_executable(armada_runtime_tests test_runtime.cpp test_plant_driver.cpp test_launcher.cpp test_plant_life.cpp
                test_agent_node.cpp)
 target_link_libraries(armada_runtime_tests PRIVATE armada_runtime GTest::gtest_main)
 target_compile_options(armada_runtime_tests PRIVATE ${ARMADA_WARNINGS})

@@ -169,7 +169,7 @@ int run_generate(const armada::io::StripOptions& options, const std::string& out
 int main(int argc, char** argv) {
   if (argc >= 2 && std::strcmp(argv[1], "view") == 0) become("armada-view", argc, argv);
   if (argc >= 2 && std::strcmp(argv[1], "record") == 0) become("armada-recorder", argc, argv);
-  // The remote side of armada run --hosts (runtime/remote.hpp), started there over ssh.
+  // The remote side of armada run --hosts (runtime/launch/remote.hpp), started there over ssh.
   if (argc >= 2 && std::strcmp(argv[1], "tether") == 0) return armada::runtime::tether_main(argc - 2, argv + 2);
   if (argc >= 2 && std::strcmp(argv[1], "clock-echo") == 0) return armada::runtime::clock_echo_main();
   CLI::App app{

@@ -8,7 +8,7 @@
 //      address, every host as a unicast peer), its own processes' DDS Security credentials, the
 //      binaries with --copy-binaries;
 //   4. each host's clock is compared with this one's (the summary keeps the offsets);
-//   5. every process starts as ssh → armada tether → the process (runtime/remote.hpp), logging
+//   5. every process starts as ssh → armada tether → the process (runtime/launch/remote.hpp), logging
 //      to OUT/logs/<host>/; the supervision, the progress line and the scheduled faults are
 //      those of a run on one host;
 //   6. whatever the end, what the hosts wrote comes back into OUT, which then looks as a run on

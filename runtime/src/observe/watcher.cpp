@@ -22,21 +22,24 @@ Watcher::Watcher(const core::SystemSpec& spec, const std::string& scenario_name,
     : state_(spec, scenario_name, domain_id), own_(std::make_unique<Own>(domain_id, std::move(dds_config))) {
   board_ = &own_->board;
   polls_board_ = true;
-  subscribe(spec, own_->participant, own_->formation_topic);
+  subscribe(spec, own_->participant, own_->formation_topic, FormationReader::kRead);
 }
 
-Watcher::Watcher(const core::SystemSpec& spec, const std::string& scenario_name, int domain_id, Node& node)
+Watcher::Watcher(const core::SystemSpec& spec, const std::string& scenario_name, int domain_id, Node& node,
+                 FormationReader formation)
     : state_(spec, scenario_name, domain_id) {
   board_ = &node.board;
-  subscribe(spec, node.participant, node.formation_topic);
+  subscribe(spec, node.participant, node.formation_topic, formation);
 }
 
 Watcher::~Watcher() = default;
 
 void Watcher::subscribe(const core::SystemSpec& spec, const dds::Participant& participant,
-                        const dds::Topic<armada_wire_Formation>& formation_topic) {
-  formation_reader_ = std::make_unique<dds::Reader<armada_wire_Formation>>(participant, formation_topic,
-                                                                           formation_reader_qos());
+                        const dds::Topic<armada_wire_Formation>& formation_topic, FormationReader formation) {
+  if (formation == FormationReader::kRead) {
+    formation_reader_ = std::make_unique<dds::Reader<armada_wire_Formation>>(participant, formation_topic,
+                                                                             formation_reader_qos());
+  }
   for (const core::ArmSpec& arm : spec.arms) {
     Watch w;
     w.id = arm.id;
@@ -59,11 +62,13 @@ void Watcher::poll(const WatcherHooks& hooks) {
       if (hooks.on_watch) hooks.on_watch(sample);
     });
   }
-  (void)formation_reader_->take_with([&](const armada_wire_Formation& f, const dds_sample_info_t& info) {
-    if (!formation_owner_.wrote(formation_reader_->handle(), info)) return (void)++rejected_;
-    state_.take_revision(from_wire(f));
-    if (hooks.on_formation) hooks.on_formation(f);
-  });
+  if (formation_reader_) {
+    (void)formation_reader_->take_with([&](const armada_wire_Formation& f, const dds_sample_info_t& info) {
+      if (!formation_owner_.wrote(formation_reader_->handle(), info)) return (void)++rejected_;
+      state_.take_revision(from_wire(f));
+      if (hooks.on_formation) hooks.on_formation(f);
+    });
+  }
   state_.take_processes(board_->present(), SteadyClock::now());
 }
 

@@ -37,8 +37,12 @@ class Watcher {
   // On a participant of its own, configured by `dds_config` (dds::default_config's).
   Watcher(const core::SystemSpec& spec, const std::string& scenario_name, int domain_id,
           std::optional<std::string> dds_config = dds::default_config());
+  // Whether it reads the formation topic: the coordinator, its writer, does not (under DDS
+  // Security its permissions let it publish the formation only).
+  enum class FormationReader { kRead, kNone };
   // On `node`'s participant, topics and status board (the caller polls the board).
-  Watcher(const core::SystemSpec& spec, const std::string& scenario_name, int domain_id, Node& node);
+  Watcher(const core::SystemSpec& spec, const std::string& scenario_name, int domain_id, Node& node,
+          FormationReader formation = FormationReader::kRead);
   ~Watcher();
   Watcher(const Watcher&) = delete;
   Watcher& operator=(const Watcher&) = delete;
@@ -62,14 +66,14 @@ class Watcher {
     std::unique_ptr<TopicOwner> owner;  // the arm's agent: others' samples are only counted
   };
   void subscribe(const core::SystemSpec& spec, const dds::Participant& participant,
-                 const dds::Topic<armada_wire_Formation>& formation_topic);
+                 const dds::Topic<armada_wire_Formation>& formation_topic, FormationReader formation);
 
   std::mutex mutex_;
   ViewState state_;
   std::unique_ptr<Own> own_;
   StatusBoard* board_ = nullptr;
   bool polls_board_ = false;  // its own board: polled here
-  std::unique_ptr<dds::Reader<armada_wire_Formation>> formation_reader_;
+  std::unique_ptr<dds::Reader<armada_wire_Formation>> formation_reader_;  // none: FormationReader::kNone
   TopicOwner formation_owner_{armada_wire_ROLE_COORDINATOR, 0};
   std::vector<Watch> watches_;
   std::uint64_t rejected_ = 0;
