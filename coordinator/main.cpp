@@ -25,10 +25,6 @@ namespace {
 using runtime::SteadyClock;
 
 
-// A plant heard of once and then silent this long is gone (its heartbeat comes every 200 ms and
-// counts as lost after 1.5 s; the agents give a lost plant 5 s to come back, so do we).
-constexpr std::chrono::seconds kPlantGoneAfter{5};
-
 struct RevisionProgress {
   std::optional<double> within_since_s;  // start of the current stretch within tolerance
   double max_error_m = 0.0;              // at the last evaluated step
@@ -110,7 +106,7 @@ class Coordinator {
   // summary has them to the step.
   int watch() {
     runtime::PlantLife plant({.appear_within = std::chrono::duration<double>(common_.start_timeout_s()),
-                              .gone_after = kPlantGoneAfter},
+                              .gone_after = runtime::kPlantGoneAfter},
                              SteadyClock::now());
     const runtime::WatcherHooks hooks{.on_watch = [this](const armada_wire_ArmWatch& w) { take(w); },
                                       .on_formation = {}};

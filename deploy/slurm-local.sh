@@ -13,22 +13,12 @@
 # not come up (whatever started is stopped again). `down` stops the daemons by their pid files.
 set -euo pipefail
 
-EXIT_FAIL=1
-EXIT_USAGE=2
-EXIT_UNSUPPORTED=77
-
-usage() { sed -n '2,13p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
-die() { echo "slurm-local: $2" >&2; exit "$1"; }
-
-[ $# -ge 1 ] || { usage >&2; exit $EXIT_USAGE; }
-cmd=$1; shift
-case "$cmd" in
-  -h|--help|help) usage; exit 0 ;;
-  up|down) ;;
-  *) die $EXIT_USAGE "unknown command '$cmd' (expected up or down; --help)" ;;
-esac
-[ $# -ge 1 ] || die $EXIT_USAGE "$cmd needs a directory (--help)"
-dir=$1; shift
+fixture_name=slurm-local
+fixture_help='2,13p'
+# shellcheck source=deploy/fixture-cli.sh
+source "$(dirname "${BASH_SOURCE[0]}")/fixture-cli.sh"
+fixture_command "$@"
+set -- "${fixture_args[@]}"
 cpus=$(nproc)
 while [ $# -gt 0 ]; do
   case "$1" in

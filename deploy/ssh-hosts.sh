@@ -22,25 +22,13 @@
 # 1 when a server did not come up (everything made is removed again).
 set -euo pipefail
 
-EXIT_FAIL=1
-EXIT_USAGE=2
-EXIT_UNSUPPORTED=77
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd -P)"
-
-usage() {
-  sed -n '2,23p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'
-}
-die() { echo "ssh-hosts: $2" >&2; exit "$1"; }
-
-[ $# -ge 1 ] || { usage >&2; exit $EXIT_USAGE; }
-cmd=$1; shift
-case "$cmd" in
-  -h|--help|help) usage; exit 0 ;;
-  up|down) ;;
-  *) die $EXIT_USAGE "unknown command '$cmd' (expected up or down; --help)" ;;
-esac
-[ $# -ge 1 ] || die $EXIT_USAGE "$cmd needs a directory (--help)"
-dir=$1; shift
+fixture_name=ssh-hosts
+fixture_help='2,23p'
+# shellcheck source=deploy/fixture-cli.sh
+source "$here/fixture-cli.sh"
+fixture_command "$@"
+set -- "${fixture_args[@]}"
 netns_args=()
 hosts=3
 while [ $# -gt 0 ]; do

@@ -83,7 +83,7 @@ int run_view(const runtime::CommonOptions& common, const std::string& bind, int 
 
 int main(int argc, char** argv) {
   std::string bind = "127.0.0.1";
-  int port = 8765;
+  int port = armada::runtime::options::kDefaultViewPort;
   return armada::runtime::process_main(
       argc, argv,
       {.program = "armada view",

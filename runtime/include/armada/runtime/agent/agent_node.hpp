@@ -41,7 +41,7 @@ struct AgentOptions {
   std::uint32_t arm_id = 0;       // the one this agent serves
   double neighbour_wait_s = options::kNeighbourWait.default_value;  // realtime; from CommonOptions::shared
   double idle_timeout_s = 30.0;
-  double plant_lost_timeout_s = 5.0;
+  double plant_lost_timeout_s = static_cast<double>(kPlantGoneAfter.count());
   std::string stats_file;  // where to write this agent's records at the end (JSON); {id} → arm id
 };
 

@@ -29,7 +29,7 @@ struct RunOptions {
   std::string security_dir;  // deploy/security-init.sh output: each child runs with its own identity
   bool record = false;       // an armada-recorder writes OUT/record.mcap; the plant waits for it
   bool view = false;         // an armada-view serves the live view on 127.0.0.1:view_port
-  int view_port = 8765;
+  int view_port = options::kDefaultViewPort;
   // Supervision (--respawn): a process that ends before the run does is started again after
   // respawn_delay_s, at most respawn_limit times in respawn_window_s (systemd's StartLimitBurst=5
   // in StartLimitIntervalSec=10 s, with its RestartSec of 100 ms); past that the run ends, exit 3,

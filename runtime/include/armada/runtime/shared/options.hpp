@@ -259,6 +259,9 @@ inline constexpr Number<double> kStepTimeout{
     true,
     {.kind = Bounds::Kind::kAboveAtMost, .low = 0.0, .high = kMaxWaitS}};
 
+// The live view's port unless told: armada view's --port, armada run's --view-port.
+inline constexpr int kDefaultViewPort = 8765;
+
 // Every descriptor above, in the order a child's argv has them.
 template <typename Visit>
 constexpr void for_each(Visit&& visit) {

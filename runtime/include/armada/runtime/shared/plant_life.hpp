@@ -21,6 +21,11 @@
 
 namespace armada::runtime {
 
+// How long a plant heard once may be silent before it counts as gone: its heartbeat comes every
+// 200 ms and counts as lost after 1.5 s, so this leaves a killed plant time to be resumed. The
+// agents' --plant-lost-timeout default and the coordinator's limit.
+inline constexpr std::chrono::seconds kPlantGoneAfter{5};
+
 class PlantLife {
  public:
   struct Limits {
