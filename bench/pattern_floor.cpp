@@ -78,10 +78,10 @@ void wait_for_stop() {
 
 // Agent `index`: on its state of step k, writes its position of step k; once it holds its state
 // and every neighbour's position of step k, writes its command of step k.
-int run_agent(const Pattern& pattern, int index, dds_domainid_t domain) {
+int run_agent(const Pattern& pattern, int index, dds_domainid_t domain, const std::string& dds_overlay) {
   const std::uint32_t id = pattern.ids[static_cast<std::size_t>(index)];
   const auto& neighbours = pattern.neighbours[static_cast<std::size_t>(index)];
-  dds::Participant participant(domain);
+  dds::Participant participant(domain, dds::default_config(dds_overlay));
   dds::Topic<armada_wire_JointState> state_topic(participant, armada_wire_JointState_desc, runtime::state_topic(id),
                                                  runtime::per_step_qos(kMode));
   dds::Topic<armada_wire_TorqueCommand> command_topic(participant, armada_wire_TorqueCommand_desc,
@@ -190,7 +190,7 @@ int run_agent(const Pattern& pattern, int index, dds_domainid_t domain) {
 // The plant: once every arm's command of step k is in, writes every arm's state of step k + 1.
 // Times steps [warmup, warmup + steps) and prints the result.
 int run_plant(const Pattern& pattern, dds_domainid_t domain, std::int64_t warmup, std::int64_t steps,
-              const std::string& scheduling) {
+              const std::string& scheduling, const std::string& dds_overlay) {
   const std::size_t n = pattern.ids.size();
   // Before the readers, so they outlive every listener call (the readers are destroyed first).
   std::mutex mutex;
@@ -200,7 +200,7 @@ int run_plant(const Pattern& pattern, dds_domainid_t domain, std::int64_t warmup
   std::atomic<bool> done{false};
   std::mutex done_mutex;
   std::condition_variable done_cv;
-  dds::Participant participant(domain);
+  dds::Participant participant(domain, dds::default_config(dds_overlay));
   std::vector<std::unique_ptr<dds::Topic<armada_wire_JointState>>> state_topics;
   std::vector<std::unique_ptr<dds::Topic<armada_wire_TorqueCommand>>> command_topics;
   std::vector<std::unique_ptr<dds::Writer<armada_wire_JointState>>> state_writers;
@@ -359,7 +359,8 @@ int main(int argc, char** argv) {
         if (!sched.problem.empty()) {
           std::fprintf(stderr, "armada_pattern_floor: %s\n", sched.problem.c_str());
         }
-        rc = role(sched.fifo ? "SCHED_FIFO " + std::to_string(rt_priority) : std::string("normal"));
+        // The DDS threads' scheduling goes with the participants this role creates.
+        rc = role(sched.fifo ? "SCHED_FIFO " + std::to_string(rt_priority) : std::string("normal"), sched.dds_overlay);
       } catch (const std::exception& e) {
         std::fprintf(stderr, "armada_pattern_floor: error: %s\n", e.what());
       }
@@ -371,12 +372,12 @@ int main(int argc, char** argv) {
 
   std::vector<pid_t> agents;
   for (std::size_t i = 0; i < pattern.ids.size(); ++i) {
-    agents.push_back(start_role([&, i](const std::string&) {
-      return run_agent(pattern, static_cast<int>(i), static_cast<dds_domainid_t>(domain));
+    agents.push_back(start_role([&, i](const std::string&, const std::string& dds_overlay) {
+      return run_agent(pattern, static_cast<int>(i), static_cast<dds_domainid_t>(domain), dds_overlay);
     }));
   }
-  const pid_t plant = start_role([&](const std::string& scheduling) {
-    return run_plant(pattern, static_cast<dds_domainid_t>(domain), warmup, steps, scheduling);
+  const pid_t plant = start_role([&](const std::string& scheduling, const std::string& dds_overlay) {
+    return run_plant(pattern, static_cast<dds_domainid_t>(domain), warmup, steps, scheduling, dds_overlay);
   });
   // The children wait for SIGTERM blocked (sigwait); the parent takes it as usual again, so
   // `kill` or `timeout` end the whole run (the children go with it).

@@ -142,7 +142,8 @@ class Coordinator {
     }
   }
 
-  void report() const {
+  void report() {
+    if (watcher_.rejected() > 0) spdlog::warn("{} watch samples rejected (another writer, or malformed)", watcher_.rejected());
     for (std::size_t r = 0; r < progress_.size(); ++r) {
       const RevisionProgress& pr = progress_[r];
       if (!pr.seen) {

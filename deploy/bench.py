@@ -46,11 +46,11 @@ import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PROFILE = os.path.join(ROOT, "deploy", "cyclonedds-loopback.xml")
-# What the plant runs at in --mode realtime: SCHED_FIFO priority (kDefaultRealtimePriority in
-# runtime/include/armada/runtime/shared/process.hpp) and the part of a tick it waits for commands
-# (command_deadline_fraction in plant/main.cpp). The cyclictest anchor uses the same.
-PLANT_RT_PRIORITY = 50
-COMMAND_DEADLINE_FRACTION = 0.6
+# What the plant runs at in --mode realtime: its SCHED_FIFO priority and the part of a tick it
+# waits for commands, read from the measured build's own `armada-plant --help` (plant_defaults),
+# so they are never written here. The cyclictest anchor uses the same.
+PLANT_RT_PRIORITY = None
+COMMAND_DEADLINE_FRACTION = None
 LOCKSTEP_FIFO_KEY = "4 at --rt-priority 40"  # Case 1 lockstep at SCHED_FIFO 40, in bench.json's lockstep
 CYCLICTEST_HISTOGRAM_US = 5000  # 1 us bins up to 5 ms; later wake-ups are counted as overflows
 
@@ -725,7 +725,18 @@ def print_table(result):
         print(f"arm-steps/s, N = 4 over N = 32: {n4['arm_steps_per_s'] / n32['arm_steps_per_s']:.2f}")
 
 
+def plant_defaults(build):
+    """The plant's real-time priority and command deadline, as its --help states them."""
+    text = subprocess.run([os.path.join(build, "armada-plant"), "--help"], capture_output=True, text=True).stdout
+    priority = re.search(r"default (\d+) in realtime", text)
+    deadline = re.search(r"--command-deadline[^\n]*=([\d.]+)$", text, re.M)
+    if not priority or not deadline:
+        sys.exit(f"bench: error: {build}/armada-plant --help names no real-time priority or command deadline default")
+    return int(priority.group(1)), float(deadline.group(1))
+
+
 def main():
+    global PLANT_RT_PRIORITY, COMMAND_DEADLINE_FRACTION
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--build", default=os.path.join(ROOT, "build"), help="build directory to measure")
     ap.add_argument("--compare", action="append", default=[],
@@ -746,6 +757,7 @@ def main():
     for b in [args.build] + args.compare:
         if not os.path.exists(os.path.join(b, "armada")):
             sys.exit(f"bench: error: {b}/armada not found (build first: bash deploy/build.sh)")
+    PLANT_RT_PRIORITY, COMMAND_DEADLINE_FRACTION = plant_defaults(args.build)
     result = {"when": time.strftime("%Y-%m-%d %H:%M:%S"), "quick": args.quick,
               "machine": {"cpus": os.cpu_count(), "kernel": platform.release(), "host": platform.node()}}
     with tempfile.TemporaryDirectory(prefix="armada-bench-") as work:

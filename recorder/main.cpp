@@ -2,7 +2,8 @@
 // what crosses DDS. It subscribes like any other participant — to every arm's joint states,
 // commands and end-effector positions, its watch samples (link health), the formation and the
 // status topic — so it records a
-// run on this host or across hosts; it publishes nothing. It ends when the plant reports DONE
+// run on this host or across hosts; it publishes only its own status (READY once it hears every
+// writer, which the plant waits for). Its process is runtime/observe/recorder.hpp. It ends when the plant reports DONE
 // or FAILED (after a short drain of what is still in flight) or on SIGINT/SIGTERM, and then
 // finishes the file. `armada run --record` starts it beside a run; `armada record` runs it.
 #include <string>

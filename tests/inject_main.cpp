@@ -5,7 +5,7 @@
 // revision 1. A correct run rejects and counts every one and is otherwise unchanged.
 //
 // By default its writers say nothing of whose they are, so every sample is refused as a foreign
-// writer's (runtime/topic_owner.hpp), whenever it comes. --as-owner makes each writer claim to be
+// writer's (runtime/shared/topic_owner.hpp), whenever it comes. --as-owner makes each writer claim to be
 // the topic's process, as an impersonator would, so the samples reach the checks of their
 // content; such a rogue must start once the run is past step 0, whose well-formed samples it
 // also writes.

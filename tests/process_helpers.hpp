@@ -53,7 +53,7 @@ inline std::string scenario_file(const std::string& name) {
   return std::string(ARMADA_SOURCE_DIR) + "/scenarios/" + name + ".txtpb";
 }
 
-// The launcher's own way to start a child (runtime/child_process.hpp): it also dies with the test.
+// The launcher's own way to start a child (runtime/launch/child_process.hpp): it also dies with the test.
 inline Process spawn(const std::string& program, std::vector<std::string> args, const std::string& log_path) {
   return Process{runtime::start_child({.binary = program, .args = std::move(args), .env = {}, .log_path = log_path,
                                        .append_log = false,

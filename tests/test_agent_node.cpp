@@ -1,4 +1,4 @@
-// What armada-agent decides around its step (runtime/agent_node.hpp), driven by hand with time
+// What armada-agent decides around its step (runtime/agent/agent_node.hpp), driven by hand with time
 // passed in: no DDS, no waiting.
 #include <climits>
 #include <cmath>

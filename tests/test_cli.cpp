@@ -275,8 +275,9 @@ void expect_refused(const std::string& args, const std::string& message, const s
 TEST(Cli, NonFiniteNumbersAreRefusedForEveryOption) {
   const std::string out = temp_dir("nonfinite");
   for (const char* value : {"nan", "inf", "-inf", "1e400"}) {
+    // --duration is armada run's descriptor (runtime/shared/options.hpp): its own check says so.
     expect_refused("sim " + scenario("paper-case1") + " --out " + out + " --duration " + value,
-                   "--duration " + std::string(value) + ": not a finite number", out);
+                   "--duration: " + std::string(value) + " is not a finite number", out);
     expect_refused("sim " + scenario("paper-case1") + " --out " + out + " --neighbour-delay " + value,
                    std::string(value) + " is not a finite number", out);
     expect_refused("run " + scenario("paper-case1") + " --out " + out + " --command-deadline " + value,
@@ -624,7 +625,7 @@ TEST(Cli, OptionsThatWouldDoNothingOrOverflowAreRefused) {
   }
   std::filesystem::remove_all(checkpoint_dir);
   expect_refused("scenario --arms 4 --out /nonexistent-dir/s.txtpb", "--out /nonexistent-dir/s.txtpb: directory /nonexistent-dir does not exist");
-  expect_refused("sim " + case1 + " --out " + out + " --duration 0x1", "--duration 0x1: not a decimal number", out);
+  expect_refused("sim " + case1 + " --out " + out + " --duration 0x1", "--duration: 0x1 is not a decimal number", out);
   expect_refused("sim " + case1 + " --out ''", "the output directory is empty");
   expect_refused("sim " + case1 + " --out " + out + " --duration 1e-9", "shorter than one control period", out);
   // --duration is checked as the scenario's own duration: a schedule change after the end is refused.

@@ -139,6 +139,35 @@ TEST(Options, EveryValueHasADescriptor) {
   EXPECT_EQ(names.size(), count);  // no name twice
 }
 
+// --rt-priority's help names the priorities in force (deploy/bench.py reads the plant's from it):
+// the text must follow the constants.
+TEST(Options, TheRtPriorityHelpSaysThePrioritiesInForce) {
+  const std::string help(options::kRtPriority.help);
+  EXPECT_NE(help.find("default " + std::to_string(kDefaultRealtimePriority) + " in realtime"), std::string::npos) << help;
+  EXPECT_NE(help.find(std::to_string(kDefaultLockstepPriority) + " in lockstep"), std::string::npos) << help;
+  EXPECT_NE(help.find("(" + std::to_string(kSuggestedLockstepPriority) + " runs it faster"), std::string::npos) << help;
+}
+
+// armada run refuses what only a child takes, and its --help shows no default its own text
+// gives otherwise (its --domain is a leased one).
+TEST(Options, ArmadaRunRefusesWhatOnlyAChildTakes) {
+  const auto refusal = [](Args args) {
+    try {
+      (void)parse_run(std::move(args));
+    } catch (const CLI::ParseError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_EQ(refusal({"s.txtpb", "--step-timeout", "60"}), "--step-timeout: does nothing for armada run");
+  EXPECT_EQ(refusal({"s.txtpb", "--domain", "3"}), "");
+  CLI::App app;
+  RunOptions o;
+  add_run_options(app, o);
+  EXPECT_EQ(app.get_option("--domain")->get_default_str(), "");
+  EXPECT_EQ(app.get_option("--start-timeout")->get_default_str(), "20");
+}
+
 TEST(Options, NumbersReachAChildAsTheVeryDoubleTheParentHolds) {
   options::Values given;
   given.neighbour_wait_s = 5e-7;

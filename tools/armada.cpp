@@ -179,16 +179,14 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
 
   std::string scenario_path;
-  std::optional<double> duration;
+  armada::runtime::options::Values sim_lengths;  // --duration and --csv-every, as armada run has them
   std::string out_dir = "out";
-  int csv_every = 1;
   bool quiet = false;
   CLI::App* sim = app.add_subcommand("sim", "Run the whole closed loop in one process (the reference).");
   sim->add_option("scenario", scenario_path, "Scenario file (protobuf text format)")->required();
-  sim->add_option("--duration", duration, "Simulated time in s (default: the scenario's)");
+  armada::runtime::options::kDuration.add_to(*sim, sim_lengths, armada::runtime::options::kLauncher);
   sim->add_option("--out", out_dir, "Directory for summary.json and trajectory.csv")->capture_default_str();
-  sim->add_option("--csv-every", csv_every, "Write every Nth control step to trajectory.csv")
-      ->capture_default_str()->check(armada::runtime::number_above(0));
+  armada::runtime::options::kCsvEvery.add_to(*sim, sim_lengths, armada::runtime::options::kLauncher);
   sim->add_flag("--quiet", quiet, "Print nothing; rely on the exit code and the files");
   bool record = false;
   sim->add_flag("--record", record,
@@ -285,7 +283,8 @@ int main(int argc, char** argv) {
       const armada::io::Explain how = explain_always  ? armada::io::Explain::kAlways
                                       : explain_never ? armada::io::Explain::kOff
                                                       : armada::io::Explain::kOnFailure;
-      return run_sim(scenario_path, duration, out_dir, csv_every, quiet, record, sim_network, how);
+      return run_sim(scenario_path, sim_lengths.duration_s, out_dir, armada::runtime::options::kCsvEvery.of(sim_lengths), quiet,
+                     record, sim_network, how);
     }
     if (analyze->parsed()) return run_analyze(scenario_path, json, delay);
     if (run->parsed()) return armada::tools::run_distributed(run_options);

@@ -68,8 +68,8 @@ namespace {
 // DDS: simulated and wall time, ETA, the largest distance error now; 5 times a second.
 class ProgressLine {
  public:
-  ProgressLine(const io::LoadedScenario& scenario, int domain, double duration_s)
-      : watcher_(scenario.spec, scenario.proto.name(), domain), duration_s_(duration_s) {}
+  ProgressLine(const io::LoadedScenario& scenario, int domain, double duration_s, std::optional<std::string> dds_config)
+      : watcher_(scenario.spec, scenario.proto.name(), domain, std::move(dds_config)), duration_s_(duration_s) {}
 
   void show() {
     const auto now = std::chrono::steady_clock::now();
@@ -208,12 +208,14 @@ sigset_t block_run_signals() {
   return blocked;
 }
 
-void apply_launcher_scheduling(const RunOptions& o) {
+// Returns the DDS configuration overlay for the launcher's own participants (its progress line,
+// its plant clock): the scheduling it took, empty when it took none.
+std::string apply_launcher_scheduling(const RunOptions& o) {
   // Real-time scheduling: the children apply it; whether it will be refused is said once here.
   runtime::CommonOptions as_child;
   as_child.shared = o.shared;
   const int rt_priority = runtime::effective_rt_priority(as_child);
-  if (rt_priority <= 0) return;
+  if (rt_priority <= 0) return {};
   const bool lockstep = as_child.mode() == runtime::Mode::kLockstep;
   if (const auto refusal = runtime::realtime_refusal(rt_priority)) {
     if (!o.quiet) {
@@ -227,12 +229,14 @@ void apply_launcher_scheduling(const RunOptions& o) {
     // scheduling (start_child) and take their own. In real time the loop keeps its wall-clock
     // pace whatever this process does, and the loop's threads must not share their priority
     // with its progress line, so there it stays at normal priority.
-    (void)runtime::apply_scheduling({.priority = rt_priority, .cpus = {}, .lock_memory = false});
+    return runtime::apply_scheduling({.priority = rt_priority, .cpus = {}, .lock_memory = false}).dds_overlay;
   }
+  return {};
 }
 
 runtime::SupervisionEnd supervise_run(const RunOptions& o, const io::LoadedScenario& scenario, int domain,
-                                      runtime::Supervisor& supervisor, bool follow_dds, record::RunSummary& events,
+                                      runtime::Supervisor& supervisor, bool follow_dds, const std::string& dds_overlay,
+                                      record::RunSummary& events,
                                       const std::string& logs_dir, std::vector<FollowedLog> follow) {
   std::optional<LogFollower> follower;
   if (!follow.empty()) follower.emplace(std::move(follow));
@@ -241,11 +245,11 @@ runtime::SupervisionEnd supervise_run(const RunOptions& o, const io::LoadedScena
   if (!scenario.spec.faults.processes.empty()) faults.emplace(scenario.spec.faults.processes);
   // The plant's time: for the scheduled faults, and to say when a respawned process died.
   const bool respawn = o.respawn || !o.respawn_roles.empty();
-  if ((faults || respawn) && follow_dds) plant_clock.emplace(scenario.spec, domain);
+  if ((faults || respawn) && follow_dds) plant_clock.emplace(scenario.spec, domain, dds::default_config(dds_overlay));
   const auto started = std::chrono::steady_clock::now();
   std::optional<ProgressLine> progress;
   if (follow_dds && !o.quiet && ::isatty(STDERR_FILENO) == 1) {
-    progress.emplace(scenario, domain, o.shared.duration_s.value_or(scenario.spec.duration_s));
+    progress.emplace(scenario, domain, o.shared.duration_s.value_or(scenario.spec.duration_s), dds::default_config(dds_overlay));
   }
   const auto print_logs = [&] {
     if (!follower) return;
@@ -318,7 +322,7 @@ int finish_run(const RunOptions& o, const io::LoadedScenario& scenario, const re
   // rerunning (docs/verdicts.md), after the run rather than in the plant, whose DONE the others
   // have acted on. A run that is not sim's (an agent restarted with messages in flight) is not.
   const std::string& verdict = summary.verdict();
-  if (o.mode() == "lockstep" && verdict != "converged" && verdict != "no-data" && verdict != "held") {
+  if (!o.realtime() && verdict != "converged" && verdict != "no-data" && verdict != "held") {
     const core::RunStats stats = core::simulate(scenario.spec);
     if (stats.steps == static_cast<std::int64_t>(summary.steps()) && stats.max_distance_error_m == summary.max_distance_error_m()) {
       io::confirm_verdict(summary, scenario, stats);
@@ -369,7 +373,7 @@ int run_distributed(const RunOptions& o) {
                             .profile = o.security_dir.empty() ? "" : absolute(o.out_dir) + "/cyclonedds-loopback.xml"};
   prepare_out_dir(o, prepared);
   const sigset_t blocked = block_run_signals();
-  apply_launcher_scheduling(o);
+  const std::string dds_overlay = apply_launcher_scheduling(o);
   if (!layout.profile.empty()) io::write_text_file(layout.profile, dds::loopback_config());
   std::vector<runtime::ChildPlan> plans = runtime::plan_children(o, scenario.spec, layout);
   runtime::Supervisor supervisor(blocked);
@@ -382,7 +386,7 @@ int run_distributed(const RunOptions& o) {
     std::fflush(stdout);
   }
   record::RunSummary events;  // process events, merged into the summary at the end
-  const runtime::SupervisionEnd end = supervise_run(o, scenario, layout.domain, supervisor, true, events, layout.logs_dir,
+  const runtime::SupervisionEnd end = supervise_run(o, scenario, layout.domain, supervisor, true, dds_overlay, events, layout.logs_dir,
                                                     o.follow_logs && !o.quiet ? logs_of(plans) : std::vector<FollowedLog>{});
   if (!end.plant_finished) return end.code;
   return finish_run(o, scenario, events, {}, end);

@@ -194,14 +194,14 @@ class HostsRun {
       c.set_round_trip_s(offset->round_trip_s);
       // Only what the measurement can tell apart from zero counts.
       const double beyond = std::fabs(offset->offset_s) - 0.5 * offset->round_trip_s;
-      if (o_.mode() == "realtime" && beyond > refuse_above) {
+      if (o_.realtime() && beyond > refuse_above) {
         throw BadInput("host " + h.entry->name + ": its clock is " + core::format_number(offset->offset_s * 1e3) +
                        " ms off this one's (± " + core::format_number(0.5e3 * offset->round_trip_s) +
                        " ms), beyond --max-clock-offset " + core::format_number(refuse_above) +
                        " s: in real time emulated delays are stamped by the sender's clock; synchronise the clocks "
                        "(chrony, NTP) or raise --max-clock-offset");
       }
-      if (o_.mode() == "realtime" && beyond > 0.1 * refuse_above && !o_.quiet) {
+      if (o_.realtime() && beyond > 0.1 * refuse_above && !o_.quiet) {
         std::fprintf(stderr, "armada run: warning: host %s: its clock is %.3g ms off this one's, more than a tenth of "
                      "--max-clock-offset (%.3g s): emulated delays from it are that much off\n",
                      h.entry->name.c_str(), offset->offset_s * 1e3, refuse_above);
@@ -343,7 +343,7 @@ int run_across_hosts(RunOptions o) {
     run.set_up_hosts();
     const std::vector<record::HostClock> clocks = run.measure_clocks();
     run.join_local_host();
-    apply_launcher_scheduling(o);
+    const std::string dds_overlay = apply_launcher_scheduling(o);
     std::vector<runtime::ChildPlan> plans = runtime::plan_remote_children(
         o, prepared.scenario.spec, run.plan(), lease.domain_id(), o.out_dir + "/logs", run.local_profile_path(),
         !o.security_dir.empty(), run.control_dir());
@@ -365,7 +365,8 @@ int run_across_hosts(RunOptions o) {
         if (o.view) std::printf("armada run: live view at http://127.0.0.1:%d/\n", o.view_port);
         std::fflush(stdout);
       }
-      end = supervise_run(o, prepared.scenario, lease.domain_id(), supervisor, !run.plan().local_host.empty(), events,
+      end = supervise_run(o, prepared.scenario, lease.domain_id(), supervisor, !run.plan().local_host.empty(), dds_overlay,
+                          events,
                           o.out_dir + "/logs", o.quiet ? std::vector<FollowedLog>{} : logs_of(plans));
     }  // every process has ended here, on every host
     run.fetch_results();

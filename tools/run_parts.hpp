@@ -33,7 +33,8 @@ void warn_of_domain_ports(int domain);
 void prepare_out_dir(const RunOptions& options, const PreparedRun& prepared);
 // Blocks SIGINT, SIGTERM, SIGCHLD and SIGHUP (the supervisor waits for them); returns the set.
 [[nodiscard]] sigset_t block_run_signals();
-void apply_launcher_scheduling(const RunOptions& options);
+// Returns the DDS configuration overlay the launcher's own participants take (empty: none).
+[[nodiscard]] std::string apply_launcher_scheduling(const RunOptions& options);
 // A log whose new lines go to the terminal, "[prefix] line".
 struct FollowedLog {
   std::string prefix;  // "plant", "h1 agent 2"
@@ -43,9 +44,11 @@ struct FollowedLog {
 
 // Supervises until the plant's end, a failure or a signal. follow_dds: this process may join the
 // run's DDS domain (the progress line); the scenario's process faults need it too. `follow`:
-// logs whose lines are copied to the terminal as they come.
+// logs whose lines are copied to the terminal as they come. `dds_overlay`: what
+// apply_launcher_scheduling returned, for the participants of the progress line and plant clock.
 [[nodiscard]] runtime::SupervisionEnd supervise_run(const RunOptions& options, const io::LoadedScenario& scenario,
                                                     int domain, runtime::Supervisor& supervisor, bool follow_dds,
+                                                    const std::string& dds_overlay,
                                                     record::RunSummary& events, const std::string& logs_dir,
                                                     std::vector<FollowedLog> follow = {});
 // The plant finished: its summary with the agents' link records, the process events, the hosts

@@ -15,6 +15,7 @@
 
 #include "armada/core/arm.hpp"
 #include "armada/core/format.hpp"
+#include "armada/core/levenberg_marquardt.hpp"
 #include "armada/io/files.hpp"
 #include "armada/io/scenario.hpp"
 #include "armada/io/telemetry.hpp"
@@ -182,30 +183,38 @@ json point(const core::Vec2& p) { return json::array({p.x(), p.y()}); }
 
 }  // namespace
 
-Eigen::VectorXd realise_formation(const core::Formation& formation, const Eigen::VectorXd& x0, double tolerance_m) {
-  Eigen::VectorXd x = x0;
-  double lambda = 1e-3;
-  for (int iteration = 0; iteration < 200; ++iteration) {
-    const Eigen::VectorXd r = formation.distance_errors(x);
-    if (r.size() == 0 || r.cwiseAbs().maxCoeff() < tolerance_m) break;
-    const Eigen::MatrixXd rigidity = formation.rigidity_matrix(x);  // row k: ∂‖z_k‖²/∂x = 2 z_k ⊗ ±1
-    Eigen::MatrixXd jacobian = rigidity;
+namespace {
+
+// The desired shape's distance residuals in the stacked positions, for core::levenberg_marquardt.
+class RealiseFormation : public core::LeastSquaresProblem {
+ public:
+  explicit RealiseFormation(const core::Formation& formation) : formation_(formation) {}
+  [[nodiscard]] Eigen::VectorXd residual(const Eigen::VectorXd& x) const override { return formation_.distance_errors(x); }
+  // ∂‖z_k‖/∂x: the rigidity matrix's row k (∂‖z_k‖²/∂x = 2 z_k ⊗ ±1) over 2‖z_k‖.
+  [[nodiscard]] Eigen::SparseMatrix<double> jacobian(const Eigen::VectorXd& x) const override {
+    const Eigen::VectorXd r = formation_.distance_errors(x);
+    Eigen::MatrixXd rows = formation_.rigidity_matrix(x);
     for (Eigen::Index k = 0; k < r.size(); ++k) {
-      const double distance = r[k] + formation.edges()[static_cast<std::size_t>(k)].distance_m;
-      jacobian.row(k) /= 2.0 * std::max(distance, 1e-12);  // ∂‖z_k‖/∂x
+      const double distance = r[k] + formation_.edges()[static_cast<std::size_t>(k)].distance_m;
+      rows.row(k) /= 2.0 * std::max(distance, 1e-12);
     }
-    const Eigen::MatrixXd normal = jacobian.transpose() * jacobian;
-    const Eigen::VectorXd step =
-        (normal + lambda * Eigen::MatrixXd::Identity(x.size(), x.size())).ldlt().solve(-jacobian.transpose() * r);
-    const Eigen::VectorXd trial = x + step;
-    if (formation.distance_errors(trial).squaredNorm() < r.squaredNorm()) {
-      x = trial;
-      lambda = std::max(lambda / 3.0, 1e-12);
-    } else {
-      lambda *= 10.0;
-    }
+    return rows.sparseView();
   }
-  return x;
+
+ private:
+  const core::Formation& formation_;
+};
+
+}  // namespace
+
+Eigen::VectorXd realise_formation(const core::Formation& formation, const Eigen::VectorXd& x0, double tolerance_m) {
+  const Eigen::VectorXd r = formation.distance_errors(x0);
+  if (r.size() == 0 || r.cwiseAbs().maxCoeff() < tolerance_m) return x0;
+  // Every residual within the tolerance once the cost is below its square; one start, never left.
+  return core::levenberg_marquardt(RealiseFormation(formation), x0,
+                                   {.max_iterations = 200, .window = 0, .min_window_gain = 0.0,
+                                    .cost_reached = tolerance_m * tolerance_m})
+      .x;
 }
 
 bool is_sweep_directory(const std::string& dir) {

@@ -197,7 +197,8 @@ AgentHousekeeping::Verdict AgentHousekeeping::update(SteadyClock::time_point now
       case PlantPresence::Event::kLost:
         v.plant = PlantChange::kLost;
         log_.error("lost the plant ({}): stopped commanding; waiting {} s for it to return",
-                   presence_.lost_by_liveliness() ? "its joint-state writer is no longer alive" : "no heartbeat for 1.5 s",
+                   presence_.lost_by_liveliness() ? "its joint-state writer is no longer alive"
+                                                   : fmt::format("no heartbeat for {:g} s", std::chrono::duration<double>(kPresenceTimeout).count()),
                    plant_lost_timeout_s_);
         v.note = "plant lost; not commanding";
         break;

@@ -8,6 +8,7 @@
 
 #include <unistd.h>
 
+#include "armada/core/format.hpp"
 #include "armada/io/files.hpp"
 
 namespace armada::runtime {
@@ -16,9 +17,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// How long a process on a host gets between SIGTERM and SIGKILL when its connection ends: the
-// launcher's own grace is longer (kStopGrace), so an orderly stop is never cut short there.
-constexpr const char* kTetherGrace = "3";
 
 bool contains(const std::vector<std::string>& v, const std::string& x) { return std::find(v.begin(), v.end(), x) != v.end(); }
 
@@ -245,7 +243,7 @@ std::vector<ChildPlan> plan_remote_children(const RunOptions& o, const core::Sys
       if (!contains(host.processes, plan.name)) continue;
       // ssh → armada tether → the process, on its host.
       const auto over_ssh = [&](const ChildSpec& local) {
-        std::vector<std::string> remote = {host.bin_dir + "/armada", "tether", "--grace", kTetherGrace, "--cd",
+        std::vector<std::string> remote = {host.bin_dir + "/armada", "tether", "--grace", core::format_exact(kTetherGraceS), "--cd",
                                            host.workdir};
         std::string uri = "CYCLONEDDS_URI=file://" + host.workdir + "/cyclonedds.xml";
         if (secured) uri += ",file://" + host.workdir + "/security/" + identity_of(plan.name) + ".xml";

@@ -18,7 +18,9 @@ void append(std::vector<std::string>& args, const std::vector<std::string>& more
 void add_run_options(CLI::App& run, RunOptions& o) {
   run.add_option("scenario", o.scenario_path, "Scenario file (protobuf text format)")->required();
   run.add_option("--out", o.out_dir, "Directory for summary.json, trajectory.csv and logs/")->capture_default_str();
-  (void)options::add_to(run, o.shared, options::kLauncher);  // armada run takes every one
+  // An option only a child takes (the plant's --step-timeout) is refused by name, not ignored.
+  const std::vector<const CLI::Option*> refused = options::add_to(run, o.shared, options::kLauncher);
+  run.parse_complete_callback([refused] { options::refuse_given(refused, "armada run"); });
   run.add_flag("--quiet", o.quiet, "Print only errors");
   CLI::Option* respawn = run.add_flag(
       "--respawn", o.respawn,
@@ -64,7 +66,7 @@ void add_run_options(CLI::App& run, RunOptions& o) {
 
 void check_run(const RunOptions& o, const core::SystemSpec& spec) {
   if (const auto wrong = options::wrong_mode_option(o.shared)) throw BadInput(wrong->name + " " + wrong->why);
-  if (o.mode() != "realtime") {
+  if (!o.realtime()) {
     for (const core::ProcessFault& f : spec.faults.processes) {
       if (f.kind == core::ProcessFaultKind::kKillAgent && !f.restart_after_s) {
         throw BadInput("faults: agent " + std::to_string(f.arm_id) + " is killed at t = " + core::format_number(f.t_s) +

@@ -65,9 +65,9 @@ void carry_out(const std::vector<FaultAction>& actions, double t_s, Supervisor& 
 }
 
 struct PlantClock::Impl {
-  Impl(const core::SystemSpec& s, int domain)
+  Impl(const core::SystemSpec& s, int domain, std::optional<std::string> dds_config)
       : spec(s),
-        participant(domain),
+        participant(domain, std::move(dds_config)),
         topic(participant, armada_wire_Status_desc, kStatusTopic, status_writer_qos()),
         board(participant, topic) {}
 
@@ -78,7 +78,8 @@ struct PlantClock::Impl {
   double t_s = 0.0;
 };
 
-PlantClock::PlantClock(const core::SystemSpec& spec, int domain) : impl_(std::make_unique<Impl>(spec, domain)) {}
+PlantClock::PlantClock(const core::SystemSpec& spec, int domain, std::optional<std::string> dds_config)
+    : impl_(std::make_unique<Impl>(spec, domain, std::move(dds_config))) {}
 
 PlantClock::~PlantClock() = default;
 

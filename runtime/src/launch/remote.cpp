@@ -80,7 +80,7 @@ char tether_letter(int sig) {
 namespace {
 
 struct TetherArgs {
-  double grace_s = 3.0;
+  double grace_s = kTetherGraceS;
   std::string cd;
   std::vector<std::string> env;
   std::vector<char*> child_argv;  // the program and its arguments, null-terminated

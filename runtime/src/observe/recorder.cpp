@@ -37,7 +37,7 @@ std::int64_t wall_ns() {
 }
 
 // The record holds what the processes could use: samples of the topic's own process only
-// (runtime/topic_owner.hpp), checked as they check them; others are counted as rejected.
+// (runtime/shared/topic_owner.hpp), checked as they check them; others are counted as rejected.
 template <typename T>
 struct Subscription {
   std::unique_ptr<dds::Topic<T>> topic;
@@ -117,6 +117,8 @@ class Recorder {
       (void)node_.waitset.wait(DDS_MSECS(kPollPeriod.count()));
     }
     poll();
+    node_.pump_status();
+    (void)plant_.update(SteadyClock::now(), node_.board.plant());  // a DONE that came with the last samples
     // A record says how its run ended: with the plant's DONE it takes its final name; otherwise
     // (stopped by a signal, the plant failed or vanished) a last event says so, and it keeps the
     // .partial name, as the run's trajectory does.

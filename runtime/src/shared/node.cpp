@@ -8,7 +8,7 @@ Node::Node(const CommonOptions& common, std::uint32_t role, std::uint32_t arm_id
       formation_topic(participant, armada_wire_Formation_desc, kFormationTopic, formation_qos()),
       status_topic(participant, armada_wire_Status_desc, kStatusTopic, status_writer_qos()),
       status(participant, status_topic, make_identity(role, arm_id, nonce)),
-      // An agent hears the plant and its own arm's agents only (wire.hpp: status partitions).
+      // An agent hears the plant and its own arm's agents only (runtime/shared/topics.hpp: status partitions).
       board(participant, status_topic,
             role == armada_wire_ROLE_AGENT ? agent_status_reader_qos(arm_id) : status_reader_qos()),
       waitset(participant) {

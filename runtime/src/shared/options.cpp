@@ -21,9 +21,13 @@ CLI::Validator validator(const Bounds& bounds) {
 std::string to_arg(double value) { return core::format_exact(value); }
 std::string to_arg(int value) { return std::to_string(value); }
 
-namespace {
-
 std::string_view mode_name(Mode mode) { return mode == Mode::kRealtime ? "realtime" : "lockstep"; }
+
+Mode mode_of(const Values& values) {
+  return kMode.of(values) == mode_name(Mode::kRealtime) ? Mode::kRealtime : Mode::kLockstep;
+}
+
+namespace {
 
 // Why an option of one mode does nothing in the other.
 std::string_view other_mode_lacks(Mode only_in) {
@@ -54,7 +58,7 @@ void refuse_given(const std::vector<const CLI::Option*>& refused, const std::str
 }
 
 std::vector<std::string> args_for(const Values& values, Process child) {
-  const bool lockstep = kMode.of(values) == mode_name(Mode::kLockstep);
+  const bool lockstep = mode_of(values) == Mode::kLockstep;
   std::vector<std::string> args;
   for_each([&](const auto& option) {
     if ((option.reach.passed_to & child) == 0) return;
@@ -66,7 +70,7 @@ std::vector<std::string> args_for(const Values& values, Process child) {
 }
 
 std::optional<WrongMode> wrong_mode_option(const Values& values) {
-  const Mode mode = kMode.of(values) == mode_name(Mode::kRealtime) ? Mode::kRealtime : Mode::kLockstep;
+  const Mode mode = mode_of(values);
   std::optional<WrongMode> wrong;
   for_each([&](const auto& option) {
     if (wrong || !option.reach.only_in || *option.reach.only_in == mode || !option.given(values)) return;

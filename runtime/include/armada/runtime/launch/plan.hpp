@@ -24,6 +24,7 @@ struct RunOptions {
   // the launcher leases one no other armada run on this host holds.
   options::Values shared;
   [[nodiscard]] std::string mode() const { return options::kMode.of(shared); }
+  [[nodiscard]] bool realtime() const { return options::mode_of(shared) == Mode::kRealtime; }
   bool quiet = false;
   io::NetworkOverrides network;  // added by the caller (tools: add_network_options)
   std::string security_dir;  // deploy/security-init.sh output: each child runs with its own identity
@@ -57,9 +58,11 @@ struct RunOptions {
 void add_run_options(CLI::App& run, RunOptions& options);
 
 // What a run cannot do, refused before anything starts (BadInput, one line): DDS Security with
-// process faults or with the observers (neither the launcher nor they have credentials), and the
-// real-time options (--command-deadline, --late-policy, --neighbour-wait) in lockstep, where
-// they would do nothing. A bad --cpu-affinity is refused by its option's check.
+// process faults or with the observers (neither the launcher nor they have credentials), an
+// agent killed for good in lockstep (every step would wait for it), and an option of the other
+// mode (options::wrong_mode_option: --command-deadline, --late-policy, --neighbour-wait in
+// lockstep). A bad --cpu-affinity is refused by its option's check, an option only a child
+// takes while parsing.
 void check_run(const RunOptions& options, const core::SystemSpec& spec);
 
 // Where a run's pieces are: what every child shares.

@@ -1,6 +1,6 @@
 // The scenario's scheduled process faults (faults.processes): when a kill or a restart is due,
 // carried out through the supervisor, and the plant's simulated time they are timed by, followed
-// over DDS (PlantClock: the launcher's only participant).
+// over DDS (PlantClock: a participant of the launcher's own).
 #pragma once
 
 #include <chrono>
@@ -12,6 +12,7 @@
 
 #include "armada/core/faults.hpp"
 #include "armada/core/system.hpp"
+#include "armada/dds/dds.hpp"
 #include "armada/runtime/launch/supervise.hpp"
 #include "record.pb.h"
 
@@ -65,7 +66,8 @@ void carry_out(const std::vector<FaultAction>& actions, double t_s, Supervisor& 
 // a participant of the launcher's own on the run's domain.
 class PlantClock {
  public:
-  PlantClock(const core::SystemSpec& spec, int domain);
+  // `dds_config`: dds::default_config's, with the launcher's scheduling overlay.
+  PlantClock(const core::SystemSpec& spec, int domain, std::optional<std::string> dds_config = dds::default_config());
   ~PlantClock();
   // The time of the plant's latest RUNNING heartbeat (0 before one).
   double poll();

@@ -25,6 +25,11 @@
 
 namespace armada::runtime {
 
+// How long a process on a host gets between SIGTERM and SIGKILL when its connection ends (tether's
+// --grace default, and what armada run --hosts gives it): the launcher's own grace is longer
+// (kStopGrace), so an orderly stop is never cut short there.
+inline constexpr double kTetherGraceS = 3.0;
+
 // armada tether [--grace S] [--cd DIR] [--env NAME=VALUE]... -- PROGRAM [ARG...]
 int tether_main(int argc, char** argv);
 // armada clock-echo: answers each line on stdin with this host's CLOCK_REALTIME in ns.

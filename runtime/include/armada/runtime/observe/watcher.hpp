@@ -26,7 +26,8 @@
 namespace armada::runtime {
 
 // What poll hands on besides the view state, each sample already checked (its writer the
-// topic's process; a watch sample also runtime::check's): called on the polling thread.
+// topic's process; a watch sample also runtime::check's): called on the polling thread with the
+// watcher's lock held, so a hook must not call the watcher back (t_s, state_json, ...).
 struct WatcherHooks {
   std::function<void(const armada_wire_ArmWatch&)> on_watch;
   std::function<void(const armada_wire_Formation&)> on_formation;

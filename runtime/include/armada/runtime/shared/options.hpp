@@ -5,7 +5,7 @@
 //   a process:   options::add_to(app, values, options::kPlant)  // every one it takes
 //   read:        options::kCommandDeadline.of(values)       // the value given, else the default
 //   armada run:  options::add_to(app, values, options::kLauncher)
-//   a child:     options::args_for(values, options::kPlant, mode)  // what was given, for that child
+//   a child:     options::args_for(values, options::kPlant)  // what was given, for that child
 //
 // A new shared option is a field in Values, its descriptor, and its place in for_each, all in
 // this file. An option a process does not take but other processes of a run do is refused by it
@@ -113,7 +113,9 @@ struct Number : Descriptor<T> {
   [[nodiscard]] T of(const Values& values) const { return (values.*(this->field)).value_or(default_value); }
   CLI::Option* add_to(CLI::App& app, Values& values, Process who) const {
     CLI::Option* option = this->add_option(app, values, who)->check(validator(bounds));
-    return show_default ? option->default_str(to_arg(default_value)) : option;
+    // armada run's own text says its default where it has one (its --domain: a leased one).
+    const bool own_text = who == kLauncher && !this->launcher_help.empty();
+    return show_default && !own_text ? option->default_str(to_arg(default_value)) : option;
   }
 };
 
@@ -277,6 +279,10 @@ constexpr void for_each(Visit&& visit) {
   visit(kNeighbourWait);
   visit(kStepTimeout);
 }
+
+// The mode the values ask for (--mode's text, or its default).
+[[nodiscard]] Mode mode_of(const Values& values);
+[[nodiscard]] std::string_view mode_name(Mode mode);
 
 // Adds every option `who` takes, and (hidden from --help) the others a run's processes take,
 // which it returns: after parsing, refuse_given refuses any of them given, naming `program`

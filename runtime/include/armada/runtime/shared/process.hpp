@@ -26,9 +26,7 @@ struct CommonOptions {
   // configuration (dds::default_config(dds_overlay)); empty: nothing.
   std::string dds_overlay;
 
-  [[nodiscard]] Mode mode() const {
-    return options::kMode.of(shared) == "realtime" ? Mode::kRealtime : Mode::kLockstep;
-  }
+  [[nodiscard]] Mode mode() const { return options::mode_of(shared); }
   [[nodiscard]] std::string mode_name() const { return options::kMode.of(shared); }
   [[nodiscard]] int domain_id() const { return options::kDomain.of(shared); }
   [[nodiscard]] double start_timeout_s() const { return options::kStartTimeout.of(shared); }
