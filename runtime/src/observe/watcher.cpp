@@ -21,7 +21,6 @@ Watcher::Watcher(const core::SystemSpec& spec, const std::string& scenario_name,
                  std::optional<std::string> dds_config)
     : state_(spec, scenario_name, domain_id), own_(std::make_unique<Own>(domain_id, std::move(dds_config))) {
   board_ = &own_->board;
-  polls_board_ = true;
   subscribe(spec, own_->participant, own_->formation_topic, FormationReader::kRead);
 }
 
@@ -53,7 +52,7 @@ void Watcher::subscribe(const core::SystemSpec& spec, const dds::Participant& pa
 
 void Watcher::poll(const WatcherHooks& hooks) {
   const std::int64_t now = steady_now_ns();
-  if (polls_board_) board_->poll();
+  if (own_) board_->poll();  // its own board; a node's is its process's to poll
   std::lock_guard lock(mutex_);
   for (Watch& w : watches_) {
     (void)w.reader->take_with([&](const armada_wire_ArmWatch& sample, const dds_sample_info_t& info) {

@@ -5,10 +5,7 @@
 #include <elf.h>
 #include <link.h>
 
-#include <charconv>
-#include <cmath>
 #include <cstdint>
-#include <limits>
 #include <cstdio>
 #include <cstdlib>
 #include <optional>

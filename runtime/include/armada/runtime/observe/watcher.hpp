@@ -73,7 +73,6 @@ class Watcher {
   ViewState state_;
   std::unique_ptr<Own> own_;
   StatusBoard* board_ = nullptr;
-  bool polls_board_ = false;  // its own board: polled here
   std::unique_ptr<dds::Reader<armada_wire_Formation>> formation_reader_;  // none: FormationReader::kNone
   TopicOwner formation_owner_{armada_wire_ROLE_COORDINATOR, 0};
   std::vector<Watch> watches_;
